@@ -1,0 +1,64 @@
+"""Typed, validated configuration: TOML files parsed into pydantic models.
+
+A bad value stops the program before it starts with :class:`ConfigError`, which names the
+file, the key (dotted path) and the reason. pydantic is used instead of hand-written
+checks because it gives typed models, range constraints and error locations for free.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import TypeVar
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+
+class ConfigError(Exception):
+    """A configuration file is missing, malformed or holds an invalid value."""
+
+    def __init__(self, file: str | Path, key: str, reason: str) -> None:
+        self.file = str(file)
+        self.key = key
+        self.reason = reason
+        super().__init__(f"{self.file}: {key or '<file>'}: {reason}")
+
+
+class Model(BaseModel):
+    """Base for every config section: immutable, unknown keys rejected (catches typos)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def read_toml(path: str | Path) -> dict:
+    """Read a TOML file, turning I/O and syntax errors into :class:`ConfigError`."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(path, "", "file not found") from None
+    except OSError as e:
+        raise ConfigError(path, "", f"cannot read: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(path, "", f"TOML syntax error: {e}") from None
+
+
+def validate(model: type[M], data: dict, file: str | Path) -> M:
+    """Validate ``data`` against ``model``; the first error becomes a :class:`ConfigError`."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        key = ".".join(str(p) for p in err["loc"])
+        raise ConfigError(file, key, err["msg"]) from None
+    except ValueError as e:  # raised by model validators outside pydantic's wrapping
+        raise ConfigError(file, "", str(e)) from None
+
+
+def load(model: type[M], path: str | Path) -> M:
+    """Read and validate one TOML file."""
+    return validate(model, read_toml(path), path)
