@@ -47,16 +47,19 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(path, "", f"TOML syntax error: {e}") from None
 
 
-def validate(model: type[M], data: dict, file: str | Path) -> M:
-    """Validate ``data`` against ``model``; the first error becomes a :class:`ConfigError`."""
+def validate(model: type[M], data: dict, file: str | Path, prefix: str = "") -> M:
+    """Validate ``data`` against ``model``; the first error becomes a :class:`ConfigError`.
+
+    ``prefix`` is the dotted key of ``data`` inside the file, for the error message.
+    """
     try:
         return model.model_validate(data)
     except ValidationError as e:
         err = e.errors()[0]
-        key = ".".join(str(p) for p in err["loc"])
+        key = ".".join([prefix] * bool(prefix) + [str(p) for p in err["loc"]])
         raise ConfigError(file, key, err["msg"]) from None
     except ValueError as e:  # raised by model validators outside pydantic's wrapping
-        raise ConfigError(file, "", str(e)) from None
+        raise ConfigError(file, prefix, str(e)) from None
 
 
 def load(model: type[M], path: str | Path) -> M:

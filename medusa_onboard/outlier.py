@@ -1,0 +1,62 @@
+"""Sliding-window outlier filter for acoustic ranges (paper III-B).
+
+Multipath makes a reply travel a longer path than the direct one, so outliers are ranges
+that are too *long*. The filter keeps the last ``window`` measurements of one leader
+(accepted or not), fits a robust line through them (Theil-Sen: the median of pairwise
+slopes, which tolerates up to ~29 % bad points) and rejects a new range that exceeds the
+line by more than ``max_excess`` [m], or falls short of it by more than ``max_deficit``.
+Rejected ranges stay in the window, so a true jump in range is accepted once it repeats.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from statistics import median
+
+from pydantic import Field
+
+from .config import Model
+
+
+class OutlierConfig(Model):
+    window: int = Field(6, ge=3, le=50, description="measurements kept per leader")
+    min_samples: int = Field(3, ge=2, description="accept everything until this many are held")
+    max_excess: float = Field(1.5, gt=0, description="reject ranges this much too long [m]")
+    max_deficit: float = Field(3.0, gt=0, description="reject ranges this much shorter [m]")
+    max_age: float = Field(40.0, gt=0, description="forget measurements older than this [s]")
+
+
+class SlidingWindowOutlierFilter:
+    """One per leader. :meth:`check` returns True when the range is accepted."""
+
+    def __init__(self, cfg: OutlierConfig) -> None:
+        self.cfg = cfg
+        self._window: deque[tuple[float, float]] = deque(maxlen=cfg.window)
+        self.accepted = 0
+        self.rejected = 0
+
+    def expected(self, t: float) -> float | None:
+        """Robust line prediction of the range at ``t`` from the window, or None."""
+        pts = [p for p in self._window if t - p[0] <= self.cfg.max_age]
+        if len(pts) < self.cfg.min_samples:
+            return None
+        slopes = [
+            (z2 - z1) / (t2 - t1)
+            for i, (t1, z1) in enumerate(pts)
+            for (t2, z2) in pts[i + 1 :]
+            if t2 > t1
+        ]
+        slope = median(slopes) if slopes else 0.0
+        intercept = median(z - slope * (ti - t) for ti, z in pts)
+        return intercept
+
+    def check(self, t: float, z: float) -> bool:
+        """Classify the range ``z`` [m] measured at ``t`` [s] and add it to the window."""
+        ref = self.expected(t)
+        self._window.append((t, z))
+        ok = ref is None or -self.cfg.max_deficit <= z - ref <= self.cfg.max_excess
+        if ok:
+            self.accepted += 1
+        else:
+            self.rejected += 1
+        return ok

@@ -1,0 +1,153 @@
+"""Mission files: everything a simulated run needs, in TOML, validated.
+
+A mission names the centre path, the formation, the leaders' speed, the acoustic channel,
+sensors, current, the follower's start, the seed, duration, settle time and the pass
+criteria. New missions need no code. Tuning of the onboard cores can be overridden per
+mission under ``[follower.core]`` and ``[leaders.core]`` (same keys as the vehicle configs).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, model_validator
+
+from medusa_onboard.config import ConfigError, Model, read_toml, validate
+from medusa_onboard.follower import FollowerConfig
+from medusa_onboard.leader import LeaderCoreConfig
+from medusa_onboard.paths import PathConfig
+from medusa_onboard.ranging import RangingConfig
+from medusa_onboard.vehicle_model import VehicleModel
+
+from .channel import ChannelConfig
+
+
+class FormationSpec(Model):
+    d: float = Field(13.0, gt=0, description="side of the triangle [m]")
+    speed: float = Field(0.5, gt=0, le=1.5, description="formation speed v_f [m/s]")
+
+
+class FollowerStart(Model):
+    """Follower start relative to its goal x_d, in the path frame at the start of the path."""
+
+    along: float = Field(0.0, description="[m] + = ahead of the goal")
+    lateral: float = Field(0.0, description="[m] + = starboard of the goal")
+    heading_deg: float = Field(0.0, ge=-180, le=180, description="offset from path heading [deg]")
+    random_offset_max: float = Field(
+        0.0, ge=0, description="adds a seeded uniform random offset up to this radius [m]"
+    )
+    random_heading_max_deg: float = Field(
+        0.0, ge=0, le=180, description="adds a seeded uniform random heading offset [deg]"
+    )
+
+
+class FollowerSection(Model):
+    start: FollowerStart = FollowerStart()
+    core: dict = Field(default_factory=dict, description="FollowerConfig overrides")
+
+
+class LeadersSection(Model):
+    core: dict = Field(default_factory=dict, description="LeaderCoreConfig overrides")
+
+
+class Current(Model):
+    north: float = Field(0.0, ge=-1.0, le=1.0, description="[m/s]")
+    east: float = Field(0.0, ge=-1.0, le=1.0, description="[m/s]")
+
+
+class Sensors(Model):
+    heading_sigma_deg: float = Field(0.5, ge=0, description="compass noise [deg]")
+    yaw_rate_sigma_deg: float = Field(0.2, ge=0, description="gyro noise [deg/s]")
+    speed_sigma: float = Field(0.02, ge=0, description="DVL surge-speed noise [m/s]")
+    gps_sigma: float = Field(0.1, ge=0, description="leader GNSS noise per axis [m]")
+    rate: float = Field(10.0, gt=0, le=100, description="sensor and control rate [Hz]")
+
+
+class Radio(Model):
+    latency: float = Field(0.05, ge=0, description="surface radio delivery delay [s]")
+    loss_prob: float = Field(0.0, ge=0, lt=1, description="independent loss per message")
+
+
+class Criteria(Model):
+    """Pass criteria on ground truth after ``settle_time`` (metres)."""
+
+    eps_max: float | None = Field(None, gt=0)
+    eps_rms: float | None = Field(None, gt=0)
+    delta_max: float | None = Field(None, gt=0)
+    delta_p95: float | None = Field(None, gt=0)
+    require_converged: bool = True
+    require_following: bool = True
+    converge_tol: float = Field(2.0, gt=0, description="|eps|,|delta| bound for 'converged' [m]")
+    converge_window: float = Field(60.0, gt=0, description="over the last this many s [s]")
+
+
+class Mission(Model):
+    name: str = Field(min_length=1)
+    seed: int = Field(1, ge=0)
+    duration: float = Field(1200.0, gt=0, description="upper bound on simulated time [s]")
+    settle_time: float = Field(60.0, ge=0, description="metrics start after this [s]")
+    dt: float = Field(0.01, gt=0, le=0.05, description="physics step [s]")
+    path: PathConfig
+    formation: FormationSpec = FormationSpec()
+    follower: FollowerSection = FollowerSection()
+    leaders: LeadersSection = LeadersSection()
+    ranging: RangingConfig = RangingConfig()
+    channel: ChannelConfig = ChannelConfig()
+    current: Current = Current()
+    sensors: Sensors = Sensors()
+    radio: Radio = Radio()
+    vehicle: VehicleModel = VehicleModel()
+    criteria: Criteria = Criteria()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Mission:
+        if self.settle_time >= self.duration:
+            raise ValueError("settle_time must be shorter than duration")
+        steps = 1.0 / (self.sensors.rate * self.dt)
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError("1/sensors.rate must be a whole number of physics steps dt")
+        return self
+
+
+def _with(section: dict, base: dict, file: Path, key: str) -> dict:
+    """Core overrides plus the values the mission owns (which the overrides may not set)."""
+    merged = dict(section)
+    for k, v in base.items():
+        if k in merged:
+            raise ConfigError(file, f"{key}.{k}", "is set by the mission, not per vehicle")
+        merged[k] = v
+    return merged
+
+
+class LoadedMission:
+    """A validated mission plus the core configs derived from it (one place for d, v_f...)."""
+
+    def __init__(self, mission: Mission, file: str | Path) -> None:
+        self.mission = mission
+        self.file = Path(file)
+        m = mission
+        ranging = m.ranging.model_dump()
+        f_base = {"d": m.formation.d, "ranging": ranging}
+        self.follower = validate(
+            FollowerConfig, _with(m.follower.core, f_base, self.file, "follower.core"), self.file,
+            "follower.core",
+        )
+        l_base = {"ranging": ranging}
+        self.leader = validate(
+            LeaderCoreConfig, _with(m.leaders.core, l_base, self.file, "leaders.core"), self.file,
+            "leaders.core",
+        )
+
+
+    def leader_offsets(self) -> tuple[float, float]:
+        """Lateral offsets [m] of leaders 2 (port, -d/2) and 3 (starboard, +d/2)."""
+        half = 0.5 * self.mission.formation.d
+        return (-half, half)
+
+
+def load_mission(path: str | Path, seed: int | None = None) -> LoadedMission:
+    """Read, validate and (optionally) re-seed a mission file."""
+    data = read_toml(path)
+    if seed is not None:
+        data["seed"] = seed
+    return LoadedMission(validate(Mission, data, path), path)

@@ -1,0 +1,191 @@
+"""Deterministic in-process simulator: every onboard core of a mission on simulated time.
+
+All three role cores (the same classes the daemon runs) are stepped in one loop with the
+world; every acoustic message crosses the channel model as a real MAVLink frame. Same
+mission and seed give the same run, bit for bit.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from medusa_onboard.core_io import Transmission
+from medusa_onboard.follower import Follower
+from medusa_onboard.leader import Leader
+from medusa_onboard.paths import Path, path_from_config
+
+from .metrics import compute_metrics
+from .mission import LoadedMission
+from .world import DEG, FOLLOWER, LEADERS, TRUTH_COLUMNS, Seeds, World
+
+ESTIMATE_COLUMNS = [
+    "t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref", "eps_hat", "delta_hat", "xi",
+]
+RANGE_COLUMNS = ["t", "t_mid", "leader", "range", "true_range", "accepted", "heading"]
+SQRT3_2 = math.sqrt(3.0) / 2.0
+
+
+def start_poses(lm: LoadedMission, centre: Path) -> dict[int, tuple[float, float, float]]:
+    """Initial (x, y, psi) of each vehicle: leaders abreast at the path start, the follower
+    at its goal plus the mission's (and seeded random) offsets."""
+    m = lm.mission
+    d = m.formation.d
+    n0, e0 = centre.point(0.0)
+    h = centre.heading(0.0)
+    ch, sh = math.cos(h), math.sin(h)
+    poses = {}
+    for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True):
+        poses[i] = (n0 - sh * lat, e0 + ch * lat, h)
+    st = m.follower.start
+    along = -SQRT3_2 * d + st.along
+    lateral = st.lateral
+    dpsi = st.heading_deg * DEG
+    if st.random_offset_max > 0 or st.random_heading_max_deg > 0:
+        rng = np.random.default_rng(Seeds.from_seed(m.seed).start)
+        rad = st.random_offset_max * math.sqrt(rng.random())
+        ang = 2 * math.pi * rng.random()
+        along += rad * math.cos(ang)
+        lateral += rad * math.sin(ang)
+        dpsi += st.random_heading_max_deg * DEG * (2 * rng.random() - 1)
+    poses[FOLLOWER] = (n0 + ch * along - sh * lateral, e0 + sh * along + ch * lateral, h + dpsi)
+    return poses
+
+
+@dataclass
+class RunResult:
+    truth: np.ndarray
+    estimates: np.ndarray
+    ranges: np.ndarray
+    headings: list[tuple[float, int, float]]  # (t, leader, piggybacked heading [rad])
+    metrics: dict = field(default_factory=dict)
+
+
+def _table(rows: list[tuple], columns: list[str]) -> np.ndarray:
+    dtype = [(c, "f8") for c in columns]
+    return np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
+
+
+def _dropped(stats) -> int:
+    d = stats.as_dict()
+    return sum(v for k, v in d.items() if k not in ("packets", "frames_ok", "garbage_bytes"))
+
+
+def _fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
+    """True range at each measurement's midpoint time, interpolated from the truth log."""
+    for leader in LEADERS:
+        sel = ranges["leader"] == leader
+        if not sel.any():
+            continue
+        tm = ranges["t_mid"][sel]
+        dn = np.interp(tm, truth["t"], truth[f"x{leader}"] - truth["x1"])
+        de = np.interp(tm, truth["t"], truth[f"y{leader}"] - truth["y1"])
+        ranges["true_range"][sel] = np.hypot(dn, de)
+
+
+class Simulation:
+    """One mission run. ``run()`` returns the logs and metrics."""
+
+    def __init__(self, lm: LoadedMission) -> None:
+        self.lm = lm
+        m = lm.mission
+        self.centre = path_from_config(m.path)
+        self.world = World(m, start_poses(lm, self.centre))
+        self.follower = Follower(lm.follower, m.vehicle)
+        self.leaders = {
+            i: Leader(lm.leader, i, self.centre, lat, m.formation.speed,
+                      tuple(j for j in LEADERS if j != i), m.vehicle)
+            for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True)
+        }
+        self.cores = {FOLLOWER: self.follower, **self.leaders}
+        self._tx: list[tuple[float, int, int, Transmission]] = []
+        self._tx_n = 0
+        self.late_transmissions = 0
+
+    def _schedule(self, src: int, txs: list[Transmission]) -> None:
+        for tx in txs:
+            self._tx_n += 1
+            heapq.heappush(self._tx, (tx.t_send, self._tx_n, src, tx))
+
+    def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+        m = self.lm.mission
+        w = self.world
+        dt = m.dt
+        n_ctrl = round(1.0 / (m.sensors.rate * dt))
+        n_end = round(m.duration / dt)
+        truth, est, ranges, headings = [], [], [], []
+        wall0 = time.perf_counter()
+        for n in range(n_end + 1):
+            t = n * dt
+            for dlv in w.channel.poll(t):
+                self._schedule(dlv.dst, self.cores[dlv.dst].on_packet(t, dlv.t_rx_start, dlv.frame))
+            for dst, msg in w.poll_radio():
+                self.leaders[dst].on_radio(msg)
+            if n % n_ctrl == 0:
+                for i, core in self.cores.items():
+                    core.on_sensors(w.sense(i))
+                    out = core.tick(t)
+                    w.cmds[i] = (out.cmd_port, out.cmd_stbd)
+                    self._schedule(i, out.acoustic)
+                    for msg in out.radio:
+                        w.send_radio(msg, tuple(j for j in LEADERS if j != i))
+                truth.append(w.truth_row())
+                e = self.follower.estimates(t)
+                est.append((t, *(e[c] for c in ESTIMATE_COLUMNS[1:])))
+                for ev in self.follower.drain_events():
+                    mm = ev.measurement
+                    ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
+                                   mm.heading))
+                    headings.append((ev.t, mm.leader, mm.heading))
+                if progress is not None and n % (100 * n_ctrl) == 0:
+                    progress(t)
+                if all(ld.done for ld in self.leaders.values()):
+                    break
+            while self._tx and self._tx[0][0] <= t + 1e-9:
+                t_send, _, src, tx = heapq.heappop(self._tx)
+                if t_send < t - dt:
+                    self.late_transmissions += 1
+                w.transmit_acoustic(t_send, src, tx.build(t_send))
+            w.step()
+        wall = time.perf_counter() - wall0
+        res = RunResult(
+            truth=_table(truth, TRUTH_COLUMNS),
+            estimates=_table(est, ESTIMATE_COLUMNS),
+            ranges=_table(ranges, RANGE_COLUMNS),
+            headings=headings,
+        )
+        _fill_true_ranges(res.ranges, res.truth)
+        res.metrics = self._metrics(res, wall)
+        return res
+
+    def _metrics(self, res: RunResult, wall: float) -> dict:
+        m = self.lm.mission
+        out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria)
+        st = self.follower.ranging.stats
+        sim_s = float(res.truth["t"][-1])
+        lat = res.ranges["t"] - res.ranges["t_mid"] if len(res.ranges) else np.zeros(1)
+        out.update(
+            ranges_requested=st.requested,
+            ranges_ok=st.ok,
+            ranges_timeout=st.timeouts,
+            replies_stale=st.stale,
+            outliers_rejected=sum(f.rejected for f in self.follower.outliers.values()),
+            range_latency_mean=float(np.mean(lat)),
+            range_error_rms=float(
+                np.sqrt(np.mean((res.ranges["range"] - res.ranges["true_range"]) ** 2))
+            ) if len(res.ranges) else math.nan,
+            frames_dropped=sum(_dropped(c.codec.stats) for c in self.cores.values()),
+            late_transmissions=self.late_transmissions,
+            radio_sent=self.world.radio_sent,
+            radio_lost=self.world.radio_lost,
+            leaders_done=all(ld.done for ld in self.leaders.values()),
+            sim_seconds=sim_s,
+            wall_seconds=wall,
+            real_time_factor=sim_s / wall if wall > 0 else math.inf,
+        )
+        return out

@@ -1,0 +1,133 @@
+"""The simulated world shared by both SITL shells: vehicles, sensors, channel, radio, truth.
+
+It owns simulated time and the only true positions. Sensors are the vehicles' view of
+their own state with seeded noise; every sensor has a ground-truth twin in the truth log.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from medusa_onboard.angles import wrap_pi
+from medusa_onboard.core_io import NavSample, RadioMessage
+
+from .channel import AcousticChannel
+from .dynamics import MedusaDynamics
+from .mission import Mission
+
+FOLLOWER = 1
+LEADERS = (2, 3)
+VEHICLES = (FOLLOWER, *LEADERS)
+DEG = math.pi / 180.0
+
+
+class Noise:
+    """Seeded standard-normal numbers drawn in chunks (cheap per sample)."""
+
+    def __init__(self, rng: np.random.Generator, chunk: int = 8192) -> None:
+        self._rng = rng
+        self._chunk = chunk
+        self._buf: list[float] = []
+
+    def __call__(self) -> float:
+        if not self._buf:
+            self._buf = self._rng.standard_normal(self._chunk).tolist()
+        return self._buf.pop()
+
+
+@dataclass(frozen=True)
+class Seeds:
+    channel: int
+    sensors: int
+    start: int
+    radio: int
+
+    @classmethod
+    def from_seed(cls, seed: int) -> Seeds:
+        kids = np.random.SeedSequence(seed).spawn(4)
+        return cls(*(int(k.generate_state(1)[0]) for k in kids))
+
+
+class World:
+    """Vehicles' physics, sensors, acoustic channel and surface radio on simulated time."""
+
+    def __init__(self, mission: Mission, starts: dict[int, tuple[float, float, float]]) -> None:
+        self.mission = mission
+        seeds = Seeds.from_seed(mission.seed)
+        self.vehicles = {
+            i: MedusaDynamics(mission.vehicle, x, y, psi, dt=mission.dt)
+            for i, (x, y, psi) in starts.items()
+        }
+        self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel)
+        self._noise = Noise(np.random.default_rng(seeds.sensors))
+        self._radio_rng = np.random.default_rng(seeds.radio)
+        self._radio: list[tuple[float, int, int, RadioMessage]] = []
+        self._radio_n = 0
+        self.cmds = {i: (0.0, 0.0) for i in starts}
+        self.step_index = 0
+        self.radio_sent = 0
+        self.radio_lost = 0
+
+    @property
+    def t(self) -> float:
+        return self.step_index * self.mission.dt
+
+    def positions(self) -> dict[int, tuple[float, float]]:
+        return {i: (v.x, v.y) for i, v in self.vehicles.items()}
+
+    def sense(self, i: int) -> NavSample:
+        """Noisy sensors of vehicle ``i``; only the leaders get a GNSS position."""
+        s = self.mission.sensors
+        v, n = self.vehicles[i], self._noise
+        nav = NavSample(
+            t=self.t,
+            heading=wrap_pi(v.psi + s.heading_sigma_deg * DEG * n()),
+            yaw_rate=v.r + s.yaw_rate_sigma_deg * DEG * n(),
+            surge=v.u + s.speed_sigma * n(),
+        )
+        if i in LEADERS:
+            nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
+                            x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
+        return nav
+
+    def transmit_acoustic(self, t_start: float, src: int, frame: bytes) -> None:
+        self.channel.transmit(t_start, src, frame, self.positions())
+
+    def send_radio(self, msg: RadioMessage, dsts: tuple[int, ...]) -> None:
+        r = self.mission.radio
+        for dst in dsts:
+            self.radio_sent += 1
+            if r.loss_prob > 0 and self._radio_rng.random() < r.loss_prob:
+                self.radio_lost += 1
+                continue
+            self._radio_n += 1
+            heapq.heappush(self._radio, (self.t + r.latency, self._radio_n, dst, msg))
+
+    def poll_radio(self) -> list[tuple[int, RadioMessage]]:
+        out = []
+        while self._radio and self._radio[0][0] <= self.t + 1e-12:
+            _, _, dst, msg = heapq.heappop(self._radio)
+            out.append((dst, msg))
+        return out
+
+    def step(self) -> None:
+        """Advance every vehicle one physics step with the last thruster commands."""
+        c = self.mission.current
+        for i, v in self.vehicles.items():
+            port, stbd = self.cmds[i]
+            v.step(port, stbd, c.north, c.east)
+        self.step_index += 1
+
+    def truth_row(self) -> tuple[float, ...]:
+        row: list[float] = [self.t]
+        for i in VEHICLES:
+            v = self.vehicles[i]
+            row += [v.x, v.y, v.psi, v.u]
+        return tuple(row)
+
+
+TRUTH_COLUMNS = ["t"] + [f"{k}{i}" for i in VEHICLES for k in ("x", "y", "psi", "u")]

@@ -1,0 +1,63 @@
+import math
+
+import numpy as np
+import pytest
+
+from medusa_onboard.range_filter import CVFilterConfig, HybridCVFilter
+
+
+def test_tracks_a_linearly_changing_range_and_its_rate():
+    f = HybridCVFilter(CVFilterConfig(measurement_sigma=0.2, process_noise=0.01))
+    rng = np.random.default_rng(0)
+    for k in range(60):
+        t = 4.0 * k
+        f.update(t, 20.0 + 0.1 * t + rng.normal(0, 0.2))
+    z, rate = f.estimate(240.0)
+    assert z == pytest.approx(20.0 + 24.0, abs=0.3)
+    assert rate == pytest.approx(0.1, abs=0.02)
+
+
+def test_estimate_is_a_continuous_prediction_between_updates():
+    f = HybridCVFilter(CVFilterConfig())
+    f.update(0.0, 10.0)
+    f.update(4.0, 12.0)
+    z4, r = f.estimate(4.0)
+    z6, _ = f.estimate(6.0)
+    assert z6 == pytest.approx(z4 + 2.0 * r)
+    # asking does not change the state
+    assert f.estimate(4.0)[0] == z4
+
+
+def test_before_first_update_is_nan_and_older_measurements_are_refused():
+    f = HybridCVFilter(CVFilterConfig())
+    assert math.isnan(f.estimate(1.0)[0])
+    f.update(5.0, 3.0)
+    with pytest.raises(ValueError):
+        f.update(4.0, 3.0)
+
+
+def test_angular_filter_wraps_innovation_across_north():
+    f = HybridCVFilter(CVFilterConfig(measurement_sigma=0.05, process_noise=1e-4), angular=True)
+    # heading hovering around north: +-179 deg must average to 180, not 0
+    for k in range(20):
+        f.update(2.0 * k, math.radians(179.0 if k % 2 else -179.0))
+    psi, _ = f.estimate(40.0)
+    assert abs(abs(psi) - math.pi) < math.radians(2.0)
+
+
+def test_angular_filter_follows_a_steady_turn_through_the_wrap():
+    f = HybridCVFilter(CVFilterConfig(measurement_sigma=0.02, process_noise=1e-4), angular=True)
+    rate = math.radians(1.0)  # deg/s
+    for k in range(200):
+        t = 2.0 * k
+        f.update(t, math.remainder(rate * t, 2 * math.pi))
+    psi, r = f.estimate(400.0)
+    assert math.remainder(psi - rate * 400.0, 2 * math.pi) == pytest.approx(0.0, abs=0.01)
+    assert r == pytest.approx(rate, rel=0.05)
+
+
+def test_std_grows_between_updates():
+    f = HybridCVFilter(CVFilterConfig())
+    f.update(0.0, 1.0)
+    f.update(4.0, 1.0)
+    assert f.std(8.0) > f.std(4.0)
