@@ -3,9 +3,15 @@
 Multipath makes a reply travel a longer path than the direct one, so outliers are ranges
 that are too *long*. The filter keeps the last ``window`` measurements of one leader
 (accepted or not), fits a robust line through them (Theil-Sen: the median of pairwise
-slopes, which tolerates up to ~29 % bad points) and rejects a new range that exceeds the
-line by more than ``max_excess`` [m], or falls short of it by more than ``max_deficit``.
-Rejected ranges stay in the window, so a true jump in range is accepted once it repeats.
+slopes, which tolerates up to ~29 % bad points) and predicts the range now. A new range is
+rejected when it exceeds the prediction by more than the gate
+
+    max_excess + spread_gain * MAD(window residuals about the line)
+
+or falls short of it by more than ``max_deficit`` plus the same spread term. The spread
+term widens the gate when the range bends (the vehicles turn) and a line no longer fits,
+so true ranges are not thrown away exactly when the controller needs them. Rejected ranges
+stay in the window, so a true jump is accepted once it repeats.
 """
 
 from __future__ import annotations
@@ -21,8 +27,9 @@ from .config import Model
 class OutlierConfig(Model):
     window: int = Field(6, ge=3, le=50, description="measurements kept per leader")
     min_samples: int = Field(3, ge=2, description="accept everything until this many are held")
-    max_excess: float = Field(1.5, gt=0, description="reject ranges this much too long [m]")
-    max_deficit: float = Field(3.0, gt=0, description="reject ranges this much shorter [m]")
+    max_excess: float = Field(1.5, gt=0, description="gate for too-long ranges [m]")
+    max_deficit: float = Field(3.0, gt=0, description="gate for too-short ranges [m]")
+    spread_gain: float = Field(4.0, ge=0, description="gate widening per m of residual MAD")
     max_age: float = Field(40.0, gt=0, description="forget measurements older than this [s]")
 
 
@@ -35,8 +42,8 @@ class SlidingWindowOutlierFilter:
         self.accepted = 0
         self.rejected = 0
 
-    def expected(self, t: float) -> float | None:
-        """Robust line prediction of the range at ``t`` from the window, or None."""
+    def expected(self, t: float) -> tuple[float, float] | None:
+        """Robust line prediction of the range at ``t`` and the residual MAD [m], or None."""
         pts = [p for p in self._window if t - p[0] <= self.cfg.max_age]
         if len(pts) < self.cfg.min_samples:
             return None
@@ -48,13 +55,18 @@ class SlidingWindowOutlierFilter:
         ]
         slope = median(slopes) if slopes else 0.0
         intercept = median(z - slope * (ti - t) for ti, z in pts)
-        return intercept
+        mad = median(abs(z - slope * (ti - t) - intercept) for ti, z in pts)
+        return intercept, mad
 
     def check(self, t: float, z: float) -> bool:
         """Classify the range ``z`` [m] measured at ``t`` [s] and add it to the window."""
         ref = self.expected(t)
         self._window.append((t, z))
-        ok = ref is None or -self.cfg.max_deficit <= z - ref <= self.cfg.max_excess
+        ok = True
+        if ref is not None:
+            pred, mad = ref
+            widen = self.cfg.spread_gain * mad
+            ok = -(self.cfg.max_deficit + widen) <= z - pred <= self.cfg.max_excess + widen
         if ok:
             self.accepted += 1
         else:

@@ -145,9 +145,24 @@ class LoadedMission:
         return (-half, half)
 
 
-def load_mission(path: str | Path, seed: int | None = None) -> LoadedMission:
-    """Read, validate and (optionally) re-seed a mission file."""
+def deep_merge(base: dict, extra: dict) -> dict:
+    """``base`` with the tables of ``extra`` merged in recursively (``extra`` wins)."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load_mission(
+    path: str | Path, seed: int | None = None, overrides: dict | None = None
+) -> LoadedMission:
+    """Read, validate and (optionally) re-seed a mission file.
+
+    ``overrides`` are merged into the file's tables before validation (sweeps, benchmarks).
+    """
     data = read_toml(path)
+    if overrides:
+        data = deep_merge(data, overrides)
     if seed is not None:
         data["seed"] = seed
     return LoadedMission(validate(Mission, data, path), path)

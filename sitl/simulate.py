@@ -112,46 +112,65 @@ class Simulation:
             self._tx_n += 1
             heapq.heappush(self._tx, (tx.t_send, self._tx_n, src, tx))
 
+    def _transmit_due(self, t: float, period: float) -> None:
+        """Put on the channel every transmission that must start before the next frame.
+
+        Its payload is built now (the freshest state a lockstep vehicle has before then) and
+        it starts at its exact time: the simulated modem does timed transmissions. One that
+        should have started already (turnaround shorter than the pipeline) starts now and
+        is counted as late.
+        """
+        while self._tx and self._tx[0][0] < t + period - 1e-9:
+            t_send, _, src, tx = heapq.heappop(self._tx)
+            if t_send < t - 1e-9:
+                self.late_transmissions += 1
+                t_send = t
+            self.world.transmit_acoustic(t_send, src, tx.build(t_send))
+
     def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+        """Step the mission frame by frame (one frame = one sensor/control period).
+
+        The order inside a frame is the lockstep order of the multi-process SITL, so both
+        shells see the same events at the same times: acoustic deliveries and radio
+        messages due by ``t`` reach the cores, then sensors and a control tick per vehicle,
+        then every transmission that must start before the next frame is built now and
+        put on the channel at its exact start time, then the physics runs to ``t + T``.
+        """
         m = self.lm.mission
         w = self.world
-        dt = m.dt
-        n_ctrl = round(1.0 / (m.sensors.rate * dt))
-        n_end = round(m.duration / dt)
+        period = 1.0 / m.sensors.rate
+        n_frame = round(period / m.dt)
+        n_frames = round(m.duration / period)
         truth, est, ranges, headings = [], [], [], []
         wall0 = time.perf_counter()
-        for n in range(n_end + 1):
-            t = n * dt
+        for k in range(n_frames + 1):
+            t = k * period
             for dlv in w.channel.poll(t):
                 self._schedule(dlv.dst, self.cores[dlv.dst].on_packet(t, dlv.t_rx_start, dlv.frame))
             for dst, msg in w.poll_radio():
                 self.leaders[dst].on_radio(msg)
-            if n % n_ctrl == 0:
-                for i, core in self.cores.items():
-                    core.on_sensors(w.sense(i))
-                    out = core.tick(t)
-                    w.cmds[i] = (out.cmd_port, out.cmd_stbd)
-                    self._schedule(i, out.acoustic)
-                    for msg in out.radio:
-                        w.send_radio(msg, tuple(j for j in LEADERS if j != i))
-                truth.append(w.truth_row())
-                e = self.follower.estimates(t)
-                est.append((t, *(e[c] for c in ESTIMATE_COLUMNS[1:])))
-                for ev in self.follower.drain_events():
-                    mm = ev.measurement
-                    ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
-                                   mm.heading))
-                    headings.append((ev.t, mm.leader, mm.heading))
-                if progress is not None and n % (100 * n_ctrl) == 0:
-                    progress(t)
-                if all(ld.done for ld in self.leaders.values()):
-                    break
-            while self._tx and self._tx[0][0] <= t + 1e-9:
-                t_send, _, src, tx = heapq.heappop(self._tx)
-                if t_send < t - dt:
-                    self.late_transmissions += 1
-                w.transmit_acoustic(t_send, src, tx.build(t_send))
-            w.step()
+            for i, core in self.cores.items():
+                core.on_sensors(w.sense(i))
+                out = core.tick(t)
+                w.cmds[i] = (out.cmd_port, out.cmd_stbd)
+                self._schedule(i, out.acoustic)
+                for msg in out.radio:
+                    w.send_radio(msg, tuple(j for j in LEADERS if j != i))
+            self._transmit_due(t, period)
+            truth.append(w.truth_row())
+            e = self.follower.estimates(t)
+            est.append((t, *(e[c] for c in ESTIMATE_COLUMNS[1:])))
+            for ev in self.follower.drain_events():
+                mm = ev.measurement
+                ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
+                               mm.heading))
+                headings.append((ev.t, mm.leader, mm.heading))
+            if progress is not None and k % 100 == 0:
+                progress(t)
+            if all(ld.done for ld in self.leaders.values()):
+                break
+            for _ in range(n_frame):
+                w.step()
         wall = time.perf_counter() - wall0
         res = RunResult(
             truth=_table(truth, TRUTH_COLUMNS),
@@ -189,3 +208,12 @@ class Simulation:
             real_time_factor=sim_s / wall if wall > 0 else math.inf,
         )
         return out
+
+
+def simulate_mission(
+    path: str, seed: int | None = None, overrides: dict | None = None
+) -> RunResult:
+    """Load ``path`` (with ``overrides`` merged into its TOML tables) and run it."""
+    from .mission import load_mission
+
+    return Simulation(load_mission(path, seed=seed, overrides=overrides)).run()
