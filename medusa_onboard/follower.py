@@ -47,6 +47,11 @@ class FollowerConfig(Model):
     d: float = Field(13.0, gt=0, description="side of the triangle [m]")
     heading_source: Literal["piggyback", "ranges"] = "piggyback"
     latency_compensation: bool = False
+    stale_after: float = Field(
+        math.inf, gt=0,
+        description="coast with the formation while a range is older than this [s]; "
+        "inf = always act on the filters' prediction (the paper)",
+    )
     ranging: RangingConfig = RangingConfig()
     range_filter: CVFilterConfig = CVFilterConfig()
     heading_filter: CVFilterConfig = CVFilterConfig(
@@ -121,11 +126,24 @@ class Follower:
         if len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0]) or math.isnan(psi_f):
             self.inner.reset()  # wait for the first ranges: thrusters off
             return out
-        v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], psi_f)
+        stale = any(
+            t - self.range_filters[i].t_last > self.cfg.stale_after
+            for i in self.cfg.ranging.leaders[:2]
+        )
+        if stale:
+            v_ref, psi_ref = self.formation.coast(t, psi_f, self._psi_f_rate(t))
+        else:
+            v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], psi_f, self._psi_f_rate(t))
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, v_ref, psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
         return out
+
+    def _psi_f_rate(self, t: float) -> float:
+        """Formation turn rate [rad/s] from the heading filter (0 for the range-only source)."""
+        if self.cfg.heading_source != "piggyback":
+            return 0.0
+        return self.heading_filter.estimate(t)[1]
 
     def _ping_builder(self, ping: RangePing):
         def build(t_tx: float) -> bytes:

@@ -7,10 +7,13 @@ slopes, which tolerates up to ~29 % bad points) and predicts the range now. A ne
 rejected when it exceeds the prediction by more than the gate
 
     max_excess + spread_gain * MAD(window residuals about the line)
+               + gap_growth * max(0, time since the newest sample - gap_free)
 
 or falls short of it by more than ``max_deficit`` plus the same spread term. The spread
 term widens the gate when the range bends (the vehicles turn) and a line no longer fits,
-so true ranges are not thrown away exactly when the controller needs them. Rejected ranges
+so true ranges are not thrown away exactly when the controller needs them; the gap term
+does the same after a run of losses, when a line extrapolated over a long gap is no longer
+to be trusted. Rejected ranges
 stay in the window, so a true jump is accepted once it repeats.
 """
 
@@ -30,6 +33,8 @@ class OutlierConfig(Model):
     max_excess: float = Field(1.5, gt=0, description="gate for too-long ranges [m]")
     max_deficit: float = Field(3.0, gt=0, description="gate for too-short ranges [m]")
     spread_gain: float = Field(4.0, ge=0, description="gate widening per m of residual MAD")
+    gap_growth: float = Field(0.5, ge=0, description="gate widening per s of data gap [m/s]")
+    gap_free: float = Field(8.0, ge=0, description="gaps up to this need no widening [s]")
     max_age: float = Field(40.0, gt=0, description="forget measurements older than this [s]")
 
 
@@ -65,7 +70,9 @@ class SlidingWindowOutlierFilter:
         ok = True
         if ref is not None:
             pred, mad = ref
+            gap = t - self._window[-2][0]
             widen = self.cfg.spread_gain * mad
+            widen += self.cfg.gap_growth * max(0.0, gap - self.cfg.gap_free)
             ok = -(self.cfg.max_deficit + widen) <= z - pred <= self.cfg.max_excess + widen
         if ok:
             self.accepted += 1

@@ -31,6 +31,11 @@ class CVFilterConfig(Model):
     )
     measurement_sigma: float = Field(0.3, gt=0, description="std of one measurement [q]")
     initial_rate_sigma: float = Field(0.5, gt=0, description="std of the first rate guess [q/s]")
+    rate_horizon: float = Field(
+        math.inf, gt=0,
+        description="extrapolate with the rate for at most this long after an update [s]; "
+        "inf = the plain hybrid filter (the paper)",
+    )
 
 
 class HybridCVFilter:
@@ -99,7 +104,7 @@ class HybridCVFilter:
         """Continuous estimate (value, rate) at time ``t``; (nan, nan) before the first update."""
         if self.t_last is None:
             return math.nan, math.nan
-        q = self._q + self._rate * (t - self.t_last)
+        q = self._q + self._rate * min(t - self.t_last, self.cfg.rate_horizon)
         return (wrap_pi(q) if self.angular else q), self._rate
 
     def std(self, t: float) -> float:

@@ -48,7 +48,9 @@ def compute_metrics(
         np.all(np.abs(eps[last]) <= criteria.converge_tol)
         and np.all(np.abs(delta[last]) <= criteria.converge_tol)
     )
+    gap = np.hypot(truth["x2"] - truth["x3"], truth["y2"] - truth["y3"])[after] - d
     return {
+        "leaders_gap_max": float(np.max(np.abs(gap))),
         "eps_rms": float(np.sqrt(np.mean(e**2))),
         "eps_max": float(np.max(np.abs(e))),
         "eps_mean": float(np.mean(e)),

@@ -153,6 +153,20 @@ def deep_merge(base: dict, extra: dict) -> dict:
     return out
 
 
+def _read_with_extends(path: Path, depth: int = 0) -> dict:
+    """A mission's tables, with ``extends = "other.toml"`` (relative to the file) merged
+    under them: a variant states only what it changes."""
+    data = read_toml(path)
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(path, "extends", "must be a file name (string)")
+    if depth > 4:
+        raise ConfigError(path, "extends", "chain is too deep (a loop?)")
+    return deep_merge(_read_with_extends(path.parent / base, depth + 1), data)
+
+
 def load_mission(
     path: str | Path, seed: int | None = None, overrides: dict | None = None
 ) -> LoadedMission:
@@ -160,7 +174,7 @@ def load_mission(
 
     ``overrides`` are merged into the file's tables before validation (sweeps, benchmarks).
     """
-    data = read_toml(path)
+    data = _read_with_extends(Path(path))
     if overrides:
         data = deep_merge(data, overrides)
     if seed is not None:

@@ -1,0 +1,1 @@
+"""Vehicle interfaces: navigation sensors in, thruster commands out (see :mod:`.base`)."""
