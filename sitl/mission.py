@@ -149,7 +149,8 @@ def deep_merge(base: dict, extra: dict) -> dict:
     """``base`` with the tables of ``extra`` merged in recursively (``extra`` wins)."""
     out = dict(base)
     for k, v in extra.items():
-        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        both_tables = isinstance(v, dict) and isinstance(out.get(k), dict)
+        out[k] = deep_merge(out[k], v) if both_tables else v
     return out
 
 

@@ -113,14 +113,15 @@ class HardwareCounters:
 class _SerialProtocol(asyncio.Protocol):
     def __init__(self, owner: HardwareVehicle) -> None:
         self.owner = owner
-        self.lost: asyncio.Future[Exception | None] = asyncio.get_running_loop().create_future()
+        self.lost = asyncio.Event()
+        self.exc: Exception | None = None
 
     def data_received(self, data: bytes) -> None:
         self.owner._on_bytes(data)
 
     def connection_lost(self, exc: Exception | None) -> None:
-        if not self.lost.done():
-            self.lost.set_result(exc)
+        self.exc = exc
+        self.lost.set()
 
 
 class HardwareVehicle(VehicleInterface):
@@ -177,7 +178,7 @@ class HardwareVehicle(VehicleInterface):
         if tr is not None and proto is not None:
             tr.close()
             with contextlib.suppress(TimeoutError):  # wait until the port is really closed
-                await asyncio.wait_for(asyncio.shield(proto.lost), 2.0)
+                await asyncio.wait_for(proto.lost.wait(), 2.0)
         self._set_link(False)
         self._queue.put_nowait(None)
 
@@ -213,10 +214,11 @@ class HardwareVehicle(VehicleInterface):
             self._transport, self._proto = transport, proto
             self.hw.opens += 1
             log.info("vehicle link: %s open", self.cfg.port)
-            exc = await proto.lost
+            self._send_heartbeat()
+            await proto.lost.wait()
             self._transport = self._proto = None
             self.hw.port_losses += 1
-            self.last_error = f"lost {self.cfg.port}: {exc}"
+            self.last_error = f"lost {self.cfg.port}: {proto.exc}"
             log.warning("vehicle link: %s", self.last_error)
             self._set_link(False)
             if self._frame_on_port:
@@ -227,16 +229,19 @@ class HardwareVehicle(VehicleInterface):
 
     async def _heartbeat_loop(self) -> None:
         while True:
-            mode = mavlink.MAV_MODE_FLAG_AUTO_ENABLED | (
-                mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self._armed else 0
-            )
-            status = mavlink.MAV_STATE_ACTIVE if self._armed else mavlink.MAV_STATE_STANDBY
-            msg = self._mav.heartbeat_encode(
-                mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
-            )
-            if self._write(pack(self._mav, msg)):
-                self.hw.heartbeats_tx += 1
             await asyncio.sleep(self.cfg.heartbeat_period)
+            self._send_heartbeat()
+
+    def _send_heartbeat(self) -> None:
+        mode = mavlink.MAV_MODE_FLAG_AUTO_ENABLED | (
+            mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self._armed else 0
+        )
+        status = mavlink.MAV_STATE_ACTIVE if self._armed else mavlink.MAV_STATE_STANDBY
+        msg = self._mav.heartbeat_encode(
+            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
+        )
+        if self._write(pack(self._mav, msg)):
+            self.hw.heartbeats_tx += 1
 
     async def _watchdog_loop(self) -> None:
         period = min(0.1, self.cfg.watchdog_timeout / 5.0)
