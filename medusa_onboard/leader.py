@@ -30,7 +30,7 @@ class LeaderCoreConfig(Model):
     u_max: float = Field(0.7, gt=0, description="surge reference limit [m/s] (DSOR: 0.7)")
     ranging: RangingConfig = RangingConfig()
     path_following: PathFollowingGains = PathFollowingGains()
-    coordination: CoordinationGains = CoordinationGains(c0=0.25)
+    coordination: CoordinationGains = CoordinationGains(k=0.1, c0=0.25)
     inner_loops: InnerLoopGains = InnerLoopGains()
 
 

@@ -27,7 +27,7 @@ from .messages import RangePing, RangeReply
 class RangingConfig(Model):
     leaders: tuple[int, ...] = Field((2, 3), min_length=1, description="system ids, ping order")
     slot: float = Field(2.0, gt=0, description="TDMA slot [s]; cycle = slot * len(leaders)")
-    turnaround: float = Field(0.35, gt=0, description="leader reply delay after ping rx start [s]")
+    turnaround: float = Field(0.4, gt=0, description="leader reply delay after ping rx start [s]")
     reply_timeout: float = Field(1.9, gt=0, description="after ping tx start [s]")
     sound_speed: float = Field(1500.0, ge=1400, le=1600, description="[m/s]")
     max_range: float = Field(500.0, gt=0, description="longer computed ranges are invalid [m]")

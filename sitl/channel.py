@@ -70,11 +70,11 @@ from medusa_onboard.config import Model
 
 class ChannelConfig(Model):
     """Acoustic channel parameters (mission level). The defaults give an ideal-ish channel:
-    a 400 bit/s modem with propagation, airtime and latency, but no noise and no losses."""
+    a 500 bit/s modem with propagation, airtime and latency, but no noise and no losses."""
 
     sound_speed: float = Field(1500.0, gt=0.0, description="speed of sound [m/s]")
     bit_rate: float = Field(
-        400.0, gt=0.0, description="modem bit rate [bit/s]; airtime = 8 * bytes / bit_rate"
+        500.0, gt=0.0, description="modem bit rate [bit/s]; airtime = 8 * bytes / bit_rate"
     )
     processing_latency: float = Field(
         0.05, ge=0.0, description="delay from end of reception to delivery to the host [s]"

@@ -21,6 +21,8 @@ from medusa_onboard.vehicle_model import VehicleModel
 
 from .channel import ChannelConfig
 
+PING_FRAME_BYTES = 14  # the longest MEDUSA_RANGE_PING frame (tests/test_dialect.py)
+
 
 class FormationSpec(Model):
     d: float = Field(13.0, gt=0, description="side of the triangle [m]")
@@ -106,6 +108,14 @@ class Mission(Model):
         steps = 1.0 / (self.sensors.rate * self.dt)
         if abs(steps - round(steps)) > 1e-9:
             raise ValueError("1/sensors.rate must be a whole number of physics steps dt")
+        need = (8 * PING_FRAME_BYTES / self.channel.bit_rate + self.channel.processing_latency
+                + 1.0 / self.sensors.rate)
+        if self.ranging.turnaround < need:
+            raise ValueError(
+                f"ranging.turnaround = {self.ranging.turnaround} s is shorter than ping airtime "
+                f"+ processing latency + one control period = {need:.3f} s: every reply "
+                "would start late"
+            )
         return self
 
 

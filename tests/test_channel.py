@@ -12,8 +12,8 @@ from medusa_onboard.messages import AcousticCodec, RangeReply
 from sitl.channel import AcousticChannel, ChannelConfig, Delivery
 
 C = 1500.0
-FRAME = bytes(range(1, 16))  # 15 bytes: 0.3 s of airtime at 400 bit/s
-AIRTIME = 8 * 15 / 400.0
+FRAME = bytes(range(1, 16))  # 15 bytes: 0.24 s of airtime at the default 500 bit/s
+AIRTIME = 8 * 15 / ChannelConfig().bit_rate
 TURNAROUND = 1.0  # s, leader's fixed reply delay after the ping's time stamp
 
 

@@ -155,6 +155,8 @@ class HardwareVehicle(VehicleInterface):
 
     # ------------------------------------------------------------------ lifecycle
     async def open(self) -> None:
+        """Start the background tasks; the port opens (and reopens) in the background, see
+        ``port_open`` and ``link_up``."""
         if self._tasks:
             return
         self._tasks = [
@@ -170,7 +172,7 @@ class HardwareVehicle(VehicleInterface):
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
+            with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
         self._tasks = []
         tr, proto = self._transport, self._proto
@@ -230,7 +232,10 @@ class HardwareVehicle(VehicleInterface):
     async def _heartbeat_loop(self) -> None:
         while True:
             await asyncio.sleep(self.cfg.heartbeat_period)
-            self._send_heartbeat()
+            try:
+                self._send_heartbeat()
+            except Exception:  # keep beating whatever happened
+                log.exception("vehicle link: heartbeat")
 
     def _send_heartbeat(self) -> None:
         mode = mavlink.MAV_MODE_FLAG_AUTO_ENABLED | (
@@ -247,7 +252,10 @@ class HardwareVehicle(VehicleInterface):
         period = min(0.1, self.cfg.watchdog_timeout / 5.0)
         while True:
             await asyncio.sleep(period)
-            self.check_watchdog()
+            try:
+                self.check_watchdog()
+            except Exception:  # the watchdog must outlive any bug
+                log.exception("vehicle link: watchdog")
 
     def check_watchdog(self) -> None:
         """Take the link down (and zero thrust) if the LLC's heartbeats have stopped."""

@@ -198,6 +198,7 @@ class HilVehicle(VehicleInterface):
         self._last_answer_stamp: int | None = None
         self._armed = False
         self._next_heartbeat: float | None = None
+        self._last_command_t: float | None = None
         self._closed = False
 
     @classmethod
@@ -247,6 +248,7 @@ class HilVehicle(VehicleInterface):
         waits for. A command with no frame received yet is stamped 0.
         """
         self._armed = True
+        self._last_command_t = t
         self._answer(self._thrust_fraction(cmd_port), self._thrust_fraction(cmd_stbd))
 
     async def zero(self) -> None:
@@ -369,4 +371,5 @@ class HilVehicle(VehicleInterface):
         rep.update(asdict(self.hil))
         rep["t_last"] = self._last_stamp / 1e6 if self._last_stamp is not None else None
         rep["pending"] = self._pending
+        rep["t_command"] = self._last_command_t
         return rep
