@@ -59,7 +59,8 @@ def main() -> None:
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}, {a.workers} worker processes")
     hdr = (f"| {'case':46} | seeds | eps_rms mean/max | eps_max max | delta_p95 mean/max | "
-           f"delta_max max | ranges ok | converged | following |")
+           f"delta_max max | delta_max < 4 m | eps, delta <= 3 m | ranges ok | converged | "
+           f"following |")
     print(hdr)
     print("|" + "|".join("-" * (len(c)) for c in hdr.split("|")[1:-1]) + "|")
     t0 = time.perf_counter()
@@ -77,7 +78,10 @@ def main() -> None:
             print(
                 f"| {name:46} | {n:5d} | {sum(eps_rms) / n:6.2f} / {max(eps_rms):6.2f}"
                 f" | {max(col('eps_max')):11.2f} | {sum(col('delta_p95')) / n:7.2f} / "
-                f"{max(col('delta_p95')):8.2f} | {max(col('delta_max')):13.2f} | {ok:9.0%} | "
+                f"{max(col('delta_p95')):8.2f} | {max(col('delta_max')):13.2f} | "
+                f"{sum(d < 4.0 for d in col('delta_max')):8d}/{n:<6d} | "
+                f"{sum(max(r['eps_max'], r['delta_max']) <= 3.0 for r in res):10d}/{n:<6d} | "
+                f"{ok:9.0%} | "
                 f"{sum(col('converged')):4d}/{n:<4d} | {sum(col('following')):4d}/{n:<4d} |",
                 flush=True,
             )
