@@ -78,8 +78,8 @@ class SerialModemConfig(ModemConfigBase):
     port: str = Field("/dev/ttyUSB0", min_length=1, description="serial device path")
     baudrate: int = Field(9600, gt=0, description="serial line rate [bit/s]")
     bit_rate: float = Field(
-        400.0, gt=0.0, description="acoustic bit rate [bit/s]; transmit pacing and the "
-        "default inter-byte gap follow from it"
+        500.0, gt=0.0, description="acoustic bit rate [bit/s] (default: the simulated "
+        "channel's); transmit pacing and the default inter-byte gap follow from it"
     )
     inter_byte_gap: float | None = Field(
         None, gt=0.0, description="silence that ends a received packet [s]; default "

@@ -1,0 +1,231 @@
+"""CAN modem driver (ISO-TP over python-can): `virtual` bus in one process, `udp_multicast`
+across two processes (loopback only: hop limit 0, interface-local group)."""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.util
+import itertools
+import os
+import socket
+import sys
+from collections.abc import Coroutine
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from medusa_onboard.clock import MonotonicClock
+from medusa_onboard.modem import CanModemConfig, ReceivedPacket, make_driver
+from medusa_onboard.modem.can import LOOPBACK_MULTICAST_GROUP, CanModem
+
+REPO = Path(__file__).resolve().parents[1]
+_channels = itertools.count()
+
+
+def run(coro: Coroutine[Any, Any, Any], timeout: float = 15.0) -> Any:
+    return asyncio.run(asyncio.wait_for(coro, timeout))
+
+
+def pair(**kw: Any) -> tuple[CanModemConfig, CanModemConfig]:
+    """Two ends of one virtual bus with crossed ISO-TP ids."""
+    ch = f"modem-test-{os.getpid()}-{next(_channels)}"
+    a = CanModemConfig(interface="virtual", channel=ch, txid=0x123, rxid=0x321, **kw)
+    b = CanModemConfig(interface="virtual", channel=ch, txid=0x321, rxid=0x123, **kw)
+    return a, b
+
+
+async def take(it: Any, timeout: float = 3.0) -> ReceivedPacket:
+    return await asyncio.wait_for(it.__anext__(), timeout)
+
+
+def test_virtual_round_trip_single_and_multi_frame() -> None:
+    async def main() -> None:
+        clock = MonotonicClock()
+        ca, cb = pair()
+        a, b = make_driver(ca, clock, 1), make_driver(cb, clock, 2)
+        await a.open()
+        await b.open()
+        assert a.report().up and b.report().up
+        rx_a, rx_b = a.packets(), b.packets()
+        sizes = [1, 6, 7, 8, 15, 33, 62, 63, 64]
+        try:
+            for n in sizes:
+                data = bytes((i * 7 + n) & 0xFF for i in range(n))
+                t0 = clock.now()
+                await a.send(t0, lambda t, d=data: d)
+                p = await take(rx_b)
+                assert p.data == data
+                assert t0 <= p.t_rx_start + 1e-3 and p.t_rx_start <= p.t_available
+                await b.send(clock.now(), lambda t, d=data: d[::-1])  # and back
+                assert (await take(rx_a)).data == data[::-1]
+        finally:
+            await a.close()
+            await b.close()
+            await a.close()  # idempotent
+        ra, rb = a.report(), b.report()
+        assert ra.packets_out == rb.packets_in == len(sizes)
+        assert rb.packets_out == ra.packets_in == len(sizes)
+        assert ra.bytes_out == rb.bytes_in == sum(sizes)
+        assert ra.errors == rb.errors == 0
+        assert not ra.up
+
+    run(main())
+
+
+def test_t_rx_start_is_the_first_frame_minus_rx_latency() -> None:
+    async def main() -> None:
+        clock = MonotonicClock()
+        ca, _ = pair()
+        # the receiver asks for 10 ms between consecutive frames: 64 bytes = FF + 9 CF
+        cb = ca.model_copy(
+            update={"txid": ca.rxid, "rxid": ca.txid, "stmin": 10, "rx_latency": 0.3}
+        )
+        a, b = CanModem(ca, clock), CanModem(cb, clock)
+        await a.open()
+        await b.open()
+        rx = b.packets()
+        built: list[float] = []
+        try:
+            t_send = clock.now() + 0.2
+            await a.send(t_send, lambda t: built.append(t) or bytes(64))
+            assert built == []
+            p = await take(rx)
+        finally:
+            await a.close()
+            await b.close()
+        assert built[0] == pytest.approx(t_send, abs=0.02)
+        assert p.data == bytes(64)
+        assert p.t_available - p.t_rx_start >= 0.3 + 8 * 0.010  # dated by the first frame
+        assert p.t_rx_start == pytest.approx(t_send - 0.3, abs=0.02)
+
+    run(main())
+
+
+def test_bad_bus_does_not_raise_and_drops_sends() -> None:
+    async def main() -> None:
+        clock = MonotonicClock()
+        cfg = CanModemConfig(interface="no_such_interface", channel="x", reopen_initial=5.0)
+        drv = make_driver(cfg, clock, 1)
+        await drv.open()
+        await drv.send(clock.now(), lambda t: b"abc")
+        await asyncio.sleep(0.05)
+        await drv.close()
+        rep = drv.report()
+        assert not rep.up and rep.errors == 2 and rep.tx_dropped == 1
+        assert rep.packets_out == 0
+
+    run(main())
+
+
+def test_udp_multicast_config_refuses_to_leave_the_host() -> None:
+    with pytest.raises(ValueError, match="hop_limit"):
+        CanModemConfig(interface="udp_multicast", channel="239.1.2.3", bus_kwargs={"hop_limit": 1})
+
+
+ECHO = """
+import asyncio, sys
+from medusa_onboard.clock import MonotonicClock
+from medusa_onboard.modem import CanModemConfig, make_driver
+
+async def main():
+    drv = make_driver(CanModemConfig.model_validate_json(sys.argv[1]), MonotonicClock(), 2)
+    await drv.open()
+    print("up" if drv.report().up else "down", flush=True)
+    n = 0
+    async for p in drv.packets():
+        await drv.send(0.0, lambda t, d=p.data: d[::-1])
+        n += 1
+        if n == int(sys.argv[2]):
+            await asyncio.sleep(0.5)
+            break
+    await drv.close()
+
+asyncio.run(asyncio.wait_for(main(), 20))
+"""
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as s:
+        s.bind(("::1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("msgpack") is None,
+    reason="python-can's udp_multicast interface needs msgpack (the python-can[multicast] "
+    "extra), which is not installed",
+)
+def test_udp_multicast_echo_across_processes() -> None:
+    port = _free_udp_port()
+    common = {"interface": "udp_multicast", "channel": LOOPBACK_MULTICAST_GROUP,
+              "bus_kwargs": {"port": port, "fd": False}}
+    ours = CanModemConfig(txid=0x41, rxid=0x42, **common)
+    theirs = CanModemConfig(txid=0x42, rxid=0x41, **common)
+    sizes = [3, 14, 15, 40, 64]
+
+    async def main() -> None:
+        clock = MonotonicClock()
+        drv = make_driver(ours, clock, 1)
+        await drv.open()
+        if not drv.report().up:
+            await drv.close()
+            pytest.skip(f"udp_multicast bus unavailable here: {drv.report().last_error}")
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-c", ECHO, theirs.model_dump_json(), str(len(sizes)),
+            stdout=asyncio.subprocess.PIPE, env=env, cwd=str(REPO),
+        )
+        try:
+            assert proc.stdout is not None
+            line = await asyncio.wait_for(proc.stdout.readline(), 15.0)
+            assert line.strip() == b"up"
+            rx = drv.packets()
+            for n in sizes:
+                data = bytes(range(100, 100 + n))
+                await drv.send(clock.now(), lambda t, d=data: d)
+                p = await take(rx, 5.0)
+                assert p.data == data[::-1]
+                assert p.t_rx_start <= p.t_available
+            assert await asyncio.wait_for(proc.wait(), 10.0) == 0
+        finally:
+            if proc.returncode is None:
+                proc.kill()
+                await proc.wait()
+            await drv.close()
+        rep = drv.report()
+        assert rep.packets_out == rep.packets_in == len(sizes)
+        assert rep.errors == 0
+
+    run(main(), timeout=30.0)
+
+
+# python-can's Notifier re-raises a reader-thread error after reporting it to the listener
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_failed_bus_is_reopened() -> None:
+    async def main() -> None:
+        clock = MonotonicClock()
+        ca, cb = pair(reopen_initial=0.05, reopen_max=0.1)
+        a, b = CanModem(ca, clock), CanModem(cb, clock)
+        await a.open()
+        await b.open()
+        rx = b.packets()
+        try:
+            bus = a._bus
+            assert bus is not None
+            bus.shutdown()  # the adapter goes away under the driver
+            loop = asyncio.get_running_loop()
+            end = loop.time() + 3.0
+            while a.report().reopens == 0 or not a.report().up:
+                assert loop.time() < end, a.report()
+                await asyncio.sleep(0.01)
+            await a.send(clock.now(), lambda t: b"after the failure")
+            assert (await take(rx)).data == b"after the failure"
+        finally:
+            await a.close()
+            await b.close()
+        rep = a.report()
+        assert rep.reopens == 1 and rep.errors >= 1 and "CAN bus failed" in str(rep.last_error)
+
+    run(main())
