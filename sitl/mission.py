@@ -12,21 +12,15 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from medusa_onboard.config import ConfigError, Model, read_toml, validate
-from medusa_onboard.follower import FollowerConfig
-from medusa_onboard.leader import LeaderCoreConfig
+from medusa_onboard.config import Model, validate
 from medusa_onboard.paths import PathConfig
+from medusa_onboard.plan import FormationSpec, deep_merge, plan_from_tables, read_with_extends
 from medusa_onboard.ranging import RangingConfig
 from medusa_onboard.vehicle_model import VehicleModel
 
 from .channel import ChannelConfig
 
 PING_FRAME_BYTES = 14  # the longest MEDUSA_RANGE_PING frame (tests/test_dialect.py)
-
-
-class FormationSpec(Model):
-    d: float = Field(13.0, gt=0, description="side of the triangle [m]")
-    speed: float = Field(0.5, gt=0, le=1.5, description="formation speed v_f [m/s]")
 
 
 class FollowerStart(Model):
@@ -119,63 +113,20 @@ class Mission(Model):
         return self
 
 
-def _with(section: dict, base: dict, file: Path, key: str) -> dict:
-    """Core overrides plus the values the mission owns (which the overrides may not set)."""
-    merged = dict(section)
-    for k, v in base.items():
-        if k in merged:
-            raise ConfigError(file, f"{key}.{k}", "is set by the mission, not per vehicle")
-        merged[k] = v
-    return merged
-
-
 class LoadedMission:
-    """A validated mission plus the core configs derived from it (one place for d, v_f...)."""
+    """A validated mission plus its onboard plan (the role cores' configurations)."""
 
-    def __init__(self, mission: Mission, file: str | Path) -> None:
+    def __init__(self, mission: Mission, data: dict, file: str | Path) -> None:
         self.mission = mission
         self.file = Path(file)
-        m = mission
-        ranging = m.ranging.model_dump()
-        f_base = {"d": m.formation.d, "ranging": ranging}
-        self.follower = validate(
-            FollowerConfig, _with(m.follower.core, f_base, self.file, "follower.core"), self.file,
-            "follower.core",
-        )
-        l_base = {"ranging": ranging}
-        self.leader = validate(
-            LeaderCoreConfig, _with(m.leaders.core, l_base, self.file, "leaders.core"), self.file,
-            "leaders.core",
-        )
-
+        self.data = data  # the merged tables, as validated
+        self.plan = plan_from_tables(data, file)
+        self.follower = self.plan.follower
+        self.leader = self.plan.leader
 
     def leader_offsets(self) -> tuple[float, float]:
         """Lateral offsets [m] of leaders 2 (port, -d/2) and 3 (starboard, +d/2)."""
-        half = 0.5 * self.mission.formation.d
-        return (-half, half)
-
-
-def deep_merge(base: dict, extra: dict) -> dict:
-    """``base`` with the tables of ``extra`` merged in recursively (``extra`` wins)."""
-    out = dict(base)
-    for k, v in extra.items():
-        both_tables = isinstance(v, dict) and isinstance(out.get(k), dict)
-        out[k] = deep_merge(out[k], v) if both_tables else v
-    return out
-
-
-def _read_with_extends(path: Path, depth: int = 0) -> dict:
-    """A mission's tables, with ``extends = "other.toml"`` (relative to the file) merged
-    under them: a variant states only what it changes."""
-    data = read_toml(path)
-    base = data.pop("extends", None)
-    if base is None:
-        return data
-    if not isinstance(base, str):
-        raise ConfigError(path, "extends", "must be a file name (string)")
-    if depth > 4:
-        raise ConfigError(path, "extends", "chain is too deep (a loop?)")
-    return deep_merge(_read_with_extends(path.parent / base, depth + 1), data)
+        return self.plan.leader_offsets()
 
 
 def load_mission(
@@ -185,9 +136,9 @@ def load_mission(
 
     ``overrides`` are merged into the file's tables before validation (sweeps, benchmarks).
     """
-    data = _read_with_extends(Path(path))
+    data = read_with_extends(path)
     if overrides:
         data = deep_merge(data, overrides)
     if seed is not None:
         data["seed"] = seed
-    return LoadedMission(validate(Mission, data, path), path)
+    return LoadedMission(validate(Mission, data, path), data, path)

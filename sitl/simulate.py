@@ -103,14 +103,15 @@ class Simulation:
             for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True)
         }
         self.cores = {FOLLOWER: self.follower, **self.leaders}
-        self._tx: list[tuple[float, int, int, Transmission]] = []
+        self._tx: list[tuple[float, int, int, Transmission]] = []  # (t_send, src, n, tx)
         self._tx_n = 0
         self.late_transmissions = 0
 
     def _schedule(self, src: int, txs: list[Transmission]) -> None:
         for tx in txs:
             self._tx_n += 1
-            heapq.heappush(self._tx, (tx.t_send, self._tx_n, src, tx))
+            # (t_send, src) order: the order the world process puts frames on the channel
+            heapq.heappush(self._tx, (tx.t_send, src, self._tx_n, tx))
 
     def _transmit_due(self, t: float, period: float) -> None:
         """Put on the channel every transmission that must start before the next frame.
@@ -121,7 +122,7 @@ class Simulation:
         is counted as late.
         """
         while self._tx and self._tx[0][0] < t + period - 1e-9:
-            t_send, _, src, tx = heapq.heappop(self._tx)
+            t_send, src, _, tx = heapq.heappop(self._tx)
             if t_send < t - 1e-9:
                 self.late_transmissions += 1
                 t_send = t
