@@ -1,6 +1,7 @@
 """``medusa-sitl``: run missions in simulation.
 
     medusa-sitl simulate MISSION.toml --out DIR [--seed N]
+    medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X] [--port-base B]
 
 Exit codes: 0 the mission's pass criteria hold, 1 they fail, 2 bad configuration.
 """
@@ -36,6 +37,27 @@ def _simulate(args: argparse.Namespace) -> int:
 
         res = sim.run(progress)
         bar.update(res.metrics["sim_seconds"] - bar.n)
+    return _finish(res, lm, args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .run import run_mission
+
+    lm = load_mission(args.mission, seed=args.seed)
+    vehicles = Path(args.vehicles) if args.vehicles else lm.file.parent.parent / "vehicles"
+    speed = 1.0 if args.realtime else args.speed
+    try:
+        res = run_mission(lm, Path(args.out), lm.mission.seed, args.port_base, speed, vehicles,
+                          progress=not args.quiet)
+    except RuntimeError as e:
+        print(f"medusa-sitl: {e}", file=sys.stderr)
+        return EXIT_FAIL
+    return _finish(res, lm, args)
+
+
+def _finish(res, lm, args: argparse.Namespace) -> int:
+    """Pass criteria, outputs and the one-line summary, the same for both shells."""
+    m = lm.mission
     res.metrics["seed"] = m.seed
     res.metrics["mission"] = m.name
     failed = check_criteria(res.metrics, m.criteria)
@@ -65,6 +87,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_simulate)
+    r = sub.add_parser("run", help="multi-process SITL: the world and three onboard daemons")
+    r.add_argument("mission", help="mission TOML file (configs/missions/)")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--seed", type=int, default=None, help="override the mission's seed")
+    pace = r.add_mutually_exclusive_group()
+    pace.add_argument("--realtime", action="store_true", help="pace to the wall clock")
+    pace.add_argument("--speed", type=float, default=0.0,
+                      help="pace to X times real time (default 0: lockstep, as fast as possible)")
+    r.add_argument("--port-base", type=int, default=14600,
+                   help="UDP ports derive from this and the system id (several runs need "
+                   "bases at least 100 apart)")
+    r.add_argument("--vehicles", default=None,
+                   help="folder of vehicle configs (default: ../vehicles beside the mission)")
+    r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_run)
     return p
 
 
@@ -75,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"medusa-sitl: configuration error: {e}", file=sys.stderr)
         return EXIT_CONFIG
+    except KeyboardInterrupt:  # children were stopped on the way out
+        print("medusa-sitl: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -95,7 +95,7 @@ class Simulation:
         self.lm = lm
         m = lm.mission
         self.centre = path_from_config(m.path)
-        self.world = World(m, start_poses(lm, self.centre))
+        self.world = World(m, start_poses(lm, self.centre), self.centre)
         self.follower = Follower(lm.follower, m.vehicle)
         self.leaders = {
             i: Leader(lm.leader, i, self.centre, lat, m.formation.speed,
@@ -168,7 +168,7 @@ class Simulation:
                 headings.append((ev.t, mm.leader, mm.heading))
             if progress is not None and k % 100 == 0:
                 progress(t)
-            if all(ld.done for ld in self.leaders.values()):
+            if w.leaders_finished():
                 break
             for _ in range(n_frame):
                 w.step()
@@ -184,31 +184,38 @@ class Simulation:
         return res
 
     def _metrics(self, res: RunResult, wall: float) -> dict:
-        m = self.lm.mission
-        out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria)
         st = self.follower.ranging.stats
-        sim_s = float(res.truth["t"][-1])
-        lat = res.ranges["t"] - res.ranges["t_mid"] if len(res.ranges) else np.zeros(1)
-        out.update(
+        return score(
+            res, self.lm, wall,
             ranges_requested=st.requested,
-            ranges_ok=st.ok,
             ranges_timeout=st.timeouts,
             replies_stale=st.stale,
-            outliers_rejected=sum(f.rejected for f in self.follower.outliers.values()),
-            range_latency_mean=float(np.mean(lat)),
-            range_error_rms=float(
-                np.sqrt(np.mean((res.ranges["range"] - res.ranges["true_range"]) ** 2))
-            ) if len(res.ranges) else math.nan,
             frames_dropped=sum(_dropped(c.codec.stats) for c in self.cores.values()),
             late_transmissions=self.late_transmissions,
             radio_sent=self.world.radio_sent,
             radio_lost=self.world.radio_lost,
-            leaders_done=all(ld.done for ld in self.leaders.values()),
-            sim_seconds=sim_s,
-            wall_seconds=wall,
-            real_time_factor=sim_s / wall if wall > 0 else math.inf,
         )
-        return out
+
+
+def score(res: RunResult, lm: LoadedMission, wall: float, **counters: float) -> dict:
+    """The metrics of a run, the same for both shells: formation errors from ground truth,
+    range statistics from the follower's range log, plus the shell's own ``counters``."""
+    m = lm.mission
+    out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria)
+    r = res.ranges
+    sim_s = float(res.truth["t"][-1])
+    out.update(
+        ranges_ok=len(r),
+        outliers_rejected=int(np.sum(r["accepted"] == 0)),
+        range_latency_mean=float(np.mean(r["t"] - r["t_mid"])) if len(r) else math.nan,
+        range_error_rms=float(np.sqrt(np.mean((r["range"] - r["true_range"]) ** 2)))
+        if len(r) else math.nan,
+        sim_seconds=sim_s,
+        wall_seconds=wall,
+        real_time_factor=sim_s / wall if wall > 0 else math.inf,
+        **counters,
+    )
+    return out
 
 
 def simulate_mission(

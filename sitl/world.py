@@ -14,6 +14,7 @@ import numpy as np
 
 from medusa_onboard.angles import wrap_pi
 from medusa_onboard.core_io import NavSample, RadioMessage
+from medusa_onboard.paths import Path
 
 from .channel import AcousticChannel
 from .dynamics import MedusaDynamics
@@ -55,8 +56,12 @@ class Seeds:
 class World:
     """Vehicles' physics, sensors, acoustic channel and surface radio on simulated time."""
 
-    def __init__(self, mission: Mission, starts: dict[int, tuple[float, float, float]]) -> None:
+    def __init__(
+        self, mission: Mission, starts: dict[int, tuple[float, float, float]], centre: Path
+    ) -> None:
         self.mission = mission
+        self.centre = centre
+        self._gamma = {i: 0.0 for i in LEADERS}
         seeds = Seeds.from_seed(mission.seed)
         self.vehicles = {
             i: MedusaDynamics(mission.vehicle, x, y, psi, dt=mission.dt)
@@ -65,7 +70,7 @@ class World:
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel)
         self._noise = Noise(np.random.default_rng(seeds.sensors))
         self._radio_rng = np.random.default_rng(seeds.radio)
-        self._radio: list[tuple[float, int, int, RadioMessage]] = []
+        self._radio: list[tuple[float, int, int, RadioMessage | bytes]] = []
         self._radio_n = 0
         self.cmds = {i: (0.0, 0.0) for i in starts}
         self.step_index = 0
@@ -97,7 +102,9 @@ class World:
     def transmit_acoustic(self, t_start: float, src: int, frame: bytes) -> None:
         self.channel.transmit(t_start, src, frame, self.positions())
 
-    def send_radio(self, msg: RadioMessage, dsts: tuple[int, ...]) -> None:
+    def send_radio(self, msg: RadioMessage | bytes, dsts: tuple[int, ...]) -> None:
+        """Queue a surface-radio message (a RadioMessage, or a raw frame in the world
+        process) to each of ``dsts`` with the mission's latency and loss."""
         r = self.mission.radio
         for dst in dsts:
             self.radio_sent += 1
@@ -107,7 +114,7 @@ class World:
             self._radio_n += 1
             heapq.heappush(self._radio, (self.t + r.latency, self._radio_n, dst, msg))
 
-    def poll_radio(self) -> list[tuple[int, RadioMessage]]:
+    def poll_radio(self) -> list[tuple[int, RadioMessage | bytes]]:
         out = []
         while self._radio and self._radio[0][0] <= self.t + 1e-12:
             _, _, dst, msg = heapq.heappop(self._radio)
@@ -121,6 +128,15 @@ class World:
             port, stbd = self.cmds[i]
             v.step(port, stbd, c.north, c.east)
         self.step_index += 1
+
+    def leaders_finished(self, margin: float = 0.5) -> bool:
+        """Both leaders' true positions project within ``margin`` [m] of the centre path's
+        end: the end of a mission, decided from ground truth by the world (both shells)."""
+        end = self.centre.length - margin
+        for i in LEADERS:
+            v = self.vehicles[i]
+            self._gamma[i], _ = self.centre.project((v.x, v.y), self._gamma[i])
+        return all(g >= end for g in self._gamma.values())
 
     def truth_row(self) -> tuple[float, ...]:
         row: list[float] = [self.t]
