@@ -47,6 +47,12 @@ class FollowerConfig(Model):
     d: float = Field(13.0, gt=0, description="side of the triangle [m]")
     heading_source: Literal["piggyback", "ranges"] = "piggyback"
     latency_compensation: bool = False
+    speed_prior: float | None = Field(
+        None, gt=0, description="planned formation speed [m/s], set from the mission plan"
+    )
+    use_speed_prior: bool = Field(
+        False, description="start the speed integrator xi at speed_prior instead of xi_initial"
+    )
     stale_after: float = Field(
         math.inf, gt=0,
         description="coast with the formation while a range is older than this [s]; "
@@ -74,6 +80,8 @@ class Follower:
         self.outliers = {i: SlidingWindowOutlierFilter(cfg.outlier) for i in cfg.ranging.leaders}
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
         self.formation = FormationController(cfg.formation, cfg.d)
+        if cfg.use_speed_prior and cfg.speed_prior is not None:
+            self.formation.xi = cfg.speed_prior
         self.inner = InnerLoops(cfg.inner_loops, model)
         self.nav: NavSample | None = None
         self._t_tick: float | None = None

@@ -7,7 +7,7 @@ slopes, which tolerates up to ~29 % bad points) and predicts the range now. A ne
 rejected when it exceeds the prediction by more than the gate
 
     max_excess + spread_gain * MAD(window residuals about the line)
-               + gap_growth * max(0, time since the newest sample - gap_free)
+               + gap_growth * max(0, time since the last accepted range - gap_free)
 
 or falls short of it by more than ``max_deficit`` plus the same spread term. The spread
 term widens the gate when the range bends (the vehicles turn) and a line no longer fits,
@@ -38,6 +38,7 @@ class OutlierConfig(Model):
     max_age: float = Field(40.0, gt=0, description="forget measurements older than this [s]")
 
 
+
 class SlidingWindowOutlierFilter:
     """One per leader. :meth:`check` returns True when the range is accepted."""
 
@@ -46,6 +47,7 @@ class SlidingWindowOutlierFilter:
         self._window: deque[tuple[float, float]] = deque(maxlen=cfg.window)
         self.accepted = 0
         self.rejected = 0
+        self._t_accepted: float | None = None
 
     def expected(self, t: float) -> tuple[float, float] | None:
         """Robust line prediction of the range at ``t`` and the residual MAD [m], or None."""
@@ -70,12 +72,13 @@ class SlidingWindowOutlierFilter:
         ok = True
         if ref is not None:
             pred, mad = ref
-            gap = t - self._window[-2][0]
+            gap = t - (self._t_accepted if self._t_accepted is not None else t)
             widen = self.cfg.spread_gain * mad
             widen += self.cfg.gap_growth * max(0.0, gap - self.cfg.gap_free)
             ok = -(self.cfg.max_deficit + widen) <= z - pred <= self.cfg.max_excess + widen
         if ok:
             self.accepted += 1
+            self._t_accepted = t
         else:
             self.rejected += 1
         return ok

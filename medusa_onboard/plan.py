@@ -85,7 +85,8 @@ class Plan:
         ranging = tables.ranging.model_dump()
         self.follower = validate(
             FollowerConfig,
-            _with(tables.follower.core, {"d": tables.formation.d, "ranging": ranging},
+            _with(tables.follower.core, {"d": tables.formation.d, "ranging": ranging,
+                                         "speed_prior": tables.formation.speed},
                   self.file, "follower.core"),
             self.file, "follower.core",
         )

@@ -26,6 +26,7 @@ def test_minimal_mission_gets_defaults(tmp_path):
     lm = load_mission(write(tmp_path, MINIMAL))
     assert lm.mission.formation.d == 13.0
     assert lm.follower.d == 13.0
+    assert lm.follower.speed_prior == 0.5  # the plan's formation speed, one place
     assert lm.leader_offsets() == (-6.5, 6.5)
 
 
