@@ -32,6 +32,16 @@ from .vehicle_model import VehicleModel
 
 DEG = math.pi / 180.0
 
+ESTIMATE_COLUMNS = [
+    "t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref", "eps_hat", "delta_hat", "xi",
+]
+"""Columns of a follower's estimate log (``estimates.csv``): time [s] and :meth:`Follower.
+estimates` [m, rad, m/s], in both shells."""
+RANGE_LOG_COLUMNS = ["t", "t_mid", "leader", "range", "accepted", "heading"]
+"""Columns of a follower's range log (``ranges.csv``): availability time and exchange
+midpoint [s], leader sysid, range [m], accepted by the outlier filter (1/0), piggybacked
+heading [rad]."""
+
 
 @dataclass(frozen=True)
 class RangeEvent:

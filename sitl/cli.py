@@ -44,7 +44,8 @@ def _run(args: argparse.Namespace) -> int:
     from .run import run_mission
 
     lm = load_mission(args.mission, seed=args.seed)
-    vehicles = Path(args.vehicles) if args.vehicles else lm.file.parent.parent / "vehicles"
+    beside = lm.file.parent.parent / "vehicles"
+    vehicles = Path(args.vehicles or (beside if beside.is_dir() else "configs/vehicles"))
     speed = 1.0 if args.realtime else args.speed
     try:
         res = run_mission(lm, Path(args.out), lm.mission.seed, args.port_base, speed, vehicles,
@@ -99,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="UDP ports derive from this and the system id (several runs need "
                    "bases at least 100 apart)")
     r.add_argument("--vehicles", default=None,
-                   help="folder of vehicle configs (default: ../vehicles beside the mission)")
+                   help="folder of vehicle configs (default: ../vehicles beside the mission, "
+                   "else configs/vehicles)")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)

@@ -19,6 +19,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -56,6 +57,19 @@ class Child:
                 self.proc.wait()
         self.log.close()
         return self.proc.returncode
+
+
+def _watch(world: Child, daemons: list[Child], failed: list[str]) -> None:
+    """Stop the world as soon as a daemon dies: nothing would answer it any more."""
+    while world.proc.poll() is None:
+        for d in daemons:
+            code = d.proc.poll()
+            if code is not None:
+                failed.append(f"{d.name} exited with code {code}")
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(world.proc.pid, signal.SIGTERM)
+                return
+        time.sleep(0.2)
 
 
 def _read_csv(path: Path, columns: list[str]) -> np.ndarray:
@@ -116,6 +130,9 @@ def run_mission(lm: LoadedMission, out: Path, seed: int, port_base: int, speed: 
                 py, "-m", "medusa_onboard.daemon", "--config", str(vehicles_dir / cfg),
                 "--profile", "sim", "--mission", str(lm.file), "--port-base", str(port_base),
                 "--log-dir", str(logs)], logs / f"{name}.stderr.log"))
+        failed: list[str] = []
+        watcher = threading.Thread(target=_watch, args=(world, children[1:], failed), daemon=True)
+        watcher.start()
         with tqdm(total=round(m.duration), unit="sim s", disable=not progress, file=sys.stderr,
                   desc=f"{m.name} seed {seed} (SITL)") as bar:
             for raw in world.proc.stdout:
@@ -123,6 +140,8 @@ def run_mission(lm: LoadedMission, out: Path, seed: int, port_base: int, speed: 
                 if len(parts) == 2 and parts[0] in ("t", "done"):
                     bar.update(float(parts[1]) - bar.n)
         code = world.proc.wait()
+        if failed:
+            raise RuntimeError(f"{failed[0]} (see its log in {logs})")
         if code != 0:
             raise RuntimeError(f"the world exited with code {code} (see {logs / 'world.log'})")
     finally:

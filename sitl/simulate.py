@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from medusa_onboard.core_io import Transmission
-from medusa_onboard.follower import Follower
+from medusa_onboard.follower import ESTIMATE_COLUMNS, RANGE_LOG_COLUMNS, Follower
 from medusa_onboard.leader import Leader
 from medusa_onboard.paths import Path, path_from_config
 
@@ -24,10 +24,7 @@ from .metrics import compute_metrics
 from .mission import LoadedMission
 from .world import DEG, FOLLOWER, LEADERS, TRUTH_COLUMNS, Seeds, World
 
-ESTIMATE_COLUMNS = [
-    "t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref", "eps_hat", "delta_hat", "xi",
-]
-RANGE_COLUMNS = ["t", "t_mid", "leader", "range", "true_range", "accepted", "heading"]
+RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", *RANGE_LOG_COLUMNS[4:]]
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
 

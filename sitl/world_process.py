@@ -36,6 +36,7 @@ from pathlib import Path
 from medusa_onboard.config import ConfigError
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.vehicle.base import MavParser
+from medusa_onboard.vehicle_config import sim_ports
 
 from .acoustic_link import AcousticLinkServer
 from .hil_world import HilWorldLink
@@ -43,15 +44,6 @@ from .mission import load_mission
 from .outputs import write_csv
 from .simulate import _table, start_poses
 from .world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World
-
-ACOUSTIC_OFFSET = 2  # B + 2: the world's acoustic link server
-RADIO_RELAY_OFFSET = 3  # B + 3: the world's radio relay
-RADIO_VEHICLE_OFFSET = 3  # B + 10*sysid + 3: a leader's radio port
-PORT_STRIDE = 10
-
-
-def radio_port(base: int, sysid: int) -> int:
-    return base + PORT_STRIDE * sysid + RADIO_VEHICLE_OFFSET
 
 
 class RadioRelay:
@@ -61,7 +53,7 @@ class RadioRelay:
         self.base = base
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
-        self.sock.bind(("127.0.0.1", base + RADIO_RELAY_OFFSET))
+        self.sock.bind(("127.0.0.1", sim_ports(base, LEADERS[0]).radio_relay))
         self.parser = MavParser()
         self.malformed = 0
 
@@ -83,7 +75,7 @@ class RadioRelay:
 
     def forward(self, dst: int, frame: bytes) -> None:
         try:
-            self.sock.sendto(frame, ("127.0.0.1", radio_port(self.base, dst)))
+            self.sock.sendto(frame, ("127.0.0.1", sim_ports(self.base, dst).radio))
         except OSError:
             self.malformed += 1
 
@@ -100,7 +92,7 @@ def run_world(args: argparse.Namespace) -> int:
     world = World(m, start_poses(lm, centre), centre)
     base = args.port_base
     hil = {i: HilWorldLink.for_vehicle(i, base) for i in VEHICLES}
-    acoustic = AcousticLinkServer(world.channel, base + ACOUSTIC_OFFSET)
+    acoustic = AcousticLinkServer(world.channel, sim_ports(base, FOLLOWER).acoustic_world)
     radio = RadioRelay(base)
     print("ready", flush=True)
     period = 1.0 / m.sensors.rate

@@ -6318,6 +6318,7 @@ MAVLINK_MSG_ID_BAD_DATA = -1
 MAVLINK_MSG_ID_UNKNOWN = -2
 MAVLINK_MSG_ID_MEDUSA_RANGE_PING = 43000
 MAVLINK_MSG_ID_MEDUSA_RANGE_REPLY = 43001
+MAVLINK_MSG_ID_MEDUSA_COORDINATION = 43002
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6615,6 +6616,48 @@ class MAVLink_medusa_range_reply_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_medusa_range_reply_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_medusa_coordination_message(MAVLink_message):
+    """
+    Coordination state of a leader on the surface radio (not the
+    acoustic link): the sender's centre-path parameter gamma at its
+    vehicle time, broadcast to the other leader(s) for event-triggered
+    coordinated path following. The sender is the frame's system id.
+    """
+
+    id = MAVLINK_MSG_ID_MEDUSA_COORDINATION
+    msgname = "MEDUSA_COORDINATION"
+    fieldnames = ["time_usec", "gamma"]
+    ordered_fieldnames = ["time_usec", "gamma"]
+    fieldtypes = ["uint64_t", "float"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "gamma": "m"}
+    native_format = bytearray(b"<Qf")
+    orders = [0, 1]
+    lengths = [1, 1]
+    array_lengths = [0, 0]
+    crc_extra = 40
+    unpacker = struct.Struct("<Qf")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, gamma: float):
+        MAVLink_message.__init__(self, MAVLink_medusa_coordination_message.id, MAVLink_medusa_coordination_message.msgname)
+        self._fieldnames = MAVLink_medusa_coordination_message.fieldnames
+        self._instance_field = MAVLink_medusa_coordination_message.instance_field
+        self._instance_offset = MAVLink_medusa_coordination_message.instance_offset
+        self.time_usec = time_usec
+        self.gamma = gamma
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.gamma), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_medusa_coordination_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16692,6 +16735,7 @@ setattr(MAVLink_heartbeat_message, "name", mavlink_msg_deprecated_name_property(
 mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_MEDUSA_RANGE_PING: MAVLink_medusa_range_ping_message,
     MAVLINK_MSG_ID_MEDUSA_RANGE_REPLY: MAVLink_medusa_range_reply_message,
+    MAVLINK_MSG_ID_MEDUSA_COORDINATION: MAVLink_medusa_coordination_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17359,6 +17403,34 @@ class MAVLink(object):
 
         """
         self.send(self.medusa_range_reply_encode(target_system, seq, heading), force_mavlink1=force_mavlink1)
+
+    def medusa_coordination_encode(self, time_usec: int, gamma: float) -> MAVLink_medusa_coordination_message:
+        """
+        Coordination state of a leader on the surface radio (not the acoustic
+        link): the sender's centre-path parameter gamma at its vehicle
+        time, broadcast to the other leader(s) for event-triggered
+        coordinated path following. The sender is the frame's system
+        id.
+
+        time_usec                 : Sender's vehicle time of the value (simulated time in SITL). [us] (type:uint64_t)
+        gamma                     : Centre-path parameter: arc length along the formation's centre path. [m] (type:float)
+
+        """
+        return MAVLink_medusa_coordination_message(time_usec, gamma)
+
+    def medusa_coordination_send(self, time_usec: int, gamma: float, force_mavlink1: bool = False) -> None:
+        """
+        Coordination state of a leader on the surface radio (not the acoustic
+        link): the sender's centre-path parameter gamma at its vehicle
+        time, broadcast to the other leader(s) for event-triggered
+        coordinated path following. The sender is the frame's system
+        id.
+
+        time_usec                 : Sender's vehicle time of the value (simulated time in SITL). [us] (type:uint64_t)
+        gamma                     : Centre-path parameter: arc length along the formation's centre path. [m] (type:float)
+
+        """
+        self.send(self.medusa_coordination_encode(time_usec, gamma), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

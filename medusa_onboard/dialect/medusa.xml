@@ -17,5 +17,10 @@
       <field type="uint8_t" name="seq">Ranging sequence number copied from the ping being answered.</field>
       <field type="uint8_t" name="heading">Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255.</field>
     </message>
+    <message id="43002" name="MEDUSA_COORDINATION">
+      <description>Coordination state of a leader on the surface radio (not the acoustic link): the sender's centre-path parameter gamma at its vehicle time, broadcast to the other leader(s) for event-triggered coordinated path following. The sender is the frame's system id.</description>
+      <field type="uint64_t" name="time_usec" units="us">Sender's vehicle time of the value (simulated time in SITL).</field>
+      <field type="float" name="gamma" units="m">Centre-path parameter: arc length along the formation's centre path.</field>
+    </message>
   </messages>
 </mavlink>
