@@ -61,6 +61,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import gc
 import heapq
 import logging
 import math
@@ -460,6 +461,10 @@ class Daemon:
     async def run(self) -> int:
         """The control loop; returns the exit code."""
         s = self.s
+        # everything built so far lives for the whole run: keep it out of the garbage
+        # collector's full passes, which otherwise stall a frame for tens of ms
+        gc.collect()
+        gc.freeze()
         it = self.vehicle.samples().__aiter__()
         first = True
         while self._stop is None:

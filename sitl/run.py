@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -110,7 +111,9 @@ def run_mission(lm: LoadedMission, out: Path, seed: int, port_base: int, speed: 
     """Start the world and the daemons, wait for the end, stop everything, score."""
     out.mkdir(parents=True, exist_ok=True)
     logs = out / "logs"
-    logs.mkdir(exist_ok=True)
+    if logs.exists():  # the daemons append to their logs: start this run's from empty
+        shutil.rmtree(logs)
+    logs.mkdir()
     py = sys.executable
     children: list[Child] = []
     wall0 = time.perf_counter()

@@ -27,11 +27,14 @@ Exit codes: 0 finished, 2 bad config, 4 a vehicle stopped answering.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import socket
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 from medusa_onboard.config import ConfigError
 from medusa_onboard.dialect import medusa as mavlink
@@ -94,19 +97,22 @@ def run_world(args: argparse.Namespace) -> int:
     hil = {i: HilWorldLink.for_vehicle(i, base) for i in VEHICLES}
     acoustic = AcousticLinkServer(world.channel, sim_ports(base, FOLLOWER).acoustic_world)
     radio = RadioRelay(base)
+    gc.collect()
+    gc.freeze()  # the long-lived setup stays out of full collections (no stalls in frames)
     print("ready", flush=True)
     period = 1.0 / m.sensors.rate
     n_frame = round(period / m.dt)
     n_frames = round(m.duration / period)
     truth = []
+    answered_at: dict[int, list[float]] = {i: [] for i in VEHICLES}  # wall clock [s]
     pings = late = 0
-    wall0 = time.perf_counter()
+    wall0 = pace0 = time.perf_counter()
     status = 0
     try:
         for k in range(n_frames + 1):
             t = k * period
-            if args.speed > 0:
-                delay = wall0 + t / args.speed - time.perf_counter()
+            if args.speed > 0 and k > 0:
+                delay = pace0 + t / args.speed - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
             for d in world.channel.poll(t):
@@ -122,6 +128,9 @@ def run_world(args: argparse.Namespace) -> int:
                     status = 4
                     return status
                 world.cmds[i] = (ans.port, ans.stbd)
+                answered_at[i].append(time.perf_counter())
+            if k == 0:  # every daemon is up: pacing starts now
+                pace0 = time.perf_counter()
             for sysid, t_send, frame in acoustic.submissions():
                 if t_send < t - 1e-9:
                     late += 1
@@ -151,6 +160,7 @@ def run_world(args: argparse.Namespace) -> int:
             "radio_lost": world.radio_lost,
             "radio_malformed": radio.malformed,
             "hil": {i: hil[i].report() for i in VEHICLES},
+            "answer_period": {i: _period_stats(answered_at[i], period) for i in VEHICLES},
             "status": status,
         }
         (out / "world.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
@@ -160,6 +170,15 @@ def run_world(args: argparse.Namespace) -> int:
         radio.close()
     print(f"done {truth[-1][0]:.1f}", flush=True)
     return 0
+
+
+def _period_stats(times: list[float], period: float) -> dict[str, float]:
+    """Wall-clock period between a vehicle's answers, against the frame period [ms]."""
+    if len(times) < 3:
+        return {}
+    dev = np.abs(np.diff(np.asarray(times[1:])) - period) * 1e3  # from frame 1: after start-up
+    return {"frames": len(times), "jitter_p50_ms": float(np.percentile(dev, 50)),
+            "jitter_p99_ms": float(np.percentile(dev, 99)), "jitter_max_ms": float(dev.max())}
 
 
 def _send(link: HilWorldLink, world: World, i: int, nav) -> int:

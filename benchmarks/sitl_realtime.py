@@ -1,0 +1,123 @@
+"""Real-time SITL: per-daemon control-loop period jitter, CPU and memory.
+
+    python benchmarks/sitl_realtime.py [--duration 120]
+
+Runs ``medusa-sitl run --realtime`` on a straight-leg mission of ``--duration`` simulated
+seconds (paced to the wall clock), samples each daemon's CPU time and resident memory from
+/proc while it runs, and reads the world's record of when each daemon's answer (its
+thruster command) arrived: the control-loop period jitter is the deviation of those
+intervals from the 100 ms frame period (world pacing and daemon work together). Side by
+side, in the same run, a bare Python loop that only sleeps to a 100 ms grid measures the
+machine's own floor (a virtual machine's vCPUs can be descheduled by its host).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = """
+extends = "{base}"
+name = "realtime_bench"
+duration = {duration}
+settle_time = 30.0
+[path.lawnmower]
+start = [0.0, 0.0]
+heading_deg = 90.0
+leg_length = {length}
+spacing = 40.0
+legs = 1
+[criteria]
+require_converged = false
+"""
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def daemons(base: int) -> dict[str, int]:
+    out = {}
+    for name in ("follower", "leader2", "leader3"):
+        p = subprocess.run(["pgrep", "-f", f"medusa_onboard.daemon --config .*{name}.toml.*"
+                            f"--port-base {base}"], capture_output=True, text=True)
+        if p.stdout.split():
+            out[name] = int(p.stdout.split()[0])
+    return out
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+BARE_LOOP = """
+import time, json, sys
+t0 = time.perf_counter(); late = []
+for k in range(1, int(float(sys.argv[1]) * 10)):
+    target = t0 + k * 0.1
+    d = target - time.perf_counter()
+    if d > 0:
+        time.sleep(d)
+    late.append(time.perf_counter() - target)
+print(json.dumps(late))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=120.0)
+    ap.add_argument("--port-base", type=int, default=24500)
+    a = ap.parse_args()
+    print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+          f"{platform.python_version()}; {a.duration:.0f} s paced to the wall clock")
+    with tempfile.TemporaryDirectory() as d:
+        mission = Path(d) / "m.toml"
+        base = (ROOT / "configs" / "missions" / "paper_lawnmower_improved.toml").as_posix()
+        mission.write_text(MISSION.format(base=base, duration=a.duration,
+                                          length=0.5 * a.duration))
+        proc = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", str(mission),
+                                 "--out", str(Path(d) / "out"), "--realtime", "--port-base",
+                                 str(a.port_base), "--no-figures", "--quiet"], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        bare = subprocess.Popen([sys.executable, "-c", BARE_LOOP, str(a.duration - 20.0)],
+                                stdout=subprocess.PIPE, text=True)
+        pids: dict[str, int] = {}
+        while len(pids) < 3 and proc.poll() is None:
+            time.sleep(0.5)
+            pids = daemons(a.port_base)
+        time.sleep(10.0)  # past start-up
+        t0, c0 = time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()}
+        time.sleep(max(5.0, a.duration - 25.0))
+        t1, c1 = time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()}
+        mem = {n: rss_mb(p) for n, p in pids.items()}
+        proc.communicate(timeout=120)
+        late = sorted(abs(x) * 1e3 for x in json.loads(bare.communicate(timeout=60)[0]))
+        world = json.loads((Path(d) / "out" / "world.json").read_text())
+    print("| daemon | period jitter p50 [ms] | p99 [ms] | max [ms] | CPU [% of a core] | "
+          "peak RSS [MB] |")
+    print("|---|---|---|---|---|---|")
+    for sysid, name in ((1, "follower"), (2, "leader2"), (3, "leader3")):
+        j = world["answer_period"][str(sysid)]
+        cpu = 100.0 * (c1[name] - c0[name]) / (t1 - t0)
+        print(f"| {name} | {j['jitter_p50_ms']:.2f} | {j['jitter_p99_ms']:.2f} | "
+              f"{j['jitter_max_ms']:.2f} | {cpu:.1f} | {mem[name]:.0f} |")
+    print(f"| bare sleep loop (machine floor) | {late[len(late) // 2]:.2f} | "
+          f"{late[int(0.99 * (len(late) - 1))]:.2f} | {late[-1]:.2f} | - | - |")
+    print("# targets: jitter p99 <= 5 ms at 10 Hz, CPU <= 5 % of a core, RSS <= 100 MB")
+
+
+if __name__ == "__main__":
+    main()
