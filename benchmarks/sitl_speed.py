@@ -39,13 +39,19 @@ def main() -> None:
     ap.add_argument("--mission",
                     default=str(ROOT / "configs" / "missions" / "paper_lawnmower_improved.toml"))
     ap.add_argument("--port-base", type=int, default=24000)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs of each; median")
     a = ap.parse_args()
     cli = [sys.executable, "-m", "sitl.cli"]
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; mission {Path(a.mission).name}")
-    w_sim, m_sim = timed([*cli, "simulate", a.mission])
-    w_run, m_run = timed([*cli, "run", a.mission, "--port-base", str(a.port_base)])
-    print("| shell | sim s | wall s (whole command) | real-time factor | delta_max [m] |")
+    sims, runs = [], []
+    for _ in range(a.repeat):
+        sims.append(timed([*cli, "simulate", a.mission]))
+        runs.append(timed([*cli, "run", a.mission, "--port-base", str(a.port_base)]))
+    (w_sim, m_sim), (w_run, m_run) = (sorted(x, key=lambda r: r[0])[len(x) // 2]
+                                      for x in (sims, runs))
+    print(f"| shell | sim s | wall s (whole command, median of {a.repeat}) | real-time factor |"
+          " delta_max [m] |")
     print("|---|---|---|---|---|")
     for name, w, m in (("simulate (1 process)", w_sim, m_sim),
                        ("run (world + 3 daemons, lockstep)", w_run, m_run)):

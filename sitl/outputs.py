@@ -7,8 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import write_figures
-
 
 def write_csv(path: Path, table: np.ndarray) -> None:
     np.savetxt(path, table, delimiter=",", header=",".join(table.dtype.names), comments="",
@@ -25,4 +23,6 @@ def write_run(res, lm, out: Path, figures: bool = True) -> None:
     write_csv(out / "ranges.csv", res.ranges)
     (out / "mission.toml").write_bytes(lm.file.read_bytes())
     if figures:
+        from .figures import write_figures  # matplotlib only where figures are drawn
+
         write_figures(res, m.formation.d, m.settle_time, out, m.name)
