@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .mission import LoadedMission
-from .simulate import ESTIMATE_COLUMNS, RANGE_COLUMNS, RunResult, _fill_true_ranges, score
+from .simulate import ESTIMATE_COLUMNS, RANGE_COLUMNS, RunResult, fill_true_ranges, score
 
 VEHICLE_CONFIGS = ("follower.toml", "leader2.toml", "leader3.toml")  # sysids 1, 2, 3
 EXIT_LINK = 4
@@ -91,7 +91,7 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     truth = _read_csv(out / "truth.csv", TRUTH_COLUMNS)
     est = _read_csv(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
     ranges = _read_csv(out / "logs" / "ranges.csv", RANGE_COLUMNS)
-    _fill_true_ranges(ranges, truth)
+    fill_true_ranges(ranges, truth)
     headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges]
     res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings)
     world = json.loads((out / "world.json").read_text())

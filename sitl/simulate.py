@@ -63,7 +63,7 @@ class RunResult:
     metrics: dict = field(default_factory=dict)
 
 
-def _table(rows: list[tuple], columns: list[str]) -> np.ndarray:
+def as_table(rows: list[tuple], columns: list[str]) -> np.ndarray:
     dtype = [(c, "f8") for c in columns]
     return np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
 
@@ -73,7 +73,7 @@ def _dropped(stats) -> int:
     return sum(v for k, v in d.items() if k not in ("packets", "frames_ok", "garbage_bytes"))
 
 
-def _fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
+def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
     """True range at each measurement's midpoint time, interpolated from the truth log."""
     for leader in LEADERS:
         sel = ranges["leader"] == leader
@@ -171,12 +171,12 @@ class Simulation:
                 w.step()
         wall = time.perf_counter() - wall0
         res = RunResult(
-            truth=_table(truth, TRUTH_COLUMNS),
-            estimates=_table(est, ESTIMATE_COLUMNS),
-            ranges=_table(ranges, RANGE_COLUMNS),
+            truth=as_table(truth, TRUTH_COLUMNS),
+            estimates=as_table(est, ESTIMATE_COLUMNS),
+            ranges=as_table(ranges, RANGE_COLUMNS),
             headings=headings,
         )
-        _fill_true_ranges(res.ranges, res.truth)
+        fill_true_ranges(res.ranges, res.truth)
         res.metrics = self._metrics(res, wall)
         return res
 

@@ -45,7 +45,7 @@ from .acoustic_link import AcousticLinkServer
 from .hil_world import HilWorldLink
 from .mission import load_mission
 from .outputs import write_csv
-from .simulate import _table, start_poses
+from .simulate import as_table, start_poses
 from .world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World
 
 
@@ -148,7 +148,7 @@ def run_world(args: argparse.Namespace) -> int:
                 world.step()
     finally:
         wall = time.perf_counter() - wall0
-        write_csv(out / "truth.csv", _table(truth, TRUTH_COLUMNS))
+        write_csv(out / "truth.csv", as_table(truth, TRUTH_COLUMNS))
         info = {
             "sim_seconds": truth[-1][0] if truth else 0.0,
             "wall_seconds": wall,

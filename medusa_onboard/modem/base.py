@@ -363,6 +363,44 @@ class ModemDriver(ABC):
         self._rxq.put_nowait(None)
 
 
+class ReopeningDriver(ModemDriver):
+    """A driver whose device can vanish and come back (serial port, CAN bus): ``open``
+    starts a supervisor task that opens the device and reopens it with back-off, and
+    returns after its first attempt, with ``report().up`` telling whether it succeeded."""
+
+    SUPERVISOR = "supervisor"  # task name
+
+    def __init__(self, cfg: ModemConfigBase, clock: Clock) -> None:
+        super().__init__(cfg, clock)
+        self._opened = False
+        self._first_attempt: asyncio.Event | None = None
+
+    async def open(self) -> None:
+        if self._opened or self._closed:
+            return
+        self._opened = True
+        self._first_attempt = asyncio.Event()
+        self._spawn(self._supervise(), self.SUPERVISOR)
+        await self._first_attempt.wait()
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        await self._stop_tasks()
+        await self._release()
+        self._report.up = False
+        self._end_stream()
+
+    @abstractmethod
+    async def _supervise(self) -> None:
+        """Open the device, set ``_first_attempt`` after the first try, reopen on loss."""
+
+    @abstractmethod
+    async def _release(self) -> None:
+        """Close the device (idempotent)."""
+
+
 class Backoff:
     """Exponential back-off: ``initial``, doubling up to ``maximum`` [s]; reset on success."""
 

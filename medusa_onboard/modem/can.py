@@ -47,7 +47,7 @@ import isotp
 
 from medusa_onboard.clock import Clock
 
-from .base import Backoff, BuildFn, CanModemConfig, ModemDriver
+from .base import Backoff, BuildFn, CanModemConfig, ReopeningDriver
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,7 @@ class _Listener(can.Listener):
         pass
 
 
-class CanModem(ModemDriver):
+class CanModem(ReopeningDriver):
     """Driver for an acoustic modem reached over CAN with ISO-TP (see module docstring)."""
 
     cfg: CanModemConfig
@@ -88,28 +88,10 @@ class CanModem(ModemDriver):
         self._failed: asyncio.Event | None = None
         self._start_t = 0.0  # vehicle time of the latest SF/FF fed to the stack
         self._tx_lock = asyncio.Lock()
-        self._opened = False
-        self._first_attempt: asyncio.Event | None = None
 
     # ------------------------------------------------------------------ lifecycle
-    async def open(self) -> None:
-        """Open the bus (or keep trying in the background); returns after the first
-        attempt, with ``report().up`` telling whether it succeeded."""
-        if self._opened or self._closed:
-            return
-        self._opened = True
-        self._first_attempt = asyncio.Event()
-        self._spawn(self._supervise(), "can-supervisor")
-        await self._first_attempt.wait()
-
-    async def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        await self._stop_tasks()
+    async def _release(self) -> None:
         self._close_bus()
-        self._report.up = False
-        self._end_stream()
 
     def _bus_kwargs(self) -> dict[str, Any]:
         kw: dict[str, Any] = dict(self.cfg.bus_kwargs)

@@ -34,7 +34,7 @@ import serial_asyncio_fast
 from medusa_onboard.clock import Clock
 from medusa_onboard.dialect import medusa as _dialect
 
-from .base import Backoff, BuildFn, ModemDriver, SerialModemConfig
+from .base import Backoff, BuildFn, ReopeningDriver, SerialModemConfig
 
 log = logging.getLogger(__name__)
 
@@ -152,7 +152,7 @@ class _Protocol(asyncio.Protocol):
             self.lost.set_result(exc)
 
 
-class SerialModem(ModemDriver):
+class SerialModem(ReopeningDriver):
     """Driver for a transparent acoustic modem on a serial port (see module docstring)."""
 
     cfg: SerialModemConfig
@@ -165,28 +165,10 @@ class SerialModem(ModemDriver):
         self._tx_lock = asyncio.Lock()
         self._last_rx = 0.0  # loop time of the last received chunk
         self._gap_timer: asyncio.TimerHandle | None = None
-        self._opened = False
-        self._first_attempt: asyncio.Event | None = None
 
     # ------------------------------------------------------------------ lifecycle
-    async def open(self) -> None:
-        """Open the port (or keep trying in the background); returns after the first
-        attempt, with ``report().up`` telling whether it succeeded."""
-        if self._opened or self._closed:
-            return
-        self._opened = True
-        self._first_attempt = asyncio.Event()
-        self._spawn(self._supervise(), "serial-supervisor")
-        await self._first_attempt.wait()
-
-    async def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        await self._stop_tasks()
+    async def _release(self) -> None:
         await self._close_port()
-        self._report.up = False
-        self._end_stream()
 
     async def _close_port(self) -> None:
         tr, proto = self._transport, self._protocol
