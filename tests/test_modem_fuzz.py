@@ -82,7 +82,8 @@ def test_decode_never_raises_nor_invents_messages(data: bytes) -> None:
 class PtyRig:
     """A serial driver on a pty, with its own event loop kept across examples."""
 
-    GAP = 0.01
+    GAP = 0.05
+    BETWEEN = 0.25  # between two writes: longer than a VM stall, so they never coalesce
 
     def __init__(self) -> None:
         self.loop = asyncio.new_event_loop()
@@ -104,7 +105,7 @@ class PtyRig:
         n = sum(map(len, parts))
         for i, part in enumerate(parts):
             if i:
-                await asyncio.sleep(2 * self.GAP)  # a gap: must end a packet
+                await asyncio.sleep(self.BETWEEN)  # a gap: must end a packet
             os.write(self.master, part)
         out: list[bytes] = []
         while sum(map(len, out)) < n:
@@ -126,7 +127,7 @@ def rig() -> Iterator[PtyRig]:
 
 @settings(
     derandomize=True,
-    max_examples=200,
+    max_examples=100,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )

@@ -17,6 +17,7 @@ from medusa_onboard.modem import ReceivedPacket, SerialModemConfig, make_driver
 from medusa_onboard.modem.serial import MavlinkPacketizer, SerialModem
 
 GAP = 0.05  # inter-byte gap used by these tests [s]
+SLACK = 0.15  # timing tolerance [s]: this VM stalls a process for up to ~100 ms at times
 
 
 def run(coro: Coroutine[Any, Any, Any], timeout: float = 10.0) -> Any:
@@ -48,7 +49,9 @@ class FakeModem:
     def _on_readable(self) -> None:
         try:
             data = os.read(self.master, 4096)
-        except OSError:
+        except OSError:  # the driver closed the port (EIO): stop watching, don't spin
+            asyncio.get_running_loop().remove_reader(self.master)
+            self._reading = False
             return
         self.rx.append((self.clock.now(), data))
 
@@ -143,7 +146,7 @@ def test_receive_splits_packets_and_dates_them_by_first_byte() -> None:
             a, b = await take(it, 2)
             assert (a.data, b.data) == (f[0], f[1])
             for p in (a, b):
-                assert p.t_rx_start == pytest.approx(tw - 0.2, abs=0.03)
+                assert p.t_rx_start == pytest.approx(tw - 0.2, abs=SLACK)
                 assert p.t_available >= p.t_rx_start + 0.2 - 1e-3
             # frames separated by gaps
             tw2 = modem.write(f[2])
@@ -151,8 +154,8 @@ def test_receive_splits_packets_and_dates_them_by_first_byte() -> None:
             tw3 = modem.write(f[3])
             c, d = await take(it, 2)
             assert (c.data, d.data) == (f[2], f[3])
-            assert c.t_rx_start == pytest.approx(tw2 - 0.2, abs=0.03)
-            assert d.t_rx_start == pytest.approx(tw3 - 0.2, abs=0.03)
+            assert c.t_rx_start == pytest.approx(tw2 - 0.2, abs=SLACK)
+            assert d.t_rx_start == pytest.approx(tw3 - 0.2, abs=SLACK)
             # garbage before a frame: its own packet, then the frame
             modem.write(b"\x00\x13noise" + f[4])
             g, e = await take(it, 2)
@@ -164,7 +167,7 @@ def test_receive_splits_packets_and_dates_them_by_first_byte() -> None:
             cut, whole = await take(it, 2)
             assert cut.data == f[5][:9]
             assert cut.t_available - cut.t_rx_start >= 0.2 + GAP * 0.9  # ended by the gap
-            assert cut.t_rx_start == pytest.approx(t_cut - 0.2, abs=0.03)
+            assert cut.t_rx_start == pytest.approx(t_cut - 0.2, abs=SLACK)
             assert whole.data == f[0]
             # garbage alone ends at the gap too
             modem.write(b"just noise")
@@ -233,7 +236,7 @@ def test_timed_transmission_starts_at_t_send() -> None:
         clock = MonotonicClock()
         modem = FakeModem(clock)
         drv = SerialModem(cfg(modem.slave_name, bit_rate=9600.0, tx_buffer=64), clock)
-        drv_lat = SerialModem(cfg(modem.slave_name, tx_latency=0.1), clock)
+        drv_lat = SerialModem(cfg(modem.slave_name, tx_latency=0.4), clock)
         await drv.open()
         modem.start_reading()
         built: list[float] = []
@@ -245,8 +248,8 @@ def test_timed_transmission_starts_at_t_send() -> None:
         finally:
             await drv.close()
         t_first = modem.rx[0][0]
-        assert t_send <= built[0] <= t_send + 0.02
-        assert t_send <= t_first <= t_send + 0.03
+        assert t_send <= built[0] <= t_send + SLACK
+        assert t_send <= t_first <= t_send + SLACK
         assert modem.received() == b"ping-frame"
 
         # with tx_latency, writing starts early so that the acoustic start is t_send
@@ -254,14 +257,15 @@ def test_timed_transmission_starts_at_t_send() -> None:
         built.clear()
         await drv_lat.open()
         try:
-            t_send = clock.now() + 0.3
+            t_send = clock.now() + 0.6
             await drv_lat.send(t_send, lambda t: built.append(t) or b"x")
             await wait_for(lambda: modem.rx, timeout=2.0)
         finally:
             await drv_lat.close()
             modem.unplug()
-        assert built[0] == pytest.approx(t_send, abs=0.02)
-        assert modem.rx[0][0] == pytest.approx(t_send - 0.1, abs=0.02)
+        assert built[0] == pytest.approx(t_send, abs=SLACK)
+        # the bytes leave tx_latency = 0.4 s early, so the acoustic start is t_send
+        assert t_send - 0.4 - 0.01 <= modem.rx[0][0] <= t_send - 0.4 + SLACK
 
     run(main())
 

@@ -22,7 +22,6 @@ kept in one place); :func:`make_driver` takes it as an argument.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from abc import ABC, abstractmethod
 from collections.abc import AsyncIterator, Callable, Coroutine
@@ -347,13 +346,16 @@ class ModemDriver(ABC):
             exc = task.exception()
             self._error(f"task {task.get_name()} failed: {type(exc).__name__}: {exc}")
 
-    async def _stop_tasks(self) -> None:
+    async def _stop_tasks(self, timeout: float = 2.0) -> None:
+        """Cancel the driver's tasks and wait for them, at most ``timeout`` seconds: a task
+        stuck in the OS (a write to a device nobody reads) must not hang a close."""
         tasks = list(self._tasks)
         for t in tasks:
             t.cancel()
-        for t in tasks:
-            with contextlib.suppress(BaseException):
-                await t
+        if tasks:
+            _, stuck = await asyncio.wait(tasks, timeout=timeout)
+            for t in stuck:
+                self._error(f"task {t.get_name()} did not stop within {timeout} s")
         self._tasks.clear()
 
     def _end_stream(self) -> None:
