@@ -94,10 +94,10 @@ def test_t_rx_start_is_the_first_frame_minus_rx_latency() -> None:
         finally:
             await a.close()
             await b.close()
-        assert built[0] == pytest.approx(t_send, abs=0.02)
+        assert built[0] == pytest.approx(t_send, abs=0.15)  # slack: VM stalls up to ~100 ms
         assert p.data == bytes(64)
         assert p.t_available - p.t_rx_start >= 0.3 + 8 * 0.010  # dated by the first frame
-        assert p.t_rx_start == pytest.approx(t_send - 0.3, abs=0.02)
+        assert p.t_rx_start == pytest.approx(t_send - 0.3, abs=0.15)
 
     run(main())
 

@@ -49,11 +49,16 @@ class FakeModem:
     def _on_readable(self) -> None:
         try:
             data = os.read(self.master, 4096)
-        except OSError:  # the driver closed the port (EIO): stop watching, don't spin
-            asyncio.get_running_loop().remove_reader(self.master)
-            self._reading = False
+        except OSError:  # no slave open (EIO): look again in 20 ms rather than spin
+            loop = asyncio.get_running_loop()
+            loop.remove_reader(self.master)
+            loop.call_later(0.02, self._resume)
             return
         self.rx.append((self.clock.now(), data))
+
+    def _resume(self) -> None:
+        if self._reading:
+            asyncio.get_running_loop().add_reader(self.master, self._on_readable)
 
     def received(self) -> bytes:
         return b"".join(d for _, d in self.rx)
