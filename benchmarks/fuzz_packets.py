@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from medusa_onboard.messages import AcousticCodec, RangePing, RangeReply  # noqa: E402
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply  # noqa: E402
 
 Message = RangePing | RangeReply
 

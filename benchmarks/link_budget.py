@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from medusa_onboard.messages import AcousticCodec, RangePing, RangeReply  # noqa: E402
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply  # noqa: E402
 
 RATES = (40.0, 100.0, 300.0, 500.0, 1000.0)
 

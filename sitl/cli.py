@@ -14,17 +14,16 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from medusa_onboard.config import ConfigError
-
-from .metrics import check_criteria
-from .mission import load_mission
-from .outputs import write_run
+from medusa_onboard.common.config import ConfigError
+from sitl.mission import load_mission
+from sitl.results.metrics import check_criteria
+from sitl.results.outputs import write_run
 
 EXIT_PASS, EXIT_FAIL, EXIT_CONFIG = 0, 1, 2
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .simulate import Simulation
+    from sitl.simulate import Simulation
 
     lm = load_mission(args.mission, seed=args.seed)
     m = lm.mission
@@ -41,7 +40,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .run import run_mission
+    from sitl.multiprocess.run import run_mission
 
     lm = load_mission(args.mission, seed=args.seed)
     beside = lm.file.parent.parent / "vehicles"

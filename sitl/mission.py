@@ -12,13 +12,12 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from medusa_onboard.config import Model, validate
-from medusa_onboard.paths import PathConfig
-from medusa_onboard.plan import FormationSpec, deep_merge, plan_from_tables, read_with_extends
-from medusa_onboard.ranging import RangingConfig
-from medusa_onboard.vehicle_model import VehicleModel
-
-from .channel import ChannelConfig
+from medusa_onboard.acoustics.ranging import RangingConfig
+from medusa_onboard.common.config import Model, validate
+from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.guidance.paths import PathConfig
+from medusa_onboard.roles.plan import FormationSpec, deep_merge, plan_from_tables, read_with_extends
+from sitl.physics.channel import ChannelConfig
 
 PING_FRAME_BYTES = 14  # the longest MEDUSA_RANGE_PING frame (tests/test_dialect.py)
 

@@ -11,78 +11,19 @@ import heapq
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
-import numpy as np
-
-from medusa_onboard.core_io import Transmission
-from medusa_onboard.follower import ESTIMATE_COLUMNS, RANGE_LOG_COLUMNS, Follower
-from medusa_onboard.leader import Leader
-from medusa_onboard.paths import Path, path_from_config
-
-from .metrics import compute_metrics
-from .mission import LoadedMission
-from .world import DEG, FOLLOWER, LEADERS, TRUTH_COLUMNS, Seeds, World
-
-RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", *RANGE_LOG_COLUMNS[4:]]
-SQRT3_2 = math.sqrt(3.0) / 2.0
-
-
-def start_poses(lm: LoadedMission, centre: Path) -> dict[int, tuple[float, float, float]]:
-    """Initial (x, y, psi) of each vehicle: leaders abreast at the path start, the follower
-    at its goal plus the mission's (and seeded random) offsets."""
-    m = lm.mission
-    d = m.formation.d
-    n0, e0 = centre.point(0.0)
-    h = centre.heading(0.0)
-    ch, sh = math.cos(h), math.sin(h)
-    poses = {}
-    for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True):
-        poses[i] = (n0 - sh * lat, e0 + ch * lat, h)
-    st = m.follower.start
-    along = -SQRT3_2 * d + st.along
-    lateral = st.lateral
-    dpsi = st.heading_deg * DEG
-    if st.random_offset_max > 0 or st.random_heading_max_deg > 0:
-        rng = np.random.default_rng(Seeds.from_seed(m.seed).start)
-        rad = st.random_offset_max * math.sqrt(rng.random())
-        ang = 2 * math.pi * rng.random()
-        along += rad * math.cos(ang)
-        lateral += rad * math.sin(ang)
-        dpsi += st.random_heading_max_deg * DEG * (2 * rng.random() - 1)
-    poses[FOLLOWER] = (n0 + ch * along - sh * lateral, e0 + sh * along + ch * lateral, h + dpsi)
-    return poses
-
-
-@dataclass
-class RunResult:
-    truth: np.ndarray
-    estimates: np.ndarray
-    ranges: np.ndarray
-    headings: list[tuple[float, int, float]]  # (t, leader, piggybacked heading [rad])
-    metrics: dict = field(default_factory=dict)
-
-
-def as_table(rows: list[tuple], columns: list[str]) -> np.ndarray:
-    dtype = [(c, "f8") for c in columns]
-    return np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
+from medusa_onboard.guidance.paths import path_from_config
+from medusa_onboard.roles.core_io import Transmission
+from medusa_onboard.roles.follower import ESTIMATE_COLUMNS, Follower
+from medusa_onboard.roles.leader import Leader
+from sitl.mission import LoadedMission
+from sitl.results.scoring import RANGE_COLUMNS, RunResult, as_table, fill_true_ranges, score
+from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, World, start_poses
 
 
 def _dropped(stats) -> int:
     d = stats.as_dict()
     return sum(v for k, v in d.items() if k not in ("packets", "frames_ok", "garbage_bytes"))
-
-
-def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
-    """True range at each measurement's midpoint time, interpolated from the truth log."""
-    for leader in LEADERS:
-        sel = ranges["leader"] == leader
-        if not sel.any():
-            continue
-        tm = ranges["t_mid"][sel]
-        dn = np.interp(tm, truth["t"], truth[f"x{leader}"] - truth["x1"])
-        de = np.interp(tm, truth["t"], truth[f"y{leader}"] - truth["y1"])
-        ranges["true_range"][sel] = np.hypot(dn, de)
 
 
 class Simulation:
@@ -194,31 +135,10 @@ class Simulation:
         )
 
 
-def score(res: RunResult, lm: LoadedMission, wall: float, **counters: float) -> dict:
-    """The metrics of a run, the same for both shells: formation errors from ground truth,
-    range statistics from the follower's range log, plus the shell's own ``counters``."""
-    m = lm.mission
-    out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria)
-    r = res.ranges
-    sim_s = float(res.truth["t"][-1])
-    out.update(
-        ranges_ok=len(r),
-        outliers_rejected=int(np.sum(r["accepted"] == 0)),
-        range_latency_mean=float(np.mean(r["t"] - r["t_mid"])) if len(r) else math.nan,
-        range_error_rms=float(np.sqrt(np.mean((r["range"] - r["true_range"]) ** 2)))
-        if len(r) else math.nan,
-        sim_seconds=sim_s,
-        wall_seconds=wall,
-        real_time_factor=sim_s / wall if wall > 0 else math.inf,
-        **counters,
-    )
-    return out
-
-
 def simulate_mission(
     path: str, seed: int | None = None, overrides: dict | None = None
 ) -> RunResult:
     """Load ``path`` (with ``overrides`` merged into its TOML tables) and run it."""
-    from .mission import load_mission
+    from sitl.mission import load_mission
 
     return Simulation(load_mission(path, seed=seed, overrides=overrides)).run()

@@ -12,13 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from medusa_onboard.angles import wrap_pi
-from medusa_onboard.core_io import NavSample, RadioMessage
-from medusa_onboard.paths import Path
-
-from .channel import AcousticChannel
-from .dynamics import MedusaDynamics
-from .mission import Mission
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.guidance.paths import Path
+from medusa_onboard.roles.core_io import NavSample, RadioMessage
+from sitl.mission import LoadedMission, Mission
+from sitl.physics.channel import AcousticChannel
+from sitl.physics.dynamics import MedusaDynamics
 
 FOLLOWER = 1
 LEADERS = (2, 3)
@@ -147,3 +146,32 @@ class World:
 
 
 TRUTH_COLUMNS = ["t"] + [f"{k}{i}" for i in VEHICLES for k in ("x", "y", "psi", "u")]
+
+
+SQRT3_2 = math.sqrt(3.0) / 2.0
+
+
+def start_poses(lm: LoadedMission, centre: Path) -> dict[int, tuple[float, float, float]]:
+    """Initial (x, y, psi) of each vehicle: leaders abreast at the path start, the follower
+    at its goal plus the mission's (and seeded random) offsets."""
+    m = lm.mission
+    d = m.formation.d
+    n0, e0 = centre.point(0.0)
+    h = centre.heading(0.0)
+    ch, sh = math.cos(h), math.sin(h)
+    poses = {}
+    for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True):
+        poses[i] = (n0 - sh * lat, e0 + ch * lat, h)
+    st = m.follower.start
+    along = -SQRT3_2 * d + st.along
+    lateral = st.lateral
+    dpsi = st.heading_deg * DEG
+    if st.random_offset_max > 0 or st.random_heading_max_deg > 0:
+        rng = np.random.default_rng(Seeds.from_seed(m.seed).start)
+        rad = st.random_offset_max * math.sqrt(rng.random())
+        ang = 2 * math.pi * rng.random()
+        along += rad * math.cos(ang)
+        lateral += rad * math.sin(ang)
+        dpsi += st.random_heading_max_deg * DEG * (2 * rng.random() - 1)
+    poses[FOLLOWER] = (n0 + ch * along - sh * lateral, e0 + sh * along + ch * lateral, h + dpsi)
+    return poses

@@ -8,8 +8,8 @@ import statistics
 import pytest
 from pydantic import ValidationError
 
-from medusa_onboard.messages import AcousticCodec, RangeReply
-from sitl.channel import AcousticChannel, ChannelConfig, Delivery
+from medusa_onboard.acoustics.messages import AcousticCodec, RangeReply
+from sitl.physics.channel import AcousticChannel, ChannelConfig, Delivery
 
 C = 1500.0
 FRAME = bytes(range(1, 16))  # 15 bytes: 0.24 s of airtime at the default 500 bit/s

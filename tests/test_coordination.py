@@ -7,10 +7,10 @@ import random
 
 import pytest
 
-from medusa_onboard.angles import wrap_pi
-from medusa_onboard.coordination import CoordinationGains, Coordinator
-from medusa_onboard.path_following import PathFollower, PathFollowingGains
-from medusa_onboard.paths import lawnmower
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
+from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
+from medusa_onboard.guidance.paths import lawnmower
 
 D = 13.0
 V_D = 0.5

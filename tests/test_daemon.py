@@ -1,8 +1,8 @@
 """The onboard daemon as a real process against a world played by the test, on loopback.
 
-The test is the world: HIL links (``sitl.hil_world.HilWorldLink``), the acoustic link server
-with a real noise-free ``AcousticChannel``, and a socket on the radio relay's port. The
-vehicles do not move (no physics), so a range must equal the distance set here.
+The test is the world: HIL links (``sitl.multiprocess.hil_world.HilWorldLink``), the
+acoustic link server with a real noise-free ``AcousticChannel``, and a socket on the radio
+relay's port. The vehicles do not move (no physics), so a range must equal the distance set here.
 """
 
 from __future__ import annotations
@@ -25,17 +25,18 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from medusa_onboard import daemon
+from medusa_onboard.common.geo import LocalFrame
+from medusa_onboard.daemon import app as daemon
+from medusa_onboard.daemon.logs import read_tlog
+from medusa_onboard.daemon.vehicle_config import load_vehicle_config
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.dialect.install import install
-from medusa_onboard.geo import LocalFrame
-from medusa_onboard.tlog import read_tlog
-from medusa_onboard.vehicle.base import MavParser, pack
-from medusa_onboard.vehicle.hil import hil_ports
-from medusa_onboard.vehicle_config import load_vehicle_config, sim_ports
-from sitl.acoustic_link import AcousticLinkServer
-from sitl.channel import AcousticChannel, ChannelConfig
-from sitl.hil_world import HilWorldLink
+from medusa_onboard.links.sim_ports import sim_ports
+from medusa_onboard.links.vehicle.base import MavParser, pack
+from medusa_onboard.links.vehicle.hil import hil_ports
+from sitl.multiprocess.acoustic_link import AcousticLinkServer
+from sitl.multiprocess.hil_world import HilWorldLink
+from sitl.physics.channel import AcousticChannel, ChannelConfig
 
 SACT = mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET
 REPO = Path(__file__).resolve().parents[1]
@@ -643,7 +644,8 @@ def test_runs_whose_bases_differ_by_100_never_share_a_port(b1: int, gap: int) ->
 
 
 def test_estimate_columns_are_the_simulators() -> None:
-    from sitl.simulate import ESTIMATE_COLUMNS, RANGE_COLUMNS
+    from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
+    from sitl.results.scoring import RANGE_COLUMNS
 
     assert daemon.ESTIMATE_COLUMNS == ESTIMATE_COLUMNS
     assert [c for c in RANGE_COLUMNS if c != "true_range"] == daemon.RANGE_COLUMNS

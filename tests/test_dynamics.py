@@ -1,4 +1,4 @@
-"""Behaviour of the MEDUSA 3-DOF world model (sitl.dynamics)."""
+"""Behaviour of the MEDUSA 3-DOF world model (sitl.physics.dynamics)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import random
 
 import pytest
 
-from medusa_onboard.vehicle_model import Thrusters, VehicleModel
-from sitl.dynamics import MedusaDynamics
+from medusa_onboard.control.vehicle_model import Thrusters, VehicleModel
+from sitl.physics.dynamics import MedusaDynamics
 
 MODEL = VehicleModel()
 DT = 0.01

@@ -4,13 +4,13 @@ import math
 
 import pytest
 
-from medusa_onboard.formation import (
+from medusa_onboard.control.formation import (
     FormationController,
     FormationGains,
     formation_errors,
     heading_offset,
 )
-from medusa_onboard.heading_estimator import interior_angles, range_only_heading
+from medusa_onboard.estimation.heading_estimator import interior_angles, range_only_heading
 
 D = 13.0
 

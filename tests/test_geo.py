@@ -1,4 +1,4 @@
-"""Local NED <-> WGS-84 conversions (medusa_onboard.geo)."""
+"""Local NED <-> WGS-84 conversions (medusa_onboard.common.geo)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from medusa_onboard.config import ConfigError, validate
-from medusa_onboard.geo import WGS84_A, WGS84_E2, GeoOrigin, LocalFrame
+from medusa_onboard.common.config import ConfigError, validate
+from medusa_onboard.common.geo import WGS84_A, WGS84_E2, GeoOrigin, LocalFrame
 
 FRAME = LocalFrame()
 

@@ -14,10 +14,10 @@ from collections.abc import Callable
 import pytest
 from pydantic import ValidationError
 
-from medusa_onboard.angles import wrap_pi
-from medusa_onboard.inner_loops import InnerLoopGains, InnerLoops, allocate
-from medusa_onboard.vehicle_model import Thrusters, VehicleModel
-from sitl.dynamics import MedusaDynamics
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops, allocate
+from medusa_onboard.control.vehicle_model import Thrusters, VehicleModel
+from sitl.physics.dynamics import MedusaDynamics
 
 MODEL = VehicleModel()
 TH = MODEL.thrusters

@@ -8,10 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from medusa_onboard import messages as mm
-from medusa_onboard.angles import wrap_pi
-from medusa_onboard.dialect import medusa as m
-from medusa_onboard.messages import (
+from medusa_onboard.acoustics import messages as mm
+from medusa_onboard.acoustics.messages import (
     HEADING_STEP,
     AcousticCodec,
     RangePing,
@@ -19,11 +17,13 @@ from medusa_onboard.messages import (
     byte_to_heading,
     heading_to_byte,
 )
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.dialect import medusa as m
 
 HALF_STEP = HEADING_STEP / 2.0
 
 # Deterministic property tests: MAVLink's CRC-16 lets ~2**-16 of length-byte corruptions
-# through (see medusa_onboard.messages), so a random search could, very rarely, stumble on
+# through (see medusa_onboard.acoustics.messages), so a random search could, very rarely, stumble on
 # one; derandomizing keeps the suite reproducible.
 PROPERTY = settings(derandomize=True, max_examples=300, deadline=None)
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from medusa_onboard.config import ConfigError
+from medusa_onboard.common.config import ConfigError
 from sitl.mission import load_mission
 
 MINIMAL = """

@@ -15,9 +15,9 @@ from typing import Any
 
 import pytest
 
-from medusa_onboard.clock import MonotonicClock
-from medusa_onboard.modem import CanModemConfig, ReceivedPacket, make_driver
-from medusa_onboard.modem.can import LOOPBACK_MULTICAST_GROUP, CanModem
+from medusa_onboard.common.clock import MonotonicClock
+from medusa_onboard.links.modem import CanModemConfig, ReceivedPacket, make_driver
+from medusa_onboard.links.modem.can import LOOPBACK_MULTICAST_GROUP, CanModem
 
 REPO = Path(__file__).resolve().parents[1]
 _channels = itertools.count()
@@ -125,8 +125,8 @@ def test_udp_multicast_config_refuses_to_leave_the_host() -> None:
 
 ECHO = """
 import asyncio, sys
-from medusa_onboard.clock import MonotonicClock
-from medusa_onboard.modem import CanModemConfig, make_driver
+from medusa_onboard.common.clock import MonotonicClock
+from medusa_onboard.links.modem import CanModemConfig, make_driver
 
 async def main():
     drv = make_driver(CanModemConfig.model_validate_json(sys.argv[1]), MonotonicClock(), 2)

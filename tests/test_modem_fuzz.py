@@ -3,7 +3,7 @@ valid frames, through the serial driver over a pty and straight into AcousticCod
 
 Properties: no exception escapes, every byte comes out of the driver in exactly one
 packet (in order), and no message is decoded that was not encoded. MAVLink's CRC-16 lets
-about 2**-16 of length-byte corruptions through (see medusa_onboard.messages), so the
+about 2**-16 of length-byte corruptions through (see medusa_onboard.acoustics.messages), so the
 searches are derandomized to keep the suite reproducible.
 """
 
@@ -19,10 +19,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from medusa_onboard.clock import MonotonicClock
-from medusa_onboard.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.modem import SerialModemConfig
-from medusa_onboard.modem.serial import SerialModem
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
+from medusa_onboard.common.clock import MonotonicClock
+from medusa_onboard.links.modem import SerialModemConfig
+from medusa_onboard.links.modem.serial import SerialModem
 
 
 def _pool() -> tuple[list[bytes], frozenset[RangePing | RangeReply]]:

@@ -11,10 +11,10 @@ from typing import Any
 
 import pytest
 
-from medusa_onboard.clock import MonotonicClock
-from medusa_onboard.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.modem import ReceivedPacket, SerialModemConfig, make_driver
-from medusa_onboard.modem.serial import MavlinkPacketizer, SerialModem
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
+from medusa_onboard.common.clock import MonotonicClock
+from medusa_onboard.links.modem import ReceivedPacket, SerialModemConfig, make_driver
+from medusa_onboard.links.modem.serial import MavlinkPacketizer, SerialModem
 
 GAP = 0.05  # inter-byte gap used by these tests [s]
 SLACK = 0.15  # timing tolerance [s]: this VM stalls a process for up to ~100 ms at times
@@ -375,9 +375,9 @@ def test_open_of_a_missing_port_does_not_raise_and_retries(tmp_path: Path) -> No
 def test_modem_config_union_defaults_and_validation() -> None:
     from pydantic import ValidationError
 
-    from medusa_onboard.modem import CanModemConfig, SimulatedModemConfig, parse_modem_config
-    from medusa_onboard.modem.can import CanModem
-    from medusa_onboard.modem.simulated import SimulatedModem
+    from medusa_onboard.links.modem import CanModemConfig, SimulatedModemConfig, parse_modem_config
+    from medusa_onboard.links.modem.can import CanModem
+    from medusa_onboard.links.modem.simulated import SimulatedModem
 
     slow = parse_modem_config({"kind": "serial", "port": "/dev/ttyX", "bit_rate": 300})
     assert isinstance(slow, SerialModemConfig)

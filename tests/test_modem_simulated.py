@@ -11,12 +11,12 @@ from typing import Any
 
 import pytest
 
-from medusa_onboard.clock import LockstepClock
-from medusa_onboard.messages import AcousticCodec, RangePing
-from medusa_onboard.modem import SimulatedModemConfig
-from medusa_onboard.modem.simulated import SimulatedModem
-from sitl.acoustic_link import AcousticLinkServer
-from sitl.channel import AcousticChannel, ChannelConfig, Delivery
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
+from medusa_onboard.common.clock import LockstepClock
+from medusa_onboard.links.modem import SimulatedModemConfig
+from medusa_onboard.links.modem.simulated import SimulatedModem
+from sitl.multiprocess.acoustic_link import AcousticLinkServer
+from sitl.physics.channel import AcousticChannel, ChannelConfig, Delivery
 
 DT = 0.1  # lockstep sensor period [s]
 POS = {1: (0.0, 0.0), 2: (150.0, 0.0), 3: (0.0, 300.0)}  # NED [m]

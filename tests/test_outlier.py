@@ -1,6 +1,6 @@
 import numpy as np
 
-from medusa_onboard.outlier import OutlierConfig, SlidingWindowOutlierFilter
+from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 
 
 def test_rejects_multipath_long_ranges_and_keeps_good_ones():

@@ -7,14 +7,14 @@ from dataclasses import dataclass
 
 import pytest
 
-from medusa_onboard.angles import wrap_pi
-from medusa_onboard.path_following import (
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.guidance.path_following import (
     PathFollower,
     PathFollowingGains,
     PathFollowingOutput,
     offset_speed,
 )
-from medusa_onboard.paths import Line, Path, lawnmower
+from medusa_onboard.guidance.paths import Line, Path, lawnmower
 
 D = 13.0
 V_F = 0.5

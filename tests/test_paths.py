@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from medusa_onboard.config import ConfigError, validate
-from medusa_onboard.paths import (
+from medusa_onboard.common.config import ConfigError, validate
+from medusa_onboard.guidance.paths import (
     Arc,
     LawnmowerConfig,
     Line,

@@ -8,10 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from medusa_onboard.core_io import RadioMessage
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.radio import RadioLink, encode_coordination, time_to_usec
-from medusa_onboard.vehicle.base import pack
+from medusa_onboard.links.radio import RadioLink, encode_coordination, time_to_usec
+from medusa_onboard.links.vehicle.base import pack
+from medusa_onboard.roles.core_io import RadioMessage
 
 
 def _free_port() -> int:

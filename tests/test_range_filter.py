@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from medusa_onboard.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
 
 
 def test_tracks_a_linearly_changing_range_and_its_rate():

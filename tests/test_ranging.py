@@ -1,7 +1,12 @@
 import pytest
 
-from medusa_onboard.messages import RangePing, RangeReply
-from medusa_onboard.ranging import RangingConfig, RangingMaster, RangingResponder, two_way_range
+from medusa_onboard.acoustics.messages import RangePing, RangeReply
+from medusa_onboard.acoustics.ranging import (
+    RangingConfig,
+    RangingMaster,
+    RangingResponder,
+    two_way_range,
+)
 
 CFG = RangingConfig(leaders=(2, 3), slot=2.0, turnaround=0.4, reply_timeout=1.9)
 C = CFG.sound_speed

@@ -7,10 +7,10 @@ import asyncio
 import math
 import os
 
-from medusa_onboard.clock import MonotonicClock
-from medusa_onboard.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.modem import CanModemConfig, make_driver
-from medusa_onboard.ranging import RangingConfig, RangingMaster, RangingResponder
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
+from medusa_onboard.acoustics.ranging import RangingConfig, RangingMaster, RangingResponder
+from medusa_onboard.common.clock import MonotonicClock
+from medusa_onboard.links.modem import CanModemConfig, make_driver
 
 CFG = RangingConfig(leaders=(2,), slot=1.0, turnaround=0.3, reply_timeout=0.9)
 

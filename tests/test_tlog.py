@@ -13,10 +13,10 @@ from pathlib import Path
 import pymavlink
 import pytest
 
+from medusa_onboard.daemon.logs import CsvLog, JsonLinesHandler, TlogStats, TlogWriter, read_tlog
 from medusa_onboard.dialect import install as dialect_install
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.tlog import CsvLog, JsonLinesHandler, TlogStats, TlogWriter, read_tlog
-from medusa_onboard.vehicle.base import pack
+from medusa_onboard.links.vehicle.base import pack
 
 T0 = 1_700_000_000_000_000  # us since the Unix epoch (2023-11-14)
 

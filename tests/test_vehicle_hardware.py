@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from medusa_onboard.clock import Clock, MonotonicClock
-from medusa_onboard.config import ConfigError, validate
+from medusa_onboard.common.clock import Clock, MonotonicClock
+from medusa_onboard.common.config import ConfigError, validate
+from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.geo import LocalFrame
-from medusa_onboard.vehicle.base import MavParser, pack
-from medusa_onboard.vehicle.hardware import HardwareConfig, HardwareVehicle
+from medusa_onboard.links.vehicle.base import MavParser, pack
+from medusa_onboard.links.vehicle.hardware import HardwareConfig, HardwareVehicle
 
 FRAME = LocalFrame()
 SAC = mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET

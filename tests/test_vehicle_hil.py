@@ -11,12 +11,11 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 import pytest
 from pydantic import TypeAdapter, ValidationError
 
-from medusa_onboard.clock import LockstepClock, MonotonicClock
-from medusa_onboard.core_io import NavSample
+from medusa_onboard.common.clock import LockstepClock, MonotonicClock
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.vehicle import HardwareVehicle, VehicleConfig, make_vehicle
-from medusa_onboard.vehicle.base import pack
-from medusa_onboard.vehicle.hil import (
+from medusa_onboard.links.vehicle import HardwareVehicle, VehicleConfig, make_vehicle
+from medusa_onboard.links.vehicle.base import pack
+from medusa_onboard.links.vehicle.hil import (
     HilConfig,
     HilVehicle,
     heading_to_mag,
@@ -25,7 +24,8 @@ from medusa_onboard.vehicle.hil import (
     pressure_to_surge,
     surge_to_pressure,
 )
-from sitl.hil_world import ActuatorAnswer, HilWorldLink
+from medusa_onboard.roles.core_io import NavSample
+from sitl.multiprocess.hil_world import ActuatorAnswer, HilWorldLink
 
 F32 = 1e-6  # float32 round trip of O(1) values, relative
 

@@ -25,7 +25,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from .generate import PY_PATH, XML_PATH
+from medusa_onboard.dialect.generate import PY_PATH, XML_PATH
 
 
 def target_dir() -> Path:

@@ -1,0 +1,357 @@
+"""Transport-neutral acoustic messages and their MAVLink 2 encoding.
+
+The acoustic link carries two messages of the ``medusa`` dialect (``dialect/medusa.xml``):
+``MEDUSA_RANGE_PING`` (follower -> one leader) and ``MEDUSA_RANGE_REPLY`` (leader -> pinger,
+with the leader's heading in one byte). The application sees them as the frozen dataclasses
+:class:`RangePing` and :class:`RangeReply`; :class:`AcousticCodec` turns them into unsigned
+MAVLink 2 frames (14 and at most 15 bytes) and parses received modem *packets*.
+
+Parsing is packet-oriented. A modem hands over one packet at a time; each packet is parsed
+on its own, from a fresh state, so garbage costs only the packet it arrived in (a
+byte-stream parser can swallow following frames while it resynchronises). The parser is a
+small MAVLink 2 frame splitter written here rather than pymavlink's ``MAVLink`` stream
+parser: it scans for the start marker, checks the CRC-16/MCRF4XX with the ``CRC_EXTRA`` of
+the generated dialect (so it also recognises every ``common.xml`` message), and resumes one
+byte after any candidate that fails, so a valid frame behind garbage in the same packet is
+still found. It keeps no parser state between packets, accounts for every dropped frame
+and byte by reason (:class:`ParseStats`), and costs about 2 us per good frame (a fresh
+pymavlink parser per packet costs about 8 us). Headers, message ids, CRC extras and
+payload layouts all come from the generated ``medusa.py``; the tests check our frames
+against pymavlink's encoder and parser byte for byte.
+
+Residual risk: MAVLink's CRC-16 catches every error of 1 to 3 flipped bits within the
+frame it covers, but a flip in the *length* byte moves where the CRC is read, and such a
+frame passes with probability about 2**-16. Measured here: 1 false accept in 2.3 million
+single-bit flips of random ping/reply frames, none in 200,000 frames each with 2, 3, 4 or
+8 flipped bits. Downstream outlier rejection must tolerate the rare bogus message.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Collection
+from dataclasses import dataclass, fields
+
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.dialect import medusa as _dialect
+
+try:  # Rust CRC shipped as an optional pymavlink dependency; ~10x faster than pure Python
+    from fastcrc.crc16 import mcrf4xx as _fast_crc
+except ImportError:  # pragma: no cover - exercised only where fastcrc is missing
+    _fast_crc = None
+
+HEADING_STEP = 2.0 * math.pi / 256.0
+"""Resolution of the heading byte: 360/256 deg = 1.40625 deg, in radians."""
+
+_STX = 0xFD  # MAVLink 2 start-of-frame marker
+_HEADER_LEN = 10  # STX, len, incompat, compat, seq, sysid, compid, msgid (3 bytes LE)
+_CRC_LEN = 2
+_SIGNATURE_LEN = 13
+_IFLAG_SIGNED = 0x01
+_MIN_FRAME = _HEADER_LEN + _CRC_LEN  # senders keep >= 1 payload byte; 0 is still parseable
+
+_PING = _dialect.MAVLink_medusa_range_ping_message
+_REPLY = _dialect.MAVLink_medusa_range_reply_message
+PING_MSGID: int = _PING.id
+REPLY_MSGID: int = _REPLY.id
+
+_CRC_EXTRA: dict[int, bytes] = {
+    mid: bytes((cls.crc_extra,)) for mid, cls in _dialect.mavlink_map.items()
+}
+
+
+def _make_crc_table() -> tuple[int, ...]:
+    table = []
+    for i in range(256):
+        crc = i
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC_TABLE = _make_crc_table()
+
+
+def _crc_py(data: bytes, crc: int = 0xFFFF) -> int:
+    table = _CRC_TABLE
+    for b in data:
+        crc = (crc >> 8) ^ table[(crc ^ b) & 0xFF]
+    return crc
+
+
+def _crc(data: bytes, crc_extra: bytes) -> int:
+    """MAVLink CRC-16/MCRF4XX of ``data`` (a frame without its start marker, up to the end of
+    the payload) followed by the message's CRC_EXTRA byte."""
+    if _fast_crc is not None:
+        return _fast_crc(crc_extra, _fast_crc(data))
+    return _crc_py(crc_extra, _crc_py(data))
+
+
+def heading_to_byte(psi: float) -> int:
+    """Heading psi (rad, NED: 0 = north, clockwise positive, any value) -> byte 0..255.
+
+    Rounded to the nearest 360/256 deg step (halves round up) and wrapped, so the error of
+    ``byte_to_heading(heading_to_byte(psi))`` is at most half a step (0.703 deg).
+    Raises ValueError for a non-finite angle.
+    """
+    if not math.isfinite(psi):
+        raise ValueError(f"heading must be finite, got {psi!r}")
+    return math.floor(psi / HEADING_STEP + 0.5) % 256
+
+
+def byte_to_heading(b: int) -> float:
+    """Heading byte 0..255 -> heading in rad, NED, wrapped to [-pi, pi) (128 -> -pi)."""
+    if not 0 <= b <= 255:
+        raise ValueError(f"heading byte must be in 0..255, got {b!r}")
+    return wrap_pi(b * HEADING_STEP)
+
+
+@dataclass(frozen=True, slots=True)
+class RangePing:
+    """Two-way ranging request from node ``src`` to node ``target`` (MAVLink system ids).
+
+    ``seq`` (0..255) is the ranging sequence number, echoed by the reply; it is independent
+    of the MAVLink packet sequence of the frame that carries the message.
+    """
+
+    src: int
+    target: int
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class RangeReply:
+    """Answer of ``src`` to the ping ``seq`` of ``target``, with ``src``'s heading.
+
+    ``heading`` is in rad (NED, 0 = north, clockwise), as decoded from the 1-byte field:
+    within half a step (0.703 deg) of the sender's heading, wrapped to [-pi, pi).
+    """
+
+    src: int
+    target: int
+    seq: int
+    heading: float
+
+
+AcousticMessage = RangePing | RangeReply
+
+
+@dataclass(slots=True)
+class ParseStats:
+    """Counters kept by :class:`AcousticCodec`, one increment per event.
+
+    packets         calls to ``decode``
+    frames_ok       frames returned as messages
+    bad_crc         complete frames (known message id) whose CRC fails
+    truncated       frames cut short: header or declared length runs past the packet end
+                    or into the next valid frame
+    unknown_msgid   frames with a valid CRC but a message other than ours (e.g. a
+                    ``common.xml`` HEARTBEAT), or complete frames with an id not in the dialect
+    unknown_system  valid frames from a system id not in ``known_systems``
+    duplicates      valid frames with the same source and MAVLink packet seq as the last
+                    accepted frame from that source (a modem retransmission)
+    garbage_bytes   bytes that belong to no frame candidate at all
+    own_echo        valid frames carrying our own system id (our transmission heard back)
+    signed          valid signed frames: dropped, the acoustic link is unsigned by design
+    internal_errors packets abandoned after an unexpected exception (should stay 0)
+    """
+
+    packets: int = 0
+    frames_ok: int = 0
+    bad_crc: int = 0
+    truncated: int = 0
+    unknown_msgid: int = 0
+    unknown_system: int = 0
+    duplicates: int = 0
+    garbage_bytes: int = 0
+    own_echo: int = 0
+    signed: int = 0
+    internal_errors: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """The counters by name, e.g. for a link report or telemetry."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+_PING_IDX = tuple(_PING.ordered_fieldnames.index(n) for n in ("target_system", "seq"))
+_REPLY_IDX = tuple(_REPLY.ordered_fieldnames.index(n) for n in ("target_system", "seq", "heading"))
+_PING_SIZE = _PING.unpacker.size
+_REPLY_SIZE = _REPLY.unpacker.size
+_HEADER = struct.Struct("<BBBBBBBHB")  # msgid as 16-bit low part + 8-bit high part
+
+
+class AcousticCodec:
+    """One per vehicle. Encodes outgoing messages as MAVLink 2 frames (own sysid, component
+    id, MAVLink packet sequence incrementing) and parses received *packets*.
+
+    ``known_systems`` are the system ids whose frames are accepted (our own id is always
+    rejected as an echo, whether listed or not). ``decode`` returns every valid message from
+    a known system, whoever it is addressed to: filtering on ``target`` is the caller's job.
+    """
+
+    def __init__(self, sysid: int, known_systems: Collection[int], compid: int = 1) -> None:
+        if not 1 <= sysid <= 255:
+            raise ValueError(f"sysid must be in 1..255, got {sysid}")
+        if not 0 <= compid <= 255:
+            raise ValueError(f"compid must be in 0..255, got {compid}")
+        self.sysid = sysid
+        self.compid = compid
+        self.known_systems = frozenset(known_systems)
+        self.stats = ParseStats()
+        self._tx_seq = 0
+        self._last_rx_seq: dict[int, int] = {}
+
+    # ------------------------------------------------------------------ encoding
+    def encode(self, msg: RangePing | RangeReply) -> bytes:
+        """One unsigned MAVLink 2 frame for ``msg`` (14 bytes for a ping, at most 15 for a reply).
+
+        ``msg.src`` must be our sysid. Each call uses the next MAVLink packet sequence number
+        (0, 1, ... 255, 0, ...). Raises ValueError for out-of-range fields.
+        """
+        if msg.src != self.sysid:
+            raise ValueError(f"message src {msg.src} is not this codec's sysid {self.sysid}")
+        if type(msg) is RangePing:
+            cls, size, idx = _PING, _PING_SIZE, _PING_IDX
+            values = [msg.target, msg.seq]
+        elif type(msg) is RangeReply:
+            cls, size, idx = _REPLY, _REPLY_SIZE, _REPLY_IDX
+            values = [msg.target, msg.seq, heading_to_byte(msg.heading)]
+        else:
+            raise TypeError(f"cannot encode {type(msg).__name__}")
+        ordered = [0] * size
+        for i, v in zip(idx, values, strict=True):
+            if not 0 <= v <= 255:
+                raise ValueError(f"{type(msg).__name__} field out of 0..255: {v!r}")
+            ordered[i] = v
+        payload = cls.unpacker.pack(*ordered)
+        plen = len(payload)
+        while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 trailing-zero truncation
+            plen -= 1
+        msgid = cls.id
+        header = _HEADER.pack(
+            _STX, plen, 0, 0, self._tx_seq, self.sysid, self.compid, msgid & 0xFFFF, msgid >> 16
+        )
+        self._tx_seq = (self._tx_seq + 1) & 0xFF
+        body = header + payload[:plen]
+        crc = _crc(body[1:], _CRC_EXTRA[msgid])
+        return body + bytes((crc & 0xFF, crc >> 8))
+
+    # ------------------------------------------------------------------ decoding
+    def decode(self, packet: bytes) -> list[RangePing | RangeReply]:
+        """Parse one received packet (any bytes) into messages; never raises.
+
+        The packet may hold several concatenated frames, with garbage anywhere. Dropped
+        frames and bytes are counted in :attr:`stats`.
+        """
+        st = self.stats
+        st.packets += 1
+        out: list[RangePing | RangeReply] = []
+        try:
+            self._decode_into(bytes(packet), out)
+        except Exception:  # defensive: a parser bug must not take the vehicle down
+            st.internal_errors += 1
+        return out
+
+    def _decode_into(self, buf: bytes, out: list[RangePing | RangeReply]) -> None:
+        n = len(buf)
+        i = buf.find(_STX)
+        gap_start = 0  # start of the bytes not yet explained by a CRC-valid frame
+        while 0 <= i <= n - _MIN_FRAME:
+            flags = buf[i + 2]
+            if flags & ~_IFLAG_SIGNED:  # unknown incompatibility flag: not a frame we parse
+                i = buf.find(_STX, i + 1)
+                continue
+            msgid = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
+            crc_extra = _CRC_EXTRA.get(msgid)
+            end = i + _HEADER_LEN + buf[i + 1]  # end of payload = start of CRC
+            frame_end = end + _CRC_LEN + (_SIGNATURE_LEN if flags else 0)
+            if (
+                crc_extra is None
+                or frame_end > n
+                or _crc(buf[i + 1 : end], crc_extra) != buf[end] | buf[end + 1] << 8
+            ):
+                i = buf.find(_STX, i + 1)
+                continue
+            if gap_start < i:
+                self._account_gap(buf, gap_start, i)
+            self._accept(buf, i, end, flags, msgid, out)
+            gap_start = i = frame_end
+            if i < n:
+                i = buf.find(_STX, i)
+        if gap_start < n:
+            self._account_gap(buf, gap_start, n)
+
+    def _accept(
+        self, buf: bytes, i: int, end: int, flags: int, msgid: int, out: list[AcousticMessage]
+    ) -> None:
+        """Classify a CRC-valid frame ``buf[i:...]``; append its message if it passes."""
+        st = self.stats
+        if msgid == PING_MSGID:
+            cls, size = _PING, _PING_SIZE
+        elif msgid == REPLY_MSGID:
+            cls, size = _REPLY, _REPLY_SIZE
+        else:
+            st.unknown_msgid += 1
+            return
+        if flags:
+            st.signed += 1
+            return
+        src = buf[i + 5]
+        if src == self.sysid:
+            st.own_echo += 1
+            return
+        if src not in self.known_systems:
+            st.unknown_system += 1
+            return
+        seq = buf[i + 4]
+        if self._last_rx_seq.get(src) == seq:
+            st.duplicates += 1
+            return
+        self._last_rx_seq[src] = seq
+        payload = buf[i + _HEADER_LEN : end]
+        if len(payload) < size:  # undo trailing-zero truncation
+            payload += bytes(size - len(payload))
+        v = cls.unpacker.unpack_from(payload)
+        if cls is _PING:
+            out.append(RangePing(src, v[_PING_IDX[0]], v[_PING_IDX[1]]))
+        else:
+            a, b, c = _REPLY_IDX
+            out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c])))
+        st.frames_ok += 1
+
+    def _account_gap(self, buf: bytes, start: int, stop: int) -> None:
+        """Attribute the bytes ``buf[start:stop]`` that hold no valid frame to drop reasons.
+
+        Each frame start marker with a plausible header is one dropped frame: ``truncated``
+        if its declared length runs past ``stop`` (packet end or next valid frame), else
+        ``bad_crc`` (known id) or ``unknown_msgid``; its bytes are then skipped. All other
+        bytes count as ``garbage_bytes``.
+        """
+        st = self.stats
+        i = start
+        while i < stop:
+            j = buf.find(_STX, i, stop)
+            if j < 0:
+                st.garbage_bytes += stop - i
+                return
+            st.garbage_bytes += j - i
+            if j + 3 > stop:  # not even the flags byte left: a frame cut right after it began
+                st.truncated += 1
+                return
+            flags = buf[j + 2]
+            if flags & ~_IFLAG_SIGNED:
+                st.garbage_bytes += 1
+                i = j + 1
+                continue
+            frame_end = j + _HEADER_LEN + buf[j + 1] + _CRC_LEN + (_SIGNATURE_LEN if flags else 0)
+            if j + _HEADER_LEN > stop or frame_end > stop:
+                st.truncated += 1
+                return
+            msgid = buf[j + 7] | buf[j + 8] << 8 | buf[j + 9] << 16
+            if msgid in _CRC_EXTRA:
+                st.bad_crc += 1
+            else:
+                st.unknown_msgid += 1
+            i = frame_end

@@ -1,0 +1,7 @@
+"""``python -m medusa_onboard.daemon``: the same as the ``medusa-onboard`` console script."""
+
+import sys
+
+from medusa_onboard.daemon.app import main
+
+sys.exit(main())

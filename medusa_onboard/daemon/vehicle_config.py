@@ -1,0 +1,403 @@
+"""Per-vehicle configuration of the onboard daemon (``configs/vehicles/NAME.toml``).
+
+One file per vehicle: who it is (``sysid``, ``role``), the default mission (a path relative
+to the file), the geographic origin of the local frame, the daemon's timeouts, and one
+table per *profile* selecting the link implementations, as DUNE does::
+
+    [profile.sim]                      # SITL: lockstep with the world process
+    vehicle = { kind = "hil" }         # medusa_onboard.links.vehicle.HilConfig (base_port = B)
+    modem = { kind = "simulated" }     # medusa_onboard.links.modem.SimulatedModemConfig
+    radio = { kind = "relay" }         # leaders: the world's radio relay
+    gcs = { port = 14550 }             # GcsConfig
+
+    [profile.hardware]
+    vehicle = { kind = "hardware", port = "/dev/ttyUSB0" }   # HardwareConfig
+    modem = { kind = "serial", port = "/dev/ttyUSB1" }       # SerialModemConfig or CAN
+    radio = { kind = "udp", peers = ["192.168.1.3:14583"] }  # the other leader(s)
+    gcs = { host = "192.168.1.10", bind_host = "0.0.0.0" }
+
+:func:`load_vehicle_config` validates the file (every profile in it, so a typo in the
+profile not selected is caught too), then resolves the selected profile into
+:class:`DaemonSettings`: concrete endpoints, with the sim profile's UDP ports derived from
+the run's base port by :func:`sim_ports`. Errors are
+:class:`~medusa_onboard.common.config.ConfigError` naming the file, the dotted key and the reason.
+
+The SITL port layout is :mod:`medusa_onboard.links.sim_ports`.
+
+The simulated modem binds an ephemeral port (the world learns it from the modem's hello).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal, NamedTuple
+
+from pydantic import Field, ValidationError, ValidationInfo, field_validator
+
+from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
+from medusa_onboard.common.geo import GeoOrigin
+from medusa_onboard.links.modem import (
+    CanModemConfig,
+    SerialModemConfig,
+    SimulatedModemConfig,
+    parse_modem_config,
+)
+from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
+from medusa_onboard.links.vehicle import HardwareConfig, HilConfig
+from medusa_onboard.roles.plan import FOLLOWER, LEADERS
+
+SIM, HARDWARE = "sim", "hardware"
+PROFILES = (SIM, HARDWARE)
+
+Endpoint = tuple[str, int]
+
+
+def parse_endpoint(text: str) -> Endpoint:
+    """``"host:port"`` (IPv4 address or name) -> (host, port); raises ValueError."""
+    host, sep, port_s = text.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"endpoint {text!r} is not 'host:port'")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ValueError(f"endpoint {text!r}: port is not an integer") from None
+    if not 1 <= port <= 65535:
+        raise ValueError(f"endpoint {text!r}: port must be in 1..65535")
+    return host, port
+
+
+# ---------------------------------------------------------------------- sections
+class RelayRadioConfig(Model):
+    """Sim profile: the surface radio goes through the world's relay (B + 3), which applies
+    the mission's radio latency and loss; we bind B + 10 sysid + 3 on loopback."""
+
+    kind: Literal["relay"] = "relay"
+
+
+class UdpRadioConfig(Model):
+    """Hardware profile: MEDUSA_COORDINATION datagrams straight to the other leader(s)."""
+
+    kind: Literal["udp"] = "udp"
+    bind_host: str = Field("0.0.0.0", min_length=1, description="address we bind")
+    bind_port: int = Field(14583, ge=1, le=65535, description="UDP port we bind")
+    peers: tuple[str, ...] = Field(
+        ..., min_length=1, description="'host:port' of every other leader's radio"
+    )
+
+    @field_validator("peers")
+    @classmethod
+    def _peers(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        for p in v:
+            parse_endpoint(p)
+        return v
+
+
+RadioConfig = Annotated[RelayRadioConfig | UdpRadioConfig, Field(discriminator="kind")]
+
+
+class GcsConfig(Model):
+    """MAVLink telemetry to ground stations over UDP (see :mod:`medusa_onboard.links.telemetry`)."""
+
+    enabled: bool = True
+    host: str = Field("127.0.0.1", min_length=1, description="GCS address")
+    port: int = Field(14550, ge=1, le=65535, description="GCS UDP port (QGC/MP: 14550)")
+    bind_host: str = Field("127.0.0.1", min_length=1, description="address we bind")
+    local_port: int = Field(0, ge=0, le=65535, description="our UDP port; 0 = ephemeral")
+    follow_port_base: bool = Field(
+        False, description="sim only: GCS at 127.0.0.1:B+4 and our end at B+10*sysid+4 "
+        "instead of host/port/local_port (so parallel runs do not share a ground station)"
+    )
+    heartbeat_period: float = Field(1.0, gt=0, le=10, description="HEARTBEAT period [s, wall]")
+    stream_rate: float = Field(
+        2.0, gt=0, le=50, description="ATTITUDE / position / NAMED_VALUE_FLOAT rate "
+        "[Hz of vehicle time]"
+    )
+    max_peers: int = Field(
+        4, ge=0, le=32, description="ground stations learnt from their traffic, besides host:port"
+    )
+
+
+class SimProfile(Model):
+    """SITL links: HIL lockstep vehicle, simulated modem, radio relay."""
+
+    vehicle: HilConfig = HilConfig()
+    modem: dict[str, Any] = Field(
+        default_factory=lambda: {"kind": "simulated"},
+        description="SimulatedModemConfig without world_port (derived: B + 2)",
+    )
+    radio: RelayRadioConfig | None = None
+    gcs: GcsConfig = GcsConfig()
+
+
+class HardwareProfile(Model):
+    """Hardware links: serial MAVLink vehicle, serial or CAN modem, UDP radio to the peers."""
+
+    vehicle: HardwareConfig
+    modem: dict[str, Any] = Field(..., description="SerialModemConfig or CanModemConfig")
+    radio: UdpRadioConfig | None = None
+    gcs: GcsConfig = GcsConfig()
+    control_rate: float = Field(
+        10.0, gt=0, le=100, description="largest control tick rate [Hz]; a tick takes the "
+        "ATTITUDE sample that arrives at least 0.9 / control_rate after the previous tick"
+    )
+    open_timeout: float = Field(
+        5.0, gt=0, le=120, description="wall seconds to wait for the vehicle's serial port "
+        "at start before giving up (exit 3)"
+    )
+
+
+class Profiles(Model):
+    sim: SimProfile | None = None
+    hardware: HardwareProfile | None = None
+
+
+class VehicleFile(Model):
+    """The tables of a vehicle config file."""
+
+    sysid: int = Field(..., ge=1, le=255, description="MAVLink system id (1 follower, 2/3 leaders)")
+    role: Literal["follower", "leader"]
+    name: str | None = Field(
+        None, min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$",
+        description="log file names (NAME.tlog, NAME.log); default: the config file's stem",
+    )
+    mission: str = Field(..., min_length=1, description="default mission, relative to this file")
+    origin: GeoOrigin = GeoOrigin()
+    link_timeout: float = Field(
+        5.0, gt=0, le=3600, description="sim: no sensor frame for this long [s, wall] after "
+        "the first one = the world is gone: zero thrust, exit 4"
+    )
+    start_timeout: float = Field(
+        60.0, gt=0, le=3600, description="sim: wall seconds to wait for the world's first "
+        "sensor frame before exit 4"
+    )
+    flush_period: float = Field(
+        1.0, gt=0, le=1.0, description="log files are flushed this often [s, wall]"
+    )
+    profile: Profiles
+
+    @field_validator("role")
+    @classmethod
+    def _role_matches_sysid(cls, role: str, info: ValidationInfo) -> str:
+        sysid = info.data.get("sysid")
+        if sysid is None:
+            return role
+        if role == "follower" and sysid != FOLLOWER:
+            raise ValueError(f"sysid {sysid} cannot be the follower (sysid {FOLLOWER})")
+        if role == "leader" and sysid not in LEADERS:
+            raise ValueError(f"sysid {sysid} cannot be a leader "
+                             f"({' or '.join(map(str, LEADERS))})")
+        return role
+
+    @field_validator("profile")
+    @classmethod
+    def _some_profile(cls, p: Profiles) -> Profiles:
+        if p.sim is None and p.hardware is None:
+            raise ValueError("no profile: give [profile.sim] and/or [profile.hardware]")
+        return p
+
+
+# ---------------------------------------------------------------------- resolved
+@dataclass(frozen=True)
+class RadioEndpoints:
+    """Where the surface radio binds and whom it sends to."""
+
+    local: Endpoint
+    peers: tuple[Endpoint, ...]
+
+
+@dataclass(frozen=True)
+class GcsEndpoints:
+    """Where the GCS link binds, where it sends, and its rates."""
+
+    local: Endpoint
+    targets: tuple[Endpoint, ...]
+    heartbeat_period: float
+    stream_rate: float
+    max_peers: int
+
+
+@dataclass(frozen=True)
+class DaemonSettings:
+    """A vehicle config resolved for one profile: everything the daemon opens."""
+
+    file: Path
+    name: str
+    sysid: int
+    role: str
+    profile: str
+    mission: Path
+    origin: GeoOrigin
+    vehicle: HilConfig | HardwareConfig
+    modem: SimulatedModemConfig | SerialModemConfig | CanModemConfig
+    radio: RadioEndpoints | None
+    gcs: GcsEndpoints | None
+    link_timeout: float
+    start_timeout: float
+    flush_period: float
+    control_rate: float | None  # None: a tick per sample (lockstep)
+    open_timeout: float
+    ports: SimPorts | None
+
+    @property
+    def lockstep(self) -> bool:
+        """True in the sim profile: the world owns time, one tick per sensor frame."""
+        return self.profile == SIM
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-serialisable view, for the log's config event."""
+        return {
+            "file": str(self.file),
+            "name": self.name,
+            "sysid": self.sysid,
+            "role": self.role,
+            "profile": self.profile,
+            "mission": str(self.mission),
+            "origin": self.origin.model_dump(),
+            "vehicle": self.vehicle.model_dump(),
+            "modem": self.modem.model_dump(),
+            "radio": None if self.radio is None else {
+                "local": list(self.radio.local), "peers": [list(p) for p in self.radio.peers]},
+            "gcs": None if self.gcs is None else {
+                "local": list(self.gcs.local), "targets": [list(p) for p in self.gcs.targets]},
+            "link_timeout": self.link_timeout,
+            "start_timeout": self.start_timeout,
+            "control_rate": self.control_rate,
+            "ports": None if self.ports is None else self.ports.__dict__,
+        }
+
+
+def _modem(data: dict[str, Any], file: Path, key: str) -> Any:
+    try:
+        return parse_modem_config(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        # the discriminated union prefixes the location with the kind's tag
+        kind = data.get("kind")
+        if isinstance(kind, str) and loc.startswith(kind + "."):
+            loc = loc[len(kind) + 1:]
+        elif isinstance(kind, str) and loc == kind:
+            loc = ""
+        raise ConfigError(file, f"{key}.{loc}" if loc else key, err["msg"]) from None
+
+
+def _gcs(cfg: GcsConfig, ports: SimPorts | None, file: Path, key: str) -> GcsEndpoints | None:
+    if not cfg.enabled:
+        return None
+    if cfg.follow_port_base:
+        if ports is None:
+            raise ConfigError(file, f"{key}.follow_port_base", "only for the sim profile")
+        local: Endpoint = ("127.0.0.1", ports.gcs_local)
+        targets: tuple[Endpoint, ...] = (("127.0.0.1", ports.gcs_monitor),)
+    else:
+        local = (cfg.bind_host, cfg.local_port)
+        targets = ((cfg.host, cfg.port),)
+    return GcsEndpoints(local, targets, cfg.heartbeat_period, cfg.stream_rate, cfg.max_peers)
+
+
+class _Links(NamedTuple):
+    """One profile's links, resolved."""
+
+    vehicle: HilConfig | HardwareConfig
+    modem: SimulatedModemConfig | SerialModemConfig | CanModemConfig
+    radio: RadioEndpoints | None
+    gcs: GcsEndpoints | None
+    ports: SimPorts | None
+
+
+def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | None) -> _Links:
+    key = "profile.sim"
+    base = p.vehicle.base_port if port_base is None else port_base
+    vehicle = p.vehicle
+    if port_base is not None:
+        vehicle = validate(HilConfig, {**p.vehicle.model_dump(), "base_port": port_base},
+                           file, f"{key}.vehicle")
+    try:
+        ports = sim_ports(base, vf.sysid)
+    except ValueError as e:
+        raise ConfigError(file, f"{key}.vehicle.base_port", str(e)) from None
+    data = dict(p.modem)
+    if "world_port" in data:
+        raise ConfigError(file, f"{key}.modem.world_port",
+                          f"is derived from the base port (B + {ACOUSTIC_WORLD_OFFSET}); "
+                          "do not set it")
+    if data.setdefault("kind", "simulated") != "simulated":
+        raise ConfigError(file, f"{key}.modem.kind", "the sim profile needs kind 'simulated'")
+    data["world_port"] = ports.acoustic_world
+    modem = _modem(data, file, f"{key}.modem")
+    radio = None
+    if p.radio is not None:
+        radio = RadioEndpoints(("127.0.0.1", ports.radio), (("127.0.0.1", ports.radio_relay),))
+    return _Links(vehicle, modem, radio, _gcs(p.gcs, ports, file, f"{key}.gcs"), ports)
+
+
+def _resolve_hardware(p: HardwareProfile, file: Path) -> _Links:
+    key = "profile.hardware"
+    modem = _modem(p.modem, file, f"{key}.modem")
+    if not isinstance(modem, SerialModemConfig | CanModemConfig):
+        raise ConfigError(file, f"{key}.modem.kind", "the hardware profile needs kind "
+                          "'serial' or 'can'")
+    radio = None
+    if p.radio is not None:
+        peers = tuple(parse_endpoint(s) for s in p.radio.peers)
+        radio = RadioEndpoints((p.radio.bind_host, p.radio.bind_port), peers)
+    return _Links(p.vehicle, modem, radio, _gcs(p.gcs, None, file, f"{key}.gcs"), None)
+
+
+def load_vehicle_config(
+    path: str | Path,
+    profile: str = SIM,
+    port_base: int | None = None,
+    mission: str | Path | None = None,
+) -> DaemonSettings:
+    """Read, validate and resolve a vehicle config for ``profile``.
+
+    ``port_base`` (sim only) replaces ``profile.sim.vehicle.base_port``; ``mission``
+    (relative to the working directory) replaces the file's default mission (relative to
+    the file). Raises ConfigError.
+    """
+    file = Path(path)
+    vf = validate(VehicleFile, read_toml(file), file)
+    if profile not in PROFILES:
+        raise ConfigError(file, "profile", f"unknown profile {profile!r} (sim or hardware)")
+    # resolve every profile present, so that errors in the other one surface now too
+    resolved: dict[str, _Links] = {}
+    if vf.profile.sim is not None:
+        resolved[SIM] = _resolve_sim(vf, vf.profile.sim,
+                                     file, port_base if profile == SIM else None)
+    if vf.profile.hardware is not None:
+        resolved[HARDWARE] = _resolve_hardware(vf.profile.hardware, file)
+    if profile not in resolved:
+        raise ConfigError(file, f"profile.{profile}", "missing: the file has no such profile")
+    if port_base is not None and profile != SIM:
+        raise ConfigError(file, "--port-base", "only for the sim profile")
+    is_leader = vf.role == "leader"
+    for name, each in resolved.items():
+        if is_leader and each.radio is None:
+            raise ConfigError(file, f"profile.{name}.radio", "a leader needs the surface radio")
+        if not is_leader and each.radio is not None:
+            raise ConfigError(file, f"profile.{name}.radio", "the follower has no surface radio")
+    links = resolved[profile]
+    hw = vf.profile.hardware if profile == HARDWARE else None
+    mission_path = Path(mission) if mission is not None else file.parent / vf.mission
+    return DaemonSettings(
+        file=file,
+        name=vf.name or file.stem,
+        sysid=vf.sysid,
+        role=vf.role,
+        profile=profile,
+        mission=mission_path,
+        origin=vf.origin,
+        vehicle=links.vehicle,
+        modem=links.modem,
+        radio=links.radio,
+        gcs=links.gcs,
+        link_timeout=vf.link_timeout,
+        start_timeout=vf.start_timeout,
+        flush_period=vf.flush_period,
+        control_rate=hw.control_rate if hw is not None else None,
+        open_timeout=hw.open_timeout if hw is not None else math.inf,
+        ports=links.ports,
+    )

@@ -1,0 +1,8 @@
+"""Estimation (paper Fig. 3, the "range filters" and "heading estimator" blocks): pure.
+
+``range_filter`` (hybrid constant-velocity Kalman filters that turn 4 s acoustic ranges into
+continuous ones; also the angle-wrapped heading filter), ``outlier`` (the sliding-window
+outlier filter), ``heading_estimator`` (the range-only formation heading of paper II-D).
+
+No I/O and no clock: time is an argument. Imports: ``medusa_onboard.common`` only.
+"""

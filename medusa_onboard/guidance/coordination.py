@@ -1,0 +1,133 @@
+"""Event-triggered coordination of the leaders on the centre-path parameter (REFERENCE.md 4).
+
+The coordination variable ``gamma`` [m] is the arc length along the *centre* path, shared by
+both leaders. A leader on the path offset by ``l`` from the centre gets its ``gamma`` from its
+own projection: ``PathFollowingOutput.gamma_base`` (its own path's arc length converted to the
+centre path's with :meth:`medusa_onboard.guidance.paths.Path.to_base`, i.e. the centre-path
+parameter of the point on the same normal line). Equal ``gamma`` = both leaders on one normal of the
+centre path = the segment joining them perpendicular to their velocities.
+
+Coordination law (DSOR style, after Ribeiro, MSc thesis, IST 2011):
+
+    v_c = -k * tanh(gamma_i - mean_j gamma_hat_j),   gamma_hat_j(t) = gamma_j + v_d (t - t_j),
+
+where ``(gamma_j, t_j)`` is the last value received from neighbour ``j`` and its arrival
+time. Each leader tracks the centre-path speed ``v_d + v_c``, i.e. surge reference
+``(v_d + v_c) * speed_scale`` on its offset path (see
+:mod:`medusa_onboard.guidance.path_following`).
+
+Event trigger: a leader broadcasts its ``gamma`` when the prediction its neighbours hold of
+it, ``gamma_b + v_d (t - t_b)`` from its own last broadcast ``(gamma_b, t_b)``, is off by more
+than ``c0 + c1 exp(-alpha (t - t_start))``, with ``t_start`` the time of the first
+:meth:`Coordinator.step`. It also broadcasts on its first step, and (a safeguard against
+lost packets, which the trigger alone cannot see) whenever ``refresh_period`` seconds have
+passed since its last broadcast. Messages go over the surface radio (UDP), not acoustics.
+
+Units: metres, seconds, m/s. Pure and deterministic: time is an argument.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+
+from pydantic import Field
+
+from medusa_onboard.common.config import Model
+
+
+class CoordinationGains(Model):
+    """Gains of :class:`Coordinator` (defaults: DSOR's simulation values)."""
+
+    k: float = Field(1.0, gt=0, description="correction speed gain = largest |v_c| [m/s]")
+    c0: float = Field(0.001, ge=0, description="steady broadcast threshold [m]")
+    c1: float = Field(5.0, ge=0, description="initial extra broadcast threshold [m]")
+    alpha: float = Field(1.0, ge=0, description="decay rate of the extra threshold [1/s]")
+    refresh_period: float = Field(
+        10.0,
+        gt=0,
+        description="broadcast at least this often [s] so that a lost message is repaired "
+        "(inf = pure event triggering)",
+    )
+
+
+class Coordinator:
+    """Event-triggered consensus on the centre-path parameter for one leader.
+
+    ``own_id`` is this vehicle's system id, ``neighbours`` the ids whose broadcasts count,
+    ``v_d`` [m/s] the desired formation speed along the centre path.
+    """
+
+    def __init__(
+        self, own_id: int, neighbours: Collection[int], gains: CoordinationGains, v_d: float
+    ) -> None:
+        if own_id in neighbours:
+            raise ValueError("a vehicle cannot be its own neighbour")
+        self.own_id = own_id
+        self.neighbours = frozenset(neighbours)
+        self.gains = gains
+        self.v_d = v_d
+        self._k = gains.k
+        self._c0 = gains.c0
+        self._c1 = gains.c1
+        self._alpha = gains.alpha
+        self._refresh = gains.refresh_period
+        self._heard: dict[int, tuple[float, float]] = {}  # src -> (gamma_j, t_j)
+        self._t_start: float | None = None
+        self._b_gamma = 0.0
+        self._b_t = 0.0
+        self.broadcasts = 0
+        """Number of broadcasts requested so far."""
+        self.last_error = 0.0
+        """Last coordination error ``gamma_i - mean_j gamma_hat_j`` [m] (0 before any news)."""
+
+    def on_broadcast(self, t: float, src: int, gamma: float) -> None:
+        """A neighbour's ``gamma`` [m] received at time ``t`` [s]; other sources are ignored,
+        and so is a message older than the one already held."""
+        if src not in self.neighbours:
+            return
+        held = self._heard.get(src)
+        if held is not None and t < held[1]:
+            return
+        self._heard[src] = (gamma, t)
+
+    def predicted(self, t: float, src: int) -> float | None:
+        """Prediction [m] of neighbour ``src``'s gamma at ``t`` (``None`` if never heard)."""
+        held = self._heard.get(src)
+        if held is None:
+            return None
+        return held[0] + self.v_d * (t - held[1])
+
+    def threshold(self, t: float) -> float:
+        """Broadcast threshold [m] at time ``t``."""
+        t0 = self._t_start if self._t_start is not None else t
+        return self._c0 + self._c1 * math.exp(-self._alpha * (t - t0))
+
+    def step(self, t: float, gamma: float) -> tuple[float, bool]:
+        """Own centre-path parameter ``gamma`` [m] at ``t`` [s] -> ``(v_c [m/s], broadcast)``.
+
+        When ``broadcast`` is true, the caller sends ``gamma`` to the neighbours now.
+        """
+        heard = self._heard
+        if heard:
+            v_d = self.v_d
+            acc = 0.0
+            for g_j, t_j in heard.values():
+                acc += g_j + v_d * (t - t_j)
+            err = gamma - acc / len(heard)
+            self.last_error = err
+            v_c = -self._k * math.tanh(err)
+        else:
+            v_c = 0.0
+        if self._t_start is None:
+            self._t_start = t
+            send = True
+        else:
+            dt = t - self._b_t
+            thr = self._c0 + self._c1 * math.exp(-self._alpha * (t - self._t_start))
+            send = abs(gamma - self._b_gamma - self.v_d * dt) > thr or dt >= self._refresh
+        if send:
+            self._b_gamma = gamma
+            self._b_t = t
+            self.broadcasts += 1
+        return v_c, send

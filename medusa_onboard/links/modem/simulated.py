@@ -1,0 +1,201 @@
+"""The SITL acoustic modem: UDP on loopback to the world's acoustic channel.
+
+Wire format, one datagram each, little-endian:
+
+* vehicle -> world, hello: ``struct '<B'`` (sysid). Sent on open and every
+  ``hello_interval`` (real seconds) until the world answers; it tells the world where we
+  are before we ever transmit.
+* vehicle -> world, timed transmission: ``struct '<Bd'`` (sysid, t_send) + frame bytes.
+* world -> vehicle, delivery: ``struct '<dd'`` (t_rx_start, t_deliver) + frame bytes.
+  The same header with no frame is the world's *welcome*, its answer to a hello.
+
+Timed sends. The world owns time (lockstep): the vehicle's clock only moves on sensor
+frames, ``frame_period`` apart. A transmission is handed to the world at the last step
+not after its start: as soon as ``clock.now() + frame_period > t_send`` (1 ns slack for
+floating-point step grids), at once if that already holds, calling ``build(t_send)``
+(``build(now)`` if ``t_send`` has passed). The world then starts it at exactly
+``t_send``. The check runs when :meth:`SimulatedModem.send` is called, on every
+:meth:`SimulatedModem.drain`, and in a task woken by the clock.
+
+Determinism recipe for a lockstep shell, on each sensor frame at ``t_k``:
+``clock.advance(t_k); modem.drain(); packets = modem.ready()``, feed the core, answer the
+world. ``drain`` reads every datagram already in the socket (the world sends a step's
+deliveries before its sensor frame) and sends every transmission that has become due, so
+nothing depends on the order in which the event loop runs tasks.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import socket
+import struct
+
+from medusa_onboard.common.clock import Clock
+from medusa_onboard.links.modem.base import BuildFn, ModemDriver, SimulatedModemConfig
+
+log = logging.getLogger(__name__)
+
+HELLO = struct.Struct("<B")  # sysid
+TX_HEADER = struct.Struct("<Bd")  # sysid, t_send [s]
+RX_HEADER = struct.Struct("<dd")  # t_rx_start [s], t_deliver [s]
+_SLACK = 1e-9  # s: lockstep step times are sums of floats
+_MAX_DATAGRAM = 65535
+
+
+class SimulatedModem(ModemDriver):
+    """Modem of one simulated vehicle (``sysid``) talking to ``sitl.multiprocess.acoustic_link``."""
+
+    cfg: SimulatedModemConfig
+
+    def __init__(self, cfg: SimulatedModemConfig, clock: Clock, sysid: int) -> None:
+        super().__init__(cfg, clock)
+        if not 1 <= sysid <= 255:
+            raise ValueError(f"sysid must be in 1..255, got {sysid}")
+        self.sysid = sysid
+        self._sock: socket.socket | None = None
+        self._pending: list[tuple[float, int, BuildFn]] = []  # (t_send, order, build)
+        self._order = 0
+        self._welcomed = False
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """(host, port) of our UDP socket once open."""
+        return None if self._sock is None else self._sock.getsockname()
+
+    # ------------------------------------------------------------------ lifecycle
+    async def open(self) -> None:
+        """Bind the UDP socket, connect it to the world and say hello. Never raises for a
+        socket problem (counted; ``report().up`` stays false)."""
+        if self._sock is not None or self._closed:
+            return
+        cfg = self.cfg
+        try:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.setblocking(False)
+            sock.bind(("127.0.0.1", cfg.local_port))
+            sock.connect((cfg.world_host, cfg.world_port))
+        except OSError as e:
+            self._error(f"cannot open UDP to {cfg.world_host}:{cfg.world_port}: {e}")
+            return
+        self._sock = sock
+        asyncio.get_running_loop().add_reader(sock.fileno(), self.drain)
+        self._spawn(self._hello_loop(), "sim-modem-hello")
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        await self._stop_tasks()
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            with contextlib.suppress(Exception):
+                asyncio.get_running_loop().remove_reader(sock.fileno())
+            sock.close()
+        self._pending.clear()
+        self._report.up = False
+        self._end_stream()
+
+    async def _hello_loop(self) -> None:
+        hello = HELLO.pack(self.sysid)
+        while not self._welcomed and self._sock is not None:
+            self._sendto(hello, count=False)
+            await asyncio.sleep(self.cfg.hello_interval)
+
+    # ------------------------------------------------------------------ I/O
+    def _sendto(self, datagram: bytes, count: bool = True) -> bool:
+        sock = self._sock
+        if sock is None:
+            return False
+        try:
+            sock.send(datagram)
+        except OSError as e:  # ConnectionRefused (world not up yet), buffer full
+            if count:
+                self._error(f"send to world failed: {e}")
+            return False
+        return True
+
+    def drain(self) -> int:
+        """Read every datagram waiting in the socket now and send every transmission
+        that is due; returns the number of datagrams read. Called by the event loop when
+        the socket is readable, and by a lockstep shell on each step (see module doc)."""
+        sock = self._sock
+        n = 0
+        failures = 0
+        while sock is not None and failures < 8:
+            try:
+                data = sock.recv(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as e:  # ICMP port unreachable from an earlier send: reported once
+                failures += 1
+                if self._welcomed:
+                    self._error(f"receive from world failed: {e}", level=logging.DEBUG)
+                continue
+            n += 1
+            self._on_datagram(data)
+        self._service()
+        return n
+
+    def _on_datagram(self, data: bytes) -> None:
+        if len(data) < RX_HEADER.size:
+            self._error(f"malformed datagram from the world ({len(data)} bytes)")
+            return
+        t_rx_start, t_deliver = RX_HEADER.unpack_from(data)
+        if len(data) == RX_HEADER.size:  # welcome
+            if not self._welcomed:
+                log.info("simulated modem %d: world at %s:%d answered", self.sysid,
+                         self.cfg.world_host, self.cfg.world_port)
+            self._welcomed = True
+            self._report.up = True
+            return
+        if not (math.isfinite(t_rx_start) and math.isfinite(t_deliver)):
+            self._error("datagram from the world with non-finite times")
+            return
+        self._welcomed = True
+        self._report.up = True
+        self._received(t_rx_start, data[RX_HEADER.size :], t_available=t_deliver)
+
+    # ------------------------------------------------------------------ transmit
+    def _due(self, t_send: float, now: float) -> bool:
+        return now > t_send + _SLACK - self.cfg.frame_period
+
+    async def send(self, t_send: float, build: BuildFn) -> None:
+        """Hand over a transmission starting at ``t_send`` [s, simulated time]: sent at
+        once if due (see module doc), else when the clock gets there."""
+        if self._closed or self._sock is None:
+            self._drop_tx("modem not open")
+            return
+        if not math.isfinite(t_send):
+            self._drop_tx(f"non-finite t_send {t_send!r}")
+            return
+        order = self._order
+        self._order += 1
+        self._pending.append((t_send, order, build))
+        self._pending.sort(key=lambda p: (p[0], p[1]))
+        self._service()
+        if any(p[1] == order for p in self._pending):  # not due yet
+            self._spawn(self._wake_at(t_send), "sim-modem-tx")
+
+    async def _wake_at(self, t_send: float) -> None:
+        target = t_send + _SLACK - self.cfg.frame_period
+        await self.clock.sleep_until(math.nextafter(target, math.inf))
+        self._service()
+
+    def _service(self) -> None:
+        """Send every pending transmission that is due, earliest first."""
+        if not self._pending:
+            return
+        now = self.clock.now()
+        while self._pending and self._due(self._pending[0][0], now):
+            t_send, _, build = self._pending.pop(0)
+            t_tx = t_send if t_send >= now else now
+            data = self._build(build, t_tx)
+            if data is None:
+                continue
+            if self._sendto(TX_HEADER.pack(self.sysid, t_tx) + data):
+                self._sent(len(data))
+            else:
+                self._report.tx_dropped += 1

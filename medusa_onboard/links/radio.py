@@ -1,0 +1,225 @@
+"""Surface radio between the leaders: MAVLink 2 ``MEDUSA_COORDINATION`` frames over UDP.
+
+Wire format: one unsigned MAVLink 2 frame per datagram, message ``MEDUSA_COORDINATION``
+(id 43002, ``dialect/medusa.xml``) from system id = the sending leader, component 1:
+``time_usec`` = the sender's vehicle time of the value [us] (``round(t * 1e6)``; simulated
+time in SITL), ``gamma`` = its centre-path parameter [m, float32]. A frame is 24 bytes
+(13 when both fields are zero, MAVLink 2 truncating trailing zeros).
+
+Who talks to whom:
+
+- sim profile: each leader binds ``127.0.0.1:B + 10 sysid + 3`` and sends only to the
+  world's radio relay at ``127.0.0.1:B + 3``; the relay forwards the datagram, unchanged,
+  to the other leaders' radio ports after the mission's radio latency (or drops it with its
+  loss probability), *before* sending the HIL_SENSOR of the frame at which it is due, so
+  the receiver reads it in that frame;
+- hardware profile: each leader sends straight to the other leaders' addresses.
+
+Reception is non-blocking and polled: :meth:`RadioLink.ready` reads every datagram waiting
+in the socket and returns the coordination messages in arrival order. Datagrams are
+accepted from any address (the relay or a peer may send from any port); the *frame* decides:
+a MEDUSA_COORDINATION frame from one of the ``accept`` system ids with finite values.
+Everything else is counted and dropped, never raised: ``malformed`` (datagrams with bytes
+that are not a valid MAVLink frame: garbage, bad CRC, truncation), ``foreign`` (valid frames
+of another message or from a system id not accepted), ``own_echo`` (our own frames heard
+back), ``invalid`` (non-finite gamma).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import asdict, dataclass
+
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.vehicle.base import MavParser, pack
+from medusa_onboard.roles.core_io import RadioMessage
+
+log = logging.getLogger(__name__)
+
+COORDINATION_MSGID: int = mavlink.MAVLINK_MSG_ID_MEDUSA_COORDINATION
+RADIO_COMPID = 1
+_MAX_DATAGRAM = 65535
+_UINT64_MAX = 2**64 - 1
+
+Tap = Callable[[bytes], None]
+"""Called with every valid MAVLink frame sent or received (e.g. the .tlog writer)."""
+
+
+def time_to_usec(t: float) -> int:
+    """Vehicle time [s] -> MAVLink ``time_usec`` [us], rounded; ValueError if not in range."""
+    if not math.isfinite(t) or t < 0.0:
+        raise ValueError(f"coordination time must be finite and >= 0, got {t!r}")
+    us = round(t * 1e6)
+    if us > _UINT64_MAX:
+        raise ValueError(f"coordination time {t!r} s does not fit uint64 us")
+    return us
+
+
+def encode_coordination(mav: mavlink.MAVLink, msg: RadioMessage) -> bytes:
+    """One MAVLink 2 frame for ``msg``, sent as ``mav``'s system (which must be ``msg.src``).
+
+    Raises ValueError for a foreign ``src``, a negative or non-finite time, a non-finite
+    gamma.
+    """
+    if msg.src != mav.srcSystem:
+        raise ValueError(f"message src {msg.src} is not this link's sysid {mav.srcSystem}")
+    if not math.isfinite(msg.gamma):
+        raise ValueError(f"gamma must be finite, got {msg.gamma!r}")
+    return pack(mav, mav.medusa_coordination_encode(time_to_usec(msg.t), float(msg.gamma)))
+
+
+@dataclass(slots=True)
+class RadioStats:
+    """Counters of a :class:`RadioLink`, one increment per event."""
+
+    sent: int = 0  # messages encoded and sent (each to every peer)
+    datagrams_out: int = 0  # datagrams handed to the OS
+    send_errors: int = 0  # sendto failures (no route, peer not up: ICMP)
+    datagrams_in: int = 0  # datagrams read
+    received: int = 0  # coordination messages returned by ready()
+    malformed: int = 0  # datagrams holding bytes that are not a valid frame
+    foreign: int = 0  # valid frames of other messages or from systems not accepted
+    own_echo: int = 0  # our own frames heard back
+    invalid: int = 0  # coordination frames with a non-finite gamma
+
+
+class RadioLink:
+    """The surface radio of leader ``sysid``: UDP socket bound to ``local``, sending every
+    message to each of ``peers``.
+
+    ``accept``: system ids whose coordination messages are returned (default: any but our
+    own). ``tap`` receives every valid frame sent or received. Call :meth:`open` first;
+    it raises OSError if the socket cannot be bound.
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        local: tuple[str, int],
+        peers: Sequence[tuple[str, int]],
+        accept: Collection[int] | None = None,
+        tap: Tap | None = None,
+    ) -> None:
+        if not 1 <= sysid <= 255:
+            raise ValueError(f"sysid must be in 1..255, got {sysid}")
+        self.sysid = sysid
+        self.local = (local[0], int(local[1]))
+        self.peers = tuple((h, int(p)) for h, p in peers)
+        self.accept = None if accept is None else frozenset(accept)
+        self.tap = tap
+        self.stats = RadioStats()
+        self.t_last_rx: float | None = None  # sender time of the last accepted message [s]
+        self._mav = mavlink.MAVLink(None, sysid, RADIO_COMPID)
+        self._parser = MavParser()
+        self._sock: socket.socket | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> None:
+        """Bind the socket (non-blocking). Raises OSError (address in use, bad host)."""
+        if self._sock is not None:
+            return
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setblocking(False)
+            sock.bind(self.local)
+        except OSError:
+            sock.close()
+            raise
+        self._sock = sock
+
+    def close(self) -> None:
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            sock.close()
+
+    @property
+    def is_open(self) -> bool:
+        return self._sock is not None
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """(host, port) actually bound, once open."""
+        return None if self._sock is None else self._sock.getsockname()
+
+    # ------------------------------------------------------------------ sending
+    def send(self, msg: RadioMessage) -> int:
+        """Send ``msg`` to every peer; returns the datagrams handed to the OS.
+
+        Raises ValueError for a message this link cannot encode (see
+        :func:`encode_coordination`); socket errors are counted, never raised.
+        """
+        frame = encode_coordination(self._mav, msg)
+        self.stats.sent += 1
+        if self.tap is not None:
+            self.tap(frame)
+        sock = self._sock
+        if sock is None:
+            self.stats.send_errors += len(self.peers)
+            return 0
+        n = 0
+        for peer in self.peers:
+            try:
+                sock.sendto(frame, peer)
+            except OSError as e:  # BlockingIOError (buffer full), no route, ...
+                self.stats.send_errors += 1
+                log.debug("radio: send to %s:%d failed: %s", *peer, e)
+                continue
+            n += 1
+        self.stats.datagrams_out += n
+        return n
+
+    # ------------------------------------------------------------------ receiving
+    def ready(self) -> list[RadioMessage]:
+        """Every coordination message waiting in the socket now (non-blocking)."""
+        sock = self._sock
+        out: list[RadioMessage] = []
+        failures = 0
+        while sock is not None and failures < 8:
+            try:
+                data = sock.recv(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as e:  # ICMP port unreachable from an earlier send
+                failures += 1
+                log.debug("radio: receive failed: %s", e)
+                continue
+            self._on_datagram(data, out)
+        return out
+
+    def _on_datagram(self, data: bytes, out: list[RadioMessage]) -> None:
+        st = self.stats
+        st.datagrams_in += 1
+        pst = self._parser.stats
+        bad0 = pst.bad_frames + pst.garbage_runs
+        msgs = self._parser.parse_packet(data)
+        if pst.bad_frames + pst.garbage_runs != bad0 or not msgs:
+            st.malformed += 1
+        for m in msgs:
+            if self.tap is not None:
+                self.tap(bytes(m.get_msgbuf()))
+            src = m.get_srcSystem()
+            if src == self.sysid:
+                st.own_echo += 1
+                continue
+            if m.get_msgId() != COORDINATION_MSGID or (
+                self.accept is not None and src not in self.accept
+            ):
+                st.foreign += 1
+                continue
+            if not math.isfinite(m.gamma):
+                st.invalid += 1
+                continue
+            msg = RadioMessage(src=src, gamma=float(m.gamma), t=m.time_usec / 1e6)
+            self.t_last_rx = msg.t
+            st.received += 1
+            out.append(msg)
+
+    def report(self) -> dict:
+        """Counters and addresses (JSON-serialisable)."""
+        rep: dict = asdict(self.stats)
+        rep["local"] = list(self.local_address or self.local)
+        rep["peers"] = [list(p) for p in self.peers]
+        return rep

@@ -1,0 +1,374 @@
+"""SITL vehicle interface: PX4-style MAVLink HIL in lockstep with the world, UDP on loopback.
+
+Protocol (one MAVLink 2 frame per datagram, both directions)
+------------------------------------------------------------
+Addressing: for vehicle ``sysid`` and a run's base port ``B`` (:func:`hil_ports`), the world
+end binds 127.0.0.1:B + 10*sysid and the vehicle binds 127.0.0.1:B + 10*sysid + 1; each
+sends only to the other. Offsets 2..9 of each 10-port block are free for other links.
+The world sends as system :data:`WORLD_SYSID`; the vehicle as its own sysid, component 1.
+
+World -> vehicle, stamped with simulated ``time_usec`` [us]:
+
+- ``HIL_GPS`` (optional, before the HIL_SENSOR of the same step): lat/lon [1e-7 deg] from
+  :mod:`medusa_onboard.common.geo` around the shared origin, vn/ve/vd [cm/s], cog [cdeg], eph,
+  fix_type 3. A leader navigates on it; the follower only keeps it as ground truth.
+- ``HIL_SENSOR``, one per lockstep step, with these fields (``fields_updated`` bits
+  :data:`SENSOR_FIELDS`); the vehicle is level, roll = pitch = 0:
+
+  - heading psi as a magnetic field in the body frame (x forward, y starboard, z down) of a
+    declination-free Earth field whose horizontal part points north:
+    xmag = H cos(psi), ymag = -H sin(psi), zmag = Z [gauss], H = :data:`MAG_H_GAUSS`,
+    Z = :data:`MAG_Z_GAUSS`; decoded as psi = atan2(-ymag, xmag).
+  - yaw rate r [rad/s] (positive clockwise seen from above) in zgyro.
+  - surge speed through water u [m/s] (DVL / paddlewheel) as a signed dynamic pressure:
+    diff_pressure [hPa] = 0.5 * rho * u * |u| / 100, rho = :data:`RHO_WATER` kg/m^3;
+    decoded as u = sign(q) * sqrt(200 |q| / rho).
+
+  Values are float32 on the wire: heading and rates come back to about 1e-7 relative.
+
+Vehicle -> world:
+
+- ``HIL_ACTUATOR_CONTROLS`` answering each HIL_SENSOR: time_usec = the stamp answered,
+  controls[0] = port, controls[1] = starboard thruster in [-1, 1] (= command / 100 %),
+  controls[2..15] = 0; mode = MAV_MODE_FLAG_HIL_ENABLED | MAV_MODE_FLAG_AUTO_ENABLED, plus
+  MAV_MODE_FLAG_SAFETY_ARMED after a command() and until a zero(); flags =
+  HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP.
+- ``HEARTBEAT`` once per simulated second (type MAV_TYPE_SUBMARINE for sysid 1,
+  MAV_TYPE_SURFACE_BOAT for the leaders, autopilot MAV_AUTOPILOT_GENERIC, base_mode as mode
+  above, system_status ACTIVE when armed, else STANDBY).
+
+Lockstep: the world sends a step's sensors and waits for the answer before stepping physics.
+:meth:`HilVehicle.samples` advances the :class:`~medusa_onboard.common.clock.LockstepClock` to
+time_usec / 1e6 exactly when it hands the sample over, so the consumer sees the sample
+before any task sleeping on the clock wakes for that time. The daemon must answer every
+sample with :meth:`HilVehicle.command` (or :meth:`HilVehicle.zero`). A HIL_SENSOR repeated
+with the stamp already answered (the world retrying) gets the same answer again; an older
+stamp is dropped as stale. Datagrams from any other address, frames from another system,
+and malformed frames are counted and dropped; nothing a datagram holds can raise.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+import math
+from collections.abc import AsyncIterator
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+from pydantic import Field
+
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.common.clock import LockstepClock
+from medusa_onboard.common.config import Model
+from medusa_onboard.common.geo import GeoOrigin
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.vehicle.base import MavParser, VehicleInterface, mav_type, pack
+from medusa_onboard.roles.core_io import NavSample
+
+WORLD_SYSID = 250
+"""MAVLink system id the SITL world sends as (not a vehicle, not a GCS)."""
+WORLD_COMPID = 1
+PORT_STRIDE = 10
+"""Ports per vehicle in a run's port block: sysid s uses base + 10 s ... base + 10 s + 9."""
+HIL_WORLD_OFFSET = 0
+HIL_VEHICLE_OFFSET = 1
+
+MAG_H_GAUSS = 0.27
+"""Horizontal (north) component of the simulated magnetic field [gauss]."""
+MAG_Z_GAUSS = 0.35
+"""Vertical (down) component of the simulated magnetic field [gauss]."""
+RHO_WATER = 1025.0
+"""Sea-water density of the speed-through-water encoding [kg/m^3]."""
+
+SENSOR_FIELDS = (
+    mavlink.HIL_SENSOR_UPDATED_ZGYRO
+    | mavlink.HIL_SENSOR_UPDATED_XMAG
+    | mavlink.HIL_SENSOR_UPDATED_YMAG
+    | mavlink.HIL_SENSOR_UPDATED_ZMAG
+    | mavlink.HIL_SENSOR_UPDATED_DIFF_PRESSURE
+)
+"""``fields_updated`` bits a HIL_SENSOR must carry."""
+
+MODE_BASE = mavlink.MAV_MODE_FLAG_HIL_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+N_CONTROLS = 16
+
+
+def hil_ports(base_port: int, sysid: int) -> tuple[int, int]:
+    """(world port, vehicle port) of the HIL link of vehicle ``sysid`` in a run."""
+    block = base_port + PORT_STRIDE * sysid
+    return block + HIL_WORLD_OFFSET, block + HIL_VEHICLE_OFFSET
+
+
+def heading_to_mag(psi: float) -> tuple[float, float, float]:
+    """Heading psi [rad, NED] -> body-frame magnetic field (xmag, ymag, zmag) [gauss]."""
+    return MAG_H_GAUSS * math.cos(psi), -MAG_H_GAUSS * math.sin(psi), MAG_Z_GAUSS
+
+
+def mag_to_heading(xmag: float, ymag: float) -> float:
+    """Body-frame horizontal field [gauss] -> heading [rad, NED] in [-pi, pi)."""
+    return wrap_pi(math.atan2(-ymag, xmag))
+
+
+def surge_to_pressure(u: float) -> float:
+    """Surge speed through water u [m/s] -> signed dynamic pressure [hPa]."""
+    return 0.5 * RHO_WATER * u * abs(u) / 100.0
+
+
+def pressure_to_surge(q: float) -> float:
+    """Signed dynamic pressure [hPa] -> surge speed through water [m/s]."""
+    return math.copysign(math.sqrt(200.0 * abs(q) / RHO_WATER), q)
+
+
+def check_loopback(host: str) -> str:
+    """Return ``host`` if it is a loopback IP address, else raise ValueError."""
+    try:
+        ok = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"HIL links are loopback only, got host {host!r}")
+    return host
+
+
+class HilConfig(Model):
+    """The SITL vehicle link (``kind = "hil"``)."""
+
+    kind: Literal["hil"] = "hil"
+    base_port: int = Field(14600, ge=1024, le=65000, description="run's port block base")
+    heartbeat_period: float = Field(1.0, gt=0, description="HEARTBEAT period [s, simulated]")
+    gnss_timeout: float = Field(1.0, gt=0, description="a leader's fix is used this long [s]")
+    queue_size: int = Field(64, ge=1, description="samples buffered for a slow consumer")
+
+
+@dataclass
+class HilCounters:
+    """HIL-specific counters."""
+
+    answered: int = 0  # sensor frames answered (first answer per stamp)
+    missed: int = 0  # sensor frames superseded before they were answered
+    repeats: int = 0  # sensor frames repeated with an answered stamp (answer re-sent)
+    stale: int = 0  # sensor frames older than the last one, dropped
+    heartbeats: int = 0  # HEARTBEATs sent
+    send_errors: int = 0  # socket errors reported by the OS
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, owner: HilVehicle) -> None:
+        self.owner = owner
+
+    def datagram_received(self, data: bytes, addr: tuple) -> None:
+        self.owner._on_datagram(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        self.owner.hil.send_errors += 1
+
+
+class HilVehicle(VehicleInterface):
+    """The vehicle end of the HIL link (see the module docstring for the protocol).
+
+    ``world_addr`` is the world's (host, port), ``local_port`` the port this end binds on
+    127.0.0.1; use :meth:`from_config` to derive both from the run's base port.
+    """
+
+    def __init__(
+        self,
+        clock: LockstepClock,
+        sysid: int,
+        world_addr: tuple[str, int],
+        local_port: int,
+        origin: GeoOrigin | None = None,
+        cfg: HilConfig | None = None,
+    ) -> None:
+        cfg = cfg if cfg is not None else HilConfig()
+        super().__init__(sysid, origin, cfg.gnss_timeout)
+        self.cfg = cfg
+        self.clock = clock
+        self.world_addr = (check_loopback(world_addr[0]), int(world_addr[1]))
+        self.local_port = local_port
+        self.hil = HilCounters()
+        self._mav = mavlink.MAVLink(None, sysid, 1)
+        self._parser = MavParser()
+        self._transport: asyncio.DatagramTransport | None = None
+        self._queue: asyncio.Queue[NavSample | None] = asyncio.Queue()
+        self._last_stamp: int | None = None  # time_usec of the latest sensor frame
+        self._pending = False  # the latest sensor frame is not answered yet
+        self._last_answer: bytes | None = None
+        self._last_answer_stamp: int | None = None
+        self._armed = False
+        self._next_heartbeat: float | None = None
+        self._last_command_t: float | None = None
+        self._closed = False
+
+    @classmethod
+    def from_config(
+        cls, cfg: HilConfig, clock: LockstepClock, sysid: int, origin: GeoOrigin | None = None
+    ) -> HilVehicle:
+        world_port, vehicle_port = hil_ports(cfg.base_port, sysid)
+        return cls(clock, sysid, ("127.0.0.1", world_port), vehicle_port, origin, cfg)
+
+    # ------------------------------------------------------------------ lifecycle
+    async def open(self) -> None:
+        if self._transport is not None:
+            return
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(
+            lambda: _Protocol(self), local_addr=("127.0.0.1", self.local_port)
+        )
+        self._transport = transport
+        self._closed = False
+
+    async def close(self) -> None:
+        if self._transport is None or self._closed:
+            return
+        await self.zero()
+        self._closed = True
+        self._transport.close()
+        self._transport = None
+        self._queue.put_nowait(None)
+
+    async def samples(self) -> AsyncIterator[NavSample]:
+        while True:
+            s = await self._queue.get()
+            if s is None:
+                return
+            if s.t > self.clock.now():
+                self.clock.advance(s.t)
+            self._heartbeat_due(s.t)
+            self.counters.samples += 1
+            yield s
+
+    # ------------------------------------------------------------------ commands
+    async def command(self, t: float, cmd_port: float, cmd_stbd: float) -> None:
+        """Answer the latest sensor frame with these thruster commands [%].
+
+        ``t`` is the vehicle time the commands were computed for (normally the sample's t);
+        the answer carries the stamp of the latest sensor frame, which is what the world
+        waits for. A command with no frame received yet is stamped 0.
+        """
+        self._armed = True
+        self._last_command_t = t
+        self._answer(self._thrust_fraction(cmd_port), self._thrust_fraction(cmd_stbd))
+
+    async def zero(self) -> None:
+        """Answer / send zero thrust now, disarmed (mode without SAFETY_ARMED)."""
+        self._armed = False
+        self._answer(0.0, 0.0)
+
+    def _answer(self, port: float, stbd: float) -> None:
+        stamp = self._last_stamp if self._last_stamp is not None else 0
+        controls = [0.0] * N_CONTROLS
+        controls[0], controls[1] = port, stbd
+        mode = MODE_BASE | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self._armed else 0)
+        msg = self._mav.hil_actuator_controls_encode(
+            stamp, controls, mode, mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+        )
+        frame = pack(self._mav, msg)
+        if not self._send(frame):
+            return
+        self.counters.commands += 1
+        self._last_answer, self._last_answer_stamp = frame, stamp
+        if self._pending:
+            self._pending = False
+            self.hil.answered += 1
+
+    def _send(self, frame: bytes) -> bool:
+        if self._transport is None or self._transport.is_closing():
+            self.counters.dropped += 1
+            return False
+        self._transport.sendto(frame, self.world_addr)
+        return True
+
+    def _heartbeat_due(self, t: float) -> None:
+        if self._next_heartbeat is not None and t < self._next_heartbeat:
+            return
+        period = self.cfg.heartbeat_period
+        if self._next_heartbeat is None:
+            self._next_heartbeat = t
+        while self._next_heartbeat <= t:
+            self._next_heartbeat += period
+        mode = MODE_BASE | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self._armed else 0)
+        status = mavlink.MAV_STATE_ACTIVE if self._armed else mavlink.MAV_STATE_STANDBY
+        msg = self._mav.heartbeat_encode(
+            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
+        )
+        if self._send(pack(self._mav, msg)):
+            self.hil.heartbeats += 1
+
+    # ------------------------------------------------------------------ reception
+    def _on_datagram(self, data: bytes, addr: tuple) -> None:
+        if self._closed:
+            return
+        if (addr[0], addr[1]) != self.world_addr:
+            self.counters.foreign += 1
+            return
+        st = self._parser.stats
+        bad0 = st.bad_frames + st.garbage_runs
+        msgs = self._parser.parse_packet(data)
+        if st.bad_frames + st.garbage_runs != bad0 or not msgs:
+            self.counters.malformed += 1
+        for m in msgs:
+            if m.get_srcSystem() != WORLD_SYSID:
+                self.counters.foreign += 1
+                continue
+            mid = m.get_msgId()
+            if mid == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
+                self._on_sensor(m)
+            elif mid == mavlink.MAVLINK_MSG_ID_HIL_GPS:
+                self._on_gps(m)
+            else:
+                self.counters.foreign += 1
+
+    def _on_gps(self, m: mavlink.MAVLink_hil_gps_message) -> None:
+        if m.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX or not (
+            -900_000_000 <= m.lat <= 900_000_000 and -1_800_000_000 <= m.lon <= 1_800_000_000
+        ):
+            self.counters.malformed += 1
+            return
+        self._on_fix(m.time_usec / 1e6, m.lat * 1e-7, m.lon * 1e-7)
+
+    def _on_sensor(self, m: mavlink.MAVLink_hil_sensor_message) -> None:
+        stamp = m.time_usec
+        if self._last_stamp is not None and stamp <= self._last_stamp:
+            if stamp == self._last_stamp and stamp == self._last_answer_stamp:
+                self.hil.repeats += 1
+                if self._last_answer is not None:
+                    self._send(self._last_answer)
+            else:
+                self.hil.stale += 1
+            return
+        values = (m.zgyro, m.xmag, m.ymag, m.diff_pressure)
+        if (
+            m.fields_updated & SENSOR_FIELDS != SENSOR_FIELDS
+            or not all(math.isfinite(v) for v in values)
+            or m.xmag == 0.0 == m.ymag
+        ):
+            self.counters.malformed += 1
+            return
+        if self._pending:
+            self.hil.missed += 1
+        t = stamp / 1e6
+        x, y = self._nav_position(t)
+        sample = NavSample(
+            t=t,
+            heading=mag_to_heading(m.xmag, m.ymag),
+            yaw_rate=float(m.zgyro),
+            surge=pressure_to_surge(m.diff_pressure),
+            x=x,
+            y=y,
+        )
+        self._last_stamp = stamp
+        self._pending = True
+        if self._queue.qsize() >= self.cfg.queue_size:
+            self._queue.get_nowait()
+            self.counters.overruns += 1
+        self._queue.put_nowait(sample)
+
+    def report(self) -> dict:
+        rep = self._base_report()
+        rep.update(kind="hil", link_up=self._transport is not None and self._last_stamp is not None)
+        rep.update(asdict(self.hil))
+        rep["t_last"] = self._last_stamp / 1e6 if self._last_stamp is not None else None
+        rep["pending"] = self._pending
+        rep["t_command"] = self._last_command_t
+        return rep

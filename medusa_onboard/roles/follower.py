@@ -1,0 +1,201 @@
+"""The follower's role core: ranging master, estimators, formation law, inner loops.
+
+Data flow (paper Fig. 3): acoustic replies -> ranging (TDMA, two-way ranges) -> outlier
+filter -> hybrid range filters (continuous z2_hat, z3_hat) and heading filter on the
+piggybacked headings (psi_f_hat) -> formation law (v_ref, psi_ref) -> inner loops ->
+thruster commands.
+
+Variants behind switches (the paper's choices are the defaults):
+- ``latency_compensation``: fuse a range at the midpoint of its exchange (back-dated)
+  instead of when it arrives; the heading at the reply's transmission.
+- ``heading_source = "ranges"``: the range-only estimator of II-D instead of the piggyback.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from pydantic import Field
+
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
+from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingConfig, RangingMaster
+from medusa_onboard.common.config import Model
+from medusa_onboard.control.formation import FormationController, FormationGains
+from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
+from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.estimation.heading_estimator import range_only_heading
+from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
+from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
+
+DEG = math.pi / 180.0
+
+ESTIMATE_COLUMNS = [
+    "t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref", "eps_hat", "delta_hat", "xi",
+]
+"""Columns of a follower's estimate log (``estimates.csv``): time [s] and :meth:`Follower.
+estimates` [m, rad, m/s], in both shells."""
+RANGE_LOG_COLUMNS = ["t", "t_mid", "leader", "range", "accepted", "heading"]
+"""Columns of a follower's range log (``ranges.csv``): availability time and exchange
+midpoint [s], leader sysid, range [m], accepted by the outlier filter (1/0), piggybacked
+heading [rad]."""
+
+
+@dataclass(frozen=True)
+class RangeEvent:
+    """A range the follower received, and whether the outlier filter accepted it."""
+
+    t: float  # when the range became available to the follower [s]
+    measurement: RangeMeasurement
+    accepted: bool
+
+
+class FollowerConfig(Model):
+    sysid: int = Field(1, ge=1, le=255)
+    d: float = Field(13.0, gt=0, description="side of the triangle [m]")
+    heading_source: Literal["piggyback", "ranges"] = "piggyback"
+    latency_compensation: bool = False
+    speed_prior: float | None = Field(
+        None, gt=0, description="planned formation speed [m/s], set from the mission plan"
+    )
+    use_speed_prior: bool = Field(
+        False, description="start the speed integrator xi at speed_prior instead of xi_initial"
+    )
+    stale_after: float = Field(
+        math.inf, gt=0,
+        description="coast with the formation while a range is older than this [s]; "
+        "inf = always act on the filters' prediction (the paper)",
+    )
+    ranging: RangingConfig = RangingConfig()
+    range_filter: CVFilterConfig = CVFilterConfig()
+    heading_filter: CVFilterConfig = CVFilterConfig(
+        process_noise=(2.0 * DEG) ** 2, measurement_sigma=3.0 * DEG, initial_rate_sigma=2.0 * DEG
+    )
+    outlier: OutlierConfig = OutlierConfig()
+    formation: FormationGains = FormationGains()
+    inner_loops: InnerLoopGains = InnerLoopGains()
+
+
+class Follower:
+    """Deterministic follower core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
+
+    def __init__(self, cfg: FollowerConfig, model: VehicleModel | None = None) -> None:
+        self.cfg = cfg
+        model = model or VehicleModel()
+        self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
+        self.ranging = RangingMaster(cfg.ranging, cfg.sysid)
+        self.range_filters = {i: HybridCVFilter(cfg.range_filter) for i in cfg.ranging.leaders}
+        self.outliers = {i: SlidingWindowOutlierFilter(cfg.outlier) for i in cfg.ranging.leaders}
+        self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
+        self.formation = FormationController(cfg.formation, cfg.d)
+        if cfg.use_speed_prior and cfg.speed_prior is not None:
+            self.formation.xi = cfg.speed_prior
+        self.inner = InnerLoops(cfg.inner_loops, model)
+        self.nav: NavSample | None = None
+        self._t_tick: float | None = None
+        self.last_range: RangeMeasurement | None = None
+        self.psi_f_hat = math.nan
+        self.out_of_order = 0
+        self._events: list[RangeEvent] = []
+
+    # -- events ---------------------------------------------------------------------------
+    def on_sensors(self, nav: NavSample) -> None:
+        self.nav = nav
+
+    def on_packet(self, t: float, t_rx: float, packet: bytes) -> list[Transmission]:
+        """A packet delivered at ``t`` whose reception started at ``t_rx``."""
+        for msg in self.codec.decode(packet):
+            if isinstance(msg, RangeReply):
+                m = self.ranging.on_reply(t_rx, msg)
+                if m is not None:
+                    self._fuse(t, m)
+        return []
+
+    def _fuse(self, t: float, m: RangeMeasurement) -> None:
+        self.last_range = m
+        comp = self.cfg.latency_compensation
+        t_range = m.t_mid if comp else t
+        t_heading = m.t_rx if comp else t
+        accepted = self.outliers[m.leader].check(t_range, m.range)
+        self._events.append(RangeEvent(t, m, accepted))
+        try:
+            if accepted:
+                self.range_filters[m.leader].update(t_range, m.range)
+            self.heading_filter.update(t_heading, m.heading)
+        except ValueError:
+            self.out_of_order += 1
+
+    def tick(self, t: float) -> TickOutput:
+        """Control step at ``t``: ranging schedule, formation law, inner loops."""
+        dt = 0.0 if self._t_tick is None else t - self._t_tick
+        self._t_tick = t
+        out = TickOutput(0.0, 0.0)
+        ping = self.ranging.poll(t)
+        if ping is not None:
+            out.acoustic.append(Transmission(t_send=t, build=self._ping_builder(ping)))
+        nav = self.nav
+        if nav is None or dt <= 0.0:  # no sensors yet, or first tick: no time step to act on
+            return out
+        z = [self.range_filters[i].estimate(t) for i in self.cfg.ranging.leaders[:2]]
+        psi_f = self._formation_heading(t, nav, z)
+        self.psi_f_hat = psi_f
+        if len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0]) or math.isnan(psi_f):
+            self.inner.reset()  # wait for the first ranges: thrusters off
+            return out
+        stale = any(
+            t - self.range_filters[i].t_last > self.cfg.stale_after
+            for i in self.cfg.ranging.leaders[:2]
+        )
+        if stale:
+            v_ref, psi_ref = self.formation.coast(t, psi_f, self._psi_f_rate(t))
+        else:
+            v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], psi_f, self._psi_f_rate(t))
+        out.cmd_port, out.cmd_stbd = self.inner.step(
+            dt, v_ref, psi_ref, nav.surge, nav.heading, nav.yaw_rate
+        )
+        return out
+
+    def _psi_f_rate(self, t: float) -> float:
+        """Formation turn rate [rad/s] from the heading filter (0 for the range-only source)."""
+        if self.cfg.heading_source != "piggyback":
+            return 0.0
+        return self.heading_filter.estimate(t)[1]
+
+    def _ping_builder(self, ping: RangePing):
+        def build(t_tx: float) -> bytes:
+            self.ranging.on_transmitted(ping.seq, t_tx)
+            return self.codec.encode(ping)
+
+        return build
+
+    def _formation_heading(self, t: float, nav: NavSample, z: list[tuple[float, float]]) -> float:
+        if self.cfg.heading_source == "piggyback" or len(z) < 2 or math.isnan(z[0][0] + z[1][0]):
+            return self.heading_filter.estimate(t)[0]
+        est = range_only_heading(
+            z[0][0], z[1][0], z[0][1], z[1][1], self.cfg.d, nav.surge, nav.heading,
+            self.formation.xi,
+        )
+        if est is None:  # too slow for the formulas: fall back to the last estimate or own heading
+            return self.psi_f_hat if not math.isnan(self.psi_f_hat) else nav.heading
+        return est
+
+    # -- telemetry ------------------------------------------------------------------------
+    def drain_events(self) -> list[RangeEvent]:
+        """Ranges received since the last call (for logging by the shell)."""
+        ev, self._events = self._events, []
+        return ev
+
+    def estimates(self, t: float) -> dict[str, float]:
+        l2, l3 = self.cfg.ranging.leaders[:2]
+        return {
+            "z2_hat": self.range_filters[l2].estimate(t)[0],
+            "z3_hat": self.range_filters[l3].estimate(t)[0],
+            "psi_f_hat": self.psi_f_hat,
+            "eps_hat": self.formation.eps,
+            "delta_hat": self.formation.delta,
+            "v_ref": self.formation.v_ref,
+            "psi_ref": self.formation.psi_ref,
+            "xi": self.formation.xi,
+        }

@@ -1,0 +1,112 @@
+"""The leaders' role core: path following, coordination, ranging responder, inner loops.
+
+Each leader follows the centre path offset by ``lateral`` [m] (-d/2 for leader 2 on the
+port side, +d/2 for leader 3 to starboard) with integral line-of-sight guidance, at the
+surge reference ``(v_d + v_c) * speed_scale`` where ``v_c`` is the coordination correction
+on the centre-path parameter gamma (shared with the other leader over the surface radio)
+and ``speed_scale`` keeps both abreast on the turns. It answers the follower's range pings
+after the fixed turnaround with its current heading in one byte.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from pydantic import Field
+
+from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
+from medusa_onboard.acoustics.ranging import RangingConfig, RangingResponder, ScheduledReply
+from medusa_onboard.common.config import Model
+from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
+from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
+from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
+from medusa_onboard.guidance.paths import Path
+from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
+
+
+class LeaderCoreConfig(Model):
+    followers: tuple[int, ...] = Field((1,), min_length=1, description="who may ping us")
+    u_max: float = Field(0.7, gt=0, description="surge reference limit [m/s] (DSOR: 0.7)")
+    ranging: RangingConfig = RangingConfig()
+    path_following: PathFollowingGains = PathFollowingGains()
+    coordination: CoordinationGains = CoordinationGains(k=0.1, c0=0.25)
+    inner_loops: InnerLoopGains = InnerLoopGains()
+
+
+class Leader:
+    """Deterministic leader core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
+
+    def __init__(
+        self,
+        cfg: LeaderCoreConfig,
+        sysid: int,
+        centre: Path,
+        lateral: float,
+        v_d: float,
+        neighbours: Sequence[int],
+        model: VehicleModel | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.sysid = sysid
+        self.v_d = v_d
+        self.path = centre.offset(lateral) if lateral else centre
+        self.follower_pf = PathFollower(self.path, cfg.path_following)
+        self.coordinator = Coordinator(sysid, neighbours, cfg.coordination, v_d)
+        self.responder = RangingResponder(cfg.ranging, sysid, cfg.followers)
+        self.codec = AcousticCodec(sysid, known_systems=(*cfg.followers, *neighbours))
+        self.inner = InnerLoops(cfg.inner_loops, model or VehicleModel())
+        self.nav: NavSample | None = None
+        self.done = False
+        self.gamma = 0.0  # centre-path parameter [m]
+        self.v_c = 0.0
+        self.cross_track = 0.0
+        self._t_tick: float | None = None
+
+    def on_sensors(self, nav: NavSample) -> None:
+        self.nav = nav
+
+    def on_packet(self, t: float, t_rx: float, packet: bytes) -> list[Transmission]:
+        out = []
+        for msg in self.codec.decode(packet):
+            if isinstance(msg, RangePing):
+                sched = self.responder.on_ping(t_rx, msg)
+                if sched is not None:
+                    out.append(Transmission(sched.t_send, self._reply_builder(sched)))
+        return out
+
+    def _reply_builder(self, sched: ScheduledReply):
+        def build(t_tx: float) -> bytes:
+            heading = self.nav.heading if self.nav is not None else 0.0
+            return self.codec.encode(
+                RangeReply(src=self.sysid, target=sched.target, seq=sched.seq, heading=heading)
+            )
+
+        return build
+
+    def on_radio(self, msg: RadioMessage) -> None:
+        self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
+
+    def tick(self, t: float) -> TickOutput:
+        dt = 0.0 if self._t_tick is None else t - self._t_tick
+        self._t_tick = t
+        out = TickOutput(0.0, 0.0)
+        nav = self.nav
+        if nav is None or nav.x is None or nav.y is None or self.done or dt <= 0.0:
+            self.inner.reset()
+            return out
+        pf = self.follower_pf.step(t, nav.x, nav.y, nav.heading, nav.surge)
+        self.gamma = pf.gamma_base
+        self.cross_track = pf.cross_track
+        self.v_c, broadcast = self.coordinator.step(t, self.gamma)
+        if broadcast:
+            out.radio.append(RadioMessage(src=self.sysid, gamma=self.gamma, t=t))
+        if pf.done:
+            self.done = True
+            self.inner.reset()
+            return out
+        u_ref = min(self.cfg.u_max, max(0.0, (self.v_d + self.v_c) * pf.speed_scale))
+        out.cmd_port, out.cmd_stbd = self.inner.step(
+            dt, u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
+        )
+        return out

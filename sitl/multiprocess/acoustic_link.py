@@ -1,0 +1,168 @@
+"""World side of the SITL acoustic modem: a UDP endpoint on loopback for the vehicles.
+
+The vehicles run ``medusa_onboard.links.modem.simulated.SimulatedModem``; the wire format is
+described there (hello ``'<B'``, transmission ``'<Bd'`` + frame, delivery ``'<dd'`` +
+frame, welcome = delivery header without a frame). A plain non-blocking socket, called
+from the world's lockstep loop, so the world decides exactly when datagrams are read:
+
+    for sysid, t_send, frame in link.submissions():   # drained each frame
+        channel.transmit(t_send, sysid, frame, positions)
+    for d in channel.poll(t):
+        link.deliver(d)
+
+(:meth:`AcousticLinkServer.pump` does exactly that.) A vehicle's address is learnt from
+its hello or from any of its transmissions; malformed datagrams (wrong size, unknown
+sysid, non-finite time) are counted and dropped, never raised.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+from sitl.physics.channel import AcousticChannel, Delivery
+
+log = logging.getLogger(__name__)
+
+HELLO = struct.Struct("<B")  # sysid
+TX_HEADER = struct.Struct("<Bd")  # sysid, t_send [s]
+RX_HEADER = struct.Struct("<dd")  # t_rx_start [s], t_deliver [s]
+_WELCOME = RX_HEADER.pack(0.0, 0.0)
+_MAX_DATAGRAM = 65535
+
+
+@dataclass(slots=True)
+class LinkServerStats:
+    """Counters of the world's acoustic endpoint."""
+
+    hellos: int = 0
+    submissions: int = 0
+    deliveries: int = 0
+    malformed: int = 0  # dropped: wrong size, unknown sysid, non-finite time
+    rejected: int = 0  # submissions the channel refused (pump only)
+    undeliverable: int = 0  # deliveries to a vehicle whose address is unknown
+    send_errors: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class AcousticLinkServer:
+    """UDP endpoint of the world's acoustic channel on ``127.0.0.1:port`` (0: ephemeral,
+    see :attr:`port`). Only sysids that are nodes of ``channel`` are accepted."""
+
+    def __init__(self, channel: AcousticChannel, port: int, host: str = "127.0.0.1") -> None:
+        if host != "127.0.0.1":
+            raise ValueError("the SITL acoustic link listens on 127.0.0.1 only")
+        self.channel = channel
+        self.stats = LinkServerStats()
+        self._nodes = frozenset(channel.nodes)
+        self._addr: dict[int, tuple[str, int]] = {}
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self._sock.bind((host, port))
+
+    @property
+    def port(self) -> int:
+        """The UDP port actually bound."""
+        return self._sock.getsockname()[1]
+
+    def fileno(self) -> int:
+        """The socket, e.g. for ``loop.add_reader`` in a real-time world."""
+        return self._sock.fileno()
+
+    def addresses(self) -> dict[int, tuple[str, int]]:
+        """Known vehicle addresses by sysid."""
+        return dict(self._addr)
+
+    def close(self) -> None:
+        self._sock.close()
+
+    # ------------------------------------------------------------------ vehicle -> world
+    def submissions(self) -> list[tuple[int, float, bytes]]:
+        """Every transmission received since the last call, as (sysid, t_send, frame),
+        sorted by (t_send, sysid) so the channel sees the same order whatever order the
+        vehicles' datagrams arrived in. Hellos are answered with a welcome here."""
+        out: list[tuple[int, int, float, bytes]] = []  # (sysid, arrival, t_send, frame)
+        failures = 0
+        while failures < 8:
+            try:
+                data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as e:  # ICMP port unreachable from an earlier delivery
+                failures += 1
+                log.debug("acoustic link: %s", e)
+                continue
+            n = len(data)
+            if n == HELLO.size:
+                sysid = data[0]
+                if sysid not in self._nodes:
+                    self.stats.malformed += 1
+                    continue
+                self._learn(sysid, addr)
+                self.stats.hellos += 1
+                self._send(_WELCOME, addr)
+                continue
+            if n <= TX_HEADER.size:
+                self.stats.malformed += 1
+                continue
+            sysid, t_send = TX_HEADER.unpack_from(data)
+            if sysid not in self._nodes or not math.isfinite(t_send):
+                self.stats.malformed += 1
+                continue
+            self._learn(sysid, addr)
+            self.stats.submissions += 1
+            out.append((sysid, len(out), t_send, data[TX_HEADER.size :]))
+        out.sort(key=lambda s: (s[2], s[0], s[1]))
+        return [(sysid, t_send, frame) for sysid, _, t_send, frame in out]
+
+    def _learn(self, sysid: int, addr: tuple[str, int]) -> None:
+        if self._addr.get(sysid) != addr:
+            if sysid in self._addr:
+                log.info("acoustic link: vehicle %d moved to %s:%d", sysid, *addr)
+            self._addr[sysid] = addr
+
+    # ------------------------------------------------------------------ world -> vehicle
+    def deliver(self, delivery: Delivery) -> bool:
+        """Send ``delivery`` to its dst vehicle; False (counted) if its address is unknown
+        or the send failed."""
+        addr = self._addr.get(delivery.dst)
+        if addr is None:
+            self.stats.undeliverable += 1
+            return False
+        ok = self._send(RX_HEADER.pack(delivery.t_rx_start, delivery.t_deliver) + delivery.frame,
+                        addr)
+        if ok:
+            self.stats.deliveries += 1
+        return ok
+
+    def _send(self, datagram: bytes, addr: tuple[str, int]) -> bool:
+        try:
+            self._sock.sendto(datagram, addr)
+        except OSError as e:
+            self.stats.send_errors += 1
+            log.debug("acoustic link: send to %s:%d failed: %s", *addr, e)
+            return False
+        return True
+
+    # ------------------------------------------------------------------ one lockstep frame
+    def pump(self, t: float, positions: Mapping[int, tuple[float, float]]) -> list[Delivery]:
+        """One world frame at simulated time ``t`` [s]: put every submission on the
+        channel (vehicle positions NED [m] now), then deliver what the channel has for
+        ``t``. A submission the channel refuses (too late) is counted in ``rejected``."""
+        for sysid, t_send, frame in self.submissions():
+            try:
+                self.channel.transmit(t_send, sysid, frame, positions)
+            except ValueError as e:
+                self.stats.rejected += 1
+                log.warning("acoustic link: transmission of %d at %.3f s refused: %s",
+                            sysid, t_send, e)
+        out = self.channel.poll(t)
+        for d in out:
+            self.deliver(d)
+        return out

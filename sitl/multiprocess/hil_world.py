@@ -1,0 +1,235 @@
+"""The world end of the HIL vehicle links: sensors out, thruster answers in, synchronous.
+
+One :class:`HilWorldLink` per vehicle, a plain non-blocking UDP socket on loopback, so the
+world's lockstep loop stays synchronous: each step it calls :meth:`HilWorldLink.send_sensors`
+for every vehicle, then :meth:`HilWorldLink.wait_actuators` with the step's stamp for every
+vehicle, applies the thruster commands and steps the physics. The protocol (addresses,
+field encodings, answers) is defined once, in :mod:`medusa_onboard.links.vehicle.hil`.
+
+What to send: the values as the vehicle's sensors read them (with the world's noise) for
+heading, yaw rate and surge; a GNSS fix for every vehicle. For a leader the fix is its
+navigation GNSS (noisy); for the follower pass the true position: the follower never
+navigates on it and logs it as ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from typing import NamedTuple
+
+from medusa_onboard.common.geo import GeoOrigin, LocalFrame
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.vehicle.base import MavParser, pack
+from medusa_onboard.links.vehicle.hil import (
+    SENSOR_FIELDS,
+    WORLD_COMPID,
+    WORLD_SYSID,
+    check_loopback,
+    heading_to_mag,
+    hil_ports,
+    surge_to_pressure,
+)
+
+_INT16_MAX = 32767
+
+
+class ActuatorAnswer(NamedTuple):
+    """A vehicle's answer: the stamp it answers [us] and thruster commands [%]."""
+
+    time_usec: int
+    port: float
+    stbd: float
+
+
+def _cm_s(v: float) -> int:
+    """Speed [m/s] -> MAVLink int16 [cm/s], saturated."""
+    return max(-_INT16_MAX, min(_INT16_MAX, round(v * 100.0)))
+
+
+class HilWorldLink:
+    """World end of the HIL link of vehicle ``sysid``.
+
+    Binds ``host:local_port`` and talks only to ``vehicle_addr``; :meth:`for_vehicle`
+    derives both ports from the run's base port
+    (:func:`~medusa_onboard.links.vehicle.hil.hil_ports`).
+    ``origin`` must be the vehicles' origin. ``eph`` is the HIL_GPS HDOP * 100 sent.
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        vehicle_addr: tuple[str, int],
+        local_port: int,
+        origin: GeoOrigin | None = None,
+        host: str = "127.0.0.1",
+        eph: int = 100,
+        satellites: int = 10,
+    ) -> None:
+        self.sysid = sysid
+        self.vehicle_addr = (check_loopback(vehicle_addr[0]), int(vehicle_addr[1]))
+        self.frame = LocalFrame(origin)
+        self.eph = eph
+        self.satellites = satellites
+        self._mav = mavlink.MAVLink(None, WORLD_SYSID, WORLD_COMPID)
+        self._parser = MavParser()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self._sock.bind((check_loopback(host), local_port))
+        self.latest: ActuatorAnswer | None = None
+        self.latest_mode: int | None = None
+        self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
+        self.sensor_frames = 0
+        self.gps_frames = 0
+        self.answers = 0
+        self.heartbeats = 0
+        self.malformed = 0
+        self.foreign = 0
+        self.socket_errors = 0
+
+    @classmethod
+    def for_vehicle(
+        cls, sysid: int, base_port: int, origin: GeoOrigin | None = None
+    ) -> HilWorldLink:
+        world_port, vehicle_port = hil_ports(base_port, sysid)
+        return cls(sysid, ("127.0.0.1", vehicle_port), world_port, origin)
+
+    def close(self) -> None:
+        self._sock.close()
+
+    def __enter__(self) -> HilWorldLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ sending
+    def send_sensors(
+        self,
+        t: float,
+        heading: float,
+        yaw_rate: float,
+        surge: float,
+        x: float | None = None,
+        y: float | None = None,
+        vn: float = 0.0,
+        ve: float = 0.0,
+    ) -> int:
+        """Send one step's sensors stamped with simulated time ``t`` [s]; returns the stamp.
+
+        heading [rad, NED], yaw_rate [rad/s], surge speed through water [m/s]; with x, y
+        (north, east [m, local]) also a HIL_GPS fix (sent first) with ground velocity vn, ve
+        [m/s]. The stamp is round(t * 1e6) us: wait for the answer with that value.
+        """
+        stamp = round(t * 1e6)
+        if x is not None and y is not None:
+            self._send(self.gps_frame(stamp, x, y, vn, ve))
+            self.gps_frames += 1
+        xmag, ymag, zmag = heading_to_mag(heading)
+        msg = self._mav.hil_sensor_encode(
+            stamp, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rate, xmag, ymag, zmag,
+            0.0, surge_to_pressure(surge), 0.0, 0.0, SENSOR_FIELDS,
+        )  # fmt: skip
+        self._send(pack(self._mav, msg))
+        self.sensor_frames += 1
+        return stamp
+
+    def gps_frame(self, stamp: int, x: float, y: float, vn: float, ve: float) -> bytes:
+        """The HIL_GPS frame of a fix at local (x, y) [m] with ground velocity [m/s]."""
+        lat, lon = self.frame.to_latlon_e7(x, y)
+        speed = math.hypot(vn, ve)
+        cog = round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000 if speed else 65535
+        msg = self._mav.hil_gps_encode(
+            stamp, mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, 0, self.eph, 65535,
+            min(65534, round(speed * 100.0)), _cm_s(vn), _cm_s(ve), 0, cog, self.satellites,
+        )  # fmt: skip
+        return pack(self._mav, msg)
+
+    def _send(self, frame: bytes) -> None:
+        try:
+            self._sock.sendto(frame, self.vehicle_addr)
+        except OSError:
+            self.socket_errors += 1
+
+    # ------------------------------------------------------------------ receiving
+    def poll_actuators(self) -> ActuatorAnswer | None:
+        """Non-blocking: handle every datagram waiting; the newest answer among them, or None."""
+        answers = self._drain()
+        return answers[-1] if answers else None
+
+    def wait_actuators(self, time_usec: int, timeout: float) -> ActuatorAnswer | None:
+        """Block until an answer stamped ``time_usec`` or later arrives (returned), or until
+        ``timeout`` [s, wall clock] has passed (None)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            for a in self._drain():
+                if a.time_usec >= time_usec:
+                    return a
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            select.select([self._sock], [], [], remaining)
+
+    def _drain(self) -> list[ActuatorAnswer]:
+        out: list[ActuatorAnswer] = []
+        while True:
+            try:
+                data, addr = self._sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                self.socket_errors += 1
+                return out
+            self._on_datagram(data, addr, out)
+
+    def _on_datagram(self, data: bytes, addr: tuple, out: list[ActuatorAnswer]) -> None:
+        if (addr[0], addr[1]) != self.vehicle_addr:
+            self.foreign += 1
+            return
+        st = self._parser.stats
+        bad0 = st.bad_frames + st.garbage_runs
+        msgs = self._parser.parse_packet(data)
+        if st.bad_frames + st.garbage_runs != bad0 or not msgs:
+            self.malformed += 1
+        for m in msgs:
+            if m.get_srcSystem() != self.sysid:
+                self.foreign += 1
+                continue
+            mid = m.get_msgId()
+            if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                port, stbd = m.controls[0], m.controls[1]
+                if not (math.isfinite(port) and math.isfinite(stbd)):
+                    self.malformed += 1
+                    continue
+                a = ActuatorAnswer(
+                    m.time_usec,
+                    100.0 * max(-1.0, min(1.0, port)),
+                    100.0 * max(-1.0, min(1.0, stbd)),
+                )
+                self.latest, self.latest_mode = a, m.mode
+                self.answers += 1
+                out.append(a)
+            elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                self.last_heartbeat = m
+                self.heartbeats += 1
+            else:
+                self.foreign += 1
+
+    def report(self) -> dict:
+        hb = self.last_heartbeat
+        return {
+            "sysid": self.sysid,
+            "sensor_frames": self.sensor_frames,
+            "gps_frames": self.gps_frames,
+            "answers": self.answers,
+            "heartbeats": self.heartbeats,
+            "malformed": self.malformed,
+            "foreign": self.foreign,
+            "socket_errors": self.socket_errors,
+            "latest": self.latest._asdict() if self.latest is not None else None,
+            "armed": bool(self.latest_mode is not None
+                          and self.latest_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
+            "vehicle_type": hb.type if hb is not None else None,
+        }
