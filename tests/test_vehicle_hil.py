@@ -289,16 +289,16 @@ def test_garbage_and_foreign_datagrams_are_counted_and_dropped() -> None:
     async def body(clock, veh, world, it) -> None:
         vaddr = world.vehicle_addr
         # garbage from the world's own address
-        world._sock.sendto(b"\xfd\x09garbage-not-a-frame" * 3, vaddr)
-        world._sock.sendto(bytes(range(256)), vaddr)
+        world._udp.send_to(b"\xfd\x09garbage-not-a-frame" * 3, vaddr)
+        world._udp.send_to(bytes(range(256)), vaddr)
         # a valid HIL_SENSOR from the right address but the wrong system id
         rogue = mavlink.MAVLink(None, 42, 1)
         msg = rogue.hil_sensor_encode(5, 0, 0, 0, 0, 0, 0, 0.2, 0, 0, 0, 0, 0, 0, 0xFFFF)
-        world._sock.sendto(pack(rogue, msg), vaddr)
+        world._udp.send_to(pack(rogue, msg), vaddr)
         # a HIL_SENSOR without the fields we need
         w = world._mav
         bad = w.hil_sensor_encode(6, 0, 0, 0, 0, 0, 0, 0.2, 0, 0, 0, 0, 0, 0, 0)
-        world._sock.sendto(pack(w, bad), vaddr)
+        world._udp.send_to(pack(w, bad), vaddr)
         # valid frames from a stranger's socket
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
             other.sendto(world.gps_frame(7, 0.0, 0.0, 0.0, 0.0), vaddr)
@@ -311,8 +311,8 @@ def test_garbage_and_foreign_datagrams_are_counted_and_dropped() -> None:
         await answer_for(world, stamp)
         # and the world end survives garbage too
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
-            other.sendto(b"\x00" * 10, ("127.0.0.1", world._sock.getsockname()[1]))
-        veh._transport.sendto(b"\xfd\xfd\xfd", world._sock.getsockname())
+            other.sendto(b"\x00" * 10, ("127.0.0.1", world._udp.local_address[1]))
+        veh._transport.sendto(b"\xfd\xfd\xfd", world._udp.local_address)
         await asyncio.sleep(0.05)
         assert world.poll_actuators() is None
         assert world.foreign == 1 and world.malformed == 1

@@ -1,7 +1,8 @@
 """Physical parameters of a MEDUSA-class vehicle (the DSOR "mred" simulator values).
 
-One place for these numbers: the SITL world integrates them (``sitl.physics.dynamics``) and the
-onboard thrust allocation inverts the same thruster curve (``medusa_onboard.control.inner_loops``).
+One place for these numbers and for the thruster model: the SITL world integrates them
+(``sitl.physics.dynamics`` steps :class:`ThrusterDrive`) and the onboard thrust allocation
+inverts the same thruster curve (``medusa_onboard.control.inner_loops``).
 Body frame: surge u forward, sway v to starboard, yaw rate r positive clockwise seen from
 above (NED). Units SI: kg, kg m^2, N, N m, m, s.
 """
@@ -13,6 +14,20 @@ import math
 from pydantic import Field
 
 from medusa_onboard.common.config import Model
+
+
+def _clamp(pct: float, limit: float) -> float:
+    """``pct`` limited to +-``limit``."""
+    return limit if pct > limit else -limit if pct < -limit else float(pct)
+
+
+def _curve(pct: float, limit: float, dead_zone: float, k: float) -> float:
+    """The static thrust curve [N]: command [%] clamped to +-limit, zero inside the dead zone,
+    then k pct |pct| (k [N/%^2])."""
+    pct = _clamp(pct, limit)
+    if -dead_zone < pct < dead_zone:
+        return 0.0
+    return k * pct * abs(pct)
 
 
 class Hull(Model):
@@ -48,11 +63,16 @@ class Hull(Model):
 
 
 class Thrusters(Model):
-    """Two forward-pointing stern thrusters at (x_pos, -+y_pos) in the body frame.
+    """Two forward-pointing stern thrusters at (x_pos, -+y_pos) in the body frame: the one
+    thruster model of the project.
 
     Thrust curve F = k_rpm2 * RPM^2 (sign follows RPM), RPM = rpm_per_pct * command[%],
     command clamped to +-max_pct, no thrust below ``dead_zone_pct``; first-order motor
-    dynamics with pole ``pole`` [rad/s] after a pure delay ``delay`` [s].
+    dynamics with pole ``pole`` [rad/s] after a pure delay ``delay`` [s]. The static curve is
+    :meth:`force` (inverted by :meth:`command` for the onboard allocation), the map from the
+    two forces to surge force and yaw moment is :meth:`generalised`, and the time response
+    (delay, then motor lag, then the curve) is :class:`ThrusterDrive`, which the simulated
+    world steps.
     """
 
     x_pos: float = -0.25
@@ -65,17 +85,18 @@ class Thrusters(Model):
     delay: float = Field(0.345, ge=0)
 
     @property
+    def k_pct2(self) -> float:
+        """Thrust per squared command [N/%^2]: F = k_pct2 * pct * |pct|."""
+        return self.k_rpm2 * self.rpm_per_pct * self.rpm_per_pct
+
+    @property
     def max_force(self) -> float:
         """Largest thrust of one thruster [N] (36 N for the defaults)."""
         return self.force(self.max_pct)
 
     def force(self, pct: float) -> float:
         """Static thrust [N] for a command [%] (clamped, with dead zone)."""
-        pct = max(-self.max_pct, min(self.max_pct, pct))
-        if abs(pct) < self.dead_zone_pct:
-            return 0.0
-        rpm = self.rpm_per_pct * pct
-        return math.copysign(self.k_rpm2 * rpm * rpm, rpm)
+        return _curve(pct, self.max_pct, self.dead_zone_pct, self.k_pct2)
 
     def command(self, force: float) -> float:
         """Inverse of :meth:`force`: command [%] that produces ``force`` [N].
@@ -86,6 +107,67 @@ class Thrusters(Model):
         if pct < self.dead_zone_pct:
             return 0.0
         return math.copysign(min(pct, self.max_pct), force)
+
+    def generalised(self, f_port: float, f_stbd: float) -> tuple[float, float]:
+        """(tau_u [N], tau_r [N m]) of the two thrust forces [N]: tau_u = F_p + F_s and,
+        the port thruster sitting at body y = -y_pos, tau_r = y_pos (F_p - F_s) (more port
+        thrust turns clockwise). ``control.inner_loops.allocate`` inverts this map."""
+        return f_port + f_stbd, self.y_pos * (f_port - f_stbd)
+
+
+class ThrusterDrive:
+    """The time response of the two thrusters to their commands, stepped at ``dt`` [s].
+
+    One chain per thruster, command in %:
+
+    1. pure delay ``Thrusters.delay`` as a ring buffer of n = ceil(delay / dt) steps (with a
+       1e-9 tolerance), so the modelled delay is never shorter than the real one: 0.345 s at
+       dt = 0.01 s is 35 steps = 0.35 s. A command given in step k first acts in step k + n;
+    2. first-order motor dynamics ``pole / (s + pole)`` on the *command* (i.e. on the motor
+       speed, RPM = rpm_per_pct * command), not on the force, as the public MATLAB MEDUSA
+       model does; discretised exactly for a command held over the step (exp(-pole dt));
+    3. the static curve :meth:`Thrusters.force` on the lagged command.
+
+    After :meth:`step`: ``pct_port``, ``pct_stbd`` (lagged commands [%]) and ``f_port``,
+    ``f_stbd`` (forces [N]). Plain floats on the hot path; deterministic.
+    """
+
+    def __init__(self, thrusters: Thrusters, dt: float) -> None:
+        self.thrusters = thrusters
+        self._max_pct = thrusters.max_pct
+        self._dz = thrusters.dead_zone_pct
+        self._kf = thrusters.k_pct2
+        self._lag_a = 1.0 - math.exp(-thrusters.pole * dt)
+        self.delay_steps = max(0, math.ceil(thrusters.delay / dt - 1e-9))
+        self._buf_p = [0.0] * self.delay_steps
+        self._buf_s = [0.0] * self.delay_steps
+        self._buf_i = 0
+        self.pct_port = 0.0
+        self.pct_stbd = 0.0
+        self.f_port = 0.0
+        self.f_stbd = 0.0
+
+    def step(self, cmd_port: float, cmd_stbd: float) -> None:
+        """Advance one dt with commands [%] (clamped to +-max_pct)."""
+        mp = self._max_pct
+        cmd_port = _clamp(cmd_port, mp)
+        cmd_stbd = _clamp(cmd_stbd, mp)
+        if self.delay_steps:  # the command leaving the buffer was pushed n steps ago
+            i = self._buf_i
+            d_port = self._buf_p[i]
+            d_stbd = self._buf_s[i]
+            self._buf_p[i] = cmd_port
+            self._buf_s[i] = cmd_stbd
+            i += 1
+            self._buf_i = 0 if i == self.delay_steps else i
+        else:
+            d_port = cmd_port
+            d_stbd = cmd_stbd
+        a = self._lag_a
+        self.pct_port += a * (d_port - self.pct_port)
+        self.pct_stbd += a * (d_stbd - self.pct_stbd)
+        self.f_port = _curve(self.pct_port, mp, self._dz, self._kf)
+        self.f_stbd = _curve(self.pct_stbd, mp, self._dz, self._kf)
 
 
 class VehicleModel(Model):

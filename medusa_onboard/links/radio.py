@@ -27,21 +27,17 @@ back), ``invalid`` (non-finite gamma).
 
 from __future__ import annotations
 
-import logging
 import math
-import socket
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import asdict, dataclass
 
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.datagram import DatagramEndpoint
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.roles.core_io import RadioMessage
 
-log = logging.getLogger(__name__)
-
 COORDINATION_MSGID: int = mavlink.MAVLINK_MSG_ID_MEDUSA_COORDINATION
 RADIO_COMPID = 1
-_MAX_DATAGRAM = 65535
 _UINT64_MAX = 2**64 - 1
 
 Tap = Callable[[bytes], None]
@@ -114,35 +110,24 @@ class RadioLink:
         self.t_last_rx: float | None = None  # sender time of the last accepted message [s]
         self._mav = mavlink.MAVLink(None, sysid, RADIO_COMPID)
         self._parser = MavParser()
-        self._sock: socket.socket | None = None
+        self._udp = DatagramEndpoint(self.local, name="radio")
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
         """Bind the socket (non-blocking). Raises OSError (address in use, bad host)."""
-        if self._sock is not None:
-            return
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.setblocking(False)
-            sock.bind(self.local)
-        except OSError:
-            sock.close()
-            raise
-        self._sock = sock
+        self._udp.open()
 
     def close(self) -> None:
-        sock, self._sock = self._sock, None
-        if sock is not None:
-            sock.close()
+        self._udp.close()
 
     @property
     def is_open(self) -> bool:
-        return self._sock is not None
+        return self._udp.is_open
 
     @property
     def local_address(self) -> tuple[str, int] | None:
         """(host, port) actually bound, once open."""
-        return None if self._sock is None else self._sock.getsockname()
+        return self._udp.local_address
 
     # ------------------------------------------------------------------ sending
     def send(self, msg: RadioMessage) -> int:
@@ -155,37 +140,16 @@ class RadioLink:
         self.stats.sent += 1
         if self.tap is not None:
             self.tap(frame)
-        sock = self._sock
-        if sock is None:
-            self.stats.send_errors += len(self.peers)
-            return 0
-        n = 0
-        for peer in self.peers:
-            try:
-                sock.sendto(frame, peer)
-            except OSError as e:  # BlockingIOError (buffer full), no route, ...
-                self.stats.send_errors += 1
-                log.debug("radio: send to %s:%d failed: %s", *peer, e)
-                continue
-            n += 1
+        n = sum(self._udp.send_to(frame, peer) for peer in self.peers)
+        self.stats.send_errors += len(self.peers) - n
         self.stats.datagrams_out += n
         return n
 
     # ------------------------------------------------------------------ receiving
     def ready(self) -> list[RadioMessage]:
         """Every coordination message waiting in the socket now (non-blocking)."""
-        sock = self._sock
         out: list[RadioMessage] = []
-        failures = 0
-        while sock is not None and failures < 8:
-            try:
-                data = sock.recv(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as e:  # ICMP port unreachable from an earlier send
-                failures += 1
-                log.debug("radio: receive failed: %s", e)
-                continue
+        for data, _ in self._udp.datagrams():
             self._on_datagram(data, out)
         return out
 

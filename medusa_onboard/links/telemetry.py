@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import logging
 import math
-import socket
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -42,6 +41,7 @@ from dataclasses import asdict, dataclass
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.common.geo import GeoOrigin, LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.datagram import DatagramEndpoint
 from medusa_onboard.links.vehicle.base import MavParser, mav_type, pack
 from medusa_onboard.roles.core_io import NavSample
 
@@ -50,7 +50,6 @@ log = logging.getLogger(__name__)
 GCS_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1: a ground station creates a vehicle for it
 NAME_LEN = 10  # NAMED_VALUE_FLOAT.name
 PARAM_ID_LEN = 16
-_MAX_DATAGRAM = 65535
 _UINT32 = 0xFFFFFFFF
 
 STANDBY = mavlink.MAV_STATE_STANDBY
@@ -125,37 +124,23 @@ class GcsLink:
         self._wall = wall_clock
         self._mav = mavlink.MAVLink(None, sysid, GCS_COMPID)
         self._parser = MavParser()
-        self._sock: socket.socket | None = None
+        self._udp = DatagramEndpoint(self.local, name="gcs", broadcast=True)
         self._next_stream: float | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
-        """Bind the socket (non-blocking). Raises OSError."""
-        if self._sock is not None:
-            return
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.setblocking(False)
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
-            sock.bind(self.local)
-        except OSError:
-            sock.close()
-            raise
-        self._sock = sock
+        """Bind the socket (non-blocking, broadcast allowed). Raises OSError."""
+        self._udp.open()
 
     def close(self) -> None:
-        sock, self._sock = self._sock, None
-        if sock is not None:
-            sock.close()
+        self._udp.close()
 
     def fileno(self) -> int:
-        if self._sock is None:
-            raise ValueError("GCS link not open")
-        return self._sock.fileno()
+        return self._udp.fileno()
 
     @property
     def local_address(self) -> tuple[str, int] | None:
-        return None if self._sock is None else self._sock.getsockname()
+        return self._udp.local_address
 
     def gcs_alive(self, timeout: float = 5.0) -> bool:
         """A GCS HEARTBEAT arrived within ``timeout`` wall seconds."""
@@ -176,18 +161,14 @@ class GcsLink:
         """One datagram holding ``frames`` to ``to`` (default: every target). Ground
         stations parse a UDP link as a byte stream, so several frames per datagram are fine
         and cost one system call instead of one per frame."""
-        sock = self._sock
-        if sock is None or not frames:
+        if not self._udp.is_open or not frames:
             return
         data = b"".join(frames)
         for addr in (to,) if to is not None else self.targets:
-            try:
-                sock.sendto(data, addr)
-            except OSError as e:  # nobody listening (ICMP), no route, buffer full
+            if self._udp.send_to(data, addr):
+                self.stats.frames_out += len(frames)
+            else:  # nobody listening (ICMP), no route, buffer full
                 self.stats.send_errors += 1
-                log.debug("gcs: send to %s:%d failed: %s", addr[0], addr[1], e)
-                continue
-            self.stats.frames_out += len(frames)
 
     def heartbeat(self, state: int | None = None) -> None:
         """Send one HEARTBEAT (``state`` updates :attr:`state` first)."""
@@ -246,25 +227,14 @@ class GcsLink:
     def poll(self) -> int:
         """Read and handle every datagram waiting (non-blocking); returns how many.
         Never raises."""
-        sock = self._sock
         n = 0
-        failures = 0
-        while sock is not None and failures < 8:
-            try:
-                data, addr = sock.recvfrom(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as e:  # ICMP port unreachable from an earlier send
-                failures += 1
-                log.debug("gcs: receive failed: %s", e)
-                continue
+        for data, addr in self._udp.datagrams():
             n += 1
             try:
                 self._on_datagram(data, addr)
             except Exception:  # defensive: a GCS must never take the vehicle down
                 self.stats.malformed += 1
                 log.exception("gcs: datagram from %s handling failed", addr)
-            sock = self._sock
         return n
 
     def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:

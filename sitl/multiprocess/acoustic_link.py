@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import logging
 import math
-import socket
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
+from medusa_onboard.links.datagram import DatagramEndpoint
 from sitl.physics.channel import AcousticChannel, Delivery
 
 log = logging.getLogger(__name__)
@@ -32,7 +32,6 @@ HELLO = struct.Struct("<B")  # sysid
 TX_HEADER = struct.Struct("<Bd")  # sysid, t_send [s]
 RX_HEADER = struct.Struct("<dd")  # t_rx_start [s], t_deliver [s]
 _WELCOME = RX_HEADER.pack(0.0, 0.0)
-_MAX_DATAGRAM = 65535
 
 
 @dataclass(slots=True)
@@ -62,25 +61,23 @@ class AcousticLinkServer:
         self.stats = LinkServerStats()
         self._nodes = frozenset(channel.nodes)
         self._addr: dict[int, tuple[str, int]] = {}
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setblocking(False)
-        self._sock.bind((host, port))
+        self._udp = DatagramEndpoint((host, port), name="acoustic link").open()
 
     @property
     def port(self) -> int:
         """The UDP port actually bound."""
-        return self._sock.getsockname()[1]
+        return self._udp.local_address[1]
 
     def fileno(self) -> int:
         """The socket, e.g. for ``loop.add_reader`` in a real-time world."""
-        return self._sock.fileno()
+        return self._udp.fileno()
 
     def addresses(self) -> dict[int, tuple[str, int]]:
         """Known vehicle addresses by sysid."""
         return dict(self._addr)
 
     def close(self) -> None:
-        self._sock.close()
+        self._udp.close()
 
     # ------------------------------------------------------------------ vehicle -> world
     def submissions(self) -> list[tuple[int, float, bytes]]:
@@ -88,16 +85,7 @@ class AcousticLinkServer:
         sorted by (t_send, sysid) so the channel sees the same order whatever order the
         vehicles' datagrams arrived in. Hellos are answered with a welcome here."""
         out: list[tuple[int, int, float, bytes]] = []  # (sysid, arrival, t_send, frame)
-        failures = 0
-        while failures < 8:
-            try:
-                data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as e:  # ICMP port unreachable from an earlier delivery
-                failures += 1
-                log.debug("acoustic link: %s", e)
-                continue
+        for data, addr in self._udp.datagrams():
             n = len(data)
             if n == HELLO.size:
                 sysid = data[0]
@@ -142,13 +130,10 @@ class AcousticLinkServer:
         return ok
 
     def _send(self, datagram: bytes, addr: tuple[str, int]) -> bool:
-        try:
-            self._sock.sendto(datagram, addr)
-        except OSError as e:
-            self.stats.send_errors += 1
-            log.debug("acoustic link: send to %s:%d failed: %s", *addr, e)
-            return False
-        return True
+        if self._udp.send_to(datagram, addr):
+            return True
+        self.stats.send_errors += 1
+        return False
 
     # ------------------------------------------------------------------ one lockstep frame
     def pump(self, t: float, positions: Mapping[int, tuple[float, float]]) -> list[Delivery]:

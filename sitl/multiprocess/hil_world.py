@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import math
 import select
-import socket
 import time
 from typing import NamedTuple
 
 from medusa_onboard.common.geo import GeoOrigin, LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.datagram import DatagramEndpoint
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.links.vehicle.hil import (
     SENSOR_FIELDS,
@@ -75,9 +75,7 @@ class HilWorldLink:
         self.satellites = satellites
         self._mav = mavlink.MAVLink(None, WORLD_SYSID, WORLD_COMPID)
         self._parser = MavParser()
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setblocking(False)
-        self._sock.bind((check_loopback(host), local_port))
+        self._udp = DatagramEndpoint((check_loopback(host), local_port), name="hil world").open()
         self.latest: ActuatorAnswer | None = None
         self.latest_mode: int | None = None
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
@@ -97,7 +95,7 @@ class HilWorldLink:
         return cls(sysid, ("127.0.0.1", vehicle_port), world_port, origin)
 
     def close(self) -> None:
-        self._sock.close()
+        self._udp.close()
 
     def __enter__(self) -> HilWorldLink:
         return self
@@ -148,9 +146,7 @@ class HilWorldLink:
         return pack(self._mav, msg)
 
     def _send(self, frame: bytes) -> None:
-        try:
-            self._sock.sendto(frame, self.vehicle_addr)
-        except OSError:
+        if not self._udp.send_to(frame, self.vehicle_addr):
             self.socket_errors += 1
 
     # ------------------------------------------------------------------ receiving
@@ -170,19 +166,15 @@ class HilWorldLink:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return None
-            select.select([self._sock], [], [], remaining)
+            select.select([self._udp.socket()], [], [], remaining)
 
     def _drain(self) -> list[ActuatorAnswer]:
         out: list[ActuatorAnswer] = []
-        while True:
-            try:
-                data, addr = self._sock.recvfrom(2048)
-            except (BlockingIOError, InterruptedError):
-                return out
-            except OSError:
-                self.socket_errors += 1
-                return out
+        errors0 = self._udp.receive_errors
+        for data, addr in self._udp.datagrams():
             self._on_datagram(data, addr, out)
+        self.socket_errors += self._udp.receive_errors - errors0
+        return out
 
     def _on_datagram(self, data: bytes, addr: tuple, out: list[ActuatorAnswer]) -> None:
         if (addr[0], addr[1]) != self.vehicle_addr:

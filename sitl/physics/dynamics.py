@@ -15,20 +15,8 @@ Kinematics in local NED [m] (x north, y east), heading psi [rad] (0 north, clock
 
 u, v are velocities through the water; the current [m/s, NED] only adds to the kinematics.
 
-Thrusters (one chain per thruster, command in %):
-
-1. pure delay ``Thrusters.delay`` as a ring buffer of n = round(delay / dt) steps, rounded
-   *up* (ceil, with a 1e-9 tolerance) so that the modelled delay is never shorter than the
-   real one: 0.345 s at dt = 0.01 s is 35 steps = 0.35 s (Python's round() gives 34, i.e.
-   0.34 s, a response before 0.345 s). A command given in step k first acts in step k + n;
-2. first-order motor dynamics ``pole / (s + pole)`` acting on the *command* (i.e. on the motor
-   speed, RPM = rpm_per_pct * command), not on the force. The pole is the motor's speed
-   response; thrust is a static function of the speed. This is how the public MATLAB MEDUSA
-   model does it (lag on the % command, then RPM = 45 * lagged %, then F = eta |RPM| RPM). The
-   lag is discretised exactly for a command held over the step (exp(-pole dt)), so it is
-   exact and unconditionally stable;
-3. the static thrust curve of :meth:`Thrusters.force` (clamp, dead zone, F = k RPM^2 with the
-   sign of RPM) on the lagged command.
+Thrusters: :class:`medusa_onboard.control.vehicle_model.ThrusterDrive` (pure delay, motor lag
+on the command, static thrust curve), the one thruster model of the project.
 
 Forces: tau_u = F_port + F_stbd; the thrusters point forward at body y = -+y_pos (port at
 y = -y_pos), so tau_r = y_pos (F_port - F_stbd): more port thrust turns the vehicle clockwise
@@ -48,7 +36,7 @@ from __future__ import annotations
 import math
 
 from medusa_onboard.common.angles import wrap_pi
-from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.control.vehicle_model import ThrusterDrive, VehicleModel
 
 
 class MedusaDynamics:
@@ -98,19 +86,10 @@ class MedusaDynamics:
         self._yvv = -h.y_vv
         self._nr = -h.n_r
         self._nrr = -h.n_rr
-        self._arm = th.y_pos
-        self._max_pct = th.max_pct
-        self._dz = th.dead_zone_pct
-        self._kf = th.k_rpm2 * th.rpm_per_pct * th.rpm_per_pct  # F = kf * pct * |pct|
-        self._lag_a = 1.0 - math.exp(-th.pole * self.dt)
-        self._n_delay = max(0, math.ceil(th.delay / self.dt - 1e-9))
-        self._buf_p = [0.0] * self._n_delay
-        self._buf_s = [0.0] * self._n_delay
-        self._buf_i = 0
+        self._drive = ThrusterDrive(th, self.dt)
+        self._generalised = th.generalised
 
-        # Actuator state: delayed+lagged commands [%] and the resulting forces.
-        self.pct_port = 0.0
-        self.pct_stbd = 0.0
+        # Actuator state: the forces at the end of the last step.
         self.thrust_port = 0.0
         self.thrust_stbd = 0.0
         self.tau_u = 0.0
@@ -125,7 +104,17 @@ class MedusaDynamics:
     @property
     def delay_steps(self) -> int:
         """Length of the thruster pure delay in steps."""
-        return self._n_delay
+        return self._drive.delay_steps
+
+    @property
+    def pct_port(self) -> float:
+        """Port thruster command after delay and motor lag [%]."""
+        return self._drive.pct_port
+
+    @property
+    def pct_stbd(self) -> float:
+        """Starboard thruster command after delay and motor lag [%]."""
+        return self._drive.pct_stbd
 
     @property
     def v_north(self) -> float:
@@ -147,16 +136,6 @@ class MedusaDynamics:
         """Course over ground [rad, NED, 0 = north, clockwise] in [-pi, pi)."""
         return wrap_pi(math.atan2(self.v_east, self.v_north))
 
-    def _force(self, pct: float) -> float:
-        """Thrust curve [N] of one thruster for a (lagged) command [%]: Thrusters.force()."""
-        if pct > self._max_pct:
-            pct = self._max_pct
-        elif pct < -self._max_pct:
-            pct = -self._max_pct
-        if -self._dz < pct < self._dz:
-            return 0.0
-        return self._kf * pct * abs(pct)
-
     # ------------------------------------------------------------------ step
     def step(
         self,
@@ -169,36 +148,15 @@ class MedusaDynamics:
 
         ``current_n``, ``current_e`` [m/s, NED]: water current, held over the step.
         """
-        mp = self._max_pct
-        cmd_port = mp if cmd_port > mp else -mp if cmd_port < -mp else float(cmd_port)
-        cmd_stbd = mp if cmd_stbd > mp else -mp if cmd_stbd < -mp else float(cmd_stbd)
-
-        # Pure delay: the command leaving the buffer was pushed n_delay steps ago.
-        if self._n_delay:
-            i = self._buf_i
-            d_port = self._buf_p[i]
-            d_stbd = self._buf_s[i]
-            self._buf_p[i] = cmd_port
-            self._buf_s[i] = cmd_stbd
-            i += 1
-            self._buf_i = 0 if i == self._n_delay else i
-        else:
-            d_port = cmd_port
-            d_stbd = cmd_stbd
-
-        # Motor lag (exact for a held input); forces at both ends of the step for Heun.
+        # Delay and motor lag; forces at both ends of the step for Heun.
         fp0 = self.thrust_port
         fs0 = self.thrust_stbd
-        a = self._lag_a
-        self.pct_port += a * (d_port - self.pct_port)
-        self.pct_stbd += a * (d_stbd - self.pct_stbd)
-        fp1 = self._force(self.pct_port)
-        fs1 = self._force(self.pct_stbd)
-        arm = self._arm
-        tu0 = fp0 + fs0
-        tr0 = arm * (fp0 - fs0)
-        tu1 = fp1 + fs1
-        tr1 = arm * (fp1 - fs1)
+        drive = self._drive
+        drive.step(cmd_port, cmd_stbd)
+        fp1 = drive.f_port
+        fs1 = drive.f_stbd
+        tu0, tr0 = self._generalised(fp0, fs0)
+        tu1, tr1 = self._generalised(fp1, fs1)
 
         m_u = self._m_u
         m_v = self._m_v

@@ -16,7 +16,8 @@ Errors inside a driver never propagate to the daemon: they are logged (stdlib
 Configuration is a pydantic discriminated union over ``kind``: :data:`ModemConfig` is one
 of :class:`SimulatedModemConfig`, :class:`SerialModemConfig`, :class:`CanModemConfig`.
 The vehicle's MAVLink system id is not part of a modem config (it is a vehicle setting,
-kept in one place); :func:`make_driver` takes it as an argument.
+kept in one place); the package's factory, :func:`medusa_onboard.links.modem.make_driver`,
+takes it as an argument. This module sits below the drivers and imports none of them.
 """
 
 from __future__ import annotations
@@ -419,23 +420,3 @@ class Backoff:
 
     def reset(self) -> None:
         self.delay = self.initial
-
-
-def make_driver(
-    cfg: SimulatedModemConfig | SerialModemConfig | CanModemConfig, clock: Clock, sysid: int
-) -> ModemDriver:
-    """The driver for ``cfg.kind``. ``sysid`` is the vehicle's MAVLink system id (the
-    simulated modem announces itself with it; the hardware drivers do not need it)."""
-    if isinstance(cfg, SimulatedModemConfig):
-        from medusa_onboard.links.modem.simulated import SimulatedModem
-
-        return SimulatedModem(cfg, clock, sysid)
-    if isinstance(cfg, SerialModemConfig):
-        from medusa_onboard.links.modem.serial import SerialModem
-
-        return SerialModem(cfg, clock)
-    if isinstance(cfg, CanModemConfig):
-        from medusa_onboard.links.modem.can import CanModem
-
-        return CanModem(cfg, clock)
-    raise TypeError(f"not a modem config: {type(cfg).__name__}")

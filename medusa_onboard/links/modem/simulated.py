@@ -30,10 +30,10 @@ import asyncio
 import contextlib
 import logging
 import math
-import socket
 import struct
 
 from medusa_onboard.common.clock import Clock
+from medusa_onboard.links.datagram import DatagramEndpoint
 from medusa_onboard.links.modem.base import BuildFn, ModemDriver, SimulatedModemConfig
 
 log = logging.getLogger(__name__)
@@ -42,7 +42,6 @@ HELLO = struct.Struct("<B")  # sysid
 TX_HEADER = struct.Struct("<Bd")  # sysid, t_send [s]
 RX_HEADER = struct.Struct("<dd")  # t_rx_start [s], t_deliver [s]
 _SLACK = 1e-9  # s: lockstep step times are sums of floats
-_MAX_DATAGRAM = 65535
 
 
 class SimulatedModem(ModemDriver):
@@ -55,7 +54,7 @@ class SimulatedModem(ModemDriver):
         if not 1 <= sysid <= 255:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
         self.sysid = sysid
-        self._sock: socket.socket | None = None
+        self._udp: DatagramEndpoint | None = None
         self._pending: list[tuple[float, int, BuildFn]] = []  # (t_send, order, build)
         self._order = 0
         self._welcomed = False
@@ -63,25 +62,24 @@ class SimulatedModem(ModemDriver):
     @property
     def local_address(self) -> tuple[str, int] | None:
         """(host, port) of our UDP socket once open."""
-        return None if self._sock is None else self._sock.getsockname()
+        return None if self._udp is None else self._udp.local_address
 
     # ------------------------------------------------------------------ lifecycle
     async def open(self) -> None:
         """Bind the UDP socket, connect it to the world and say hello. Never raises for a
         socket problem (counted; ``report().up`` stays false)."""
-        if self._sock is not None or self._closed:
+        if self._udp is not None or self._closed:
             return
         cfg = self.cfg
+        udp = DatagramEndpoint(("127.0.0.1", cfg.local_port), name="simulated modem",
+                               peer=(cfg.world_host, cfg.world_port))
         try:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.setblocking(False)
-            sock.bind(("127.0.0.1", cfg.local_port))
-            sock.connect((cfg.world_host, cfg.world_port))
+            udp.open()
         except OSError as e:
             self._error(f"cannot open UDP to {cfg.world_host}:{cfg.world_port}: {e}")
             return
-        self._sock = sock
-        asyncio.get_running_loop().add_reader(sock.fileno(), self.drain)
+        self._udp = udp
+        asyncio.get_running_loop().add_reader(udp.fileno(), self.drain)
         self._spawn(self._hello_loop(), "sim-modem-hello")
 
     async def close(self) -> None:
@@ -89,53 +87,45 @@ class SimulatedModem(ModemDriver):
             return
         self._closed = True
         await self._stop_tasks()
-        sock, self._sock = self._sock, None
-        if sock is not None:
+        udp, self._udp = self._udp, None
+        if udp is not None:
             with contextlib.suppress(Exception):
-                asyncio.get_running_loop().remove_reader(sock.fileno())
-            sock.close()
+                asyncio.get_running_loop().remove_reader(udp.fileno())
+            udp.close()
         self._pending.clear()
         self._report.up = False
         self._end_stream()
 
     async def _hello_loop(self) -> None:
         hello = HELLO.pack(self.sysid)
-        while not self._welcomed and self._sock is not None:
+        while not self._welcomed and self._udp is not None:
             self._sendto(hello, count=False)
             await asyncio.sleep(self.cfg.hello_interval)
 
     # ------------------------------------------------------------------ I/O
     def _sendto(self, datagram: bytes, count: bool = True) -> bool:
-        sock = self._sock
-        if sock is None:
+        udp = self._udp
+        if udp is None:
             return False
-        try:
-            sock.send(datagram)
-        except OSError as e:  # ConnectionRefused (world not up yet), buffer full
-            if count:
-                self._error(f"send to world failed: {e}")
-            return False
-        return True
+        if udp.send(datagram):
+            return True
+        if count:  # ConnectionRefused (world not up yet), buffer full
+            self._error(f"send to world failed: {udp.last_error}")
+        return False
 
     def drain(self) -> int:
         """Read every datagram waiting in the socket now and send every transmission
         that is due; returns the number of datagrams read. Called by the event loop when
         the socket is readable, and by a lockstep shell on each step (see module doc)."""
-        sock = self._sock
+        udp = self._udp
         n = 0
-        failures = 0
-        while sock is not None and failures < 8:
-            try:
-                data = sock.recv(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as e:  # ICMP port unreachable from an earlier send: reported once
-                failures += 1
-                if self._welcomed:
-                    self._error(f"receive from world failed: {e}", level=logging.DEBUG)
-                continue
-            n += 1
-            self._on_datagram(data)
+        if udp is not None:
+            errors0 = udp.receive_errors
+            for data, _ in udp.datagrams():
+                n += 1
+                self._on_datagram(data)
+            if udp.receive_errors != errors0 and self._welcomed:  # ICMP from an earlier send
+                self._error(f"receive from world failed: {udp.last_error}", level=logging.DEBUG)
         self._service()
         return n
 
@@ -165,7 +155,7 @@ class SimulatedModem(ModemDriver):
     async def send(self, t_send: float, build: BuildFn) -> None:
         """Hand over a transmission starting at ``t_send`` [s, simulated time]: sent at
         once if due (see module doc), else when the clock gets there."""
-        if self._closed or self._sock is None:
+        if self._closed or self._udp is None:
             self._drop_tx("modem not open")
             return
         if not math.isfinite(t_send):

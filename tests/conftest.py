@@ -1,0 +1,64 @@
+"""Fixtures shared by the test files: free UDP ports found at run time.
+
+No test uses a fixed port, so two copies of the suite (or a suite and a ``medusa-sitl run``)
+on one machine never collide. A SITL run needs a block of consecutive ports
+(``medusa_onboard.links.sim_ports``): :func:`free_port_base` picks a random block below the
+kernel's ephemeral range (so no socket bound to port 0 can land in it) and checks that every
+port of it is free on loopback, UDP and TCP, before handing it out.
+"""
+
+from __future__ import annotations
+
+import random
+import socket
+from collections.abc import Callable
+
+import pytest
+
+SIM_BLOCK = 40  # ports a SITL run uses: B .. B + 39 (medusa_onboard.links.sim_ports)
+_rng = random.SystemRandom()  # never the seeded `random` of a test
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A port the kernel reports free for UDP on ``host`` (an ephemeral one)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _block_is_free(base: int, size: int) -> bool:
+    socks = []
+    try:
+        for port in range(base, base + size):
+            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+                s = socket.socket(socket.AF_INET, kind)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        for s in socks:
+            s.close()
+
+
+def free_port_base(size: int = SIM_BLOCK, low: int = 10000, high: int = 32000) -> int:
+    """Base of ``size`` consecutive free loopback ports in [low, high), chosen at random."""
+    for _ in range(200):
+        base = _rng.randrange(low, high - size, 100)  # 100-aligned: easy to read in logs
+        if _block_is_free(base, size):
+            return base
+    raise RuntimeError(f"no {size} consecutive free ports in {low}..{high}")
+
+
+@pytest.fixture
+def port_base() -> int:
+    """A free block of ports for one SITL run (world and three vehicles)."""
+    return free_port_base()
+
+
+@pytest.fixture
+def udp_port() -> Callable[..., int]:
+    """A function returning a fresh free UDP port on each call (``udp_port("::1")`` too)."""
+    return free_udp_port
