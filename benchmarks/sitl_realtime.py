@@ -24,6 +24,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from conftest import free_port_base, free_udp_port  # noqa: E402  (free ports, as the tests)
+
 MISSION = """
 extends = "{base}"
 name = "realtime_bench"
@@ -79,8 +82,13 @@ print(json.dumps(late))
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=120.0)
-    ap.add_argument("--port-base", type=int, default=24500)
+    ap.add_argument("--port-base", type=int, default=None,
+                    help="base port of the SITL run (default: a free block)")
+    ap.add_argument("--gcs-port", type=int, default=None,
+                    help="the daemons' GCS telemetry port (default: a free one)")
     a = ap.parse_args()
+    a.port_base = a.port_base or free_port_base()
+    a.gcs_port = a.gcs_port or free_udp_port()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; {a.duration:.0f} s paced to the wall clock")
     with tempfile.TemporaryDirectory() as d:
@@ -90,7 +98,8 @@ def main() -> None:
                                           length=0.5 * a.duration))
         proc = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", str(mission),
                                  "--out", str(Path(d) / "out"), "--realtime", "--port-base",
-                                 str(a.port_base), "--no-figures", "--quiet"], cwd=ROOT,
+                                 str(a.port_base), "--gcs-port", str(a.gcs_port),
+                                 "--no-figures", "--quiet"], cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         bare = subprocess.Popen([sys.executable, "-c", BARE_LOOP, str(a.duration - 20.0)],
                                 stdout=subprocess.PIPE, text=True)

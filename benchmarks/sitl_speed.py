@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from conftest import free_port_base, free_udp_port  # noqa: E402  (free ports, as the tests)
 
 
 def timed(argv: list[str]) -> tuple[float, dict]:
@@ -38,7 +40,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mission",
                     default=str(ROOT / "configs" / "missions" / "paper_lawnmower_improved.toml"))
-    ap.add_argument("--port-base", type=int, default=24000)
+    ap.add_argument("--port-base", type=int, default=None,
+                    help="base port of the SITL runs (default: a free block)")
+    ap.add_argument("--gcs-port", type=int, default=None,
+                    help="the daemons' GCS telemetry port (default: a free one)")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved runs of each; median")
     a = ap.parse_args()
     cli = [sys.executable, "-m", "sitl.cli"]
@@ -47,7 +52,9 @@ def main() -> None:
     sims, runs = [], []
     for _ in range(a.repeat):
         sims.append(timed([*cli, "simulate", a.mission]))
-        runs.append(timed([*cli, "run", a.mission, "--port-base", str(a.port_base)]))
+        runs.append(timed([*cli, "run", a.mission,
+                           "--port-base", str(a.port_base or free_port_base()),
+                           "--gcs-port", str(a.gcs_port or free_udp_port())]))
     (w_sim, m_sim), (w_run, m_run) = (sorted(x, key=lambda r: r[0])[len(x) // 2]
                                       for x in (sims, runs))
     print(f"| shell | sim s | wall s (whole command, median of {a.repeat}) | real-time factor |"

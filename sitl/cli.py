@@ -1,62 +1,186 @@
 """``medusa-sitl``: run missions in simulation.
 
-    medusa-sitl simulate MISSION.toml --out DIR [--seed N]
+    medusa-sitl simulate MISSION.toml --out DIR [--seed N] [--no-figures] [--quiet]
     medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X] [--port-base B]
+        [--gcs-port P] [--vehicles DIR] [--no-figures] [--quiet]
 
-Exit codes: 0 the mission's pass criteria hold, 1 they fail, 2 bad configuration.
+Exit codes: 0 the mission's pass criteria hold, 1 they fail, 2 bad configuration or flags
+(checked before any work: the message names the flag or the file).
+
+Only the standard library is imported until the flags are checked, so ``--help`` and flag
+errors answer at once; the simulator (numpy, pydantic, the dialect, filterpy and scipy,
+matplotlib for the figures) is imported by the command that needs it.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING
 
-from tqdm import tqdm
-
-from medusa_onboard.common.config import ConfigError
-from sitl.mission import load_mission
-from sitl.results.metrics import check_criteria
-from sitl.results.outputs import write_run
+if TYPE_CHECKING:
+    from sitl.mission import LoadedMission
+    from sitl.results.scoring import RunResult
 
 EXIT_PASS, EXIT_FAIL, EXIT_CONFIG = 0, 1, 2
+DEFAULT_PORT_BASE = 14600
+DEFAULT_GCS_PORT = 14550  # QGroundControl's and medusa-monitor's port
+
+
+class FlagError(Exception):
+    """A flag or file given on the command line that cannot work (exit 2, before any work)."""
+
+
+# ------------------------------------------------------------------ flag types (argparse)
+def _seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    return seed
+
+
+def _speed(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(
+            f"must be a number > 0 (times real time; omit it for lockstep), got {text!r}")
+    return x
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = 0
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a UDP port 1..65535, got {text!r}")
+    return port
+
+
+# ------------------------------------------------------------------ path checks
+def check_mission_file(path: str) -> Path:
+    """The mission file, which must exist and be a file."""
+    p = Path(path)
+    if not p.exists():
+        raise FlagError(f"{p}: mission file not found")
+    if not p.is_file():
+        raise FlagError(f"{p}: not a mission file (a folder?)")
+    return p
+
+
+def check_out(path: str) -> Path:
+    """``--out``: a folder we can write in, or one we can create. Nothing is created here
+    (a configuration error found later must leave no folder behind)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise FlagError(f"--out {out}: exists and is not a folder")
+    here = out
+    while not here.exists():  # the nearest existing ancestor is where writing starts
+        here = here.parent
+    if not here.is_dir():
+        raise FlagError(f"--out {out}: {here} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=here):  # the real test: root ignores mode bits
+            pass
+    except OSError as e:
+        raise FlagError(f"--out {out}: cannot write in {here} ({e.strerror})") from None
+    return out
+
+
+# ------------------------------------------------------------------ shells
+class Progress:
+    """The progress bar of a run on stderr, in simulated seconds (tqdm)."""
+
+    def __init__(self, duration: float, desc: str, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=duration, unit="sim s", disable=not enabled, file=sys.stderr,
+                        desc=desc, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s "
+                        "[{elapsed}<{remaining}]")
+
+    def __call__(self, t: float) -> None:
+        """The run has reached simulated time ``t`` [s]."""
+        self.bar.update(t - self.bar.n)
+
+    def finish(self, t_end: float) -> None:
+        """The mission ended at ``t_end`` [s]: 100 %, also when it ended before its duration
+        (the leaders reached the end of the path)."""
+        self.bar.total = t_end
+        self(t_end)
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.bar.close()
+
+
+def _load(args: argparse.Namespace) -> LoadedMission:
+    from sitl.mission import load_mission
+
+    return load_mission(args.mission, seed=args.seed)
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    lm = _load(args)
     from sitl.simulate import Simulation
 
-    lm = load_mission(args.mission, seed=args.seed)
     m = lm.mission
     sim = Simulation(lm)
-    with tqdm(total=round(m.duration), unit="sim s", disable=args.quiet, file=sys.stderr,
-              desc=f"{m.name} seed {m.seed}", bar_format="{l_bar}{bar}| {n:.0f}/{total} sim s "
-              "[{elapsed}<{remaining}]") as bar:
-        def progress(t: float) -> None:
-            bar.update(t - bar.n)
-
-        res = sim.run(progress)
-        bar.update(res.metrics["sim_seconds"] - bar.n)
+    with Progress(m.duration, f"{m.name} seed {m.seed}", not args.quiet) as bar:
+        res = sim.run(bar)
+        bar.finish(res.metrics["sim_seconds"])
     return _finish(res, lm, args)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sitl.multiprocess.run import run_mission
+    from sitl.multiprocess.run import check_gcs_port, check_port_base, run_mission, vehicle_configs
 
-    lm = load_mission(args.mission, seed=args.seed)
-    beside = lm.file.parent.parent / "vehicles"
-    vehicles = Path(args.vehicles or (beside if beside.is_dir() else "configs/vehicles"))
-    speed = 1.0 if args.realtime else args.speed
     try:
-        res = run_mission(lm, Path(args.out), lm.mission.seed, args.port_base, speed, vehicles,
-                          progress=not args.quiet)
-    except RuntimeError as e:
+        check_port_base(args.port_base)
+    except ValueError as e:
+        raise FlagError(f"--port-base {args.port_base}: {e}") from None
+    try:
+        check_gcs_port(args.gcs_port, args.port_base)
+    except ValueError as e:
+        raise FlagError(f"--gcs-port {args.gcs_port}: {e}") from None
+    beside = Path(args.mission).parent.parent / "vehicles"
+    vehicles = Path(args.vehicles or (beside if beside.is_dir() else "configs/vehicles"))
+    try:
+        vehicle_configs(vehicles)
+    except ValueError as e:
+        raise FlagError(f"--vehicles: {e}") from None
+    lm = _load(args)
+    speed = 1.0 if args.realtime else (args.speed or 0.0)
+    m = lm.mission
+    try:
+        with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)", not args.quiet) as bar:
+            res = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
+                              args.gcs_port, progress=bar)
+            bar.finish(res.metrics["sim_seconds"])
+    except RuntimeError as e:  # a process failed: its log is named
         print(f"medusa-sitl: {e}", file=sys.stderr)
         return EXIT_FAIL
     return _finish(res, lm, args)
 
 
-def _finish(res, lm, args: argparse.Namespace) -> int:
+def _finish(res: RunResult, lm: LoadedMission, args: argparse.Namespace) -> int:
     """Pass criteria, outputs and the one-line summary, the same for both shells."""
+    from sitl.results.metrics import check_criteria
+    from sitl.results.outputs import MISSION_FILE, write_run
+
     m = lm.mission
     res.metrics["seed"] = m.seed
     res.metrics["mission"] = m.name
@@ -73,50 +197,75 @@ def _finish(res, lm, args: argparse.Namespace) -> int:
     )
     for f in failed:
         print(f"  failed: {f}")
-    print(f"outputs in {args.out}")
+    print(f"outputs in {args.out} (the resolved mission: {Path(args.out) / MISSION_FILE})")
     return EXIT_PASS if not failed else EXIT_FAIL
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="medusa-sitl", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
+
+    def common(s: argparse.ArgumentParser) -> None:
+        s.add_argument("mission", help="mission TOML file (configs/missions/)")
+        s.add_argument("--out", required=True,
+                       help="output folder (created; gets mission.toml, the resolved mission "
+                       "that reproduces the run)")
+        s.add_argument("--seed", type=_seed, default=None,
+                       help="override the mission's seed (whole number >= 0)")
+        s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+        s.add_argument("--quiet", action="store_true", help="no progress bar")
+
     s = sub.add_parser("simulate", help="deterministic in-process simulation of a mission")
-    s.add_argument("mission", help="mission TOML file (configs/missions/)")
-    s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--seed", type=int, default=None, help="override the mission's seed")
-    s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    common(s)
     s.set_defaults(func=_simulate)
     r = sub.add_parser("run", help="multi-process SITL: the world and three onboard daemons")
-    r.add_argument("mission", help="mission TOML file (configs/missions/)")
-    r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--seed", type=int, default=None, help="override the mission's seed")
+    common(r)
     pace = r.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="pace to the wall clock")
-    pace.add_argument("--speed", type=float, default=0.0,
-                      help="pace to X times real time (default 0: lockstep, as fast as possible)")
-    r.add_argument("--port-base", type=int, default=14600,
-                   help="UDP ports derive from this and the system id (several runs need "
-                   "bases at least 100 apart)")
+    pace.add_argument("--speed", type=_speed, default=None,
+                      help="pace to X (> 0) times real time (default: lockstep, as fast as "
+                      "the processes answer)")
+    r.add_argument("--port-base", type=_port, default=DEFAULT_PORT_BASE,
+                   help="UDP ports B .. B + 39 derive from this and the system id (runs at "
+                   f"the same time need bases at least 40 apart; default {DEFAULT_PORT_BASE})")
+    r.add_argument("--gcs-port", type=_port, default=DEFAULT_GCS_PORT,
+                   help="UDP port on 127.0.0.1 the daemons send GCS telemetry to "
+                   f"(default {DEFAULT_GCS_PORT})")
     r.add_argument("--vehicles", default=None,
                    help="folder of vehicle configs (default: ../vehicles beside the mission, "
                    "else configs/vehicles)")
-    r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
     return p
 
 
+def _check_paths(args: argparse.Namespace) -> None:
+    check_mission_file(args.mission)
+    check_out(args.out)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """The ``medusa-sitl`` command; returns the exit code (argparse's 2 on a bad flag)."""
     try:
-        return args.func(args)
-    except ConfigError as e:
-        print(f"medusa-sitl: configuration error: {e}", file=sys.stderr)
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # --help (0) or a flag argparse refused (2), already printed
+        return int(e.code or 0) if not isinstance(e.code, str) else EXIT_CONFIG
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        _check_paths(args)
+        return func(args)
+    except FlagError as e:
+        print(f"medusa-sitl: {e}", file=sys.stderr)
         return EXIT_CONFIG
     except KeyboardInterrupt:  # children were stopped on the way out
         print("medusa-sitl: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:
+        from medusa_onboard.common.config import ConfigError  # pydantic: not at start-up
+
+        if not isinstance(e, ConfigError):
+            raise
+        print(f"medusa-sitl: configuration error: {e}", file=sys.stderr)
+        return EXIT_CONFIG
 
 
 if __name__ == "__main__":

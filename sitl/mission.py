@@ -4,10 +4,18 @@ A mission names the centre path, the formation, the leaders' speed, the acoustic
 sensors, current, the follower's start, the seed, duration, settle time and the pass
 criteria. New missions need no code. Tuning of the onboard cores can be overridden per
 mission under ``[follower.core]`` and ``[leaders.core]`` (same keys as the vehicle configs).
+
+:meth:`LoadedMission.resolved_toml` writes a loaded mission back as one self-contained TOML
+file (the ``extends`` chain merged, the seed in use written out): a run folder keeps it as
+``mission.toml``, and loading that file gives the same mission, value for value.
 """
 
 from __future__ import annotations
 
+import json
+import math
+import re
+import tomllib
 from pathlib import Path
 
 from pydantic import Field, model_validator
@@ -72,6 +80,7 @@ class Criteria(Model):
     delta_p95: float | None = Field(None, gt=0)
     require_converged: bool = True
     require_following: bool = True
+    following_fraction_min: float = Field(0.95, gt=0, le=1, description="of time in formation")
     converge_tol: float = Field(2.0, gt=0, description="|eps|,|delta| bound for 'converged' [m]")
     converge_window: float = Field(60.0, gt=0, description="over the last this many s [s]")
 
@@ -126,6 +135,59 @@ class LoadedMission:
     def leader_offsets(self) -> tuple[float, float]:
         """Lateral offsets [m] of leaders 2 (port, -d/2) and 3 (starboard, +d/2)."""
         return self.plan.leader_offsets()
+
+    def resolved_toml(self) -> str:
+        """The mission as one TOML file: ``extends`` merged, overrides and seed written out.
+
+        Loading the text gives back :attr:`data` exactly (checked here: floats are written
+        with ``repr``, which round-trips), so a run folder's copy reproduces the run.
+        """
+        text = (f"# {self.mission.name}, seed {self.mission.seed}: the mission of {self.file}, "
+                "its extends chain merged.\n"
+                "# Reproduce the run: medusa-sitl simulate <this file> --out DIR\n"
+                + to_toml(self.data))
+        if tomllib.loads(text) != self.data:
+            raise ValueError(f"{self.file}: the resolved mission does not round-trip as TOML")
+        return text
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_key(k: str) -> str:
+    return k if _BARE_KEY.fullmatch(k) else json.dumps(k, ensure_ascii=False)
+
+
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        return ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # a JSON string is a TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def to_toml(data: dict, prefix: str = "") -> str:
+    """``data`` (the tables of a TOML file) as TOML text: scalars and arrays first, then one
+    ``[table]`` per nested table (omitted when it holds only tables); tables inside arrays
+    are inline. ``prefix`` is the dotted name of ``data`` in the file."""
+    out = "".join(f"{_toml_key(k)} = {_toml_value(v)}\n" for k, v in data.items()
+                  if not isinstance(v, dict))
+    for k, v in data.items():
+        if isinstance(v, dict):
+            name = prefix + _toml_key(k)
+            own = not v or any(not isinstance(x, dict) for x in v.values())
+            out += (f"\n[{name}]\n" if own else "") + to_toml(v, name + ".")
+    return out
 
 
 def load_mission(

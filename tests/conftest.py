@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import random
 import socket
+import subprocess
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -62,3 +65,45 @@ def port_base() -> int:
 def udp_port() -> Callable[..., int]:
     """A function returning a fresh free UDP port on each call (``udp_port("::1")`` too)."""
     return free_udp_port
+
+
+# ---------------------------------------------------------------- missions and the CLI
+MISSIONS = Path(__file__).resolve().parents[1] / "configs" / "missions"
+VEHICLES = MISSIONS.parent / "vehicles"
+
+
+@pytest.fixture(scope="session")
+def mission_file(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
+    """A function writing a small mission TOML and returning its path.
+
+    ``mission_file(text, extends="paper_lawnmower_improved.toml", name="short.toml",
+    folder=None)``: ``extends`` names a shipped mission (``configs/missions/``) the text is
+    layered on (written as an absolute ``extends``); ``folder`` defaults to a fresh one.
+    """
+
+    def write(text: str, extends: str | None = None, name: str = "mission.toml",
+              folder: Path | None = None) -> Path:
+        head = f'extends = "{(MISSIONS / extends).as_posix()}"\n' if extends else ""
+        path = (folder or tmp_path_factory.mktemp("mission")) / name
+        path.write_text(head + text)
+        return path
+
+    return write
+
+
+def medusa_sitl_argv() -> list[str]:
+    """The installed ``medusa-sitl`` console script of this interpreter's environment."""
+    exe = Path(sys.executable).parent / "medusa-sitl"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "sitl.cli"]
+
+
+@pytest.fixture(scope="session")
+def medusa_sitl() -> Callable[..., subprocess.CompletedProcess[str]]:
+    """A function running ``medusa-sitl ARGS`` as a real process (``timeout`` [s], default
+    600), returning it finished with its stdout and stderr as text."""
+
+    def run(*args: str | Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([*medusa_sitl_argv(), *map(str, args)], capture_output=True,
+                              text=True, timeout=timeout)
+
+    return run

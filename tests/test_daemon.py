@@ -3,6 +3,9 @@
 The test is the world: HIL links (``sitl.multiprocess.hil_world.HilWorldLink``), the
 acoustic link server with a real noise-free ``AcousticChannel``, and a socket on the radio
 relay's port. The vehicles do not move (no physics), so a range must equal the distance set here.
+Every run takes a free port block (``port_base``) and a free GCS port (``udp_port``), so no
+test binds or sends to a fixed port. The command line, the config checks and the start-up
+time are in ``test_daemon_cli.py``.
 """
 
 from __future__ import annotations
@@ -19,21 +22,19 @@ import sys
 import time
 import tomllib
 import tty
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from hypothesis import assume, given
-from hypothesis import strategies as st
 
 from medusa_onboard.common.geo import LocalFrame
-from medusa_onboard.daemon import app as daemon
+from medusa_onboard.daemon import cli
 from medusa_onboard.daemon.logs import read_tlog
-from medusa_onboard.daemon.vehicle_config import load_vehicle_config
+from medusa_onboard.daemon.role_core import ESTIMATE_COLUMNS, RANGE_COLUMNS
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.dialect.install import install
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.links.vehicle.base import MavParser, pack
-from medusa_onboard.links.vehicle.hil import hil_ports
 from sitl.multiprocess.acoustic_link import AcousticLinkServer
 from sitl.multiprocess.hil_world import HilWorldLink
 from sitl.physics.channel import AcousticChannel, ChannelConfig
@@ -49,10 +50,6 @@ POSES = {1: (0.0, 0.0, 0.3), 2: (30.0, 0.0, 1.0), 3: (0.0, 40.0, -0.5)}
 TURN = {2: 0.05}  # leader 2's compass turns this much per frame [rad] (nothing else moves)
 
 
-def base_port(k: int) -> int:
-    return 20000 + 100 * k
-
-
 # ---------------------------------------------------------------------- helpers
 def write_config(tmp: Path, src: str, **changes: object) -> Path:
     """A copy of a shipped vehicle config with the mission made absolute and top-level or
@@ -65,11 +62,11 @@ def write_config(tmp: Path, src: str, **changes: object) -> Path:
         else:
             data[k] = v
     path = tmp / f"{src}.toml"
-    path.write_text(_toml(data))
+    path.write_text(to_toml(data))
     return path
 
 
-def _toml(data: dict, prefix: str = "") -> str:
+def to_toml(data: dict, prefix: str = "") -> str:
     lines, tables = [], []
     for k, v in data.items():
         if isinstance(v, dict):
@@ -79,12 +76,13 @@ def _toml(data: dict, prefix: str = "") -> str:
     out = "\n".join(lines) + "\n"
     for k, v in tables:
         name = f"{prefix}{k}"
-        out += f"\n[{name}]\n" + _toml(v, name + ".")
+        out += f"\n[{name}]\n" + to_toml(v, name + ".")
     return out
 
 
 class DaemonProcess:
-    """A medusa-onboard subprocess (stdout/stderr to files)."""
+    """A medusa-onboard subprocess (stdout/stderr to files), run with ``--port-base base``
+    and the extra arguments (e.g. ``--gcs-port N``)."""
 
     def __init__(self, config: Path, base: int, log_dir: Path, *extra: str) -> None:
         self.log_dir = log_dir
@@ -238,14 +236,35 @@ def assert_zero_thrust_last(world: World) -> None:
 
 
 # ---------------------------------------------------------------------- end to end
+def gcs_socket(port: int) -> socket.socket:
+    """A ground station listening on 127.0.0.1:port (50 ms receive timeout)."""
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", port))
+    gcs.settimeout(0.05)
+    return gcs
+
+
+def gcs_received(gcs: socket.socket) -> list[mavlink.MAVLink_message]:
+    """Every MAVLink message waiting on ``gcs`` (until 50 ms of silence)."""
+    got: list[mavlink.MAVLink_message] = []
+    parser = MavParser()
+    with contextlib.suppress(TimeoutError):
+        while True:
+            got += parser.parse_packet(gcs.recv(65535))
+    return got
+
+
+# ---------------------------------------------------------------------- end to end
 def test_follower_ranges_a_leader_through_the_acoustic_channel_then_stops_on_sigterm(
-    tmp_path: Path,
+    tmp_path: Path, port_base: int, udp_port: Callable[..., int],
 ) -> None:
-    base = base_port(0)
+    base = port_base
     logs = tmp_path / "logs"
+    gcs_port = udp_port()
+    gcs = gcs_socket(gcs_port)  # --gcs-port: both daemons' telemetry comes here
     world = World(base, (1, 2))
-    daemons = [DaemonProcess(VEHICLES / "leader2.toml", base, logs),
-               DaemonProcess(VEHICLES / "follower.toml", base, logs)]
+    daemons = [DaemonProcess(VEHICLES / "leader2.toml", base, logs, "--gcs-port", str(gcs_port)),
+               DaemonProcess(VEHICLES / "follower.toml", base, logs, "--gcs-port", str(gcs_port))]
     try:
         world.connect(daemons)
 
@@ -259,12 +278,19 @@ def test_follower_ranges_a_leader_through_the_acoustic_channel_then_stops_on_sig
         relayed = world.relay_frames()
         codes = [d.stop() for d in daemons]
         world.drain_actuators()
+        telemetry = gcs_received(gcs)
     finally:
         for d in daemons:
             d.kill()
         world.close()
+        gcs.close()
     leader, follower = daemons
     assert codes == [0, 0], leader.stderr() + follower.stderr()
+    heartbeats = {m.get_srcSystem() for m in telemetry if m.get_type() == "HEARTBEAT"}
+    assert heartbeats == {1, 2}  # both at the --gcs-port given, none elsewhere
+    for d in daemons:
+        config_event = next(e for e in d.events() if e["event"] == "config")
+        assert config_event["settings"]["gcs"]["targets"] == [["127.0.0.1", gcs_port]]
 
     # every lockstep frame answered with its own stamp
     for s in (1, 2):
@@ -275,7 +301,7 @@ def test_follower_ranges_a_leader_through_the_acoustic_channel_then_stops_on_sig
     # the follower's range to leader 2 is the distance set, with the leader's heading
     with (logs / "ranges.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == daemon.RANGE_COLUMNS
+    assert list(rows[0]) == RANGE_COLUMNS
     (row,) = [r for r in rows if int(r["leader"]) == 2]
     assert float(row["range"]) == pytest.approx(30.0, abs=1e-6)
     assert float(row["t_mid"]) == pytest.approx(0.22, abs=1e-9)  # (0 + 0.44) / 2
@@ -287,7 +313,7 @@ def test_follower_ranges_a_leader_through_the_acoustic_channel_then_stops_on_sig
                                                   abs=math.radians(360 / 512) + 1e-6)
     with (logs / "estimates.csv").open() as f:
         est = list(csv.reader(f))
-    assert est[0] == daemon.ESTIMATE_COLUMNS
+    assert est[0] == ESTIMATE_COLUMNS
     assert [float(r[0]) for r in est[1:]] == pytest.approx([k * DT for k in range(16)])
 
     # the surface radio: leader 2's coordination reached the relay, 3's reached leader 2
@@ -317,16 +343,14 @@ def test_follower_ranges_a_leader_through_the_acoustic_channel_then_stops_on_sig
     assert "MEDUSA_RANGE_REPLY" in dump and "MEDUSA_COORDINATION" in dump
 
 
-@pytest.mark.parametrize(("src", "sysid", "k"), [("follower", 1, 1), ("leader3", 3, 2)])
+@pytest.mark.parametrize(("src", "sysid"), [("follower", 1), ("leader3", 3)])
 def test_gcs_traffic_does_not_disturb_the_daemon_and_gets_telemetry(
-    tmp_path: Path, src: str, sysid: int, k: int
+    tmp_path: Path, port_base: int, src: str, sysid: int
 ) -> None:
-    base = base_port(k)
+    base = port_base
     ports = sim_ports(base, sysid)
     cfg = write_config(tmp_path, src, gcs={"follow_port_base": True})
-    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    gcs.bind(("127.0.0.1", ports.gcs_monitor))
-    gcs.settimeout(0.05)
+    gcs = gcs_socket(ports.gcs_monitor)
     mav = mavlink.MAVLink(None, 255, 190)
     to = ("127.0.0.1", ports.gcs_local)
     world = World(base, (sysid,))
@@ -350,11 +374,7 @@ def test_gcs_traffic_does_not_disturb_the_daemon_and_gets_telemetry(
                 gcs.sendto(frame, to)
         assert d.stop() == 0, d.stderr()
         world.drain_actuators()
-        got: list[mavlink.MAVLink_message] = []
-        parser = MavParser()
-        with pytest.raises(TimeoutError):
-            while True:
-                got += parser.parse_packet(gcs.recv(65535))
+        got = gcs_received(gcs)
     finally:
         d.kill()
         world.close()
@@ -396,11 +416,13 @@ def test_gcs_traffic_does_not_disturb_the_daemon_and_gets_telemetry(
     assert rep["malformed"] >= 2 and rep["ignored"] >= 1
 
 
-def test_world_going_silent_zeroes_thrust_and_exits_4(tmp_path: Path) -> None:
-    base = base_port(3)
+def test_world_going_silent_zeroes_thrust_and_exits_4(
+    tmp_path: Path, port_base: int, udp_port: Callable[..., int]
+) -> None:
+    base = port_base
     cfg = write_config(tmp_path, "leader2", link_timeout=1.0)
     world = World(base, (2,))
-    d = DaemonProcess(cfg, base, tmp_path / "logs")
+    d = DaemonProcess(cfg, base, tmp_path / "logs", "--gcs-port", str(udp_port()))
     try:
         world.connect([d])
         for _ in range(5):
@@ -421,9 +443,9 @@ def test_world_going_silent_zeroes_thrust_and_exits_4(tmp_path: Path) -> None:
     assert any(e["event"] == "link" and e["state"] == "down" for e in d.events())
 
 
-def test_bad_config_exits_2_naming_the_file_and_the_key(tmp_path: Path) -> None:
+def test_bad_config_exits_2_naming_the_file_and_the_key(tmp_path: Path, port_base: int) -> None:
     cfg = write_config(tmp_path, "follower", link_timeout=-1.0)
-    d = DaemonProcess(cfg, base_port(4), tmp_path / "logs")
+    d = DaemonProcess(cfg, port_base, tmp_path / "logs")
     code = d.wait(30.0)
     assert code == 2
     err = d.stderr()
@@ -449,7 +471,7 @@ def test_hardware_profile_ticks_at_most_at_control_rate_and_stops_cleanly(
     hw["gcs"] = {"enabled": False}
     hw["open_timeout"] = 10.0
     cfg = tmp_path / "follower.toml"
-    cfg.write_text(_toml(data))
+    cfg.write_text(to_toml(data))
     llc = mavlink.MAVLink(None, 1, 1)
     commands: list[mavlink.MAVLink_message] = []
     modem_bytes = b""
@@ -518,57 +540,19 @@ def test_hardware_profile_ticks_at_most_at_control_rate_and_stops_cleanly(
     assert stop["reports"]["daemon"]["skipped"] > 0  # 50 Hz attitude, <= 10 Hz ticks
 
 
-# ---------------------------------------------------------------------- in-process checks
-@pytest.mark.parametrize(("changes", "key"), [
-    ({"sysid": 2}, "role"),
-    ({"modem": {"kind": "simulated", "world_port": 5}}, "profile.sim.modem.world_port"),
-    ({"modem": {"kind": "simulated", "frame_perio": 0.1}}, "profile.sim.modem.frame_perio"),
-    ({"modem": {"kind": "serial"}}, "profile.sim.modem.kind"),
-    ({"gcs": {"port": 0}}, "profile.sim.gcs.port"),
-    ({"radio": {"kind": "relay"}}, "profile.sim.radio"),
-    ({"mission": "nowhere.toml"}, "nowhere.toml"),
-])
-def test_config_errors_name_the_key(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], changes: dict, key: str
+# ---------------------------------------------------------------------- links at start
+def test_a_link_that_cannot_open_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture, port_base: int, udp_port: Callable[..., int]
 ) -> None:
-    cfg = write_config(tmp_path, "follower", **changes)
-    code = daemon.main(["--config", str(cfg), "--log-dir", str(tmp_path / "logs")])
-    assert code == daemon.EXIT_CONFIG
-    err = capsys.readouterr().err
-    assert "configuration error" in err and key in err
-    assert not (tmp_path / "logs").exists()  # nothing opened before the config is valid
-
-
-def test_mission_errors_name_the_mission_file_and_key(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    mission = tmp_path / "m.toml"
-    mission.write_text(f'extends = "{MISSION}"\n[follower.core]\nkhp = 0.1\n')
-    cfg = write_config(tmp_path, "follower")
-    code = daemon.main(["--config", str(cfg), "--mission", str(mission),
-                        "--log-dir", str(tmp_path / "logs")])
-    assert code == daemon.EXIT_CONFIG
-    err = capsys.readouterr().err
-    assert str(mission) in err and "follower.core.khp" in err
-
-
-def test_port_base_is_refused_for_the_hardware_profile(capsys: pytest.CaptureFixture) -> None:
-    code = daemon.main(["--config", str(VEHICLES / "leader2.toml"), "--profile", "hardware",
-                        "--port-base", "30000"])
-    assert code == daemon.EXIT_CONFIG
-    assert "--port-base" in capsys.readouterr().err
-
-
-def test_a_link_that_cannot_open_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    base = base_port(5)
+    base = port_base
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", sim_ports(base, 2).radio))  # leader 2's radio port is taken
     try:
-        code = daemon.main(["--config", str(VEHICLES / "leader2.toml"), "--port-base",
-                            str(base), "--log-dir", str(tmp_path)])
+        code = cli.main(["--config", str(VEHICLES / "leader2.toml"), "--port-base", str(base),
+                         "--gcs-port", str(udp_port()), "--log-dir", str(tmp_path)])
     finally:
         busy.close()
-    assert code == daemon.EXIT_LINK_START
+    assert code == cli.EXIT_LINK_START
     assert "surface radio" in capsys.readouterr().err
     events = [json.loads(s) for s in (tmp_path / "leader2.log").read_text().splitlines()]
     assert events[-1]["event"] == "stop" and events[-1]["exit_code"] == 3
@@ -588,64 +572,12 @@ def test_a_missing_serial_port_exits_3_after_the_open_timeout(
         hw["gcs"] = {"enabled": False}
         hw["open_timeout"] = 0.3
         cfg = tmp_path / "follower.toml"
-        cfg.write_text(_toml(data))
-        code = daemon.main(["--config", str(cfg), "--profile", "hardware",
-                            "--log-dir", str(tmp_path / "logs")])
+        cfg.write_text(to_toml(data))
+        code = cli.main(["--config", str(cfg), "--profile", "hardware",
+                         "--log-dir", str(tmp_path / "logs")])
     finally:
         os.close(master)
         os.close(slave)
-    assert code == daemon.EXIT_LINK_START
+    assert code == cli.EXIT_LINK_START
     err = capsys.readouterr().err
     assert "ttyNONE" in err and ("vehicle link" if missing == "vehicle" else "modem") in err
-
-
-@pytest.mark.parametrize("name", ["follower", "leader2", "leader3"])
-@pytest.mark.parametrize("profile", ["sim", "hardware"])
-def test_shipped_vehicle_configs_load(name: str, profile: str) -> None:
-    s = load_vehicle_config(VEHICLES / f"{name}.toml", profile)
-    assert s.mission.resolve() == (REPO / "configs/missions/paper_lawnmower.toml").resolve()
-    assert (s.radio is not None) == (s.role == "leader")
-    if profile == "sim":
-        assert s.lockstep and s.vehicle.kind == "hil" and s.modem.kind == "simulated"
-        assert s.modem.world_port == s.vehicle.base_port + 2
-        assert (s.ports.hil_world, s.ports.hil_vehicle) == hil_ports(s.vehicle.base_port,
-                                                                     s.sysid)
-        if s.radio is not None:
-            assert s.radio.peers == (("127.0.0.1", s.vehicle.base_port + 3),)
-        assert s.gcs.targets == (("127.0.0.1", 14550),)
-    else:
-        assert s.vehicle.kind == "hardware" and s.modem.kind == "serial"
-        assert s.control_rate == 10.0
-
-
-def test_port_base_moves_every_sim_port_but_not_the_gcs() -> None:
-    s = load_vehicle_config(VEHICLES / "leader3.toml", "sim", port_base=31000)
-    assert s.vehicle.base_port == 31000 and s.modem.world_port == 31002
-    assert s.radio.local == ("127.0.0.1", 31033)
-    assert s.radio.peers == (("127.0.0.1", 31003),)
-    assert s.gcs.targets == (("127.0.0.1", 14550),)
-
-
-@given(st.integers(1024, 64_900), st.integers(100, 30_000))
-def test_runs_whose_bases_differ_by_100_never_share_a_port(b1: int, gap: int) -> None:
-    b2 = b1 + gap
-    assume(b2 <= 65_000)
-
-    def run_ports(b: int) -> list[int]:
-        ps = [sim_ports(b, s) for s in (1, 2, 3)]
-        shared = {ps[0].acoustic_world, ps[0].radio_relay, ps[0].gcs_monitor}
-        own = [p for x in ps for p in (x.hil_world, x.hil_vehicle, x.radio, x.gcs_local)]
-        assert len(set(own)) == len(own) and not shared & set(own)
-        assert all(p.acoustic_world == ps[0].acoustic_world for p in ps)
-        return [*own, *shared]
-
-    p1, p2 = run_ports(b1), run_ports(b2)
-    assert not set(p1) & set(p2)
-
-
-def test_estimate_columns_are_the_simulators() -> None:
-    from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
-    from sitl.results.scoring import RANGE_COLUMNS
-
-    assert daemon.ESTIMATE_COLUMNS == ESTIMATE_COLUMNS
-    assert [c for c in RANGE_COLUMNS if c != "true_range"] == daemon.RANGE_COLUMNS

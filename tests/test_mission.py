@@ -1,9 +1,15 @@
-"""Mission files: validation errors name the file, the key and the reason."""
+"""Mission files: validation errors name the file, the key and the reason; a resolved
+mission written back as TOML is the same mission."""
+
+import math
+import tomllib
+from pathlib import Path
 
 import pytest
+from conftest import MISSIONS
 
 from medusa_onboard.common.config import ConfigError
-from sitl.mission import load_mission
+from sitl.mission import load_mission, to_toml
 
 MINIMAL = """
 name = "t"
@@ -16,13 +22,13 @@ legs = 1
 """
 
 
-def write(tmp_path, text, name="m.toml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return p
+@pytest.fixture
+def write(tmp_path, mission_file):
+    """``write(tmp_path, text, name)``: a mission file in this test's folder."""
+    return lambda folder, text, name="m.toml": mission_file(text, name=name, folder=folder)
 
 
-def test_minimal_mission_gets_defaults(tmp_path):
+def test_minimal_mission_gets_defaults(tmp_path, write):
     lm = load_mission(write(tmp_path, MINIMAL))
     assert lm.mission.formation.d == 13.0
     assert lm.follower.d == 13.0
@@ -42,7 +48,7 @@ def test_minimal_mission_gets_defaults(tmp_path):
         ("[ranging]\nturnaround = 0.3\n", "", "every reply would start late"),
     ],
 )
-def test_bad_values_are_reported_with_file_key_and_reason(tmp_path, extra, key, reason):
+def test_bad_values_are_reported_with_file_key_and_reason(tmp_path, extra, key, reason, write):
     top = extra if not extra.startswith("[") else ""
     p = write(tmp_path, top + MINIMAL + (extra if not top else ""))
     with pytest.raises(ConfigError) as e:
@@ -52,14 +58,14 @@ def test_bad_values_are_reported_with_file_key_and_reason(tmp_path, extra, key, 
     assert reason in e.value.reason
 
 
-def test_syntax_error_and_missing_file(tmp_path):
+def test_syntax_error_and_missing_file(tmp_path, write):
     with pytest.raises(ConfigError, match="TOML syntax"):
         load_mission(write(tmp_path, "name = \n"))
     with pytest.raises(ConfigError, match="file not found"):
         load_mission(tmp_path / "nope.toml")
 
 
-def test_extends_merges_tables_and_detects_loops(tmp_path):
+def test_extends_merges_tables_and_detects_loops(tmp_path, write):
     write(tmp_path, MINIMAL, "base.toml")
     lm = load_mission(write(tmp_path, 'extends = "base.toml"\nname = "v"\n[formation]\nd = 15.0\n'))
     assert lm.mission.name == "v" and lm.mission.formation.d == 15.0
@@ -70,9 +76,32 @@ def test_extends_merges_tables_and_detects_loops(tmp_path):
 
 
 def test_shipped_missions_are_valid():
-    from pathlib import Path
-
-    missions = sorted((Path(__file__).parents[1] / "configs" / "missions").glob("*.toml"))
+    missions = sorted(MISSIONS.glob("*.toml"))
     assert len(missions) >= 4
     for p in missions:
         load_mission(p)
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in MISSIONS.glob("*.toml")))
+def test_resolved_mission_is_the_same_mission(name, tmp_path):
+    """The run folder's mission.toml: extends chain merged, seed and overrides written out;
+    loaded from a folder of its own it validates to the same mission and onboard plan."""
+    lm = load_mission(MISSIONS / name, seed=11,
+                      overrides={"follower": {"core": {"range_filter": {"rate_horizon": 6.5}}}})
+    alone = tmp_path / "mission.toml"
+    alone.write_text(lm.resolved_toml())
+    again = load_mission(alone)
+    assert "extends" not in tomllib.loads(alone.read_text())
+    assert again.data == lm.data and again.mission == lm.mission
+    assert again.mission.seed == 11 and again.follower.range_filter.rate_horizon == 6.5
+    assert again.follower == lm.follower and again.leader == lm.leader
+
+
+def test_toml_writer_round_trips_every_value_kind():
+    data = {"name": 'quote " back\\slash\nnewline é', "n": -3, "big": 2**62, "yes": False,
+            "x": 0.1, "tiny": 5e-324, "neg_zero": -0.0, "up": math.inf, "down": -math.inf,
+            "list": [1.0, 2.5], "segments": [{"kind": "line", "to": [1.0, 2.0]}, {"kind": "arc"}],
+            "dotted key": 1, "empty": {}, "t": {"only": {"tables": {"deep": 1}}, "v": 2}}
+    assert tomllib.loads(to_toml(data)) == data
+    with pytest.raises(TypeError, match="cannot write"):
+        to_toml({"p": Path(".")})

@@ -1,8 +1,12 @@
-"""Path geometry: segments, the paper's lawnmower, projection, offsets and the TOML section."""
+"""Path geometry: segments, the paper's lawnmower, projection, offsets, the TOML section and
+its validation (degenerate segments are configuration errors, exit code 2)."""
 
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
+import sys
 import tomllib
 import warnings
 
@@ -21,6 +25,7 @@ from medusa_onboard.guidance.paths import (
     lawnmower,
     path_from_config,
 )
+from sitl.mission import load_mission
 
 D = 13.0
 
@@ -273,3 +278,121 @@ def test_config_rejects_bad_sections() -> None:
         validate(PathConfig, {"lawnmower": {"leg_lenght": 100.0}}, "m.toml")
     with pytest.raises(ConfigError, match="segments.0"):
         validate(PathConfig, {"segments": [{"type": "spline"}]}, "m.toml")
+
+
+# --- degenerate segments are configuration errors --------------------------------------------
+
+
+def test_degenerate_segments_rejected_when_built() -> None:
+    nan = math.nan
+    with pytest.raises(ValueError, match="zero length"):
+        Line((1.0, 1.0), (1.0, 1.0 + 1e-7))  # shorter than MIN_SEGMENT_LENGTH = 1e-6 m
+    with pytest.raises(ValueError, match="start_north must be finite"):
+        Line((nan, 0.0), (10.0, 0.0))
+    with pytest.raises(ValueError, match="end_east must be finite"):
+        Line((0.0, 0.0), (10.0, math.inf))
+    with pytest.raises(ValueError, match="center_east must be finite"):
+        Arc((0.0, nan), 10.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="sweep must be finite"):
+        Arc((0.0, 0.0), 10.0, 0.0, nan)
+    with pytest.raises(ValueError, match="arc of zero length"):
+        Arc((0.0, 0.0), 10.0, 0.0, 1e-8)  # 0.1 um of arc
+    Line((0.0, 0.0), (0.0, 2e-6))  # short but not degenerate
+
+
+SEGMENT = {"type": "line", "start": [0.0, 0.0], "end": [0.0, 50.0]}
+ARC = {"type": "arc", "center": [10.0, 50.0], "radius": 10.0, "start_deg": 180.0,
+       "sweep_deg": -180.0}
+
+
+@pytest.mark.parametrize(
+    ("segment", "key", "reason"),
+    [
+        ({**SEGMENT, "end": [0.0, 0.0]}, "segments.1.line", "zero length"),
+        ({**SEGMENT, "start": [math.nan, 0.0]}, "segments.1.line.start.0", "finite"),
+        ({**ARC, "sweep_deg": 0.0}, "segments.1.arc", "sweep"),
+        ({**ARC, "radius": 0.0}, "segments.1.arc.radius", "greater than 0"),
+        ({**ARC, "radius": math.nan}, "segments.1.arc.radius", "finite"),
+        ({**ARC, "radius": math.inf}, "segments.1.arc.radius", "finite"),
+        ({**ARC, "start_deg": math.nan}, "segments.1.arc.start_deg", "finite"),
+    ],
+)
+def test_config_rejects_degenerate_segments_naming_the_key(
+    segment: dict, key: str, reason: str
+) -> None:
+    with pytest.raises(ConfigError, match=reason) as e:
+        validate(PathConfig, {"segments": [SEGMENT, segment]}, "m.toml")
+    assert e.value.key == key and e.value.file == "m.toml"
+
+
+def test_config_rejects_a_non_finite_lawnmower() -> None:
+    with pytest.raises(ConfigError) as e:
+        validate(PathConfig, {"lawnmower": {"leg_length": math.inf}}, "m.toml")
+    assert e.value.key == "lawnmower.leg_length"
+
+
+ZERO_LINE_MISSION = """
+name = "zero"
+[path]
+segments = [
+  {type = "line", start = [0.0, 0.0], end = [0.0, 50.0]},
+  {type = "line", start = [0.0, 50.0], end = [0.0, 50.0]},
+]
+"""
+
+
+def test_load_mission_turns_a_zero_length_line_into_a_config_error(tmp_path) -> None:
+    f = tmp_path / "zero.toml"
+    f.write_text(ZERO_LINE_MISSION)
+    with pytest.raises(ConfigError, match="zero length") as e:
+        load_mission(f)
+    assert e.value.file == str(f) and e.value.key == "path.segments.1.line"
+    f.write_text(ZERO_LINE_MISSION.replace("end = [0.0, 50.0]}", "end = [0.0, nan]}", 1))
+    with pytest.raises(ConfigError, match="finite") as e:
+        load_mission(f)
+    assert e.value.key == "path.segments.0.line.end.1"
+
+
+def test_cli_exits_2_on_a_zero_length_line(tmp_path) -> None:
+    f = tmp_path / "zero.toml"
+    f.write_text(ZERO_LINE_MISSION)
+    exe = shutil.which("medusa-sitl")
+    cmd = [exe] if exe else [sys.executable, "-m", "sitl.cli"]
+    p = subprocess.run([*cmd, "simulate", str(f), "--out", str(tmp_path / "o"), "--quiet"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert str(f) in p.stderr and "path.segments.1.line" in p.stderr
+    assert "zero length" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "o").exists()
+
+
+PATH_MISSION = """
+name = "shape"
+[formation]
+d = 13.0
+[path]
+segments = [{segments}]
+"""
+
+
+@pytest.mark.parametrize(
+    ("segments", "reason"),
+    [
+        ('{type = "line", start = [0.0, 0.0], end = [100.0, 0.0]}, '
+         '{type = "line", start = [105.0, 0.0], end = [200.0, 0.0]}', "5 m away"),
+        ('{type = "line", start = [0.0, 0.0], end = [100.0, 0.0]}, '
+         '{type = "line", start = [100.0, 0.0], end = [100.0, 100.0]}', "has a corner"),
+        ('{type = "line", start = [0.0, 0.0], end = [100.0, 0.0]}, '
+         '{type = "arc", center = [100.0, 4.0], radius = 4.0, start_deg = -90.0, '
+         'sweep_deg = 180.0}', "collapses an arc of radius 4.0 m"),
+    ],
+    ids=["gap", "corner", "turn tighter than d/2"],
+)
+def test_a_path_the_leaders_cannot_follow_is_a_config_error(tmp_path, segments, reason) -> None:
+    """A gap, a corner (no offset path exists) or a turn tighter than d / 2 (a leader's
+    offset arc would collapse) is refused when the mission loads, naming ``path``."""
+    f = tmp_path / "shape.toml"
+    f.write_text(PATH_MISSION.format(segments=segments))
+    with pytest.raises(ConfigError, match=reason) as e:
+        load_mission(f)
+    assert e.value.file == str(f) and e.value.key == "path"

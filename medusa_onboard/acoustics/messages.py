@@ -34,7 +34,6 @@ from collections.abc import Collection
 from dataclasses import dataclass, fields
 
 from medusa_onboard.common.angles import wrap_pi
-from medusa_onboard.dialect import medusa as _dialect
 
 try:  # Rust CRC shipped as an optional pymavlink dependency; ~10x faster than pure Python
     from fastcrc.crc16 import mcrf4xx as _fast_crc
@@ -51,14 +50,13 @@ _SIGNATURE_LEN = 13
 _IFLAG_SIGNED = 0x01
 _MIN_FRAME = _HEADER_LEN + _CRC_LEN  # senders keep >= 1 payload byte; 0 is still parseable
 
-_PING = _dialect.MAVLink_medusa_range_ping_message
-_REPLY = _dialect.MAVLink_medusa_range_reply_message
-PING_MSGID: int = _PING.id
-REPLY_MSGID: int = _REPLY.id
-
-_CRC_EXTRA: dict[int, bytes] = {
-    mid: bytes((cls.crc_extra,)) for mid, cls in _dialect.mavlink_map.items()
-}
+# Bound from the generated dialect by _load_dialect() when the first codec is built (or a
+# name is asked for): importing medusa.py takes about 0.5 s, which reading a configuration
+# (RangingConfig, FollowerConfig) should not pay.
+PING_MSGID: int
+REPLY_MSGID: int
+_DIALECT_NAMES = ("_PING", "_REPLY", "PING_MSGID", "REPLY_MSGID", "_CRC_EXTRA", "_PING_IDX",
+                  "_REPLY_IDX", "_PING_SIZE", "_REPLY_SIZE")
 
 
 def _make_crc_table() -> tuple[int, ...]:
@@ -175,10 +173,34 @@ class ParseStats:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-_PING_IDX = tuple(_PING.ordered_fieldnames.index(n) for n in ("target_system", "seq"))
-_REPLY_IDX = tuple(_REPLY.ordered_fieldnames.index(n) for n in ("target_system", "seq", "heading"))
-_PING_SIZE = _PING.unpacker.size
-_REPLY_SIZE = _REPLY.unpacker.size
+def _load_dialect() -> None:
+    """Bind the message classes, ids, CRC extras and payload layouts of the dialect."""
+    global _PING, _REPLY, PING_MSGID, REPLY_MSGID, _CRC_EXTRA
+    global _PING_IDX, _REPLY_IDX, _PING_SIZE, _REPLY_SIZE
+    if "_CRC_EXTRA" in globals():
+        return
+    from medusa_onboard.dialect import medusa as dialect
+
+    _PING = dialect.MAVLink_medusa_range_ping_message
+    _REPLY = dialect.MAVLink_medusa_range_reply_message
+    PING_MSGID = _PING.id
+    REPLY_MSGID = _REPLY.id
+    _PING_IDX = tuple(_PING.ordered_fieldnames.index(n) for n in ("target_system", "seq"))
+    _REPLY_IDX = tuple(_REPLY.ordered_fieldnames.index(n)
+                       for n in ("target_system", "seq", "heading"))
+    _PING_SIZE = _PING.unpacker.size
+    _REPLY_SIZE = _REPLY.unpacker.size
+    _CRC_EXTRA = {mid: bytes((cls.crc_extra,)) for mid, cls in dialect.mavlink_map.items()}
+
+
+def __getattr__(name: str) -> object:
+    """The dialect-derived module attributes, loaded on first access (PEP 562)."""
+    if name in _DIALECT_NAMES:
+        _load_dialect()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 _HEADER = struct.Struct("<BBBBBBBHB")  # msgid as 16-bit low part + 8-bit high part
 
 
@@ -196,6 +218,7 @@ class AcousticCodec:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
         if not 0 <= compid <= 255:
             raise ValueError(f"compid must be in 0..255, got {compid}")
+        _load_dialect()
         self.sysid = sysid
         self.compid = compid
         self.known_systems = frozenset(known_systems)

@@ -2,6 +2,6 @@
 
 import sys
 
-from medusa_onboard.daemon.app import main
+from medusa_onboard.daemon.cli import main
 
 sys.exit(main())

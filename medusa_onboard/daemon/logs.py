@@ -1,5 +1,13 @@
 """The daemon's log files: MAVLink ``.tlog``, JSON-lines event log, CSV tables.
 
+:class:`RunLogs` holds one run's files in ``--log-dir``: ``NAME.tlog`` (every MAVLink frame
+sent or received on the acoustic, radio and GCS links), ``NAME.log`` (JSON lines, one
+object per event: ``start``, ``config``, ``link`` up/down, ``error``, ``stop``, and records
+from the drivers) and, for the follower, ``estimates.csv`` (every tick) and ``ranges.csv``
+(every range, accepted or not); start, stop and link events and every warning also go to
+stderr as ``medusa-onboard[NAME] LEVEL: message``. Every daemon module logs as
+:data:`DAEMON_LOGGER`.
+
 ``.tlog`` (the QGroundControl / MAVProxy telemetry log): for each frame, an 8-byte
 big-endian timestamp [us since the Unix epoch, wall clock], then the raw MAVLink frame.
 There is no record length: a reader takes the frame's length from its header (MAVLink 2:
@@ -14,10 +22,12 @@ second of wall time) and on stop, so a killed process loses at most its last sec
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import struct
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -26,6 +36,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from medusa_onboard.dialect import medusa as mavlink
+
+DAEMON_LOGGER = "medusa_onboard.daemon"
+"""Name of the daemon's logger (its records carry an ``event`` extra)."""
 
 _TS = struct.Struct(">Q")
 _V2, _V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
@@ -261,3 +274,71 @@ def _cell(v: Any) -> str:
     if isinstance(v, float):
         return repr(v)
     return str(v)
+
+
+# ---------------------------------------------------------------------- one run's files
+class _StderrFilter(logging.Filter):
+    """Start, stop and link events and everybody's warnings on stderr; the JSON log has
+    everything."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.WARNING or (
+            record.name == DAEMON_LOGGER
+            and getattr(record, "event", "") in ("start", "stop", "link")
+        )
+
+
+class RunLogs:
+    """The log files of one daemon run (see the module docstring), appended.
+
+    ``estimate_columns`` / ``range_columns``: the follower's CSV tables (None: not
+    written, as for a leader). Raises OSError if a file cannot be opened (none is left
+    open then).
+    """
+
+    def __init__(self, log_dir: Path, name: str, estimate_columns: Sequence[str] | None = None,
+                 range_columns: Sequence[str] | None = None) -> None:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.dir = log_dir
+        self._open: list[TlogWriter | JsonLinesHandler | CsvLog] = []
+        try:
+            self.tlog = self._keep(TlogWriter(log_dir / f"{name}.tlog"))
+            self.json = self._keep(JsonLinesHandler(log_dir / f"{name}.log"))
+            self.estimates = (None if estimate_columns is None else
+                              self._keep(CsvLog(log_dir / "estimates.csv", estimate_columns)))
+            self.ranges = (None if range_columns is None else
+                           self._keep(CsvLog(log_dir / "ranges.csv", range_columns)))
+        except OSError:
+            self.close()
+            raise
+        self.stderr = logging.StreamHandler(sys.stderr)
+        self.stderr.setFormatter(logging.Formatter(f"medusa-onboard[{name}] %(levelname)s: "
+                                                   "%(message)s"))
+        self.stderr.addFilter(_StderrFilter())
+
+    def _keep(self, obj: Any) -> Any:
+        self._open.append(obj)
+        return obj
+
+    def attach(self) -> None:
+        """Route every logger's INFO and above to the JSON log (and the filtered stderr)."""
+        root = logging.getLogger()
+        root.setLevel(logging.INFO)
+        root.addHandler(self.json)
+        root.addHandler(self.stderr)
+
+    def flush(self) -> None:
+        for f in self._open:
+            f.flush()
+
+    def close(self) -> None:
+        """Detach from logging, flush and close every file (idempotent, never raises)."""
+        root = logging.getLogger()
+        for h in (getattr(self, "json", None), getattr(self, "stderr", None)):
+            if h is not None and h in root.handlers:
+                root.removeHandler(h)
+        for f in self._open:
+            with contextlib.suppress(Exception):
+                f.flush()
+                f.close()
+        self._open = []

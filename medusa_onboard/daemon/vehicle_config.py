@@ -20,9 +20,13 @@ table per *profile* selecting the link implementations, as DUNE does::
 profile not selected is caught too), then resolves the selected profile into
 :class:`DaemonSettings`: concrete endpoints, with the sim profile's UDP ports derived from
 the run's base port by :func:`sim_ports`. Errors are
-:class:`~medusa_onboard.common.config.ConfigError` naming the file, the dotted key and the reason.
+:class:`~medusa_onboard.common.config.ConfigError` naming the file, the dotted key and the reason
+(or the command-line flag, ``--port-base`` / ``--gcs-port``, when the flag is the culprit).
 
-The SITL port layout is :mod:`medusa_onboard.links.sim_ports`.
+The SITL port layout is :mod:`medusa_onboard.links.sim_ports`: a run uses the block
+``B .. B + RUN_PORTS - 1`` (:data:`RUN_PORTS`, one block of 10 per system id 0..3);
+:func:`port_base_range` and :func:`gcs_port_range` are the bounds ``--port-base`` and
+``--gcs-port`` are checked against, taken from the config models so they have one place.
 
 The simulated modem binds an ephemeral port (the world learns it from the modem's hello).
 """
@@ -38,6 +42,7 @@ from pydantic import Field, ValidationError, ValidationInfo, field_validator
 
 from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
 from medusa_onboard.common.geo import GeoOrigin
+from medusa_onboard.daemon.profiles import HARDWARE, PROFILES, SIM
 from medusa_onboard.links.modem import (
     CanModemConfig,
     SerialModemConfig,
@@ -45,13 +50,13 @@ from medusa_onboard.links.modem import (
     parse_modem_config,
 )
 from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
-from medusa_onboard.links.vehicle import HardwareConfig, HilConfig
+from medusa_onboard.links.vehicle.config import PORT_STRIDE, HardwareConfig, HilConfig
 from medusa_onboard.roles.plan import FOLLOWER, LEADERS
 
-SIM, HARDWARE = "sim", "hardware"
-PROFILES = (SIM, HARDWARE)
-
 Endpoint = tuple[str, int]
+
+RUN_PORTS = PORT_STRIDE * (max(LEADERS) + 1)
+"""Ports of a SITL run's block, B .. B + RUN_PORTS - 1 (40: ids 0 = world, 1, 2, 3)."""
 
 
 def parse_endpoint(text: str) -> Endpoint:
@@ -198,6 +203,25 @@ class VehicleFile(Model):
         return p
 
 
+def _field_range(model: type[Model], name: str, lo: int, hi: int) -> tuple[int, int]:
+    """``(lo, hi)`` narrowed to the ``ge`` / ``le`` bounds of ``model.name``."""
+    for bound in model.model_fields[name].metadata:
+        lo = max(lo, getattr(bound, "ge", lo))
+        hi = min(hi, getattr(bound, "le", hi))
+    return lo, hi
+
+
+def port_base_range() -> tuple[int, int]:
+    """Smallest and largest base port B of a SITL run: ``HilConfig.base_port``'s bounds,
+    and the whole block B .. B + RUN_PORTS - 1 within 1..65535."""
+    return _field_range(HilConfig, "base_port", 1, 65536 - RUN_PORTS)
+
+
+def gcs_port_range() -> tuple[int, int]:
+    """Bounds of a GCS target port (``GcsConfig.port``)."""
+    return _field_range(GcsConfig, "port", 1, 65535)
+
+
 # ---------------------------------------------------------------------- resolved
 @dataclass(frozen=True)
 class RadioEndpoints:
@@ -283,18 +307,24 @@ def _modem(data: dict[str, Any], file: Path, key: str) -> Any:
         raise ConfigError(file, f"{key}.{loc}" if loc else key, err["msg"]) from None
 
 
-def _gcs(cfg: GcsConfig, ports: SimPorts | None, file: Path, key: str) -> GcsEndpoints | None:
+def _gcs(cfg: GcsConfig, ports: SimPorts | None, file: Path, key: str,
+         gcs_port: int | None) -> GcsEndpoints | None:
+    """The GCS endpoints; ``gcs_port`` (``--gcs-port``) replaces the target's port."""
     if not cfg.enabled:
+        if gcs_port is not None:
+            raise ConfigError(file, "--gcs-port", f"the GCS link is disabled ({key}.enabled)")
         return None
     if cfg.follow_port_base:
         if ports is None:
             raise ConfigError(file, f"{key}.follow_port_base", "only for the sim profile")
         local: Endpoint = ("127.0.0.1", ports.gcs_local)
-        targets: tuple[Endpoint, ...] = (("127.0.0.1", ports.gcs_monitor),)
+        target: Endpoint = ("127.0.0.1", ports.gcs_monitor)
     else:
         local = (cfg.bind_host, cfg.local_port)
-        targets = ((cfg.host, cfg.port),)
-    return GcsEndpoints(local, targets, cfg.heartbeat_period, cfg.stream_rate, cfg.max_peers)
+        target = (cfg.host, cfg.port)
+    if gcs_port is not None:
+        target = (target[0], gcs_port)
+    return GcsEndpoints(local, (target,), cfg.heartbeat_period, cfg.stream_rate, cfg.max_peers)
 
 
 class _Links(NamedTuple):
@@ -307,7 +337,8 @@ class _Links(NamedTuple):
     ports: SimPorts | None
 
 
-def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | None) -> _Links:
+def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | None,
+                 gcs_port: int | None) -> _Links:
     key = "profile.sim"
     base = p.vehicle.base_port if port_base is None else port_base
     vehicle = p.vehicle
@@ -330,10 +361,10 @@ def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | No
     radio = None
     if p.radio is not None:
         radio = RadioEndpoints(("127.0.0.1", ports.radio), (("127.0.0.1", ports.radio_relay),))
-    return _Links(vehicle, modem, radio, _gcs(p.gcs, ports, file, f"{key}.gcs"), ports)
+    return _Links(vehicle, modem, radio, _gcs(p.gcs, ports, file, f"{key}.gcs", gcs_port), ports)
 
 
-def _resolve_hardware(p: HardwareProfile, file: Path) -> _Links:
+def _resolve_hardware(p: HardwareProfile, file: Path, gcs_port: int | None) -> _Links:
     key = "profile.hardware"
     modem = _modem(p.modem, file, f"{key}.modem")
     if not isinstance(modem, SerialModemConfig | CanModemConfig):
@@ -343,7 +374,8 @@ def _resolve_hardware(p: HardwareProfile, file: Path) -> _Links:
     if p.radio is not None:
         peers = tuple(parse_endpoint(s) for s in p.radio.peers)
         radio = RadioEndpoints((p.radio.bind_host, p.radio.bind_port), peers)
-    return _Links(p.vehicle, modem, radio, _gcs(p.gcs, None, file, f"{key}.gcs"), None)
+    return _Links(p.vehicle, modem, radio, _gcs(p.gcs, None, file, f"{key}.gcs", gcs_port),
+                  None)
 
 
 def load_vehicle_config(
@@ -351,12 +383,14 @@ def load_vehicle_config(
     profile: str = SIM,
     port_base: int | None = None,
     mission: str | Path | None = None,
+    gcs_port: int | None = None,
 ) -> DaemonSettings:
     """Read, validate and resolve a vehicle config for ``profile``.
 
     ``port_base`` (sim only) replaces ``profile.sim.vehicle.base_port``; ``mission``
     (relative to the working directory) replaces the file's default mission (relative to
-    the file). Raises ConfigError.
+    the file); ``gcs_port`` replaces the GCS target's UDP port (``gcs.port``, or B + 4 with
+    ``follow_port_base``), the host staying the config's. Raises ConfigError.
     """
     file = Path(path)
     vf = validate(VehicleFile, read_toml(file), file)
@@ -365,10 +399,12 @@ def load_vehicle_config(
     # resolve every profile present, so that errors in the other one surface now too
     resolved: dict[str, _Links] = {}
     if vf.profile.sim is not None:
-        resolved[SIM] = _resolve_sim(vf, vf.profile.sim,
-                                     file, port_base if profile == SIM else None)
+        mine = profile == SIM
+        resolved[SIM] = _resolve_sim(vf, vf.profile.sim, file, port_base if mine else None,
+                                     gcs_port if mine else None)
     if vf.profile.hardware is not None:
-        resolved[HARDWARE] = _resolve_hardware(vf.profile.hardware, file)
+        resolved[HARDWARE] = _resolve_hardware(vf.profile.hardware, file,
+                                               gcs_port if profile == HARDWARE else None)
     if profile not in resolved:
         raise ConfigError(file, f"profile.{profile}", "missing: the file has no such profile")
     if port_base is not None and profile != SIM:

@@ -7,6 +7,9 @@ The state is kept at the time of the last update; :meth:`HybridCVFilter.estimate
 it forward without changing it, so queries at 10 Hz cost a multiplication and the filter
 never depends on how often it is asked.
 
+filterpy (which imports scipy, about 1 s) is imported where the first filter is built, so
+reading a configuration (``CVFilterConfig``) does not pay for it.
+
 The same filter serves for ranges [m] and, with the innovation wrapped, for headings [rad].
 """
 
@@ -15,8 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
 from pydantic import Field
 
 from medusa_onboard.common.angles import wrap_pi
@@ -46,8 +47,12 @@ class HybridCVFilter:
     """
 
     def __init__(self, cfg: CVFilterConfig, angular: bool = False) -> None:
+        from filterpy.common import Q_continuous_white_noise
+        from filterpy.kalman import KalmanFilter
+
         self.cfg = cfg
         self.angular = angular
+        self._q_white = Q_continuous_white_noise
         self._kf = KalmanFilter(dim_x=2, dim_z=1)
         self._kf.H = np.array([[1.0, 0.0]])
         self._kf.R = np.array([[cfg.measurement_sigma**2]])
@@ -82,7 +87,7 @@ class HybridCVFilter:
             )
         if dt > 0.0:
             kf.F = np.array([[1.0, dt], [0.0, 1.0]])
-            kf.Q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.cfg.process_noise)
+            kf.Q = self._q_white(dim=2, dt=dt, spectral_density=self.cfg.process_noise)
             kf.predict()
         if self.angular:
             # pre-wrap the measurement next to the prediction: wraps the innovation

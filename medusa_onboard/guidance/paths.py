@@ -42,6 +42,17 @@ CONTINUITY_TOL = 1e-6
 TANGENT_TOL = 1e-6
 """Largest heading jump [rad] at a joint before the path counts as not smooth (G1)."""
 
+MIN_SEGMENT_LENGTH = CONTINUITY_TOL
+"""Shortest segment [m]: a shorter one is degenerate (no direction for a line, no turn for
+an arc) and is refused when built."""
+
+
+def _check_finite(what: str, **values: float) -> None:
+    """Raise ValueError naming the first of ``values`` that is NaN or infinite."""
+    for name, v in values.items():
+        if not math.isfinite(v):
+            raise ValueError(f"{what} {name} must be finite, got {v}")
+
 
 @dataclass(frozen=True)
 class Line:
@@ -55,11 +66,16 @@ class Line:
     _h: float = field(init=False, repr=False, compare=False)  # heading [rad]
 
     def __post_init__(self) -> None:
+        _check_finite("line", start_north=self.start[0], start_east=self.start[1],
+                      end_north=self.end[0], end_east=self.end[1])
         dx = self.end[0] - self.start[0]
         dy = self.end[1] - self.start[1]
         n = math.hypot(dx, dy)
-        if not n > 0.0:
-            raise ValueError(f"line of zero length at {self.start}")
+        if not n >= MIN_SEGMENT_LENGTH:
+            raise ValueError(
+                f"line of zero length: start {self.start} and end {self.end} are less than "
+                f"{MIN_SEGMENT_LENGTH} m apart"
+            )
         object.__setattr__(self, "length", n)
         object.__setattr__(self, "_c", dx / n)
         object.__setattr__(self, "_s", dy / n)
@@ -115,10 +131,17 @@ class Arc:
     _dir: float = field(init=False, repr=False, compare=False)  # +1 clockwise, -1 anticlockwise
 
     def __post_init__(self) -> None:
+        _check_finite("arc", center_north=self.center[0], center_east=self.center[1],
+                      radius=self.radius, start_angle=self.start_angle, sweep=self.sweep)
         if not self.radius > 0.0:
             raise ValueError(f"arc radius must be > 0, got {self.radius}")
         if not 0.0 < abs(self.sweep) <= TWO_PI + 1e-12:
             raise ValueError(f"arc sweep must satisfy 0 < |sweep| <= 2 pi, got {self.sweep}")
+        if not self.radius * abs(self.sweep) >= MIN_SEGMENT_LENGTH:
+            raise ValueError(
+                f"arc of zero length: radius {self.radius} m x |sweep| {abs(self.sweep)} rad "
+                f"< {MIN_SEGMENT_LENGTH} m"
+            )
         object.__setattr__(self, "length", self.radius * abs(self.sweep))
         object.__setattr__(self, "_dir", 1.0 if self.sweep > 0.0 else -1.0)
 
@@ -400,32 +423,65 @@ def lawnmower(
     return Path(segments)
 
 
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+"""A float config value that must not be NaN or infinite (TOML can write ``nan``, ``inf``)."""
+
+
 class LawnmowerConfig(Model):
     """Lawnmower path; the defaults are the seed paper's mission (first 3 legs, 120 m legs
     60 m apart, start in the north-east corner of a 120 m box heading west, turning south)."""
 
-    start: tuple[float, float] = Field((120.0, 120.0), description="first leg start [NED m]")
-    heading_deg: float = Field(270.0, description="first leg heading [deg, 0 = N, clockwise]")
-    leg_length: float = Field(120.0, gt=0, description="length of each leg [m]")
-    spacing: float = Field(60.0, gt=0, description="distance between legs [m] (= turn diameter)")
+    start: tuple[FiniteFloat, FiniteFloat] = Field(
+        (120.0, 120.0), description="first leg start [NED m]"
+    )
+    heading_deg: FiniteFloat = Field(
+        270.0, description="first leg heading [deg, 0 = N, clockwise]"
+    )
+    leg_length: FiniteFloat = Field(120.0, gt=0, description="length of each leg [m]")
+    spacing: FiniteFloat = Field(
+        60.0, gt=0, description="distance between legs [m] (= turn diameter)"
+    )
     legs: int = Field(3, ge=1, description="number of legs")
     turn: Literal["left", "right"] = Field("left", description="direction of the first turn")
 
 
 class LineConfig(Model):
+    """A :class:`Line`; a degenerate one (shorter than :data:`MIN_SEGMENT_LENGTH`) is refused."""
+
     type: Literal["line"]
-    start: tuple[float, float] = Field(description="start point [NED m]")
-    end: tuple[float, float] = Field(description="end point [NED m]")
+    start: tuple[FiniteFloat, FiniteFloat] = Field(description="start point [NED m]")
+    end: tuple[FiniteFloat, FiniteFloat] = Field(description="end point [NED m]")
+
+    def segment(self) -> Line:
+        return Line(self.start, self.end)
+
+    @model_validator(mode="after")
+    def _buildable(self) -> LineConfig:
+        self.segment()  # the segment's own checks; a ValueError becomes a validation error
+        return self
 
 
 class ArcConfig(Model):
+    """An :class:`Arc`; a degenerate one (zero sweep or length) is refused."""
+
     type: Literal["arc"]
-    center: tuple[float, float] = Field(description="centre [NED m]")
-    radius: float = Field(gt=0, description="radius [m]")
-    start_deg: float = Field(
+    center: tuple[FiniteFloat, FiniteFloat] = Field(description="centre [NED m]")
+    radius: FiniteFloat = Field(gt=0, description="radius [m]")
+    start_deg: FiniteFloat = Field(
         description="polar angle of the start point about the centre [deg, measured as a heading]"
     )
-    sweep_deg: float = Field(description="signed sweep [deg], + = clockwise", ge=-360, le=360)
+    sweep_deg: FiniteFloat = Field(
+        description="signed sweep [deg], + = clockwise, not 0", ge=-360, le=360
+    )
+
+    def segment(self) -> Arc:
+        return Arc(self.center, self.radius, math.radians(self.start_deg),
+                   math.radians(self.sweep_deg))
+
+    @model_validator(mode="after")
+    def _buildable(self) -> ArcConfig:
+        self.segment()  # the segment's own checks; a ValueError becomes a validation error
+        return self
 
 
 SegmentConfig = Annotated[LineConfig | ArcConfig, Field(discriminator="type")]
@@ -443,6 +499,13 @@ class PathConfig(Model):
             raise ValueError("give exactly one of 'lawnmower' or 'segments'")
         if self.segments is not None and not self.segments:
             raise ValueError("'segments' must not be empty")
+        with warnings.catch_warnings():  # a corner is refused below, with its reason
+            warnings.simplefilter("ignore")
+            path = path_from_config(self)  # a gap between segments raises ValueError
+        if not path.smooth:
+            raise ValueError("the path has a corner (the heading jumps between two segments); "
+                             "the leaders' offset paths need a tangent-continuous path: join "
+                             "the lines with arcs")
         return self
 
 
@@ -454,12 +517,4 @@ def path_from_config(cfg: PathConfig) -> Path:
             lm.start, math.radians(lm.heading_deg), lm.leg_length, lm.spacing, lm.legs, lm.turn
         )
     assert cfg.segments is not None
-    segments: list[Segment] = []
-    for sc in cfg.segments:
-        if isinstance(sc, LineConfig):
-            segments.append(Line(sc.start, sc.end))
-        else:
-            segments.append(
-                Arc(sc.center, sc.radius, math.radians(sc.start_deg), math.radians(sc.sweep_deg))
-            )
-    return Path(segments)
+    return Path([sc.segment() for sc in cfg.segments])

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from medusa_onboard.links.vehicle.hil import PORT_STRIDE, hil_ports
+from medusa_onboard.links.vehicle.config import PORT_STRIDE, hil_ports
 
 # offsets inside the world's block (system id 0) and inside a vehicle's block
 ACOUSTIC_WORLD_OFFSET = 2

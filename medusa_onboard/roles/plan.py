@@ -95,6 +95,13 @@ class Plan:
             _with(tables.leaders.core, {"ranging": ranging}, self.file, "leaders.core"),
             self.file, "leaders.core",
         )
+        centre = self.centre_path()
+        for lateral in self.leader_offsets():  # each leader's path must exist
+            try:
+                centre.offset(lateral)
+            except ValueError as e:
+                raise ConfigError(self.file, "path", f"with formation.d = {tables.formation.d} "
+                                  f"m: {e}") from None
 
     @property
     def formation(self) -> FormationSpec:

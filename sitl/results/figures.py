@@ -15,26 +15,74 @@ from sitl.results.metrics import true_errors  # noqa: E402
 
 COLORS = {1: "0.55", 2: "tab:blue", 3: "tab:orange"}
 NAMES = {1: "follower (1)", 2: "leader 2 (port)", 3: "leader 3 (starboard)"}
+DPI = 110
+
+PATHS_AXES_LONG_SIDE = 9.0
+"""Long side of the map's axes box in fig_paths [in]."""
+PATHS_ASPECT_RANGE = (0.45, 1.5)
+"""Bounds on the map's axes box height/width: a long narrow track gets a landscape (or
+portrait) page with the short side widened, never a thin strip."""
+PATHS_MARGINS = (1.0, 1.7)
+"""Room around the map's axes box for ticks, labels, title and the legend below [in]."""
+TRIANGLE_EVERY = 100.0
+"""Interval between the formation triangles drawn on the map [s]."""
 
 
-def fig_paths(truth: np.ndarray, out: Path, title: str) -> None:
-    """Fig. 4: paths in the horizontal plane (east right, north up), triangles every 100 s."""
-    fig, ax = plt.subplots(figsize=(7, 6.5))
+def _legend_right(ax: plt.Axes) -> None:
+    """Legend outside the axes, to the right of it (never over the curves)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
+
+
+def paths_figsize(east_span: float, north_span: float) -> tuple[float, float]:
+    """Figure size [in] for a map whose data spans ``east_span`` x ``north_span`` [m].
+
+    The axes box takes the data's aspect ratio (height/width) clipped to
+    :data:`PATHS_ASPECT_RANGE`, with its long side :data:`PATHS_AXES_LONG_SIDE`; the
+    margins for labels and legend are added on top.
+    """
+    lo, hi = PATHS_ASPECT_RANGE
+    aspect = min(hi, max(lo, north_span / max(east_span, 1e-9)))
+    long = PATHS_AXES_LONG_SIDE
+    w, h = (long, long * aspect) if aspect <= 1.0 else (long / aspect, long)
+    return w + PATHS_MARGINS[0], h + PATHS_MARGINS[1]
+
+
+def paths_figure(truth: np.ndarray, title: str) -> plt.Figure:
+    """Fig. 4: paths in the horizontal plane (east right, north up, equal scales), start
+    points as dots and the formation triangle every :data:`TRIANGLE_EVERY` s; the legend
+    sits below the map."""
+    east = np.concatenate([truth[f"y{i}"] for i in (1, 2, 3)])
+    north = np.concatenate([truth[f"x{i}"] for i in (1, 2, 3)])
+    pad = 0.05 * max(np.ptp(east), np.ptp(north), 1.0)
+    fig = plt.figure(figsize=paths_figsize(np.ptp(east) + 2 * pad, np.ptp(north) + 2 * pad),
+                     layout="constrained")
+    ax = fig.add_subplot()
     for i in (2, 3, 1):
         ax.plot(truth[f"y{i}"], truth[f"x{i}"], color=COLORS[i], lw=1.4, label=NAMES[i])
         ax.plot(truth[f"y{i}"][0], truth[f"x{i}"][0], "o", color=COLORS[i])
-    step = max(1, int(np.searchsorted(truth["t"], truth["t"][0] + 100.0)))
+    step = max(1, int(np.searchsorted(truth["t"], truth["t"][0] + TRIANGLE_EVERY)))
     for row in truth[::step]:
         tri = [(row[f"y{i}"], row[f"x{i}"]) for i in (1, 2, 3, 1)]
         ax.plot(*zip(*tri, strict=True), color="0.3", lw=0.6, ls=":")
-    ax.set_aspect("equal")
+    ax.margins(0.05)
+    ax.set_aspect("equal", adjustable="datalim")  # fill the box: widen the short side
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
-    ax.set_title(f"{title}: paths (start: filled dots, triangles every 100 s)")
-    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{title}: paths")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig_paths.png", dpi=110)
+    handles = [*ax.get_legend_handles_labels()[0],
+               plt.Line2D([], [], marker="o", ls="none", color="0.3", label="start"),
+               plt.Line2D([], [], color="0.3", lw=0.6, ls=":",
+                          label=f"formation every {TRIANGLE_EVERY:.0f} s")]
+    ncol = 5 if fig.get_figwidth() >= 9.0 else 3
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8)
+    return fig
+
+
+def fig_paths(truth: np.ndarray, out: Path, title: str) -> None:
+    """Write :func:`paths_figure` to ``out/fig_paths.png``."""
+    fig = paths_figure(truth, title)
+    fig.savefig(out / "fig_paths.png", dpi=DPI)
     plt.close(fig)
 
 
@@ -42,64 +90,67 @@ def fig_errors(truth: np.ndarray, est: np.ndarray, d: float, settle: float, out:
                title: str) -> None:
     """Fig. 5: common and differential mode errors over time (truth and follower's view)."""
     eps, delta = true_errors(truth, d)
-    fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(10.5, 6), sharex=True, layout="constrained")
     for ax, true, hat, name in (
         (axs[0], eps, est["eps_hat"], "epsilon"),
         (axs[1], delta, est["delta_hat"], "delta"),
     ):
-        ax.plot(truth["t"], true, color="k", lw=1.2, label=f"{name} (ground truth)")
-        ax.plot(est["t"], hat, color="tab:red", lw=0.8, alpha=0.7, label=f"{name} (estimated)")
+        ax.plot(truth["t"], true, color="k", lw=1.2, label=f"{name}\n(ground truth)")
+        ax.plot(est["t"], hat, color="tab:red", lw=0.8, alpha=0.7, label=f"{name}\n(estimated)")
         ax.axvspan(truth["t"][0], settle, color="0.9", label="settling")
         ax.set_ylabel(f"{name} [m]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-    axs[1].axhline(4, color="tab:green", ls="--", lw=0.8)
+    axs[1].axhline(4, color="tab:green", ls="--", lw=0.8, label="paper's 4 m")
     axs[1].axhline(-4, color="tab:green", ls="--", lw=0.8)
+    for ax in axs:
+        _legend_right(ax)
     axs[1].set_xlabel("t [s]")
-    axs[0].set_title(f"{title}: formation errors (dashed: paper's 4 m)")
-    fig.tight_layout()
-    fig.savefig(out / "fig_errors.png", dpi=110)
+    axs[0].set_title(f"{title}: formation errors")
+    fig.savefig(out / "fig_errors.png", dpi=DPI)
     plt.close(fig)
 
 
 def fig_speed_heading(truth: np.ndarray, est: np.ndarray, headings: list, out: Path,
                       title: str) -> None:
     """Fig. 6: follower speed and headings, with the piggybacked heading samples as dots."""
-    fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(10.5, 6), sharex=True, layout="constrained")
     axs[0].plot(truth["t"], truth["u1"], color="k", lw=1.0, label="follower surge u")
     axs[0].plot(est["t"], est["v_ref"], color="tab:red", lw=0.8, label="v_ref")
     axs[0].plot(est["t"], est["xi"], color="tab:purple", lw=0.8, label="xi (v_f estimate)")
     axs[0].set_ylabel("speed [m/s]")
-    axs[0].legend(loc="lower right", fontsize=8)
     deg = 180.0 / math.pi
 
     def unwrap(a: np.ndarray) -> np.ndarray:
         return np.unwrap(a) * deg
 
+    # the leaders' headings coincide on lines: leader 3 dashed over leader 2, both over the
+    # piggybacked samples, so all three stay visible
+    styles = {1: ("-", 1.0, 2), 2: ("-", 1.6, 3), 3: ("--", 1.2, 4)}
     for i in (1, 2, 3):
-        axs[1].plot(truth["t"], unwrap(truth[f"psi{i}"]), color=COLORS[i], lw=1.0,
-                    label=f"psi {NAMES[i]}")
+        ls, lw, z = styles[i]
+        axs[1].plot(truth["t"], unwrap(truth[f"psi{i}"]), color=COLORS[i], ls=ls, lw=lw,
+                    zorder=z, label=f"psi {NAMES[i]}")
     if headings:
         th = np.array([h[0] for h in headings])
         ph = np.array([h[2] for h in headings])
         ref = np.interp(th, truth["t"], np.unwrap(truth["psi2"]))
         ph = ref + (ph - ref + math.pi) % (2 * math.pi) - math.pi
-        axs[1].plot(th, ph * deg, ".", color="tab:green", ms=3, label="psi_f samples (piggyback)")
+        axs[1].plot(th, ph * deg, "o", color="tab:green", ms=2.5, alpha=0.5, zorder=1,
+                    label="psi_f samples\n(piggyback)")
     axs[1].set_ylabel("heading [deg]")
     axs[1].set_xlabel("t [s]")
-    axs[1].legend(loc="best", fontsize=8)
     for ax in axs:
         ax.grid(alpha=0.3)
+        _legend_right(ax)
     axs[0].set_title(f"{title}: follower speed and headings")
-    fig.tight_layout()
-    fig.savefig(out / "fig_speed_heading.png", dpi=110)
+    fig.savefig(out / "fig_speed_heading.png", dpi=DPI)
     plt.close(fig)
 
 
 def fig_ranges(truth: np.ndarray, est: np.ndarray, ranges: np.ndarray, out: Path,
                title: str) -> None:
     """Fig. 10: true distances vs the filters' continuous estimates and the raw ranges."""
-    fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(10.5, 6), sharex=True, layout="constrained")
     for ax, i in zip(axs, (2, 3), strict=True):
         z = np.hypot(truth[f"x{i}"] - truth["x1"], truth[f"y{i}"] - truth["y1"])
         ax.plot(truth["t"], z, color="k", lw=1.0, label=f"z{i} (ground truth)")
@@ -110,14 +161,13 @@ def fig_ranges(truth: np.ndarray, est: np.ndarray, ranges: np.ndarray, out: Path
         ax.plot(ranges["t_mid"][acc], ranges["range"][acc], ".", ms=3, color="tab:green",
                 label="acoustic ranges")
         ax.plot(ranges["t_mid"][rej], ranges["range"][rej], "x", ms=4, color="tab:red",
-                label="rejected as outliers")
+                label="rejected as\noutliers")
         ax.set_ylabel(f"z{i} [m]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        _legend_right(ax)
     axs[1].set_xlabel("t [s]")
     axs[0].set_title(f"{title}: distances to the leaders")
-    fig.tight_layout()
-    fig.savefig(out / "fig_ranges.png", dpi=110)
+    fig.savefig(out / "fig_ranges.png", dpi=DPI)
     plt.close(fig)
 
 

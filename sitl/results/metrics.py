@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,23 +19,45 @@ def true_errors(truth: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (z2 + z3) - d, z3 - z2
 
 
-def is_following(row: np.void) -> bool:
-    """True when the follower is behind the segment joining the leaders (following motion).
+def behind_leaders(truth: np.ndarray) -> np.ndarray:
+    """Per row: True when the follower is behind the segment joining the leaders.
 
-    "Behind" is measured against the leaders' mean heading: the follower's offset from the
-    leaders' midpoint has a negative component along that heading.
+    "Behind" is measured against the leaders' mean (circular) heading: the follower's offset
+    from the leaders' midpoint (local NED metres) has a negative component along it.
     """
-    mid_n = 0.5 * (row["x2"] + row["x3"])
-    mid_e = 0.5 * (row["y2"] + row["y3"])
-    hdg = math.atan2(math.sin(row["psi2"]) + math.sin(row["psi3"]),
-                     math.cos(row["psi2"]) + math.cos(row["psi3"]))
-    along = (row["x1"] - mid_n) * math.cos(hdg) + (row["y1"] - mid_e) * math.sin(hdg)
-    return bool(along < 0.0)
+    mid_n = 0.5 * (truth["x2"] + truth["x3"])
+    mid_e = 0.5 * (truth["y2"] + truth["y3"])
+    hdg = np.arctan2(np.sin(truth["psi2"]) + np.sin(truth["psi3"]),
+                     np.cos(truth["psi2"]) + np.cos(truth["psi3"]))
+    along = (truth["x1"] - mid_n) * np.cos(hdg) + (truth["y1"] - mid_e) * np.sin(hdg)
+    return along < 0.0
+
+
+def formation_bounds(criteria: Criteria) -> tuple[float, float]:
+    """The |eps|, |delta| bounds [m] of "in formation": the criteria's ``eps_max`` and
+    ``delta_max`` where the mission sets them, else ``converge_tol``."""
+    tol = criteria.converge_tol
+    return (criteria.eps_max if criteria.eps_max is not None else tol,
+            criteria.delta_max if criteria.delta_max is not None else tol)
+
+
+def in_formation(truth: np.ndarray, d: float, criteria: Criteria) -> np.ndarray:
+    """Per row: the follower holds its place, |eps| and |delta| within
+    :func:`formation_bounds` and behind the leaders (:func:`behind_leaders`)."""
+    eps, delta = true_errors(truth, d)
+    eps_tol, delta_tol = formation_bounds(criteria)
+    return (np.abs(eps) <= eps_tol) & (np.abs(delta) <= delta_tol) & behind_leaders(truth)
 
 
 def compute_metrics(
     truth: np.ndarray, d: float, settle_time: float, criteria: Criteria
 ) -> dict[str, float | bool]:
+    """Formation metrics [m] from ground truth over the rows at or after ``settle_time`` [s].
+
+    ``following_fraction`` is the fraction of those rows :func:`in_formation` (rows are
+    equally spaced in time, so it is a fraction of the time); ``following`` is that fraction
+    reaching ``criteria.following_fraction_min``.
+    """
     eps, delta = true_errors(truth, d)
     t = truth["t"]
     after = t >= settle_time
@@ -49,6 +70,7 @@ def compute_metrics(
         and np.all(np.abs(delta[last]) <= criteria.converge_tol)
     )
     gap = np.hypot(truth["x2"] - truth["x3"], truth["y2"] - truth["y3"])[after] - d
+    following_fraction = float(np.mean(in_formation(truth[after], d, criteria)))
     return {
         "leaders_gap_max": float(np.max(np.abs(gap))),
         "eps_rms": float(np.sqrt(np.mean(e**2))),
@@ -58,7 +80,8 @@ def compute_metrics(
         "delta_p95": float(np.percentile(np.abs(dl), 95)),
         "delta_max": float(np.max(np.abs(dl))),
         "converged": converged,
-        "following": bool(is_following(truth[-1])),
+        "following_fraction": following_fraction,
+        "following": following_fraction >= criteria.following_fraction_min,
     }
 
 
@@ -72,7 +95,13 @@ def check_criteria(metrics: dict, criteria: Criteria) -> list[str]:
     if criteria.require_converged and not metrics["converged"]:
         failed.append("not converged")
     if criteria.require_following and not metrics["following"]:
-        failed.append("follower ended in the leading position")
+        eps_tol, delta_tol = formation_bounds(criteria)
+        failed.append(
+            f"following_fraction = {metrics['following_fraction']:.3f} < "
+            f"{criteria.following_fraction_min}: in formation (|eps| <= {eps_tol} m, "
+            f"|delta| <= {delta_tol} m, behind the leaders) too little of the time after "
+            "settling"
+        )
     return failed
 
 

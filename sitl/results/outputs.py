@@ -1,27 +1,53 @@
-"""Writing a run folder: metrics.json, truth.csv, estimates.csv, ranges.csv, figures."""
+"""Writing a run folder: mission.toml, metrics.json, truth.csv, estimates.csv, ranges.csv,
+figures.
+
+``mission.toml`` is the resolved mission (``extends`` chain merged, seed written out,
+:meth:`sitl.mission.LoadedMission.resolved_toml`): ``medusa-sitl simulate OUT/mission.toml``
+reproduces the run from its folder alone, and ``medusa-sitl run`` hands that very file to
+the world and the daemons.
+"""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.mission import LoadedMission
+
+if TYPE_CHECKING:
+    from sitl.results.scoring import RunResult
+
+MISSION_FILE = "mission.toml"
+
 
 def write_csv(path: Path, table: np.ndarray) -> None:
-    np.savetxt(path, table, delimiter=",", header=",".join(table.dtype.names), comments="",
-               fmt="%.9g")
+    """A structured array as CSV: header of field names, ``%.9g`` values (what
+    ``np.savetxt(..., fmt="%.9g")`` writes, byte for byte, formatted in one pass)."""
+    names = table.dtype.names
+    row = ",".join(["%.9g"] * len(names)) + "\n"
+    path.write_text(",".join(names) + "\n" + "".join(row % r for r in table.tolist()),
+                    encoding="ascii")
 
 
-def write_run(res, lm, out: Path, figures: bool = True) -> None:
-    """Write every output of a run into ``out`` (created if needed)."""
+def write_mission(lm: LoadedMission, out: Path) -> Path:
+    """Write the resolved mission into ``out`` (created if needed); return its path."""
     out.mkdir(parents=True, exist_ok=True)
+    path = out / MISSION_FILE
+    path.write_text(lm.resolved_toml(), encoding="utf-8")
+    return path
+
+
+def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True) -> None:
+    """Write every output of a run into ``out`` (created if needed)."""
+    write_mission(lm, out)
     m = lm.mission
     (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2, sort_keys=True) + "\n")
     write_csv(out / "truth.csv", res.truth)
     write_csv(out / "estimates.csv", res.estimates)
     write_csv(out / "ranges.csv", res.ranges)
-    (out / "mission.toml").write_bytes(lm.file.read_bytes())
     if figures:
         from sitl.results.figures import write_figures  # matplotlib only where figures are drawn
 

@@ -1,23 +1,21 @@
 """Vehicle interfaces: navigation sensors in, thruster commands out (see :mod:`.base`).
 
-``VehicleConfig`` is the config section selecting the implementation by ``kind``:
-``"hil"`` (SITL lockstep, :mod:`.hil`) or ``"hardware"`` (serial MAVLink, :mod:`.hardware`);
-:func:`make_vehicle` builds the interface it describes.
+``VehicleConfig`` (:mod:`.config`) is the config section selecting the implementation by
+``kind``: ``"hil"`` (SITL lockstep, :mod:`.hil`) or ``"hardware"`` (serial MAVLink,
+:mod:`.hardware`); :func:`make_vehicle` builds the interface it describes. The configs are
+imported at once; the interfaces (and the MAVLink dialect under them) only when first used.
 """
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from pydantic import Field
+from typing import TYPE_CHECKING, Any
 
 from medusa_onboard.common.clock import Clock, LockstepClock
 from medusa_onboard.common.geo import GeoOrigin
-from medusa_onboard.links.vehicle.base import FOLLOWER_SYSID, GnssFix, VehicleInterface
-from medusa_onboard.links.vehicle.hardware import HardwareConfig, HardwareVehicle
-from medusa_onboard.links.vehicle.hil import HilConfig, HilVehicle
+from medusa_onboard.links.vehicle.config import HardwareConfig, HilConfig, VehicleConfig
 
-VehicleConfig = Annotated[HilConfig | HardwareConfig, Field(discriminator="kind")]
+if TYPE_CHECKING:
+    from medusa_onboard.links.vehicle.base import VehicleInterface
 
 __all__ = [
     "FOLLOWER_SYSID",
@@ -31,13 +29,34 @@ __all__ = [
     "make_vehicle",
 ]
 
+_LAZY = {
+    "FOLLOWER_SYSID": "base",
+    "GnssFix": "base",
+    "VehicleInterface": "base",
+    "HardwareVehicle": "hardware",
+    "HilVehicle": "hil",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """The interfaces, imported on first use (PEP 562)."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 def make_vehicle(
     cfg: HilConfig | HardwareConfig, sysid: int, clock: Clock, origin: GeoOrigin | None = None
 ) -> VehicleInterface:
     """The vehicle interface ``cfg`` describes; HIL needs the daemon's LockstepClock."""
     if isinstance(cfg, HilConfig):
+        from medusa_onboard.links.vehicle.hil import HilVehicle
+
         if not isinstance(clock, LockstepClock):
             raise TypeError("the HIL vehicle link needs a LockstepClock")
         return HilVehicle.from_config(cfg, clock, sysid, origin)
+    from medusa_onboard.links.vehicle.hardware import HardwareVehicle
+
     return HardwareVehicle(cfg, sysid, origin, clock)

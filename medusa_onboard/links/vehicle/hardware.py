@@ -47,49 +47,20 @@ import logging
 import math
 from collections.abc import AsyncIterator
 from dataclasses import asdict, dataclass
-from typing import Literal
 
 import serial_asyncio_fast
-from pydantic import Field, model_validator
 
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.common.clock import Clock, MonotonicClock
-from medusa_onboard.common.config import Model
 from medusa_onboard.common.geo import GeoOrigin
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.vehicle.base import MavParser, VehicleInterface, mav_type, pack
+from medusa_onboard.links.vehicle.config import HardwareConfig
 from medusa_onboard.roles.core_io import NavSample
 
 log = logging.getLogger(__name__)
 
 N_CONTROLS = 8
-
-
-class HardwareConfig(Model):
-    """The link to the low-level controller (``kind = "hardware"``)."""
-
-    kind: Literal["hardware"] = "hardware"
-    port: str = Field("/dev/ttyUSB0", min_length=1, description="serial device path")
-    baudrate: int = Field(115200, gt=0)
-    target_system: int | None = Field(None, ge=1, le=255, description="LLC sysid (None: ours)")
-    target_component: int = Field(1, ge=0, le=255, description="LLC component (AUTOPILOT1)")
-    own_component: int = Field(191, ge=1, le=255, description="ours (ONBOARD_COMPUTER)")
-    watchdog_timeout: float = Field(1.0, gt=0, description="LLC heartbeat timeout [s]")
-    heartbeat_period: float = Field(1.0, gt=0, description="our HEARTBEAT period [s]")
-    sensor_timeout: float = Field(1.0, gt=0, description="max age of combined values [s]")
-    position_source: Literal["global_position_int", "gps_raw_int"] = "global_position_int"
-    stw_source: Literal["named_value_float", "vfr_hud"] = "named_value_float"
-    stw_name: str = Field("STW", min_length=1, max_length=10)
-    yaw_rate_source: Literal["attitude", "scaled_imu"] = "attitude"
-    reopen_initial: float = Field(0.5, gt=0, description="first reopen delay [s]")
-    reopen_max: float = Field(8.0, gt=0, description="longest reopen delay [s]")
-    queue_size: int = Field(64, ge=1, description="samples buffered for a slow consumer")
-
-    @model_validator(mode="after")
-    def _backoff_order(self) -> HardwareConfig:
-        if self.reopen_max < self.reopen_initial:
-            raise ValueError("reopen_max must be >= reopen_initial")
-        return self
 
 
 @dataclass

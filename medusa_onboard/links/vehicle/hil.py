@@ -54,26 +54,24 @@ import ipaddress
 import math
 from collections.abc import AsyncIterator
 from dataclasses import asdict, dataclass
-from typing import Literal
-
-from pydantic import Field
 
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.common.clock import LockstepClock
-from medusa_onboard.common.config import Model
 from medusa_onboard.common.geo import GeoOrigin
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.vehicle.base import MavParser, VehicleInterface, mav_type, pack
+from medusa_onboard.links.vehicle.config import (  # noqa: F401 (the HIL protocol's ports)
+    HIL_VEHICLE_OFFSET,
+    HIL_WORLD_OFFSET,
+    PORT_STRIDE,
+    HilConfig,
+    hil_ports,
+)
 from medusa_onboard.roles.core_io import NavSample
 
 WORLD_SYSID = 250
 """MAVLink system id the SITL world sends as (not a vehicle, not a GCS)."""
 WORLD_COMPID = 1
-PORT_STRIDE = 10
-"""Ports per vehicle in a run's port block: sysid s uses base + 10 s ... base + 10 s + 9."""
-HIL_WORLD_OFFSET = 0
-HIL_VEHICLE_OFFSET = 1
-
 MAG_H_GAUSS = 0.27
 """Horizontal (north) component of the simulated magnetic field [gauss]."""
 MAG_Z_GAUSS = 0.35
@@ -92,12 +90,6 @@ SENSOR_FIELDS = (
 
 MODE_BASE = mavlink.MAV_MODE_FLAG_HIL_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
 N_CONTROLS = 16
-
-
-def hil_ports(base_port: int, sysid: int) -> tuple[int, int]:
-    """(world port, vehicle port) of the HIL link of vehicle ``sysid`` in a run."""
-    block = base_port + PORT_STRIDE * sysid
-    return block + HIL_WORLD_OFFSET, block + HIL_VEHICLE_OFFSET
 
 
 def heading_to_mag(psi: float) -> tuple[float, float, float]:
@@ -129,16 +121,6 @@ def check_loopback(host: str) -> str:
     if not ok:
         raise ValueError(f"HIL links are loopback only, got host {host!r}")
     return host
-
-
-class HilConfig(Model):
-    """The SITL vehicle link (``kind = "hil"``)."""
-
-    kind: Literal["hil"] = "hil"
-    base_port: int = Field(14600, ge=1024, le=65000, description="run's port block base")
-    heartbeat_period: float = Field(1.0, gt=0, description="HEARTBEAT period [s, simulated]")
-    gnss_timeout: float = Field(1.0, gt=0, description="a leader's fix is used this long [s]")
-    queue_size: int = Field(64, ge=1, description="samples buffered for a slow consumer")
 
 
 @dataclass

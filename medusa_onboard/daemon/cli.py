@@ -1,0 +1,198 @@
+"""``medusa-onboard``: the command line of the onboard daemon (one process per vehicle).
+
+    medusa-onboard --config configs/vehicles/NAME.toml [--profile sim|hardware]
+                   [--mission M.toml] [--port-base B] [--gcs-port PORT] [--log-dir DIR]
+
+Flags are checked before anything is read, opened or created, and each error names its
+flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
+
+- ``--config``, ``--mission``: readable files;
+- ``--port-base B``: the run's whole port block B .. B + 39 inside the range
+  ``HilConfig.base_port`` accepts (1024..65000);
+- ``--gcs-port PORT``: the UDP port (1..65535) of the GCS telemetry target for this run;
+  default the config's ``gcs.port`` (14550), or B + 4 with ``gcs.follow_port_base``;
+- ``--log-dir``: a writable folder, or creatable in one (tried with a temporary file,
+  removed at once).
+
+Then the vehicle config, the mission's plan and the role core are validated
+(:mod:`medusa_onboard.daemon.role_core`): a bad value is reported as
+``medusa-onboard: configuration error: FILE: KEY: REASON`` (exit 2) before the logs or any
+link are opened. Only then are the logs opened and the daemon run
+(:mod:`medusa_onboard.daemon.app`).
+
+This module imports only the standard library at load time, so ``--help`` and a bad flag
+answer without importing pydantic, numpy or any link (a port flag imports the config
+models for its bounds); the rest is imported when needed.
+
+Exit codes:
+
+==  ======================================================================================
+0   stopped by SIGINT or SIGTERM (thrust zeroed, logs flushed); ``--help``
+1   internal error (10 failed control frames in a row; see NAME.log)
+2   bad arguments or configuration (vehicle config, mission): the message names the flag,
+    or the file, the key and the reason
+3   a link (or a log file) could not be opened at start
+4   link lost: in SITL no sensor frame from the world for ``link_timeout`` s of wall time
+    (``start_timeout`` before the first one); thrust is zeroed first
+==  ======================================================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from medusa_onboard.daemon.profiles import HARDWARE, PROFILES, SIM
+
+if TYPE_CHECKING:
+    from medusa_onboard.daemon.role_core import RunSetup
+
+EXIT_OK, EXIT_INTERNAL, EXIT_CONFIG, EXIT_LINK_START, EXIT_LINK_LOST = 0, 1, 2, 3, 4
+
+PROG = "medusa-onboard"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG,
+                                description="MEDUSA onboard daemon (one process per vehicle)")
+    p.add_argument("--config", required=True, help="vehicle config (configs/vehicles/NAME.toml)")
+    p.add_argument("--profile", choices=PROFILES, default=SIM,
+                   help=f"link implementations: {SIM} (SITL) or {HARDWARE} (default {SIM})")
+    p.add_argument("--mission", default=None,
+                   help="mission TOML (default: the vehicle config's, relative to that file)")
+    p.add_argument("--port-base", type=int, default=None, metavar="B",
+                   help="sim: base UDP port B of the run, which uses B .. B+39 "
+                   "(default: profile.sim.vehicle.base_port)")
+    p.add_argument("--gcs-port", type=int, default=None, metavar="PORT",
+                   help="UDP port of the GCS telemetry target for this run (default: the "
+                   "config's gcs.port, 14550; B+4 with gcs.follow_port_base)")
+    p.add_argument("--log-dir", default="logs", help="log folder (default logs/)")
+    return p
+
+
+# ---------------------------------------------------------------------- flag checks
+def _file_problem(flag: str, name: str) -> str | None:
+    path = Path(name)
+    if not path.exists():
+        return f"{flag}: {name}: no such file"
+    if not path.is_file():
+        return f"{flag}: {name}: not a file"
+    if not os.access(path, os.R_OK):
+        return f"{flag}: {name}: not readable"
+    return None
+
+
+def _log_dir_problem(name: str) -> str | None:
+    """Why ``--log-dir`` cannot hold the logs. Creates nothing that stays: the write test
+    is a temporary file in the folder (or in its deepest existing parent), removed at once."""
+    import tempfile  # not for --help
+
+    path = Path(name)
+    if path.exists() and not path.is_dir():
+        return f"--log-dir: {name}: exists and is not a folder"
+    where = path.absolute()
+    while not where.exists():
+        where = where.parent
+    if not where.is_dir():
+        return f"--log-dir: {name}: cannot be created, {where} is not a folder"
+    try:
+        with tempfile.TemporaryFile(dir=where):
+            pass
+    except OSError as e:
+        if where == path.absolute():
+            return f"--log-dir: {name}: folder not writable: {e.strerror}"
+        return f"--log-dir: {name}: cannot be created in {where}: {e.strerror}"
+    return None
+
+
+def _range_problem(flag: str, value: int, lo: int, hi: int, what: str) -> str | None:
+    if lo <= value <= hi:
+        return None
+    return f"{flag}: must be {lo}..{hi} ({what}), got {value}"
+
+
+def check_args(args: argparse.Namespace) -> str | None:
+    """The first problem with the flags, naming the flag, or None. Reads and creates
+    nothing (the port ranges come from the config models, imported only when a port flag
+    is given)."""
+    problem = _file_problem("--config", args.config)
+    if problem is None and args.mission is not None:
+        problem = _file_problem("--mission", args.mission)
+    if problem is None and (args.port_base is not None or args.gcs_port is not None):
+        from medusa_onboard.daemon.vehicle_config import (
+            RUN_PORTS,
+            gcs_port_range,
+            port_base_range,
+        )
+
+        if args.port_base is not None:
+            problem = _range_problem("--port-base", args.port_base, *port_base_range(),
+                                     f"the run uses ports B .. B+{RUN_PORTS - 1}")
+        if problem is None and args.gcs_port is not None:
+            problem = _range_problem("--gcs-port", args.gcs_port, *gcs_port_range(),
+                                     "a UDP port")
+    return problem or _log_dir_problem(args.log_dir)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace | int:
+    """The checked flags, or the exit code when there is nothing to run (``--help``: 0, a
+    bad flag: 2, after argparse's usage message on stderr)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        problem = check_args(args)
+        if problem is not None:
+            parser.error(problem)
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else EXIT_CONFIG
+    return args
+
+
+# ---------------------------------------------------------------------- entry point
+def main(argv: list[str] | None = None) -> int:
+    """Console-script entry point; returns the exit code (see the module docstring)."""
+    args = parse_args(argv)
+    if isinstance(args, int):
+        return args
+    from medusa_onboard.common.config import ConfigError
+
+    try:
+        from medusa_onboard.daemon.role_core import load_run
+
+        setup = load_run(args.config, args.profile, args.port_base, args.mission,
+                         args.gcs_port)
+    except ConfigError as e:
+        print(f"{PROG}: configuration error: {e}", file=sys.stderr)
+        return EXIT_CONFIG
+    return run(setup, Path(args.log_dir))
+
+
+def run(setup: RunSetup, log_dir: Path) -> int:
+    """Open the logs in ``log_dir`` and run the daemon for ``setup``; returns the exit
+    code."""
+    import asyncio
+
+    from medusa_onboard.daemon.app import Daemon
+    from medusa_onboard.daemon.logs import RunLogs
+    from medusa_onboard.daemon.role_core import ESTIMATE_COLUMNS, RANGE_COLUMNS
+
+    s = setup.settings
+    follower = s.role == "follower"
+    try:
+        logs = RunLogs(log_dir, s.name, ESTIMATE_COLUMNS if follower else None,
+                       RANGE_COLUMNS if follower else None)
+    except OSError as e:
+        print(f"{PROG}: cannot open the logs in {log_dir}: {e}", file=sys.stderr)
+        return EXIT_LINK_START
+    logs.attach()
+    try:
+        return asyncio.run(Daemon(setup, logs).main())
+    finally:
+        logs.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

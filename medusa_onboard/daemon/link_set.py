@@ -1,0 +1,180 @@
+"""The links of one daemon run: built from the settings, opened, watched, closed.
+
+:class:`Links` holds the vehicle interface (``hil`` lockstep or ``hardware`` serial), the
+acoustic modem driver (``simulated``, ``serial`` or ``can``), the surface radio (leaders
+only) and the GCS telemetry link. :meth:`Links.open` opens them in that order and raises
+:class:`LinkError` naming the first one that fails (exit 3); :meth:`Links.close` closes
+them (each close bounded to 5 s of wall time). :meth:`Links.mark` records a link's state
+and logs a ``link`` event (``link``, ``state`` up/down, ``t`` [s, vehicle clock]) when it
+changes; :meth:`Links.check` is called every flush period: serial vehicle heartbeat, modem
+report, radio silent for more than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than
+:data:`GCS_QUIET` s (all wall time).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from typing import Any
+
+from medusa_onboard.common.clock import Clock
+from medusa_onboard.daemon.logs import DAEMON_LOGGER
+from medusa_onboard.daemon.vehicle_config import DaemonSettings
+from medusa_onboard.links.modem import make_driver
+from medusa_onboard.links.modem.simulated import SimulatedModem
+from medusa_onboard.links.radio import RadioLink
+from medusa_onboard.links.telemetry import GcsLink
+from medusa_onboard.links.vehicle import HardwareVehicle, make_vehicle
+from medusa_onboard.roles.plan import LEADERS, Plan
+
+log = logging.getLogger(DAEMON_LOGGER)
+
+RADIO_QUIET = 30.0  # s of wall time without a radio message: the radio link is "down"
+GCS_QUIET = 5.0  # s of wall time without a GCS HEARTBEAT: no ground station
+CLOSE_TIMEOUT = 5.0  # s of wall time a vehicle or modem close may take
+
+
+class LinkError(Exception):
+    """A link could not be opened at start (exit 3)."""
+
+
+class Links:
+    """Every link of one vehicle (see the module docstring).
+
+    ``tap`` receives every MAVLink frame the radio and GCS links send or receive (the
+    ``.tlog``); the acoustic frames are tapped by the control frame, which sees them.
+    """
+
+    def __init__(self, settings: DaemonSettings, plan: Plan, clock: Clock,
+                 tap: Callable[[bytes], None]) -> None:
+        s = settings
+        self.s = s
+        self.clock = clock
+        self.vehicle = make_vehicle(s.vehicle, s.sysid, clock, s.origin)
+        self.modem = make_driver(s.modem, clock, s.sysid)
+        self.radio: RadioLink | None = None
+        if s.radio is not None:
+            accept = tuple(j for j in LEADERS if j != s.sysid)
+            self.radio = RadioLink(s.sysid, s.radio.local, s.radio.peers, accept=accept,
+                                   tap=tap)
+        self.gcs: GcsLink | None = None
+        if s.gcs is not None:
+            g = s.gcs
+            self.gcs = GcsLink(
+                s.sysid, g.local, g.targets, stream_rate=g.stream_rate, origin=s.origin,
+                max_peers=g.max_peers, hil=s.lockstep, tap=tap,
+                params={"SYSID_THISMAV": float(s.sysid),
+                        "FORM_D": plan.formation.d, "FORM_SPEED": plan.formation.speed},
+            )
+        self.states: dict[str, bool] = {}  # link name -> up, once known
+        self.radio_rx_wall: float | None = None  # monotonic time of the last radio message
+
+    @property
+    def simulated_modem(self) -> SimulatedModem | None:
+        """The modem when it is the SITL one (the control frame drains it)."""
+        return self.modem if isinstance(self.modem, SimulatedModem) else None
+
+    # ------------------------------------------------------------------ open / close
+    async def open(self, stopping: Callable[[], bool]) -> None:
+        """Open every link; raises LinkError naming the one that failed. ``stopping()``
+        true ends the wait for a serial vehicle port early (a signal arrived)."""
+        try:
+            await self.vehicle.open()
+        except OSError as e:
+            raise LinkError(f"vehicle link: cannot bind {self._vehicle_where()}: {e}") from None
+        if isinstance(self.vehicle, HardwareVehicle):
+            await self._wait_vehicle_port(self.vehicle, stopping)
+        await self._open_modem()
+        if self.radio is not None:
+            try:
+                self.radio.open()
+            except OSError as e:
+                raise LinkError(f"surface radio: cannot bind {self.radio.local[0]}:"
+                                f"{self.radio.local[1]}: {e}") from None
+        if self.gcs is not None:
+            try:
+                self.gcs.open()
+            except OSError as e:
+                raise LinkError(f"GCS link: cannot bind {self.gcs.local[0]}:"
+                                f"{self.gcs.local[1]}: {e}") from None
+            asyncio.get_running_loop().add_reader(self.gcs.fileno(), self.gcs.poll)
+
+    async def _open_modem(self) -> None:
+        await self.modem.open()
+        rep = self.modem.report()
+        if isinstance(self.modem, SimulatedModem):
+            if self.modem.local_address is None:
+                raise LinkError(f"acoustic modem: {rep.last_error}")
+        elif not rep.up:
+            raise LinkError(f"acoustic modem ({self.s.modem.kind}): {rep.last_error}")
+        else:
+            self.mark("modem", True)
+
+    def _vehicle_where(self) -> str:
+        v = self.s.vehicle
+        if hasattr(v, "base_port") and self.s.ports is not None:
+            return f"127.0.0.1:{self.s.ports.hil_vehicle}"
+        return getattr(v, "port", "?")
+
+    async def _wait_vehicle_port(self, v: HardwareVehicle, stopping: Callable[[], bool]) -> None:
+        deadline = time.monotonic() + self.s.open_timeout
+        while not v.port_open and not stopping():
+            if time.monotonic() >= deadline:
+                raise LinkError(f"vehicle link: {v.cfg.port} did not open within "
+                                f"{self.s.open_timeout:g} s ({v.last_error})")
+            await asyncio.sleep(0.02)
+
+    async def close(self) -> None:
+        """Close the GCS link, the vehicle and the modem (a failure is logged), the radio."""
+        gcs = self.gcs
+        if gcs is not None:
+            with contextlib.suppress(Exception):
+                asyncio.get_running_loop().remove_reader(gcs.fileno())
+            gcs.close()
+        for name, closer in (("vehicle", self.vehicle.close), ("modem", self.modem.close)):
+            try:
+                await asyncio.wait_for(closer(), CLOSE_TIMEOUT)
+            except Exception as e:
+                log.warning("closing the %s link failed: %s", name, e, extra={"event": "error"})
+        if self.radio is not None:
+            self.radio.close()
+
+    # ------------------------------------------------------------------ up / down
+    def mark(self, name: str, up: bool) -> None:
+        """Record a link's state; log a ``link`` event when it changes (a link first seen
+        down is recorded silently: it never was up)."""
+        if self.states.get(name) == up:
+            return
+        if name not in self.states and not up:
+            self.states[name] = up
+            return
+        self.states[name] = up
+        state = "up" if up else "down"
+        t = self.clock.now()
+        log.log(logging.INFO if up else logging.WARNING, "link %s %s at t=%.3f", name, state, t,
+                extra={"event": "link", "link": name, "state": state, "t": t})
+
+    def check(self) -> None:
+        """Update the states that are polled rather than events (see the module doc)."""
+        if isinstance(self.vehicle, HardwareVehicle):
+            self.mark("vehicle", self.vehicle.link_up)
+        self.mark("modem", self.modem.report().up)
+        if self.radio is not None and self.radio_rx_wall is not None:
+            self.mark("radio", time.monotonic() - self.radio_rx_wall <= RADIO_QUIET)
+        if self.gcs is not None and self.gcs.last_gcs_heartbeat is not None:
+            self.mark("gcs_heartbeat", self.gcs.gcs_alive(GCS_QUIET))
+
+    def reports(self) -> dict[str, Any]:
+        """Counters of every link for the stop event: ``vehicle``, ``modem``, and ``radio``
+        and ``gcs`` when present."""
+        rep: dict[str, Any] = {"vehicle": self.vehicle.report(),
+                               "modem": asdict(self.modem.report())}
+        if self.radio is not None:
+            rep["radio"] = self.radio.report()
+        if self.gcs is not None:
+            rep["gcs"] = self.gcs.report()
+        return rep

@@ -1,0 +1,104 @@
+"""The role core of one daemon run, built from the vehicle config and the mission's plan.
+
+:func:`load_run` is everything the daemon does before it opens a file or a link: it reads
+and validates the vehicle config (:mod:`medusa_onboard.daemon.vehicle_config`) for the
+selected profile, the mission's plan (:mod:`medusa_onboard.roles.plan`: d [m], speed
+[m/s], centre path in local NED metres, ranging, core tuning) and the mission's
+``[vehicle]`` table (the hull and thrusters the inner loops assume, as in the in-process
+simulator), and builds the core: sysid 1 a :class:`~medusa_onboard.roles.follower.Follower`,
+2 and 3 a :class:`~medusa_onboard.roles.leader.Leader` on its offset path (-d/2 port,
++d/2 starboard). Every inconsistency is a
+:class:`~medusa_onboard.common.config.ConfigError` naming the file, the key and the reason.
+
+:func:`role_report` is the role's part of the daemon's stop event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from medusa_onboard.common.config import ConfigError, validate
+from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.daemon.vehicle_config import DaemonSettings, load_vehicle_config
+from medusa_onboard.roles import follower as follower_mod
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.leader import Leader
+from medusa_onboard.roles.plan import LEADERS, Plan, load_plan, read_with_extends
+
+Core = Follower | Leader
+
+ESTIMATE_COLUMNS: list[str] = follower_mod.ESTIMATE_COLUMNS
+"""Columns of the follower's ``estimates.csv`` (one row per tick; the simulator's too)."""
+RANGE_COLUMNS: list[str] = follower_mod.RANGE_LOG_COLUMNS
+"""Columns of the follower's ``ranges.csv`` (one row per range, accepted or not)."""
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """What one run is: resolved settings, the mission's plan, the core built for them."""
+
+    settings: DaemonSettings
+    plan: Plan
+    core: Core
+
+
+def mission_vehicle_model(mission: Path) -> VehicleModel:
+    """The mission's ``[vehicle]`` table (the simulator's hull and thrusters), or MEDUSA's
+    defaults: the model the inner loops' feed-forward and thrust allocation assume."""
+    data = read_with_extends(mission)
+    return validate(VehicleModel, data.get("vehicle", {}), mission, "vehicle")
+
+
+def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None = None) -> Core:
+    """The role core of ``settings.sysid`` for ``plan`` (ConfigError if they disagree)."""
+    if settings.role == "follower":
+        if plan.follower.sysid != settings.sysid:
+            raise ConfigError(plan.file, "follower.core.sysid",
+                              f"is {plan.follower.sysid}, the vehicle config says "
+                              f"{settings.sysid}")
+        return Follower(plan.follower, model)
+    sysid = settings.sysid
+    if sysid not in plan.follower.ranging.leaders:
+        raise ConfigError(plan.file, "ranging.leaders",
+                          f"does not include this leader's sysid {sysid}")
+    neighbours = tuple(j for j in LEADERS if j != sysid)
+    return Leader(plan.leader, sysid, plan.centre_path(), plan.leader_offset(sysid),
+                  plan.formation.speed, neighbours=neighbours, model=model)
+
+
+def load_run(config: str | Path, profile: str, port_base: int | None = None,
+             mission: str | Path | None = None, gcs_port: int | None = None) -> RunSetup:
+    """Settings, plan and core of a run (arguments as :func:`load_vehicle_config`'s).
+    Opens nothing; raises ConfigError."""
+    settings = load_vehicle_config(config, profile, port_base, mission, gcs_port)
+    plan = load_plan(settings.mission)
+    core = build_core(settings, plan, mission_vehicle_model(settings.mission))
+    return RunSetup(settings, plan, core)
+
+
+def plan_summary(plan: Plan) -> dict[str, Any]:
+    """JSON-serialisable view of the plan, for the log's config event."""
+    return {"file": str(plan.file), "formation": plan.formation.model_dump(),
+            "follower": plan.follower.model_dump(), "leader": plan.leader.model_dump()}
+
+
+def role_report(core: Core) -> dict[str, Any]:
+    """The role's counters for the stop event: ``{"ranging": ...}`` (follower) or
+    ``{"leader": ...}`` (pings answered, coordination broadcasts, gamma [m], done)."""
+    if isinstance(core, Follower):
+        rs = core.ranging.stats
+        return {"ranging": {"requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
+                            "stale": rs.stale, "invalid": rs.invalid,
+                            "outliers_rejected": rejected_ranges(core),
+                            "out_of_order": core.out_of_order}}
+    return {"leader": {"pings_answered": core.responder.pings_answered,
+                       "pings_ignored": core.responder.pings_ignored,
+                       "broadcasts": core.coordinator.broadcasts,
+                       "gamma": core.gamma, "done": core.done}}
+
+
+def rejected_ranges(follower: Follower) -> int:
+    """Ranges the follower's outlier filters rejected so far (both leaders)."""
+    return sum(o.rejected for o in follower.outliers.values())

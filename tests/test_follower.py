@@ -1,0 +1,484 @@
+"""The follower core through its event interface, as a shell drives it (no world, no physics).
+
+A small shell (:class:`Shell`) plays the leaders' side with real codecs: it ticks the core at
+10 Hz, carries out its acoustic transmissions (``build(t_tx)`` at the transmit start), and
+answers chosen pings with real MEDUSA_RANGE_REPLY frames whose reception start is set so that
+the two-way range is exactly the one asked for:
+
+    t_rx = t_tx + turnaround + 2 r / c      <=>      r = c ((t_rx - t_tx) - turnaround) / 2
+
+Expected values come from the formulas of the paper and the docstrings (formation.py: eps =
+(z2 + z3)/2 - d, delta = z3 - z2, v = Ksp eps + xi, xi' = Ki eps, psi = psi_f + (pi/2)
+sat(Khp delta) [- atan2(omega L, xi)]), evaluated by hand on the chosen ranges; the speed
+law is integrated forward (Euler): v_k = Ksp eps_k + xi_k, then xi_k+1 = xi_k + Ki eps_k dt.
+A hybrid filter's first update sets its state to the measurement with zero rate, so after
+one range per leader the continuous estimates are exactly the ranges sent. Times in s,
+ranges in m, headings in rad (NED, clockwise from north).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import pytest
+
+from medusa_onboard.acoustics.messages import HEADING_STEP, AcousticCodec, RangePing, RangeReply
+from medusa_onboard.roles.core_io import NavSample, TickOutput
+from medusa_onboard.roles.follower import Follower, FollowerConfig
+
+C = 1500.0  # RangingConfig.sound_speed default [m/s]
+TURN = 0.4  # RangingConfig.turnaround default [s]
+SLOT = 2.0  # RangingConfig.slot default [s]
+D = 13.0  # FollowerConfig.d default [m]
+KSP, KI = 0.12, 0.004  # FormationGains defaults [1/s], [1/s^2]
+L = math.sqrt(3.0) / 2.0 * D  # goal point behind the leaders' midpoint [m]
+EAST = 64 * HEADING_STEP  # pi/2, exactly representable in the heading byte [rad]
+
+
+@dataclass
+class Ping:
+    t_tx: float  # transmit start the core was told [s]
+    msg: RangePing
+
+
+@dataclass
+class Shell:
+    """Drives one :class:`Follower` like sitl/simulate.py: each 10 Hz frame, the deliveries
+    due by the frame time ``t`` (handed over with that ``t``), then sensors and a tick;
+    transmissions start at their ``t_send`` (plus ``tx_delay``)."""
+
+    follower: Follower
+    heading: float = EAST  # follower's own heading [rad]
+    surge: float = 0.0  # follower's surge speed [m/s]
+    tx_delay: float = 0.0  # modem start delay after t_send [s]
+    k: int = 0  # next tick index (t = k / 10 s)
+    pings: list[Ping] = field(default_factory=list)
+    outputs: dict[float, TickOutput] = field(default_factory=dict)
+    _due: list[tuple[float, float, bytes]] = field(default_factory=list)
+    _codecs: dict[int, AcousticCodec] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, **cfg: object) -> Shell:
+        return cls(Follower(FollowerConfig(**cfg)))
+
+    def codec(self, leader: int) -> AcousticCodec:
+        if leader not in self._codecs:
+            self._codecs[leader] = AcousticCodec(leader, known_systems=(1,))
+        return self._codecs[leader]
+
+    def run_until(self, t_end: float) -> None:
+        """Tick at 10 Hz up to and including ``t_end`` [s]."""
+        while self.k / 10.0 <= t_end + 1e-9:
+            self.step(self.k / 10.0)
+            self.k += 1
+
+    def step(self, t: float) -> TickOutput:
+        for item in sorted(x for x in self._due if x[0] <= t + 1e-9):
+            self._due.remove(item)
+            self.follower.on_packet(t, item[1], item[2])
+        self.follower.on_sensors(NavSample(t, self.heading, 0.0, self.surge))
+        out = self.follower.tick(t)
+        for tx in out.acoustic:
+            t_tx = tx.t_send + self.tx_delay
+            frame = tx.build(t_tx)
+            (msg,) = AcousticCodec(9, known_systems=(1,)).decode(frame)
+            assert isinstance(msg, RangePing)
+            self.pings.append(Ping(t_tx, msg))
+        self.outputs[t] = out
+        return out
+
+    def reply_frame(self, ping: Ping, heading: float, src: int | None = None,
+                    seq: int | None = None, target: int = 1) -> bytes:
+        src = ping.msg.target if src is None else src
+        seq = ping.msg.seq if seq is None else seq
+        return self.codec(src).encode(RangeReply(src, target, seq, heading))
+
+    def answer(self, ping: Ping, r: float, heading: float = EAST, delay: float = 0.3,
+               **kw: object) -> float:
+        """Schedule the reply to ``ping`` that measures ``r`` [m]; it is due ``delay`` [s]
+        after its reception start (the core gets it on the next tick). Returns t_rx [s]."""
+        t_rx = ping.t_tx + TURN + 2.0 * r / C
+        self._due.append((t_rx + delay, t_rx, self.reply_frame(ping, heading, **kw)))
+        return t_rx
+
+    def deliver(self, t: float, t_rx: float, frame: bytes) -> None:
+        self._due.append((t, t_rx, frame))
+
+    def est(self, t: float) -> dict[str, float]:
+        return self.follower.estimates(t)
+
+
+def both_ranges(sh: Shell, r2: float, r3: float, heading: float = EAST) -> float:
+    """Answer the first ping of each leader (t = 0 s and 2 s); returns when both are in."""
+    sh.run_until(0.0)
+    sh.answer(sh.pings[0], r2, heading)
+    sh.run_until(SLOT)
+    return tick_after(sh.answer(sh.pings[1], r3, heading) + 0.3)  # tick it arrives on [s]
+
+
+def angle(a: float) -> float:
+    """``a`` wrapped to [-pi, pi] [rad], for comparing headings."""
+    return math.remainder(a, 2.0 * math.pi)
+
+
+def tick_after(t: float) -> float:
+    """The first 10 Hz tick time at or after ``t``."""
+    return math.ceil(t * 10.0 - 1e-9) / 10.0
+
+
+# --- ping schedule ----------------------------------------------------------------------------
+
+
+def test_pings_alternate_leaders_2_then_3_one_per_slot() -> None:
+    sh = Shell.of()
+    sh.run_until(10.0)
+    got = [(p.t_tx, p.msg.src, p.msg.target, p.msg.seq) for p in sh.pings]
+    assert got == [(2.0 * k, 1, 2 if k % 2 == 0 else 3, k + 1) for k in range(6)]
+    # every other tick sends nothing
+    assert sum(len(o.acoustic) for o in sh.outputs.values()) == 6
+
+
+def test_missed_slots_are_skipped_not_sent_in_a_burst() -> None:
+    sh = Shell.of()
+    sh.step(0.0)  # slot 0 (0 s): leader 2
+    sh.step(7.0)  # late by 5 s: slots 1, 2 (2 s, 4 s) missed; slot 3 (6 s) -> leader 3
+    sh.step(7.5)
+    sh.step(8.0)  # slot 4 -> leader 2
+    assert [(p.t_tx, p.msg.target) for p in sh.pings] == [(0.0, 2), (7.0, 3), (8.0, 2)]
+
+
+def test_range_is_timed_from_the_actual_transmit_start() -> None:
+    """build(t_tx) tells the core when the modem really started: a ping that leaves 0.05 s
+    after t_send gives r = c ((t_rx - t_tx) - turnaround) / 2 from that later t_tx."""
+    sh = Shell.of()
+    sh.tx_delay = 0.05
+    sh.run_until(0.0)
+    assert sh.pings[0].t_tx == 0.05
+    t_rx = sh.answer(sh.pings[0], 20.0)  # from the true t_tx: 20 m
+    sh.run_until(1.0)
+    (ev,) = sh.follower.drain_events()
+    assert ev.measurement.range == pytest.approx(20.0, abs=1e-9)
+    assert ev.measurement.t_mid == pytest.approx(0.5 * (0.05 + t_rx), abs=1e-12)
+    assert sh.est(1.0)["z2_hat"] == pytest.approx(20.0, abs=1e-9)
+
+
+# --- first ranges -----------------------------------------------------------------------------
+
+
+def test_thrusters_off_until_both_leaders_ranged_then_the_papers_laws() -> None:
+    sh = Shell.of()
+    sh.run_until(1.5)
+    assert all(o.cmd_port == 0.0 and o.cmd_stbd == 0.0 for o in sh.outputs.values())
+    assert math.isnan(sh.est(1.5)["z2_hat"])
+    # the first range of leader 2 (15 m) initialises its filter exactly; leader 3 unknown yet
+    sh.answer(sh.pings[0], 15.0)
+    sh.run_until(2.5)
+    e = sh.est(2.5)
+    assert e["z2_hat"] == pytest.approx(15.0, abs=1e-9) and math.isnan(e["z3_hat"])
+    assert e["psi_f_hat"] == pytest.approx(EAST, abs=1e-12)  # the piggybacked heading
+    assert all(o.cmd_port == 0.0 and o.cmd_stbd == 0.0 for o in sh.outputs.values())
+    # leader 3 at 17 m: eps = (15 + 17)/2 - 13 = 3, delta = 17 - 15 = 2
+    t3 = tick_after(sh.answer(sh.pings[1], 17.0) + 0.3)
+    sh.run_until(t3)
+    e = sh.est(t3)
+    assert e["z3_hat"] == pytest.approx(17.0, abs=1e-9)
+    assert e["eps_hat"] == pytest.approx(3.0, abs=1e-9)
+    assert e["delta_hat"] == pytest.approx(2.0, abs=1e-9)
+    assert e["xi"] == 0.0  # first step: no time integrated yet
+    assert e["v_ref"] == pytest.approx(KSP * 3.0, abs=1e-9)
+    # delta > 0: leader 3 (starboard) farther -> turn to starboard by (pi/2) sat(0.25 * 2)
+    assert e["psi_ref"] == pytest.approx(EAST + math.pi / 4, abs=1e-9)
+    out = sh.outputs[t3]
+    assert out.cmd_port + out.cmd_stbd > 0.0  # thrust ahead towards v_ref = 0.36 m/s
+    # next tick: xi integrates Ki eps dt
+    sh.run_until(t3 + 0.1)
+    assert sh.est(t3 + 0.1)["xi"] == pytest.approx(KI * 3.0 * 0.1, rel=1e-9)
+
+
+# --- switches -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("khp", "offset"), [(0.25, math.pi / 4), (0.1, 0.1 * math.pi),
+                                             (1.0, math.pi / 2)])
+def test_khp_sets_the_heading_offset_inside_the_saturation(khp: float, offset: float) -> None:
+    """psi_ref = psi_f + (pi/2) sat(Khp delta) with delta = 2 m: pi/4, pi/10, saturated pi/2."""
+    sh = Shell.of(formation={"khp": khp})
+    t = both_ranges(sh, 14.0, 16.0)
+    sh.run_until(t)
+    assert sh.est(t)["delta_hat"] == pytest.approx(2.0, abs=1e-9)
+    assert angle(sh.est(t)["psi_ref"] - (EAST + offset)) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_negative_delta_turns_to_port() -> None:
+    sh = Shell.of()
+    t = both_ranges(sh, 16.0, 14.0)
+    sh.run_until(t)
+    assert sh.est(t)["psi_ref"] == pytest.approx(EAST - math.pi / 4, abs=1e-9)
+
+
+@pytest.mark.parametrize(("use", "xi0"), [(True, 0.5), (False, 0.2)])
+def test_use_speed_prior_starts_xi_at_the_planned_speed(use: bool, xi0: float) -> None:
+    sh = Shell.of(speed_prior=0.5, use_speed_prior=use, formation={"xi_initial": 0.2})
+    assert sh.est(0.0)["xi"] == xi0
+    t = both_ranges(sh, 14.0, 14.0)  # eps = 1 m
+    sh.run_until(t)
+    assert sh.est(t)["v_ref"] == pytest.approx(KSP * 1.0 + xi0, abs=1e-9)
+
+
+def turning_shell(step_bytes: int, **cfg: object) -> Shell:
+    """Leaders at 13 m (eps = delta = 0) reporting a heading that grows by ``step_bytes``
+    heading steps per reply (one reply every 2 s)."""
+    sh = Shell.of(**cfg)
+    for k in range(6):
+        sh.run_until(SLOT * k)
+        sh.answer(sh.pings[k], 13.0, heading=(k * step_bytes % 256) * HEADING_STEP)
+    sh.run_until(SLOT * 6 - 0.5)
+    return sh
+
+
+@pytest.mark.parametrize("step_bytes", [2, 40])
+def test_turn_feedforward_adds_the_rigid_formation_angle(step_bytes: int) -> None:
+    """psi_ref(on) - psi_ref(off) = -sat(atan2(omega_hat L, xi), 30 deg); omega_hat is the
+    heading filter's rate, L = sqrt(3)/2 d. 2 steps per 2 s (1.4 deg/s) stays inside the
+    30 deg limit, 40 steps (28 deg/s) saturates at it."""
+    cfg = {"speed_prior": 0.5, "use_speed_prior": True}
+    on = turning_shell(step_bytes, formation={"turn_feedforward": True}, **cfg)
+    off = turning_shell(step_bytes, **cfg)
+    t = SLOT * 6 - 0.5
+    omega = on.follower.heading_filter.estimate(t)[1]
+    assert omega > 0.0  # the leaders turn clockwise
+    xi = on.est(t)["xi"]
+    assert xi == off.est(t)["xi"] == pytest.approx(0.5, abs=1e-12)  # eps = 0: xi stays
+    want = min(math.atan2(omega * L, xi), math.radians(30.0))
+    if step_bytes == 40:
+        assert want == math.radians(30.0)
+    else:
+        assert want < math.radians(30.0)
+    diff = angle(on.est(t)["psi_ref"] - off.est(t)["psi_ref"])
+    assert diff == pytest.approx(-want, abs=1e-9)
+    assert off.est(t)["psi_ref"] == pytest.approx(off.est(t)["psi_f_hat"], abs=1e-12)
+
+
+def test_turn_feedforward_is_off_while_xi_is_near_zero() -> None:
+    """The feed-forward needs a formation speed estimate xi > 0.05 m/s."""
+    on = turning_shell(40, formation={"turn_feedforward": True})  # xi starts at 0
+    t = SLOT * 6 - 0.5
+    assert on.est(t)["xi"] == pytest.approx(0.0, abs=1e-12)
+    assert on.est(t)["psi_ref"] == pytest.approx(on.est(t)["psi_f_hat"], abs=1e-12)
+
+
+def test_heading_source_ranges_ignores_the_piggybacked_heading() -> None:
+    """Range-only heading (paper II-D) with equal ranges z2 = z3 = d (theta2 = theta3 = 60
+    deg), zero range rates and xi = v: psi_f^2 = asin(sin 60) - 60 + psi = psi, psi_f^3 =
+    asin(-sin 60) + 60 + psi = psi, so the formation heading is the follower's own heading,
+    whatever the leaders report."""
+    cfg = {"speed_prior": 0.5, "use_speed_prior": True}
+    own = 0.3
+    for source, want in (("ranges", own), ("piggyback", EAST)):
+        sh = Shell.of(heading_source=source, **cfg)
+        sh.heading, sh.surge = own, 0.5
+        t = both_ranges(sh, D, D, heading=EAST)
+        sh.run_until(t)
+        assert sh.est(t)["psi_f_hat"] == pytest.approx(want, abs=1e-9), source
+        assert sh.est(t)["psi_ref"] == pytest.approx(want, abs=1e-9), source
+
+
+def test_latency_compensation_dates_the_range_at_the_exchange_midpoint() -> None:
+    """On: the range is fused at t_mid = (t_tx + t_rx)/2 and the heading at t_rx; off: both
+    when the reply is delivered."""
+    for comp in (True, False):
+        sh = Shell.of(latency_compensation=comp)
+        sh.run_until(0.0)
+        t_rx = sh.answer(sh.pings[0], 15.0, delay=0.3)  # t_tx = 0
+        t_dlv = tick_after(t_rx + 0.3)
+        sh.run_until(t_dlv)
+        (ev,) = sh.follower.drain_events()
+        assert ev.t == t_dlv and ev.measurement.t_mid == pytest.approx(0.5 * t_rx, abs=1e-12)
+        f = sh.follower
+        assert f.range_filters[2].t_last == pytest.approx(0.5 * t_rx if comp else t_dlv)
+        assert f.heading_filter.t_last == pytest.approx(t_rx if comp else t_dlv)
+
+
+def two_ranges_of_leader_2(**cfg: object) -> tuple[Shell, float]:
+    """Leader 2 at 14 m then 15 m (t_tx 0 and 4 s), leader 3 at 14 m. Returns the shell and
+    the tick [s] on which the last range of leader 2 arrived (its filter's update time)."""
+    sh = Shell.of(**cfg)
+    sh.run_until(0.0)
+    sh.answer(sh.pings[0], 14.0)
+    sh.run_until(SLOT)
+    sh.answer(sh.pings[1], 14.0)
+    sh.run_until(2 * SLOT)
+    t_last = tick_after(sh.answer(sh.pings[2], 15.0) + 0.3)
+    sh.run_until(t_last)
+    assert sh.follower.range_filters[2].t_last == t_last
+    return sh, t_last
+
+
+@pytest.mark.parametrize("horizon", [6.0, math.inf])
+def test_rate_horizon_limits_the_extrapolation(horizon: float) -> None:
+    """z_hat(t) = z(t_last) + rate * min(t - t_last, rate_horizon)."""
+    sh, t_last = two_ranges_of_leader_2(range_filter={"rate_horizon": horizon})
+    z0 = sh.est(t_last)["z2_hat"]
+    rate = sh.follower.range_filters[2].estimate(t_last)[1]
+    assert rate > 0.0  # the range grew from 14 to 15 m
+    for dt in (3.0, 6.0, 20.0):
+        want = z0 + rate * min(dt, horizon)
+        assert sh.est(t_last + dt)["z2_hat"] == pytest.approx(want, abs=1e-9)
+    sh.run_until(t_last + 20.0)  # no more replies; the law acts on the extrapolation
+    e = sh.est(t_last + 20.0)
+    assert e["eps_hat"] == pytest.approx(0.5 * (e["z2_hat"] + e["z3_hat"]) - D, abs=1e-9)
+
+
+def test_stale_ranges_coast_with_the_formation_then_resume() -> None:
+    """stale_after: once a range is older than that the follower moves with the formation
+    (v = xi, psi = psi_f_hat, integrator frozen); fresh ranges of both leaders resume the
+    law. 10.05 s keeps the switch between two 10 Hz ticks."""
+    sh = Shell.of(stale_after=10.05)
+    t0 = both_ranges(sh, 14.0, 16.0)  # eps = 2, delta = 2; leader 2's range arrived at 0.8 s
+    assert sh.follower.range_filters[2].t_last == 0.8 and t0 == 2.8
+    sh.run_until(10.8)  # 10.8 - 0.8 = 10 s <= 10.05 s: not stale yet
+    e = sh.est(10.8)
+    assert e["xi"] == pytest.approx(KI * 2.0 * (10.8 - t0), rel=1e-9)
+    assert e["v_ref"] == pytest.approx(KSP * 2.0 + KI * 2.0 * (10.7 - t0), abs=1e-9)
+    assert e["psi_ref"] == pytest.approx(EAST + math.pi / 4, abs=1e-9)
+    sh.run_until(30.0)  # stale from 10.9 s on
+    e = sh.est(30.0)
+    assert e["xi"] == pytest.approx(KI * 2.0 * (10.8 - t0), rel=1e-9)  # frozen since 10.8 s
+    assert e["v_ref"] == e["xi"]
+    assert e["psi_ref"] == pytest.approx(EAST, abs=1e-12)  # no delta correction
+    assert sh.outputs[30.0].cmd_port + sh.outputs[30.0].cmd_stbd > 0.0  # still moving
+    xi_frozen = e["xi"]
+    # pings at 32 s (leader 2) and 34 s (leader 3); the same ranges keep the estimates exact
+    sh.run_until(32.0)
+    assert sh.pings[-1].msg.target == 2
+    sh.answer(sh.pings[-1], 14.0)
+    sh.run_until(34.0)
+    assert sh.pings[-1].msg.target == 3
+    t_fresh = tick_after(sh.answer(sh.pings[-1], 16.0) + 0.3)
+    sh.run_until(t_fresh - 0.1)
+    assert sh.est(t_fresh - 0.1)["xi"] == xi_frozen  # leader 3 still stale: coasting
+    sh.run_until(t_fresh)
+    e = sh.est(t_fresh)
+    assert e["xi"] == pytest.approx(xi_frozen + KI * 2.0 * 0.1, rel=1e-9)
+    assert e["v_ref"] == pytest.approx(KSP * 2.0 + xi_frozen, abs=1e-9)
+    assert e["psi_ref"] == pytest.approx(EAST + math.pi / 4, abs=1e-9)
+
+
+def test_without_stale_after_the_law_keeps_acting_on_the_prediction() -> None:
+    sh = Shell.of()  # stale_after = inf (the paper)
+    t0 = both_ranges(sh, 14.0, 16.0)
+    sh.run_until(30.0)
+    e = sh.est(30.0)
+    assert e["xi"] == pytest.approx(KI * 2.0 * (30.0 - t0), rel=1e-9)
+    assert e["v_ref"] == pytest.approx(KSP * 2.0 + KI * 2.0 * (29.9 - t0), abs=1e-9)
+    assert e["psi_ref"] == pytest.approx(EAST + math.pi / 4, abs=1e-9)
+
+
+# --- the ranging master's handling of bad replies -------------------------------------------
+
+
+def first_ping(**cfg: object) -> Shell:
+    sh = Shell.of(**cfg)
+    sh.run_until(0.0)
+    return sh
+
+
+def ranges_received(sh: Shell) -> list[float]:
+    return [ev.measurement.range for ev in sh.follower.drain_events()]
+
+
+def test_the_same_frame_twice_is_one_range() -> None:
+    sh = first_ping()
+    p = sh.pings[0]
+    frame = sh.reply_frame(p, EAST)
+    t_rx = TURN + 2 * 15.0 / C
+    sh.deliver(0.7, t_rx, frame)
+    sh.deliver(0.8, t_rx, frame)  # a modem retransmission: same MAVLink packet seq
+    sh.run_until(1.0)
+    assert ranges_received(sh) == [pytest.approx(15.0, abs=1e-9)]
+    assert sh.follower.codec.stats.duplicates == 1
+
+
+def test_a_second_reply_to_an_answered_ping_is_stale() -> None:
+    sh = first_ping()
+    p = sh.pings[0]
+    sh.answer(p, 15.0, delay=0.3)
+    sh.answer(p, 18.0, delay=0.4)  # re-encoded: a new frame, same ranging seq
+    sh.run_until(1.0)
+    assert ranges_received(sh) == [pytest.approx(15.0, abs=1e-9)]
+    assert sh.follower.ranging.stats.stale == 1
+    assert sh.est(1.0)["z2_hat"] == pytest.approx(15.0, abs=1e-9)
+
+
+def test_a_reply_to_an_older_ping_is_stale_and_the_current_one_still_counts() -> None:
+    sh = first_ping()
+    sh.run_until(SLOT)  # ping 1 (leader 2) unanswered and expired; ping 2 to leader 3 out
+    old, cur = sh.pings
+    assert sh.follower.ranging.stats.timeouts == 1
+    # leader 2's belated answer to ping 1 arrives during leader 3's slot (out of order)
+    sh.deliver(2.2, 2.1, sh.reply_frame(old, EAST))
+    sh.answer(cur, 16.0)
+    sh.run_until(3.0)
+    assert ranges_received(sh) == [pytest.approx(16.0, abs=1e-9)]
+    assert sh.follower.ranging.stats.stale == 1
+    assert math.isnan(sh.est(3.0)["z2_hat"])
+    assert sh.est(3.0)["z3_hat"] == pytest.approx(16.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("kw", [{"src": 3}, {"seq": 7}, {"target": 4}])
+def test_a_reply_that_does_not_match_the_ping_is_stale(kw: dict) -> None:
+    """Wrong responder (3 answers a ping to 2), wrong sequence, or addressed to another
+    vehicle: no range."""
+    sh = first_ping()
+    sh.answer(sh.pings[0], 15.0, **kw)
+    sh.run_until(1.0)
+    assert ranges_received(sh) == []
+    assert sh.follower.ranging.stats.stale == 1
+    assert math.isnan(sh.est(1.0)["z2_hat"]) and math.isnan(sh.est(1.0)["z3_hat"])
+
+
+def test_a_reply_later_than_the_timeout_is_no_range() -> None:
+    """reply_timeout = 1.9 s after the ping's transmit start."""
+    sh = first_ping()
+    sh.deliver(1.95, 1.95, sh.reply_frame(sh.pings[0], EAST))  # 1.95 s > 1.9 s
+    sh.run_until(1.9)
+    assert ranges_received(sh) == [] and sh.follower.ranging.stats.stale == 0
+    sh.run_until(2.0)
+    assert ranges_received(sh) == []
+    st = sh.follower.ranging.stats
+    assert st.stale == 1 and st.timeouts == 1 and st.ok == 0
+
+
+def test_a_reply_within_the_timeout_but_too_far_is_invalid() -> None:
+    sh = first_ping()
+    t_rx = 1.85  # r = 1500 (1.85 - 0.4) / 2 = 1087.5 m > max_range 500 m: invalid
+    sh.deliver(1.86, t_rx, sh.reply_frame(sh.pings[0], EAST))
+    sh.run_until(1.9)
+    assert ranges_received(sh) == [] and sh.follower.ranging.stats.invalid == 1
+    sh2 = first_ping(ranging={"max_range": 1100.0})
+    sh2.deliver(1.86, t_rx, sh2.reply_frame(sh2.pings[0], EAST))
+    sh2.run_until(1.9)
+    assert ranges_received(sh2) == [pytest.approx(C * (t_rx - TURN) / 2, abs=1e-9)]
+
+
+def test_a_reply_before_the_turnaround_is_an_invalid_range() -> None:
+    sh = first_ping()
+    sh.deliver(0.5, 0.3, sh.reply_frame(sh.pings[0], EAST))  # 0.3 s < 0.4 s: r < 0
+    sh.run_until(1.0)
+    assert ranges_received(sh) == []
+    assert sh.follower.ranging.stats.invalid == 1
+
+
+def test_a_range_older_than_its_filter_is_refused_and_counted() -> None:
+    """A shell that hands deliveries over out of time order: the filter keeps its state and
+    the core counts the range as out of order instead of failing."""
+    sh = first_ping()
+    sh.answer(sh.pings[0], 15.0)  # arrives on the 0.8 s tick
+    sh.run_until(2 * SLOT)
+    p3 = sh.pings[2]  # leader 2 again, at 4 s
+    t_rx = p3.t_tx + TURN + 2 * 18.0 / C
+    sh.follower.on_packet(0.5, t_rx, sh.reply_frame(p3, EAST))  # handed over as of 0.5 s
+    assert sh.follower.out_of_order == 1
+    assert sh.follower.ranging.stats.ok == 2  # a valid exchange, refused by the filter
+    assert sh.est(4.5)["z2_hat"] == pytest.approx(15.0, abs=1e-9)
