@@ -69,7 +69,23 @@ def frame_length(buf: bytes | bytearray, i: int = 0) -> int | None:
 
 
 # ---------------------------------------------------------------------- .tlog
-class TlogWriter:
+class _AppendFile:
+    """An append-only log file (``self._f``): flushed on demand, closed once; a write after
+    :meth:`close` is a no-op in the subclasses."""
+
+    _f: IO | None
+
+    def flush(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+
+    def close(self) -> None:
+        f, self._f = self._f, None
+        if f is not None:
+            f.close()
+
+
+class TlogWriter(_AppendFile):
     """Appends (timestamp, frame) records to a ``.tlog`` file (buffered; see module doc).
 
     ``clock`` gives the timestamp [us, Unix]; a record's own ``t_us`` overrides it.
@@ -92,14 +108,6 @@ class TlogWriter:
         self.frames += 1
         self.bytes += 8 + len(frame)
 
-    def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
-
-    def close(self) -> None:
-        f, self._f = self._f, None
-        if f is not None:
-            f.close()
 
 
 @dataclass
@@ -230,7 +238,7 @@ def _jsonable(v: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- CSV
-class CsvLog:
+class CsvLog(_AppendFile):
     """Append-only CSV table with a fixed header (written when the file is empty).
 
     Floats are written with ``repr`` (shortest string that reads back to the same
@@ -256,14 +264,6 @@ class CsvLog:
         f.write(",".join(_cell(v) for v in row) + "\n")
         self.rows += 1
 
-    def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
-
-    def close(self) -> None:
-        f, self._f = self._f, None
-        if f is not None:
-            f.close()
 
 
 def _cell(v: Any) -> str:

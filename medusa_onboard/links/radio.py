@@ -156,10 +156,8 @@ class RadioLink:
     def _on_datagram(self, data: bytes, out: list[RadioMessage]) -> None:
         st = self.stats
         st.datagrams_in += 1
-        pst = self._parser.stats
-        bad0 = pst.bad_frames + pst.garbage_runs
-        msgs = self._parser.parse_packet(data)
-        if pst.bad_frames + pst.garbage_runs != bad0 or not msgs:
+        msgs, malformed = self._parser.parse_datagram(data)
+        if malformed:
             st.malformed += 1
         for m in msgs:
             if self.tap is not None:

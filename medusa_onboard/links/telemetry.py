@@ -240,10 +240,8 @@ class GcsLink:
     def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         st = self.stats
         st.datagrams_in += 1
-        pst = self._parser.stats
-        bad0 = pst.bad_frames + pst.garbage_runs
-        msgs = self._parser.parse_packet(data)
-        if pst.bad_frames + pst.garbage_runs != bad0 or not msgs:
+        msgs, malformed = self._parser.parse_datagram(data)
+        if malformed:
             st.malformed += 1
         for m in msgs:
             st.frames_in += 1

@@ -180,10 +180,8 @@ class HilWorldLink:
         if (addr[0], addr[1]) != self.vehicle_addr:
             self.foreign += 1
             return
-        st = self._parser.stats
-        bad0 = st.bad_frames + st.garbage_runs
-        msgs = self._parser.parse_packet(data)
-        if st.bad_frames + st.garbage_runs != bad0 or not msgs:
+        msgs, malformed = self._parser.parse_datagram(data)
+        if malformed:
             self.malformed += 1
         for m in msgs:
             if m.get_srcSystem() != self.sysid:

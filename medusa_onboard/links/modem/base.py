@@ -31,6 +31,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, TypeAdapter, model_validator
 
+from medusa_onboard.common.backoff import Backoff, ReopenConfig  # noqa: F401 (drivers' back-off)
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.common.config import Model
 
@@ -71,7 +72,7 @@ class SimulatedModemConfig(ModemConfigBase):
     )
 
 
-class SerialModemConfig(ModemConfigBase):
+class SerialModemConfig(ModemConfigBase, ReopenConfig):
     """Transparent acoustic modem on a serial port (see ``serial.py``)."""
 
     kind: Literal["serial"] = "serial"
@@ -97,14 +98,6 @@ class SerialModemConfig(ModemConfigBase):
         1, ge=1, le=4096, description="bytes the driver may write ahead of the modem's "
         "acoustic output (the modem's input buffer)"
     )
-    reopen_initial: float = Field(0.5, gt=0.0, description="first reopen back-off [s]")
-    reopen_max: float = Field(10.0, gt=0.0, description="largest reopen back-off [s]")
-
-    @model_validator(mode="after")
-    def _check_backoff(self) -> SerialModemConfig:
-        if self.reopen_max < self.reopen_initial:
-            raise ValueError("reopen_max must be >= reopen_initial")
-        return self
 
     @property
     def byte_time(self) -> float:
@@ -122,7 +115,7 @@ class SerialModemConfig(ModemConfigBase):
 BusKwarg = str | int | float | bool
 
 
-class CanModemConfig(ModemConfigBase):
+class CanModemConfig(ModemConfigBase, ReopenConfig):
     """Modem behind a CAN bus, packets carried with ISO-TP (see ``can.py``)."""
 
     kind: Literal["can"] = "can"
@@ -157,15 +150,10 @@ class CanModemConfig(ModemConfigBase):
         1.0, gt=0.0, description="bus timestamps older than this (or in the future) are "
         "distrusted and the arrival time is used [s]"
     )
-    reopen_initial: float = Field(0.5, gt=0.0, description="first reopen back-off [s]")
-    reopen_max: float = Field(10.0, gt=0.0, description="largest reopen back-off [s]")
-
     @model_validator(mode="after")
     def _check(self) -> CanModemConfig:
         if self.txid == self.rxid:
             raise ValueError("txid and rxid must differ")
-        if self.reopen_max < self.reopen_initial:
-            raise ValueError("reopen_max must be >= reopen_initial")
         if self.interface == "udp_multicast" and self.bus_kwargs.get("hop_limit", 0) != 0:
             raise ValueError(
                 "udp_multicast is for tests on one machine: hop_limit must be 0 so that no "
@@ -402,21 +390,3 @@ class ReopeningDriver(ModemDriver):
     @abstractmethod
     async def _release(self) -> None:
         """Close the device (idempotent)."""
-
-
-class Backoff:
-    """Exponential back-off: ``initial``, doubling up to ``maximum`` [s]; reset on success."""
-
-    def __init__(self, initial: float, maximum: float) -> None:
-        self.initial = initial
-        self.maximum = maximum
-        self.delay = initial
-
-    def next(self) -> float:
-        """The delay to wait now; the following one doubles."""
-        d = self.delay
-        self.delay = min(self.maximum, self.delay * 2.0)
-        return d
-
-    def reset(self) -> None:
-        self.delay = self.initial

@@ -105,6 +105,14 @@ class MavParser:
             self._buf = b""
         return out
 
+    def parse_datagram(self, data: bytes) -> tuple[list[mavlink.MAVLink_message], bool]:
+        """Packet mode, judged: the messages of one datagram, and whether the datagram was
+        malformed (it held garbage or a bad frame, or no message at all)."""
+        st = self.stats
+        bad0 = st.bad_frames + st.garbage_runs
+        msgs = self.parse_packet(data)
+        return msgs, (st.bad_frames + st.garbage_runs != bad0 or not msgs)
+
     def parse_packet(self, data: bytes) -> list[mavlink.MAVLink_message]:
         """Packet mode: every message in one datagram; no state kept between packets."""
         out: list[mavlink.MAVLink_message] = []

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
+from medusa_onboard.common.backoff import ReopenConfig
 from medusa_onboard.common.config import Model
 
 PORT_STRIDE = 10
@@ -35,7 +36,7 @@ class HilConfig(Model):
     queue_size: int = Field(64, ge=1, description="samples buffered for a slow consumer")
 
 
-class HardwareConfig(Model):
+class HardwareConfig(ReopenConfig):
     """The link to the low-level controller (``kind = "hardware"``)."""
 
     kind: Literal["hardware"] = "hardware"
@@ -51,15 +52,7 @@ class HardwareConfig(Model):
     stw_source: Literal["named_value_float", "vfr_hud"] = "named_value_float"
     stw_name: str = Field("STW", min_length=1, max_length=10)
     yaw_rate_source: Literal["attitude", "scaled_imu"] = "attitude"
-    reopen_initial: float = Field(0.5, gt=0, description="first reopen delay [s]")
-    reopen_max: float = Field(8.0, gt=0, description="longest reopen delay [s]")
     queue_size: int = Field(64, ge=1, description="samples buffered for a slow consumer")
-
-    @model_validator(mode="after")
-    def _backoff_order(self) -> HardwareConfig:
-        if self.reopen_max < self.reopen_initial:
-            raise ValueError("reopen_max must be >= reopen_initial")
-        return self
 
 
 VehicleConfig = Annotated[HilConfig | HardwareConfig, Field(discriminator="kind")]

@@ -168,7 +168,7 @@ class HardwareVehicle(VehicleInterface):
 
     async def _port_loop(self) -> None:
         loop = asyncio.get_running_loop()
-        delay = self.cfg.reopen_initial
+        backoff = self.cfg.backoff()
         while True:
             try:
                 transport, proto = await serial_asyncio_fast.create_serial_connection(
@@ -177,9 +177,9 @@ class HardwareVehicle(VehicleInterface):
             except Exception as e:  # SerialException, OSError, ...: the port is not there
                 self.hw.open_failures += 1
                 self.last_error = f"open {self.cfg.port}: {e}"
+                delay = backoff.next()
                 log.debug("%s; retry in %.2f s", self.last_error, delay)
                 await asyncio.sleep(delay)
-                delay = min(2.0 * delay, self.cfg.reopen_max)
                 continue
             self._parser.reset()
             self._frame_on_port = False
@@ -193,11 +193,9 @@ class HardwareVehicle(VehicleInterface):
             self.last_error = f"lost {self.cfg.port}: {proto.exc}"
             log.warning("vehicle link: %s", self.last_error)
             self._set_link(False)
-            if self._frame_on_port:
-                delay = self.cfg.reopen_initial
-            await asyncio.sleep(delay)
-            if not self._frame_on_port:
-                delay = min(2.0 * delay, self.cfg.reopen_max)
+            if self._frame_on_port:  # the port worked: start the back-off again
+                backoff.reset()
+            await asyncio.sleep(backoff.next())
 
     async def _heartbeat_loop(self) -> None:
         while True:
