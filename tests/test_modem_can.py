@@ -1,5 +1,11 @@
 """CAN modem driver (ISO-TP over python-can): `virtual` bus in one process, `udp_multicast`
-across two processes (loopback only: hop limit 0, interface-local group)."""
+across two processes (loopback only: hop limit 0, interface-local group).
+
+Timing is asserted as orderings and as bounds that follow from ISO-TP (the separation time
+the receiver asks for) and from the start time given to the driver; the only other slack
+is the event loop's own scheduling delay, measured while the test runs (modem_peers.LoopLag)
+rather than guessed, since this VM's host stalls a process for ~100 ms at times.
+"""
 
 from __future__ import annotations
 
@@ -7,13 +13,13 @@ import asyncio
 import importlib.util
 import itertools
 import os
-import socket
 import sys
-from collections.abc import Coroutine
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
 import pytest
+from modem_peers import EPS, LoopLag, wait_until
 
 from medusa_onboard.common.clock import MonotonicClock
 from medusa_onboard.links.modem import CanModemConfig, ReceivedPacket, make_driver
@@ -23,7 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 _channels = itertools.count()
 
 
-def run(coro: Coroutine[Any, Any, Any], timeout: float = 15.0) -> Any:
+def run(coro: Coroutine[Any, Any, Any], timeout: float = 30.0) -> Any:
     return asyncio.run(asyncio.wait_for(coro, timeout))
 
 
@@ -35,7 +41,7 @@ def pair(**kw: Any) -> tuple[CanModemConfig, CanModemConfig]:
     return a, b
 
 
-async def take(it: Any, timeout: float = 3.0) -> ReceivedPacket:
+async def take(it: Any, timeout: float = 5.0) -> ReceivedPacket:
     return await asyncio.wait_for(it.__anext__(), timeout)
 
 
@@ -56,7 +62,8 @@ def test_virtual_round_trip_single_and_multi_frame() -> None:
                 await a.send(t0, lambda t, d=data: d)
                 p = await take(rx_b)
                 assert p.data == data
-                assert t0 <= p.t_rx_start + 1e-3 and p.t_rx_start <= p.t_available
+                # dated by its first frame, which leaves after the send was due
+                assert t0 - EPS <= p.t_rx_start <= p.t_available
                 await b.send(clock.now(), lambda t, d=data: d[::-1])  # and back
                 assert (await take(rx_a)).data == data[::-1]
         finally:
@@ -87,17 +94,25 @@ def test_t_rx_start_is_the_first_frame_minus_rx_latency() -> None:
         rx = b.packets()
         built: list[float] = []
         try:
-            t_send = clock.now() + 0.2
-            await a.send(t_send, lambda t: built.append(t) or bytes(64))
-            assert built == []
-            p = await take(rx)
+            async with LoopLag() as lag:
+                t_send = clock.now() + 0.2
+                await a.send(t_send, lambda t: built.append(t) or bytes(64))
+                p = await take(rx)
         finally:
             await a.close()
             await b.close()
-        assert built[0] == pytest.approx(t_send, abs=0.15)  # slack: VM stalls up to ~100 ms
         assert p.data == bytes(64)
-        assert p.t_available - p.t_rx_start >= 0.3 + 8 * 0.010  # dated by the first frame
-        assert p.t_rx_start == pytest.approx(t_send - 0.3, abs=0.15)
+        # built at t_send: its timer, at most one loop delay late
+        assert t_send <= built[0] <= t_send + lag.late + EPS
+        # the first frame (its bus time stamp, on our clock) leaves when the pump next
+        # runs after the build: not before it, at most one loop delay after it
+        t_first = p.t_rx_start + 0.3
+        assert built[0] - EPS <= t_first <= built[0] + lag.late + EPS
+        # dated by the first frame, not the last: the sender waits stmin = 10 ms before each
+        # of the nine consecutive frames (isotp starts the separation timer on every flow
+        # control, one per block of 8), so the packet is complete >= 90 ms after its first
+        # frame; stalls only stretch that
+        assert p.t_available - t_first >= 9 * 0.010 - EPS
 
     run(main())
 
@@ -109,7 +124,7 @@ def test_bad_bus_does_not_raise_and_drops_sends() -> None:
         drv = make_driver(cfg, clock, 1)
         await drv.open()
         await drv.send(clock.now(), lambda t: b"abc")
-        await asyncio.sleep(0.05)
+        await wait_until(lambda: drv.report().tx_dropped == 1, what="send dropped")
         await drv.close()
         rep = drv.report()
         assert not rep.up and rep.errors == 2 and rep.tx_dropped == 1
@@ -141,14 +156,8 @@ async def main():
             break
     await drv.close()
 
-asyncio.run(asyncio.wait_for(main(), 20))
+asyncio.run(asyncio.wait_for(main(), 60))
 """
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as s:
-        s.bind(("::1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.mark.skipif(
@@ -156,8 +165,8 @@ def _free_udp_port() -> int:
     reason="python-can's udp_multicast interface needs msgpack (the python-can[multicast] "
     "extra), which is not installed",
 )
-def test_udp_multicast_echo_across_processes() -> None:
-    port = _free_udp_port()
+def test_udp_multicast_echo_across_processes(udp_port: Callable[..., int]) -> None:
+    port = udp_port("::1")
     common = {"interface": "udp_multicast", "channel": LOOPBACK_MULTICAST_GROUP,
               "bus_kwargs": {"port": port, "fd": False}}
     ours = CanModemConfig(txid=0x41, rxid=0x42, **common)
@@ -179,7 +188,8 @@ def test_udp_multicast_echo_across_processes() -> None:
         )
         try:
             assert proc.stdout is not None
-            line = await asyncio.wait_for(proc.stdout.readline(), 15.0)
+            # the echo imports pydantic, python-can and isotp first: seconds under load
+            line = await asyncio.wait_for(proc.stdout.readline(), 60.0)
             assert line.strip() == b"up"
             rx = drv.packets()
             for n in sizes:
@@ -192,13 +202,13 @@ def test_udp_multicast_echo_across_processes() -> None:
         finally:
             if proc.returncode is None:
                 proc.kill()
-                await proc.wait()
+                await asyncio.wait_for(proc.wait(), 10.0)
             await drv.close()
         rep = drv.report()
         assert rep.packets_out == rep.packets_in == len(sizes)
         assert rep.errors == 0
 
-    run(main(), timeout=30.0)
+    run(main(), timeout=120.0)
 
 
 # python-can's Notifier re-raises a reader-thread error after reporting it to the listener
@@ -215,11 +225,9 @@ def test_failed_bus_is_reopened() -> None:
             bus = a._bus
             assert bus is not None
             bus.shutdown()  # the adapter goes away under the driver
-            loop = asyncio.get_running_loop()
-            end = loop.time() + 3.0
-            while a.report().reopens == 0 or not a.report().up:
-                assert loop.time() < end, a.report()
-                await asyncio.sleep(0.01)
+            await wait_until(
+                lambda: a.report().reopens >= 1 and a.report().up, 5.0, "bus reopened"
+            )
             await a.send(clock.now(), lambda t: b"after the failure")
             assert (await take(rx)).data == b"after the failure"
         finally:

@@ -1,73 +1,41 @@
-"""Serial acoustic modem driver over a real pty: the test plays the modem on the master fd."""
+"""Serial acoustic modem driver over a real pty whose modem end is another process.
+
+The modem end (tests/_peer_pty_modem.py, driven through tests/modem_peers.PtyPeer) holds
+the pty master, non-blocking, in its own process and stamps every chunk it reads with
+CLOCK_MONOTONIC, the clock of the driver's MonotonicClock. Timing is asserted as orderings
+in that one clock and as bounds that follow from what the driver must do (bit-rate pacing,
+the inter-byte gap, the start time it was given); where a bound needs the test process's
+own scheduling delay, it is measured while the test runs (modem_peers.LoopLag), not
+guessed. Stalls of the test process (this VM's host stops one for ~100 ms at times) only
+ever make things later, so every lower bound holds whatever the load.
+"""
 
 from __future__ import annotations
 
 import asyncio
-import os
-import tty
 from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
 
 import pytest
+from modem_peers import EPS, LoopLag, PtyPeer, wait_until
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
 from medusa_onboard.common.clock import MonotonicClock
 from medusa_onboard.links.modem import ReceivedPacket, SerialModemConfig, make_driver
 from medusa_onboard.links.modem.serial import MavlinkPacketizer, SerialModem
 
-GAP = 0.05  # inter-byte gap used by these tests [s]
-SLACK = 0.15  # timing tolerance [s]: this VM stalls a process for up to ~100 ms at times
+# Inter-byte gap [s] that ends a received packet. The driver is right to split a packet if
+# it sees the line silent for the gap, so the gap must outlast any stall of the test process
+# between two pieces of one packet: 0.5 s is five times the ~100 ms stalls of this VM's host
+# (and 70 times the worst event-loop lag measured under two busy processes on two cores).
+GAP = 0.5
+LAT = 0.2  # rx_latency of the receive test [s]
+TX_LAT = 0.5  # tx_latency of the timed-transmission test [s]: same reasoning as GAP
 
 
-def run(coro: Coroutine[Any, Any, Any], timeout: float = 10.0) -> Any:
+def run(coro: Coroutine[Any, Any, Any], timeout: float = 30.0) -> Any:
     return asyncio.run(asyncio.wait_for(coro, timeout))
-
-
-class FakeModem:
-    """The modem end of a pty: write what it 'received acoustically', read what the
-    driver sends, with the arrival time of each chunk."""
-
-    def __init__(self, clock: MonotonicClock) -> None:
-        self.clock = clock
-        self.master, slave = os.openpty()
-        tty.setraw(slave)
-        self.slave_name = os.ttyname(slave)
-        os.close(slave)
-        self.rx: list[tuple[float, bytes]] = []
-        self._reading = False
-
-    def write(self, data: bytes) -> float:
-        t = self.clock.now()
-        os.write(self.master, data)
-        return t
-
-    def start_reading(self) -> None:
-        asyncio.get_running_loop().add_reader(self.master, self._on_readable)
-        self._reading = True
-
-    def _on_readable(self) -> None:
-        try:
-            data = os.read(self.master, 4096)
-        except OSError:  # no slave open (EIO): look again in 20 ms rather than spin
-            loop = asyncio.get_running_loop()
-            loop.remove_reader(self.master)
-            loop.call_later(0.02, self._resume)
-            return
-        self.rx.append((self.clock.now(), data))
-
-    def _resume(self) -> None:
-        if self._reading:
-            asyncio.get_running_loop().add_reader(self.master, self._on_readable)
-
-    def received(self) -> bytes:
-        return b"".join(d for _, d in self.rx)
-
-    def unplug(self) -> None:
-        if self._reading:
-            asyncio.get_running_loop().remove_reader(self.master)
-            self._reading = False
-        os.close(self.master)
 
 
 def frames() -> list[bytes]:
@@ -83,16 +51,7 @@ def frames() -> list[bytes]:
     ]
 
 
-async def wait_for(cond: Any, timeout: float = 3.0) -> None:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.005)
-
-
-async def take(it: Any, n: int, timeout: float = 2.0) -> list[ReceivedPacket]:
+async def take(it: Any, n: int, timeout: float = 5.0) -> list[ReceivedPacket]:
     return [await asyncio.wait_for(it.__anext__(), timeout) for _ in range(n)]
 
 
@@ -139,48 +98,58 @@ def test_packetizer_caps_endless_garbage() -> None:
 def test_receive_splits_packets_and_dates_them_by_first_byte() -> None:
     async def main() -> None:
         clock = MonotonicClock()
-        modem = FakeModem(clock)
-        drv = make_driver(cfg(modem.slave_name, rx_latency=0.2), clock, 1)
-        await drv.open()
-        assert drv.report().up
-        it = drv.packets()
+        peer = await PtyPeer.start(clock)
+        drv = make_driver(cfg(peer.slave, rx_latency=LAT), clock, 1)
+        assert isinstance(drv, SerialModem)
         f = frames()
         try:
-            # back-to-back frames in one burst: two packets, same first-byte time
-            tw = modem.write(f[0] + f[1])
+            await drv.open()
+            assert drv.report().up
+            it = drv.packets()
+            # back-to-back frames in one write: two packets, split by their framing. Each is
+            # dated by the read that brought its first byte (minus rx_latency): not before
+            # the modem wrote it, not after the driver had the packet.
+            tw = await peer.write(f[0] + f[1])
             a, b = await take(it, 2)
             assert (a.data, b.data) == (f[0], f[1])
             for p in (a, b):
-                assert p.t_rx_start == pytest.approx(tw - 0.2, abs=SLACK)
-                assert p.t_available >= p.t_rx_start + 0.2 - 1e-3
-            # frames separated by gaps
-            tw2 = modem.write(f[2])
-            await asyncio.sleep(3 * GAP)
-            tw3 = modem.write(f[3])
-            c, d = await take(it, 2)
-            assert (c.data, d.data) == (f[2], f[3])
-            assert c.t_rx_start == pytest.approx(tw2 - 0.2, abs=SLACK)
-            assert d.t_rx_start == pytest.approx(tw3 - 0.2, abs=SLACK)
+                assert tw - EPS <= p.t_rx_start + LAT <= p.t_available
+            # a frame arriving in two pieces is dated by its first piece: the second piece
+            # is written only once the driver holds the first (an ordering, whatever the load)
+            tw1 = await peer.write(f[2][:7])
+            await wait_until(lambda: drv._packetizer.pending == 7, what="first piece held")
+            tw2 = await peer.write(f[2][7:])
+            (c,) = await take(it, 1)
+            assert c.data == f[2]
+            assert tw1 - EPS <= c.t_rx_start + LAT < tw2
+            # the next frame, written after c was delivered, gets its own (later) time
+            tw3 = await peer.write(f[3])
+            (d,) = await take(it, 1)
+            assert d.data == f[3]
+            assert tw3 - EPS <= d.t_rx_start + LAT <= d.t_available
             # garbage before a frame: its own packet, then the frame
-            modem.write(b"\x00\x13noise" + f[4])
+            await peer.write(b"\x00\x13noise" + f[4])
             g, e = await take(it, 2)
             assert (g.data, e.data) == (b"\x00\x13noise", f[4])
-            # a truncated frame ends at the gap; the next frame is whole
-            t_cut = modem.write(f[5][:9])
-            await asyncio.sleep(3 * GAP)
-            modem.write(f[0])
-            cut, whole = await take(it, 2)
+            # a truncated frame ends at the gap: the line silent for GAP after its last
+            # (here: only) read, on the loop's clock, which is CLOCK_MONOTONIC too
+            t_cut = await peer.write(f[5][:9])
+            (cut,) = await take(it, 1, timeout=GAP + 5.0)
             assert cut.data == f[5][:9]
-            assert cut.t_available - cut.t_rx_start >= 0.2 + GAP * 0.9  # ended by the gap
-            assert cut.t_rx_start == pytest.approx(t_cut - 0.2, abs=SLACK)
+            assert t_cut - EPS <= cut.t_rx_start + LAT
+            assert cut.t_available - (cut.t_rx_start + LAT) >= GAP - EPS  # ended by the gap
+            # the next frame is whole
+            await peer.write(f[0])
+            (whole,) = await take(it, 1)
             assert whole.data == f[0]
             # garbage alone ends at the gap too
-            modem.write(b"just noise")
-            (n,) = await take(it, 1)
+            await peer.write(b"just noise")
+            (n,) = await take(it, 1, timeout=GAP + 5.0)
             assert n.data == b"just noise"
+            assert n.t_available - (n.t_rx_start + LAT) >= GAP - EPS
         finally:
             await drv.close()
-            modem.unplug()
+            await peer.close()
         rep = drv.report()
         assert rep.packets_in == 9
         assert rep.bytes_in == sum(map(len, f[:5])) + len(f[0]) + 7 + 9 + 10
@@ -200,11 +169,9 @@ def test_receive_splits_packets_and_dates_them_by_first_byte() -> None:
 def test_transmit_is_paced_to_the_acoustic_bit_rate() -> None:
     async def main() -> None:
         clock = MonotonicClock()
-        modem = FakeModem(clock)
-        drv = SerialModem(cfg(modem.slave_name, bit_rate=300.0, tx_buffer=1), clock)
-        await drv.open()
-        modem.start_reading()
-        bt = 8.0 / 300.0
+        peer = await PtyPeer.start(clock)
+        drv = SerialModem(cfg(peer.slave, bit_rate=300.0, tx_buffer=1), clock)
+        bt = 8.0 / 300.0  # one byte of airtime [s]
         data = bytes(range(1, 16))  # 15 bytes: 0.4 s of airtime at 300 bit/s
         starts: list[float] = []
 
@@ -213,25 +180,32 @@ def test_transmit_is_paced_to_the_acoustic_bit_rate() -> None:
             return data
 
         try:
-            t0 = clock.now() + 0.05
-            await drv.send(t0, build)
-            await drv.send(t0, build)  # due at once too: must wait for the first one
-            await wait_for(lambda: len(modem.received()) == 30, timeout=3.0)
+            await drv.open()
+            async with LoopLag() as lag:
+                t0 = clock.now() + 0.05
+                await drv.send(t0, build)
+                await drv.send(t0, build)  # due at once too: must wait for the first one
+                await peer.wait_received(30, timeout=10.0)
         finally:
             await drv.close()
-            modem.unplug()
-        assert modem.received() == data + data
-        times = [t for t, chunk in modem.rx for _ in chunk]
-        first = times[:15]
-        # byte k leaves no earlier than k byte-times after the first one
-        for k, t in enumerate(first):
-            assert t - first[0] >= k * bt - 0.003
-        assert first[-1] - first[0] >= 14 * bt - 0.003
-        # half duplex: the second transmission starts after the first one's airtime
-        assert starts[1] - starts[0] >= 15 * bt - 1e-3
-        assert times[15] - first[0] >= 15 * bt - 0.003
+            await peer.close()
+        assert peer.received() == data + data
         assert drv.report().packets_out == 2
         assert drv.report().bytes_out == 30
+        times = peer.byte_times()
+        # With a 1-byte modem buffer, byte k may be written once the modem has sent k - 1
+        # bytes: k byte-times after the start the driver gave build(). The peer's time of a
+        # byte is never before it was written, and stalls only delay it, so this lower
+        # bound holds under any load; without pacing all 15 bytes would leave within a few
+        # ms of the start, 0.37 s before the last one may.
+        for i, start in enumerate(starts):
+            for k in range(15):
+                assert times[15 * i + k] >= start + k * bt - EPS, (i, k)
+        # the first starts when due: one timer of this loop
+        assert t0 <= starts[0] <= t0 + lag.late + EPS
+        # half duplex: the second starts once the first one's airtime is over, and no later
+        # than the loop takes to run that timer and then the waiting transmission
+        assert 15 * bt - EPS <= starts[1] - starts[0] <= 15 * bt + 2 * lag.late + EPS
 
     run(main())
 
@@ -239,38 +213,46 @@ def test_transmit_is_paced_to_the_acoustic_bit_rate() -> None:
 def test_timed_transmission_starts_at_t_send() -> None:
     async def main() -> None:
         clock = MonotonicClock()
-        modem = FakeModem(clock)
-        drv = SerialModem(cfg(modem.slave_name, bit_rate=9600.0, tx_buffer=64), clock)
-        drv_lat = SerialModem(cfg(modem.slave_name, tx_latency=0.4), clock)
-        await drv.open()
-        modem.start_reading()
+        peer = await PtyPeer.start(clock)
+        drv = SerialModem(cfg(peer.slave, bit_rate=9600.0, tx_buffer=64), clock)
+        drv_lat = SerialModem(
+            cfg(peer.slave, bit_rate=9600.0, tx_buffer=64, tx_latency=TX_LAT), clock
+        )
         built: list[float] = []
         try:
-            t_send = clock.now() + 0.25
-            await drv.send(t_send, lambda t: built.append(t) or b"ping-frame")
-            assert built == []  # nothing before t_send
-            await wait_for(lambda: modem.rx, timeout=2.0)
+            await drv.open()
+            async with LoopLag() as lag:
+                t_send = clock.now() + 0.25
+                await drv.send(t_send, lambda t: built.append(t) or b"ping-frame")
+                await peer.wait_received(10)
+            await drv.close()  # the same port is opened again below, by drv_lat
+            assert peer.received() == b"ping-frame"
+            # build() is called at t_send (its timer, at most one loop delay late), and no
+            # byte reaches the line before it: one that left at once would be 0.25 s early
+            assert t_send <= built[0] <= t_send + lag.late + EPS
+            assert peer.rx[0][0] >= built[0] - EPS
+
+            # with tx_latency, writing starts tx_latency early so that the acoustic start
+            # (what build() is given) is t_send
+            n0 = len(peer.rx)
+            built.clear()
+            await drv_lat.open()
+            async with LoopLag() as lag:
+                t_send = clock.now() + TX_LAT + 0.25
+                await drv_lat.send(t_send, lambda t: built.append(t) or b"x")
+                await peer.wait_received(11)
+            assert peer.received()[10:] == b"x"
+            t_first = peer.rx[n0][0]
+            assert t_send <= built[0] <= t_send + lag.late + EPS
+            # the byte leaves when the driver builds, tx_latency ahead of the acoustic start:
+            # not earlier, and before t_send (the peer's stamp trails the write by its own
+            # scheduling delay, which TX_LAT outlasts; a driver ignoring tx_latency would
+            # write at t_send or later)
+            assert built[0] - TX_LAT - EPS <= t_first < t_send
         finally:
             await drv.close()
-        t_first = modem.rx[0][0]
-        assert t_send <= built[0] <= t_send + SLACK
-        assert t_send <= t_first <= t_send + SLACK
-        assert modem.received() == b"ping-frame"
-
-        # with tx_latency, writing starts early so that the acoustic start is t_send
-        modem.rx.clear()
-        built.clear()
-        await drv_lat.open()
-        try:
-            t_send = clock.now() + 0.6
-            await drv_lat.send(t_send, lambda t: built.append(t) or b"x")
-            await wait_for(lambda: modem.rx, timeout=2.0)
-        finally:
             await drv_lat.close()
-            modem.unplug()
-        assert built[0] == pytest.approx(t_send, abs=SLACK)
-        # the bytes leave tx_latency = 0.4 s early, so the acoustic start is t_send
-        assert t_send - 0.4 - 0.01 <= modem.rx[0][0] <= t_send - 0.4 + SLACK
+            await peer.close()
 
     run(main())
 
@@ -278,22 +260,22 @@ def test_timed_transmission_starts_at_t_send() -> None:
 def test_failing_build_is_counted_and_the_driver_goes_on() -> None:
     async def main() -> None:
         clock = MonotonicClock()
-        modem = FakeModem(clock)
-        drv = SerialModem(cfg(modem.slave_name, bit_rate=9600.0, tx_buffer=64), clock)
-        await drv.open()
-        modem.start_reading()
+        peer = await PtyPeer.start(clock)
+        drv = SerialModem(cfg(peer.slave, bit_rate=9600.0, tx_buffer=64), clock)
 
         def bad(t: float) -> bytes:
             raise RuntimeError("boom")
 
         try:
+            await drv.open()
             await drv.send(clock.now(), bad)
             await drv.send(clock.now(), lambda t: b"ok")
-            await wait_for(lambda: modem.received() == b"ok")
+            await peer.wait_received(2)
+            assert peer.received() == b"ok"
         finally:
             await drv.close()
             await drv.close()  # idempotent
-            modem.unplug()
+            await peer.close()
         rep = drv.report()
         assert rep.tx_dropped == 1 and rep.errors == 1 and "boom" in (rep.last_error or "")
         assert rep.packets_out == 1
@@ -308,39 +290,41 @@ def test_unplug_and_replug_under_the_same_name(tmp_path: Path) -> None:
     async def main() -> None:
         clock = MonotonicClock()
         link = tmp_path / "modem"
-        modem = FakeModem(clock)
-        link.symlink_to(modem.slave_name)
+        peer = await PtyPeer.start(clock)
+        link.symlink_to(peer.slave)
         c = cfg(str(link), bit_rate=9600.0, tx_buffer=64, reopen_initial=0.05, reopen_max=0.2)
         drv = make_driver(c, clock, 1)
-        await drv.open()
-        it = drv.packets()
         f = frames()
         try:
+            await drv.open()
             assert drv.report().up
-            modem.start_reading()
-            modem.write(f[0])
+            it = drv.packets()
+            await peer.write(f[0])
             assert (await take(it, 1))[0].data == f[0]
 
-            modem.unplug()  # the device disappears
+            # the device disappears, its name first: no reopen attempt may find the name
+            # still pointing at the freed pty number, which another process may get next
             link.unlink()
-            await wait_for(lambda: not drv.report().up)
+            await peer.unplug()
+            await wait_until(lambda: not drv.report().up, what="loss noticed")
             await drv.send(clock.now(), lambda t: b"lost")
-            await wait_for(lambda: drv.report().tx_dropped == 1)
-            await asyncio.sleep(0.3)  # some reopen attempts fail meanwhile
+            await wait_until(lambda: drv.report().tx_dropped == 1, what="send dropped")
+            # the loss, the dropped send and (at least) two failed reopen attempts
+            await wait_until(lambda: drv.report().errors >= 4, what="reopens failing")
             down = drv.report()
-            assert not down.up and down.reopens == 0 and down.errors >= 3
+            assert not down.up and down.reopens == 0
 
-            modem = FakeModem(clock)  # a new device under the same name
-            link.symlink_to(modem.slave_name)
-            await wait_for(lambda: drv.report().up, timeout=2.0)
-            modem.start_reading()
-            modem.write(f[1])
+            peer = await PtyPeer.start(clock)  # a new device under the same name
+            link.symlink_to(peer.slave)
+            await wait_until(lambda: drv.report().up, what="reopened")
+            await peer.write(f[1])
             assert (await take(it, 1))[0].data == f[1]
             await drv.send(clock.now(), lambda t: b"back")
-            await wait_for(lambda: modem.received() == b"back")
+            await peer.wait_received(4)
+            assert peer.received() == b"back"
         finally:
             await drv.close()
-            modem.unplug()
+            await peer.close()
         rep = drv.report()
         assert rep.reopens == 1
         assert rep.packets_in == 2 and rep.packets_out == 1 and rep.tx_dropped == 1
@@ -354,16 +338,18 @@ def test_open_of_a_missing_port_does_not_raise_and_retries(tmp_path: Path) -> No
         clock = MonotonicClock()
         link = tmp_path / "later"
         drv = make_driver(cfg(str(link), reopen_initial=0.05, reopen_max=0.1), clock, 1)
-        await drv.open()
-        rep = drv.report()
-        assert not rep.up and rep.errors == 1 and "later" in (rep.last_error or "")
-        modem = FakeModem(clock)
-        link.symlink_to(modem.slave_name)
+        peer = None
         try:
-            await wait_for(lambda: drv.report().up, timeout=2.0)
+            await drv.open()
+            rep = drv.report()
+            assert not rep.up and rep.errors == 1 and "later" in (rep.last_error or "")
+            peer = await PtyPeer.start(clock)
+            link.symlink_to(peer.slave)
+            await wait_until(lambda: drv.report().up, what="opened once the port exists")
         finally:
             await drv.close()
-            modem.unplug()
+            if peer is not None:
+                await peer.close()
         assert drv.report().reopens == 0  # a first open is not a re-open
 
     run(main())

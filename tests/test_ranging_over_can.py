@@ -7,6 +7,8 @@ import asyncio
 import math
 import os
 
+from modem_peers import EPS, LoopLag
+
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangingConfig, RangingMaster, RangingResponder
 from medusa_onboard.common.clock import MonotonicClock
@@ -16,8 +18,11 @@ CFG = RangingConfig(leaders=(2,), slot=1.0, turnaround=0.3, reply_timeout=0.9)
 
 
 def test_pings_over_can_become_ranges_with_the_piggybacked_heading():
-    async def main() -> list:
-        clock = MonotonicClock()
+    clock = MonotonicClock()
+    reply_late: list[float] = []  # how late each reply started: t_tx - its due time [s]
+    call_late: list[float] = []  # how late each reply was handed to the driver [s]
+
+    async def main() -> tuple[list, LoopLag]:
         ch = f"ranging-{os.getpid()}"
         f_cfg = CanModemConfig(interface="virtual", channel=ch, txid=0x101, rxid=0x102)
         l_cfg = CanModemConfig(interface="virtual", channel=ch, txid=0x102, rxid=0x101)
@@ -36,7 +41,13 @@ def test_pings_over_can_become_ranges_with_the_piggybacked_heading():
                     s = responder.on_ping(p.t_rx_start, msg) if isinstance(msg, RangePing) else None
                     if s is not None:
                         reply = RangeReply(src=2, target=s.target, seq=s.seq, heading=heading)
-                        await lm.send(s.t_send, lambda t, r=reply: l_codec.encode(r))
+                        call_late.append(max(0.0, clock.now() - s.t_send))
+
+                        def build(t: float, r: RangeReply = reply, due: float = s.t_send) -> bytes:
+                            reply_late.append(t - due)
+                            return l_codec.encode(r)
+
+                        await lm.send(s.t_send, build)
 
         async def follower() -> None:
             while len(got) + master.stats.timeouts < 5:
@@ -57,17 +68,27 @@ def test_pings_over_can_become_ranges_with_the_piggybacked_heading():
 
         task = asyncio.create_task(leader())
         try:
-            await asyncio.wait_for(follower(), 20.0)
+            async with LoopLag() as lag:
+                await asyncio.wait_for(follower(), 20.0)
         finally:
             task.cancel()
             await fm.close()
             await lm.close()
-        return got
+        return got, lag
 
-    got = asyncio.run(main())
+    got, lag = asyncio.run(main())
     assert len(got) == 5  # every exchange answered, none lost on a quiet bus
-    for m in got:
-        # no sound to travel through: the range is the timing error of the stack,
-        # c * (jitter) / 2; 20 ms of asyncio/CAN jitter is 15 m
-        assert abs(m.range) < 15.0
+    assert len(reply_late) == len(call_late) == 5
+    for m, late, called in zip(got, reply_late, call_late, strict=True):
+        # The reply starts at its due time: never early, and late by at most one loop
+        # delay after it was handed over (it is handed over late only if the ping reached
+        # the leader after the turnaround).
+        assert 0.0 <= late <= called + lag.late + EPS
+        # No sound to travel through: the range is c/2 times the stack's delays, which are
+        # that lateness plus two first frames each sent one pump run after its build
+        # (the ping's, the reply's; bus time stamps date them). A reply sent at once
+        # rather than after the turnaround would give a negative range (rejected: fewer
+        # than 5); one that trails by more than the loop's lateness gives too long a one.
+        bound = CFG.sound_speed / 2.0 * (late + 2.0 * lag.late + EPS)
+        assert 0.0 <= m.range <= bound, (m.range, bound, late, lag.max)
         assert abs(math.degrees(m.heading) - 123.0) <= 360 / 512 + 1e-9

@@ -346,14 +346,14 @@ def test_port_disappears_and_is_reopened(tmp_path: Path) -> None:
             await llc.wait(lambda: veh.port_open)
             llc.send(llc.heartbeat())
             await llc.wait(lambda: veh.link_up)
-            await llc.close()  # unplugged
+            # Unplugged: the name goes first, as udev removes it, so the driver's retries
+            # never open the freed pty (which the kernel may hand to another process).
+            link.unlink()
+            await llc.close()
             await llc.wait(lambda: not veh.port_open and not veh.link_up)
-            await asyncio.sleep(0.3)  # a few failed attempts meanwhile
-            assert veh.report()["open_failures"] >= 1
+            await llc.wait(lambda: veh.report()["open_failures"] >= 2)  # retrying meanwhile
             llc2 = FakeLLC()  # plugged back in, under the same name
-            tmp = tmp_path / "tmp-link"
-            tmp.symlink_to(llc2.path)
-            tmp.replace(link)
+            link.symlink_to(llc2.path)
             await llc2.wait(lambda: veh.port_open, timeout=3.0)
             llc2.send(llc2.heartbeat(), llc2.stw(0.1), llc2.attitude(0.2, 0.0))
             s = await next_sample(veh)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.links.modem.base import (
-    Backoff,
     BuildFn,
     CanModemConfig,
     LinkReport,
@@ -24,7 +23,6 @@ from medusa_onboard.links.modem.base import (
 )
 
 __all__ = [
-    "Backoff",
     "BuildFn",
     "CanModemConfig",
     "LinkReport",

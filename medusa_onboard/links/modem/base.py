@@ -31,7 +31,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, TypeAdapter, model_validator
 
-from medusa_onboard.common.backoff import Backoff, ReopenConfig  # noqa: F401 (drivers' back-off)
+from medusa_onboard.common.backoff import ReopenConfig
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.common.config import Model
 

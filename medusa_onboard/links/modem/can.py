@@ -46,7 +46,7 @@ import can
 import isotp
 
 from medusa_onboard.common.clock import Clock
-from medusa_onboard.links.modem.base import Backoff, BuildFn, CanModemConfig, ReopeningDriver
+from medusa_onboard.links.modem.base import BuildFn, CanModemConfig, ReopeningDriver
 
 log = logging.getLogger(__name__)
 
@@ -145,7 +145,7 @@ class CanModem(ReopeningDriver):
                 log.debug("bus shutdown: %s", e)
 
     async def _supervise(self) -> None:
-        backoff = Backoff(self.cfg.reopen_initial, self.cfg.reopen_max)
+        backoff = self.cfg.backoff()
         ever_opened = False
         attempted = self._first_attempt
         assert attempted is not None

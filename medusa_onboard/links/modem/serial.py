@@ -33,7 +33,7 @@ import serial_asyncio_fast
 
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.dialect import medusa as _dialect
-from medusa_onboard.links.modem.base import Backoff, BuildFn, ReopeningDriver, SerialModemConfig
+from medusa_onboard.links.modem.base import BuildFn, ReopeningDriver, SerialModemConfig
 
 log = logging.getLogger(__name__)
 
@@ -185,7 +185,7 @@ class SerialModem(ReopeningDriver):
 
     async def _supervise(self) -> None:
         loop = asyncio.get_running_loop()
-        backoff = Backoff(self.cfg.reopen_initial, self.cfg.reopen_max)
+        backoff = self.cfg.backoff()
         ever_opened = False
         attempted = self._first_attempt
         assert attempted is not None
