@@ -89,18 +89,15 @@ class Links:
         if isinstance(self.vehicle, HardwareVehicle):
             await self._wait_vehicle_port(self.vehicle, stopping)
         await self._open_modem()
-        if self.radio is not None:
+        for what, udp in (("surface radio", self.radio), ("GCS link", self.gcs)):
+            if udp is None:
+                continue
             try:
-                self.radio.open()
+                udp.open()
             except OSError as e:
-                raise LinkError(f"surface radio: cannot bind {self.radio.local[0]}:"
-                                f"{self.radio.local[1]}: {e}") from None
+                raise LinkError(f"{what}: cannot bind {udp.local[0]}:{udp.local[1]}: "
+                                f"{e}") from None
         if self.gcs is not None:
-            try:
-                self.gcs.open()
-            except OSError as e:
-                raise LinkError(f"GCS link: cannot bind {self.gcs.local[0]}:"
-                                f"{self.gcs.local[1]}: {e}") from None
             asyncio.get_running_loop().add_reader(self.gcs.fileno(), self.gcs.poll)
 
     async def _open_modem(self) -> None:
