@@ -1,10 +1,13 @@
 """Formation accuracy over many seeds: the paper's variant and ours side by side.
 
     python benchmarks/formation_accuracy.py [--workers 2] [--paper-seeds 20]
-        [--harsh-seeds 20] [--random-seeds 50]
+        [--harsh-seeds 20] [--random-seeds 50] [--out DIR]
 
-Every run is a full in-process simulation (``medusa-sitl simulate``) scored on ground
-truth after the mission's settle time. Prints one table; see benchmarks/README.md.
+Each case is a campaign of the campaign engine (``medusa-sitl sweep``, seeds 1..N, its
+fixed overrides as one-value swept keys) on a local pool of ``--workers`` processes: every
+run a full in-process simulation scored on ground truth after the mission's settle time.
+Prints one table; see benchmarks/README.md. The run folders go to a temporary folder,
+removed at the end, or under ``--out DIR`` (one campaign folder per case, resumable).
 """
 
 from __future__ import annotations
@@ -13,29 +16,25 @@ import argparse
 import os
 import platform
 import sys
+import tempfile
 import time
-from multiprocessing import Pool
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sitl.simulate import simulate_mission  # noqa: E402
+from sitl.campaign.engines import Engine, InProcess, LocalPool  # noqa: E402
+from sitl.campaign.grid import Param  # noqa: E402
+from sitl.campaign.sweep import SweepSpec, run_sweep  # noqa: E402
 
 MISSIONS = ROOT / "configs" / "missions"
-RANDOM_START = {"follower": {"start": {"random_offset_max": 10.0, "random_heading_max_deg": 60.0}}}
-FRAME_LOSS_40 = {"channel": {"loss_prob": 0.4}}
-KEYS = ("eps_rms", "eps_max", "delta_p95", "delta_max", "converged", "following", "ranges_ok",
-        "ranges_requested", "real_time_factor")
-
-
-def one(job: tuple[str, int, dict]) -> dict:
-    mission, seed, overrides = job
-    m = simulate_mission(str(MISSIONS / mission), seed, overrides).metrics
-    return {k: m[k] for k in KEYS}
+RANDOM_START = {"follower.start.random_offset_max": 10.0,
+                "follower.start.random_heading_max_deg": 60.0}
+FRAME_LOSS_40 = {"channel.loss_prob": 0.4}
 
 
 def cases(a: argparse.Namespace) -> list[tuple[str, str, dict, int]]:
+    """(name, mission file, fixed dotted overrides, seeds) of every case of the table."""
     return [
         ("paper mission, paper variant", "paper_lawnmower.toml", {}, a.paper_seeds),
         ("paper mission, improved", "paper_lawnmower_improved.toml", {}, a.paper_seeds),
@@ -49,12 +48,25 @@ def cases(a: argparse.Namespace) -> list[tuple[str, str, dict, int]]:
     ]
 
 
+def case_metrics(mission: str, fixed: dict, n: int, out: Path, engine: Engine) -> list[dict]:
+    """The metrics of seeds 1..n of one case (a campaign in ``out``); runs that could not
+    run are reported on stderr and left out."""
+    spec = SweepSpec(MISSIONS / mission, tuple(Param(k, (v,)) for k, v in fixed.items()), n)
+    res = run_sweep(spec, out, engine, progress=False)
+    for r in res.records:
+        if not r.metrics:
+            print(f"# {r.point.run_id}: could not run: {r.error}", file=sys.stderr)
+    return [r.metrics for r in res.records if r.metrics]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--paper-seeds", type=int, default=20)
     p.add_argument("--harsh-seeds", type=int, default=20)
     p.add_argument("--random-seeds", type=int, default=50)
+    p.add_argument("--out", type=Path, default=None,
+                   help="keep the campaigns here (default: a temporary folder)")
     a = p.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}, {a.workers} worker processes")
@@ -64,11 +76,14 @@ def main() -> None:
     print(hdr)
     print("|" + "|".join("-" * (len(c)) for c in hdr.split("|")[1:-1]) + "|")
     t0 = time.perf_counter()
-    with Pool(a.workers) as pool:
-        for name, mission, ov, n in cases(a):
+    engine = InProcess() if a.workers == 1 else LocalPool(a.workers)
+    with tempfile.TemporaryDirectory(prefix="formation-accuracy-") as tmp:
+        top = a.out or Path(tmp)
+        for i, (name, mission, ov, n) in enumerate(cases(a)):
             if n <= 0:
                 continue
-            res = pool.map(one, [(mission, s, ov) for s in range(1, n + 1)])
+            res = case_metrics(mission, ov, n, top / f"{i + 1}-{Path(mission).stem}", engine)
+            n = len(res)
 
             def col(k, res=res):
                 return [r[k] for r in res]

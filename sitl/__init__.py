@@ -2,7 +2,9 @@
 
 Floors, top to bottom (imports only go down; ``lint-imports`` checks it):
 
-- ``cli``: ``medusa-sitl`` (``simulate``, ``run``);
+- ``cli``: ``medusa-sitl`` (``simulate``, ``run``, ``sweep``);
+- ``campaign/``: campaigns of many in-process runs (``sweep``): the grid, the engines (this
+  process, a local pool, a Dask cluster), resume, ``runs.csv``, ``summary.md`` and plots;
 - ``simulate`` (the in-process shell: every core stepped in one loop) and ``multiprocess/``
   (the world process and the real daemons), independent of each other;
 - ``results/``: metrics, scoring, run-folder files and figures, shared by both shells;

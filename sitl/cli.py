@@ -3,9 +3,13 @@
     medusa-sitl simulate MISSION.toml --out DIR [--seed N] [--no-figures] [--quiet]
     medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X] [--port-base B]
         [--gcs-port P] [--vehicles DIR] [--no-figures] [--quiet]
+    medusa-sitl sweep MISSION.toml --seeds N [--set KEY=V1,V2,...]... --out DIR
+        [--workers K | --scheduler tcp://HOST:PORT] [--figures] [--quiet]
 
-Exit codes: 0 the mission's pass criteria hold, 1 they fail, 2 bad configuration or flags
-(checked before any work: the message names the flag or the file).
+Exit codes: 0 the mission's pass criteria hold (``sweep``: in every run), 1 they fail
+(``sweep``: a run failed them or could not run; the others are done and recorded), 2 bad
+configuration or flags (checked before any work or run: the message names the flag or the
+file).
 
 Only the standard library is imported until the flags are checked, so ``--help`` and flag
 errors answer at once; the simulator (numpy, pydantic, the dialect, filterpy and scipy,
@@ -24,6 +28,7 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from sitl.campaign.grid import Param
     from sitl.mission import LoadedMission
     from sitl.results.scoring import RunResult
 
@@ -66,6 +71,39 @@ def _port(text: str) -> int:
     if not 1 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"must be a UDP port 1..65535, got {text!r}")
     return port
+
+
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return n
+
+
+def _set(text: str) -> Param:
+    from sitl.campaign.grid import parse_set  # standard library only
+
+    try:
+        return parse_set(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _scheduler(text: str) -> str:
+    from urllib.parse import urlsplit
+
+    try:
+        u = urlsplit(text)
+        ok = u.scheme in ("tcp", "tls") and bool(u.hostname) and u.port is not None
+    except ValueError:  # a port out of range
+        ok = False
+    if not ok or u.path or u.query or u.fragment:
+        raise argparse.ArgumentTypeError(
+            f"must be a Dask scheduler address tcp://HOST:PORT (or tls://), got {text!r}")
+    return text
 
 
 # ------------------------------------------------------------------ path checks
@@ -176,17 +214,52 @@ def _run(args: argparse.Namespace) -> int:
     return _finish(res, lm, args)
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import os
+
+    from sitl.campaign.grid import GridError, check_params, seeds_text
+
+    try:
+        check_params(args.sets)
+    except GridError as e:
+        raise FlagError(str(e)) from None
+    from sitl.campaign.engines import DaskCluster, EngineError, InProcess, LocalPool
+    from sitl.campaign.report import RUNS_CSV, STATUS_ERROR, STATUS_FAILED, STATUS_PASSED
+    from sitl.campaign.report import SUMMARY_MD as SUMMARY
+    from sitl.campaign.sweep import RUNS_DIR, SweepSpec, run_sweep
+
+    workers = args.workers or os.cpu_count() or 1
+    engine = (DaskCluster(args.scheduler) if args.scheduler
+              else InProcess() if workers == 1 else LocalPool(workers))
+    spec = SweepSpec(Path(args.mission), tuple(args.sets), args.seeds, args.figures)
+    try:
+        res = run_sweep(spec, Path(args.out), engine, progress=not args.quiet)
+    except (GridError, EngineError) as e:
+        raise FlagError(str(e)) from None
+    n = len(res.records)
+    print(f"sweep of {res.title}: {n} runs ({n // args.seeds} parameter sets x seeds "
+          f"{seeds_text(args.seeds)}), {res.ran} run on {res.engine}, {res.reused} taken from "
+          f"an earlier invocation: {res.count(STATUS_PASSED)} passed, "
+          f"{res.count(STATUS_FAILED)} failed their criteria, {res.count(STATUS_ERROR)} could "
+          f"not run; {res.wall_seconds:.0f} s -> {'PASS' if res.all_passed else 'FAIL'}")
+    for r in res.records:
+        if r.status == STATUS_ERROR:
+            print(f"  error: {r.point.run_id}: {r.error}")
+        elif r.status == STATUS_FAILED:
+            print(f"  failed: {r.point.run_id}: {'; '.join(r.metrics['failed_criteria'])}")
+    out = Path(args.out)
+    print(f"outputs in {out}: {out / RUNS_CSV}, {out / SUMMARY}, {len(res.plots)} plots, "
+          f"{out / RUNS_DIR}/<run id>/ (each with the mission.toml that repeats it)")
+    return EXIT_PASS if res.all_passed else EXIT_FAIL
+
+
 def _finish(res: RunResult, lm: LoadedMission, args: argparse.Namespace) -> int:
     """Pass criteria, outputs and the one-line summary, the same for both shells."""
-    from sitl.results.metrics import check_criteria
+    from sitl.results.metrics import record_verdict
     from sitl.results.outputs import MISSION_FILE, write_run
 
     m = lm.mission
-    res.metrics["seed"] = m.seed
-    res.metrics["mission"] = m.name
-    failed = check_criteria(res.metrics, m.criteria)
-    res.metrics["passed"] = not failed
-    res.metrics["failed_criteria"] = failed
+    failed = record_verdict(res.metrics, m)
     write_run(res, lm, Path(args.out), figures=not args.no_figures)
     mt = res.metrics
     print(
@@ -235,6 +308,35 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of vehicle configs (default: ../vehicles beside the mission, "
                    "else configs/vehicles)")
     r.set_defaults(func=_run)
+    w = sub.add_parser(
+        "sweep", help="campaign of in-process runs: every combination of --set values, "
+        "times seeds 1..N; resumable",
+        description="Runs every combination of the --set values (in flag order) times seeds "
+        "1..N, skips runs already complete in --out, writes DIR/runs.csv, DIR/summary.md, "
+        "DIR/plot_<metric>_vs_<key>.png and DIR/runs/<run id>/. Exit 0 every run passed its "
+        "criteria, 1 some run failed them or could not run, 2 bad flags or configuration "
+        "(before any run).")
+    w.add_argument("mission", help="mission TOML file (configs/missions/)")
+    w.add_argument("--seeds", type=_count, required=True,
+                   help="run seeds 1..N of every parameter set (the file's own seed is not "
+                   "used)")
+    w.add_argument("--set", dest="sets", action="append", type=_set, default=[],
+                   metavar="KEY=V1,V2,...",
+                   help="sweep dotted mission key KEY (formation.d, channel.loss_prob, "
+                   "follower.core.heading_source, ...) over TOML scalar values; repeatable")
+    w.add_argument("--out", required=True,
+                   help="campaign folder (created; a second invocation resumes it)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_count, default=None,
+                       help="local worker processes (default: os.cpu_count(); 1 runs the "
+                       "runs in this process)")
+    where.add_argument("--scheduler", type=_scheduler, default=None,
+                       help="run on the Dask cluster of the scheduler at tcp://HOST:PORT "
+                       "(its workers need this project installed)")
+    w.add_argument("--figures", action="store_true",
+                   help="draw each run's figures (off by default)")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=_sweep)
     return p
 
 

@@ -202,4 +202,12 @@ def load_mission(
         data = deep_merge(data, overrides)
     if seed is not None:
         data["seed"] = seed
-    return LoadedMission(validate(Mission, data, path), data, path)
+    return mission_from_tables(data, path)
+
+
+def mission_from_tables(data: dict, file: str | Path) -> LoadedMission:
+    """Validate the merged tables of a mission (``extends`` already resolved, as in
+    :attr:`LoadedMission.data`); ``file`` is the mission file they came from, named in
+    error messages and in :meth:`LoadedMission.resolved_toml`. A campaign worker rebuilds
+    each run's mission this way, without needing the mission files."""
+    return LoadedMission(validate(Mission, data, file), data, file)

@@ -17,7 +17,14 @@ from medusa_onboard.roles.core_io import Transmission
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS, Follower
 from medusa_onboard.roles.leader import Leader
 from sitl.mission import LoadedMission
-from sitl.results.scoring import RANGE_COLUMNS, RunResult, as_table, fill_true_ranges, score
+from sitl.results.scoring import (
+    RANGE_COLUMNS,
+    RunResult,
+    as_table,
+    fill_true_ranges,
+    mark_outliers,
+    score,
+)
 from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, World, start_poses
 
 
@@ -102,7 +109,7 @@ class Simulation:
             for ev in self.follower.drain_events():
                 mm = ev.measurement
                 ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
-                               mm.heading))
+                               mm.heading, math.nan))
                 headings.append((ev.t, mm.leader, mm.heading))
             if progress is not None and k % 100 == 0:
                 progress(t)
@@ -118,6 +125,7 @@ class Simulation:
             headings=headings,
         )
         fill_true_ranges(res.ranges, res.truth)
+        mark_outliers(res.ranges, w.channel.outlier_legs, self.lm.follower.ranging.reply_timeout)
         res.metrics = self._metrics(res, wall)
         return res
 

@@ -91,6 +91,30 @@ def test_outliers_are_always_longer_and_occur_at_the_configured_rate() -> None:
     assert rate == pytest.approx(0.2, abs=4 * math.sqrt(0.2 * 0.8 / n))
 
 
+def test_every_outlier_leg_is_recorded_with_its_excess() -> None:
+    """The record of lengthened (frame, receiver) pairs is the ground truth of the outlier
+    metrics: its excesses add up to each exchange's range error, leg by leg."""
+    cfg = ChannelConfig(outlier_prob=0.3, outlier_min=2.0, outlier_max=10.0)
+    ch = AcousticChannel(cfg, [1, 2], seed=5)
+    pos = {1: (0.0, 0.0), 2: (7.8, 10.4)}
+    n_out = 0
+    for k in range(400):
+        t_tx = 10.0 * k
+        ch.transmit(t_tx, 1, FRAME, pos)
+        (ping,) = ch.poll(ch.next_event_time())
+        ch.transmit(ping.t_rx_start + TURNAROUND, 2, FRAME, pos)
+        (reply,) = ch.poll(ch.next_event_time())
+        err = C * ((reply.t_rx_start - t_tx) - TURNAROUND) / 2.0 - 13.0
+        legs = [g for g in ch.outlier_legs if t_tx <= g.t_start < t_tx + 5.0]
+        assert sum(g.excess for g in legs) == pytest.approx(err, abs=1e-6)
+        for g in legs:
+            assert 2.0 <= g.excess <= 10.0
+            rx = ping if g.src == 1 else reply
+            assert (g.dst, g.t_rx_start) == (rx.dst, rx.t_rx_start)
+        n_out += bool(legs)
+    assert n_out == pytest.approx(0.3 * 400, abs=4 * math.sqrt(0.3 * 0.7 * 400))
+
+
 # ---------------------------------------------------------------- losses
 
 

@@ -290,6 +290,7 @@ def test_runs_whose_bases_differ_by_100_never_share_a_port(b1: int, gap: int) ->
 def test_estimate_columns_are_the_simulators() -> None:
     from medusa_onboard.roles.follower import ESTIMATE_COLUMNS as CORE_COLUMNS
     from sitl.results.scoring import RANGE_COLUMNS as SIM_RANGE_COLUMNS
+    from sitl.results.scoring import TRUTH_RANGE_COLUMNS
 
     assert ESTIMATE_COLUMNS == CORE_COLUMNS
-    assert [c for c in SIM_RANGE_COLUMNS if c != "true_range"] == RANGE_COLUMNS
+    assert [c for c in SIM_RANGE_COLUMNS if c not in TRUTH_RANGE_COLUMNS] == RANGE_COLUMNS

@@ -482,3 +482,45 @@ def test_a_range_older_than_its_filter_is_refused_and_counted() -> None:
     assert sh.follower.out_of_order == 1
     assert sh.follower.ranging.stats.ok == 2  # a valid exchange, refused by the filter
     assert sh.est(4.5)["z2_hat"] == pytest.approx(15.0, abs=1e-9)
+
+
+# --- joint estimator ---------------------------------------------------------------------------
+
+
+def test_joint_estimator_needs_the_piggyback_heading_and_the_planned_speed() -> None:
+    with pytest.raises(ValueError, match="speed_prior"):
+        FollowerConfig(estimator="joint")
+    with pytest.raises(ValueError, match="piggyback"):
+        FollowerConfig(estimator="joint", speed_prior=0.5, heading_source="ranges")
+    assert Follower(FollowerConfig()).joint is None  # the paper's variant: no joint filter
+
+
+def test_joint_estimator_gives_the_ranges_and_gates_an_outlier() -> None:
+    """estimator = "joint": thrusters off until both leaders were ranged; then z2_hat, z3_hat
+    are the joint filter's predicted ranges (both d for exact ranges d at the goal prior,
+    the follower keeping station at v_f), the law runs on them, and a range 6 m too long
+    is rejected in the range log while the estimates stay put."""
+    sh = Shell.of(estimator="joint", speed_prior=0.5, use_speed_prior=True)
+    sh.surge = 0.5  # heading EAST with the leaders: station keeping
+    sh.run_until(1.5)
+    assert math.isnan(sh.est(1.5)["z2_hat"])
+    t = both_ranges(sh, D, D)
+    sh.run_until(t - 0.1)
+    assert all(o.cmd_port == 0.0 and o.cmd_stbd == 0.0 for o in sh.outputs.values())
+    sh.run_until(t)
+    joint = sh.follower.joint
+    assert joint is not None and joint.ready
+    e = sh.est(t)
+    assert (e["z2_hat"], e["z3_hat"]) == pytest.approx(joint.ranges(t), abs=1e-12)
+    assert (e["z2_hat"], e["z3_hat"]) == pytest.approx((D, D), abs=0.05)
+    assert e["eps_hat"] == pytest.approx(0.5 * (e["z2_hat"] + e["z3_hat"]) - D, abs=1e-12)
+    out = sh.outputs[t]
+    assert out.cmd_port + out.cmd_stbd > 0.0  # v_ref ~ xi = 0.5 m/s
+    assert [ev.accepted for ev in sh.follower.drain_events()] == [True, True]
+    sh.run_until(2 * SLOT)
+    sh.answer(sh.pings[2], D + 6.0)  # multipath
+    sh.run_until(2 * SLOT + 1.5)
+    (ev,) = sh.follower.drain_events()
+    assert ev.measurement.range == pytest.approx(D + 6.0, abs=1e-9) and not ev.accepted
+    assert sh.est(2 * SLOT + 1.5)["z2_hat"] == pytest.approx(D, abs=0.1)
+    assert joint.stats.rejected == 1

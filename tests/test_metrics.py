@@ -15,14 +15,19 @@ import math
 import numpy as np
 import pytest
 
+from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
 from sitl.mission import Criteria
+from sitl.physics.channel import OutlierLeg
 from sitl.results.metrics import (
     behind_leaders,
     check_criteria,
     compute_metrics,
+    estimator_errors,
     formation_bounds,
     in_formation,
+    true_ranges,
 )
+from sitl.results.scoring import RANGE_COLUMNS, as_table, gate_counts, mark_outliers
 from sitl.world import TRUTH_COLUMNS
 
 D = 13.0
@@ -147,3 +152,63 @@ def test_in_formation_bounds_come_from_the_criteria() -> None:
 def test_a_run_shorter_than_the_settle_time_is_an_error() -> None:
     with pytest.raises(ValueError, match="settle"):
         compute_metrics(truth(np.zeros(N)), D, 400.0, Criteria())
+
+
+# --- the estimator's own errors --------------------------------------------------------------
+
+
+def test_estimator_errors_against_the_truth() -> None:
+    """Estimates offset by +0.3 m (z2), -0.4 m (z3) and 2 deg (psi_f) after settling (wild
+    before): those are the rms errors. The leaders head 180 deg - 1 deg and the estimate
+    says -180 deg + 1 deg: 2 deg, wrapped."""
+    tab = truth(0.5 * np.sin(T / 9.0), 0.7 * np.cos(T / 13.0))
+    tab["psi2"] = tab["psi3"] = math.pi - math.radians(1.0)
+    z2, z3 = true_ranges(tab)
+    est = np.zeros(N, dtype=[(c, "f8") for c in ESTIMATE_COLUMNS])
+    est["t"] = T
+    est["z2_hat"] = z2 + np.where(AFTER, 0.3, 50.0)
+    est["z3_hat"] = z3 - 0.4
+    est["psi_f_hat"] = -math.pi + math.radians(1.0)
+    e = estimator_errors(est, tab, SETTLE)
+    assert e["z2_err_rms"] == pytest.approx(0.3, abs=1e-9)
+    assert e["z3_err_rms"] == pytest.approx(0.4, abs=1e-9)
+    assert e["psi_f_err_rms_deg"] == pytest.approx(2.0, abs=1e-9)
+    # estimates on another time grid (the daemon's log): the truth is interpolated
+    half = est[::5].copy()
+    half["t"] += 0.05
+    half["z2_hat"] = np.interp(half["t"], T, z2) + 0.3
+    assert estimator_errors(half, tab, SETTLE)["z2_err_rms"] == pytest.approx(0.3, abs=1e-9)
+    # never ranged: nan, not a number that looks fine
+    est["z3_hat"] = math.nan
+    assert math.isnan(estimator_errors(est, tab, SETTLE)["z3_err_rms"])
+
+
+# --- outliers through the gate ------------------------------------------------------------
+
+
+def _range_log(rows: list[tuple[float, int, bool]]) -> np.ndarray:
+    """A range table: (t_mid [s], leader, accepted) per row, other columns filler."""
+    return as_table([(tm + 0.6, tm, leader, 13.0, 13.0, float(acc), 0.0, math.nan)
+                     for tm, leader, acc in rows], RANGE_COLUMNS)
+
+
+def test_outlier_legs_mark_their_exchange_and_the_gate_is_counted() -> None:
+    """Exchanges every 2 s (leader 2 at 0, 4, 8 s, leader 3 at 2, 6 s; t_mid = t_tx + 0.3 s,
+    t_rx = t_tx + 0.6 s). Legs: the ping of 4 s delayed at leader 2, the reply of 6 s
+    delayed at the follower, the ping of 2 s (to 3) delayed at leader 2 which ignored it,
+    a reply of 8 s heard by leader 3, and a ping of 10 s whose exchange was lost."""
+    log = _range_log([(0.3, 2, True), (2.3, 3, True), (4.3, 2, True), (6.3, 3, False),
+                      (8.3, 2, False)])
+    legs = [
+        OutlierLeg(4.0, 4.31, 1, 2, 5.0),
+        OutlierLeg(6.4, 6.6, 3, 1, 3.0),
+        OutlierLeg(2.0, 2.3, 1, 2, 4.0),
+        OutlierLeg(8.4, 8.41, 2, 3, 2.0),
+        OutlierLeg(10.0, 10.3, 1, 2, 6.0),
+    ]
+    mark_outliers(log, legs, reply_timeout=1.9)
+    assert log["outlier"].tolist() == [0, 0, 1, 1, 0]
+    assert gate_counts(log) == {"outliers_total": 2, "outliers_accepted": 1,
+                                "true_ranges_rejected": 1}
+    mark_outliers(log, None, reply_timeout=1.9)  # the shell has no record: unknown
+    assert all(math.isnan(v) for v in gate_counts(log).values())

@@ -9,6 +9,11 @@ Variants behind switches (the paper's choices are the defaults):
 - ``latency_compensation``: fuse a range at the midpoint of its exchange (back-dated)
   instead of when it arrives; the heading at the reply's transmission.
 - ``heading_source = "ranges"``: the range-only estimator of II-D instead of the piggyback.
+- ``estimator = "joint"``: one EKF of the follower's position relative to the leaders
+  (:mod:`medusa_onboard.estimation.joint`) predicts z2_hat, z3_hat for the formation law,
+  instead of the outlier filter and the two range filters (which it then bypasses). It
+  always fuses a range at its exchange midpoint; its gate decides ``accepted`` in the range
+  log. Needs the piggybacked heading and ``speed_prior`` (the planned formation speed).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingConfig, RangingMaster
@@ -26,6 +31,7 @@ from medusa_onboard.control.formation import FormationController, FormationGains
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.estimation.heading_estimator import range_only_heading
+from medusa_onboard.estimation.joint import JointConfig, JointInputs, JointRangeFilter
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
@@ -39,13 +45,14 @@ ESTIMATE_COLUMNS = [
 estimates` [m, rad, m/s], in both shells."""
 RANGE_LOG_COLUMNS = ["t", "t_mid", "leader", "range", "accepted", "heading"]
 """Columns of a follower's range log (``ranges.csv``): availability time and exchange
-midpoint [s], leader sysid, range [m], accepted by the outlier filter (1/0), piggybacked
-heading [rad]."""
+midpoint [s], leader sysid, range [m], accepted by the outlier filter or the joint
+estimator's gate (1/0), piggybacked heading [rad]."""
 
 
 @dataclass(frozen=True)
 class RangeEvent:
-    """A range the follower received, and whether the outlier filter accepted it."""
+    """A range the follower received, and whether the outlier filter (or, with the joint
+    estimator, its gate) accepted it."""
 
     t: float  # when the range became available to the follower [s]
     measurement: RangeMeasurement
@@ -56,6 +63,11 @@ class FollowerConfig(Model):
     sysid: int = Field(1, ge=1, le=255)
     d: float = Field(13.0, gt=0, description="side of the triangle [m]")
     heading_source: Literal["piggyback", "ranges"] = "piggyback"
+    estimator: Literal["ranges", "joint"] = Field(
+        "ranges",
+        description="what gives z2_hat, z3_hat: 'ranges' = outlier filter and one range "
+        "filter per leader (the paper), 'joint' = the joint EKF of the follower's position",
+    )
     latency_compensation: bool = False
     speed_prior: float | None = Field(
         None, gt=0, description="planned formation speed [m/s], set from the mission plan"
@@ -74,8 +86,21 @@ class FollowerConfig(Model):
         process_noise=(2.0 * DEG) ** 2, measurement_sigma=3.0 * DEG, initial_rate_sigma=2.0 * DEG
     )
     outlier: OutlierConfig = OutlierConfig()
+    joint: JointConfig = JointConfig()
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
+
+    @model_validator(mode="after")
+    def _joint_needs(self) -> FollowerConfig:
+        if self.estimator == "joint":
+            if self.heading_source != "piggyback":
+                raise ValueError("estimator 'joint' needs heading_source 'piggyback'")
+            if self.speed_prior is None:
+                raise ValueError("estimator 'joint' needs speed_prior (the planned formation "
+                                 "speed; a mission plan sets it)")
+            if len(self.ranging.leaders) < 2:
+                raise ValueError("estimator 'joint' needs two leaders")
+        return self
 
 
 class Follower:
@@ -88,6 +113,11 @@ class Follower:
         self.ranging = RangingMaster(cfg.ranging, cfg.sysid)
         self.range_filters = {i: HybridCVFilter(cfg.range_filter) for i in cfg.ranging.leaders}
         self.outliers = {i: SlidingWindowOutlierFilter(cfg.outlier) for i in cfg.ranging.leaders}
+        self.joint: JointRangeFilter | None = None
+        if cfg.estimator == "joint":
+            assert cfg.speed_prior is not None  # the config's validator
+            self.joint = JointRangeFilter(cfg.joint, cfg.d, cfg.speed_prior,
+                                          cfg.ranging.leaders[:2])
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
         self.formation = FormationController(cfg.formation, cfg.d)
         if cfg.use_speed_prior and cfg.speed_prior is not None:
@@ -115,6 +145,9 @@ class Follower:
 
     def _fuse(self, t: float, m: RangeMeasurement) -> None:
         self.last_range = m
+        if self.joint is not None:
+            self._fuse_joint(t, m)
+            return
         comp = self.cfg.latency_compensation
         t_range = m.t_mid if comp else t
         t_heading = m.t_rx if comp else t
@@ -127,6 +160,42 @@ class Follower:
         except ValueError:
             self.out_of_order += 1
 
+    def _fuse_joint(self, t: float, m: RangeMeasurement) -> None:
+        """The heading filter as in :meth:`_fuse`, then the range into the joint estimator
+        at its exchange midpoint (started there, at the goal, on the first range)."""
+        joint = self.joint
+        assert joint is not None
+        try:
+            self.heading_filter.update(m.t_rx if self.cfg.latency_compensation else t,
+                                       m.heading)
+        except ValueError:
+            self.out_of_order += 1
+        accepted = False
+        if not joint.started and self.nav is not None:
+            joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
+        if joint.started:
+            accepted = joint.update(m.leader, m.t_mid, m.range).accepted
+        self._events.append(RangeEvent(t, m, accepted))
+
+    def _joint_inputs(self, t: float, nav: NavSample) -> JointInputs:
+        psi_f, omega = self.heading_filter.estimate(t)
+        return JointInputs(surge=nav.surge, heading=nav.heading, psi_f=psi_f, omega=omega)
+
+    def _range_estimates(self, t: float) -> list[tuple[float, float]]:
+        """(z_hat [m], rate [m/s]) per leader (the first two): the range filters', or the
+        joint estimator's prediction (rate nan; nan until each leader had a range fused)."""
+        if self.joint is None:
+            return [self.range_filters[i].estimate(t) for i in self.cfg.ranging.leaders[:2]]
+        if not self.joint.ready:
+            return [(math.nan, math.nan)] * 2
+        return [(z, math.nan) for z in self.joint.ranges(t)]
+
+    def _t_last_range(self, leader: int) -> float | None:
+        """Time of the last range of ``leader`` the estimator used [s]."""
+        if self.joint is None:
+            return self.range_filters[leader].t_last
+        return self.joint.t_fused(leader)
+
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t``: ranging schedule, formation law, inner loops."""
         dt = 0.0 if self._t_tick is None else t - self._t_tick
@@ -138,14 +207,16 @@ class Follower:
         nav = self.nav
         if nav is None or dt <= 0.0:  # no sensors yet, or first tick: no time step to act on
             return out
-        z = [self.range_filters[i].estimate(t) for i in self.cfg.ranging.leaders[:2]]
+        if self.joint is not None and self.joint.started:
+            self.joint.step(t, self._joint_inputs(t, nav))
+        z = self._range_estimates(t)
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
         if len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0]) or math.isnan(psi_f):
             self.inner.reset()  # wait for the first ranges: thrusters off
             return out
         stale = any(
-            t - self.range_filters[i].t_last > self.cfg.stale_after
+            t - self._t_last_range(i) > self.cfg.stale_after
             for i in self.cfg.ranging.leaders[:2]
         )
         if stale:
@@ -188,10 +259,10 @@ class Follower:
         return ev
 
     def estimates(self, t: float) -> dict[str, float]:
-        l2, l3 = self.cfg.ranging.leaders[:2]
+        (z2, _), (z3, _) = self._range_estimates(t)
         return {
-            "z2_hat": self.range_filters[l2].estimate(t)[0],
-            "z3_hat": self.range_filters[l3].estimate(t)[0],
+            "z2_hat": z2,
+            "z3_hat": z3,
             "psi_f_hat": self.psi_f_hat,
             "eps_hat": self.formation.eps,
             "delta_hat": self.formation.delta,

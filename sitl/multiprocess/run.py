@@ -32,8 +32,15 @@ import numpy as np
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
 from sitl.mission import LoadedMission
+from sitl.physics.channel import OutlierLeg
 from sitl.results.outputs import write_mission
-from sitl.results.scoring import RANGE_COLUMNS, RunResult, fill_true_ranges, score
+from sitl.results.scoring import (
+    RANGE_COLUMNS,
+    RunResult,
+    fill_true_ranges,
+    mark_outliers,
+    score,
+)
 from sitl.world import VEHICLES
 
 VEHICLE_CONFIGS = ("follower.toml", "leader2.toml", "leader3.toml")  # sysids 1, 2, 3
@@ -136,9 +143,12 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     est = _read_csv(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
     ranges = _read_csv(out / "logs" / "ranges.csv", RANGE_COLUMNS)
     fill_true_ranges(ranges, truth)
+    world = json.loads((out / "world.json").read_text())
+    legs = world.get("outlier_legs")
+    mark_outliers(ranges, None if legs is None else [OutlierLeg(**leg) for leg in legs],
+                  lm.follower.ranging.reply_timeout)
     headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges]
     res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings)
-    world = json.loads((out / "world.json").read_text())
     res.metrics = score(
         res, lm, wall,
         ranges_requested=world["pings_sent"],

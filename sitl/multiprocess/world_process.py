@@ -21,7 +21,8 @@ then it takes the acoustic transmissions the daemons handed over (sorted by star
 sender) and their radio messages, logs ground truth, and steps the physics to ``t + T``.
 ``--speed X`` paces frames to X times the wall clock (1 = real time); by default frames go
 as fast as the daemons answer. Prints ``ready`` when its sockets are bound and
-``t <seconds>`` lines as progress; writes ``truth.csv`` and ``world.json`` into ``--out``.
+``t <seconds>`` lines as progress; writes ``truth.csv`` and ``world.json`` (counters, and
+the channel's record of multipath outliers for scoring) into ``--out``.
 Exit codes: 0 finished, 2 bad config, 4 a vehicle stopped answering.
 """
 
@@ -33,6 +34,7 @@ import json
 import socket
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +157,7 @@ def run_world(args: argparse.Namespace) -> int:
             "pings_sent": pings,
             "late_transmissions": late,
             "channel": world.channel.stats.as_dict(),
+            "outlier_legs": [asdict(leg) for leg in world.channel.outlier_legs],
             "acoustic_link": acoustic.stats.as_dict(),
             "radio_sent": world.radio_sent,
             "radio_lost": world.radio_lost,

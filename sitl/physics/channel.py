@@ -25,7 +25,8 @@ measures, ``r = c ((t_rx - t_tx) - turnaround) / 2``, but modelled physically on
   (the modem locks onto a longer path), which lengthens ``r`` by ``U``: outliers are always
   longer. Each leg is an outlier with ``p_leg = 1 - sqrt(1 - outlier_prob)``, so that an
   exchange holds at least one outlier leg with probability ``outlier_prob`` (both legs, with
-  ``p_leg**2``, add both extra lengths).
+  ``p_leg**2``, add both extra lengths). Every lengthened (frame, receiver) pair is recorded
+  in :attr:`AcousticChannel.outlier_legs` (ground truth for scoring, never seen by a node).
 
 Losses, per (frame, receiver):
 
@@ -161,6 +162,20 @@ class ChannelStats:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+@dataclass(frozen=True, slots=True)
+class OutlierLeg:
+    """A (frame, receiver) pair the channel delayed by multipath: the frame ``src`` started
+    sending at ``t_start`` [s] was time-stamped at ``dst`` at ``t_rx_start`` [s], late by
+    ``2 excess / c``, so a two-way range over this leg is ``excess`` [m] too long. Recorded
+    when the frame is sent, whatever its fate (it may still be lost)."""
+
+    t_start: float
+    t_rx_start: float
+    src: int
+    dst: int
+    excess: float
+
+
 _LOST_BURST = 1
 _LOST_RANDOM = 2
 _CORRUPTED = 3
@@ -207,6 +222,7 @@ class AcousticChannel:
         self._heap: list[tuple[float, int, _Arrival]] = []
         self._counter = 0
         self._t_floor = -math.inf  # earliest start time transmit() still accepts
+        self.outlier_legs: list[OutlierLeg] = []  # ground truth of the multipath outliers
 
     # ------------------------------------------------------------------ sending
     def airtime(self, n_bytes: int) -> float:
@@ -268,12 +284,15 @@ class AcousticChannel:
             bad = self._bad.get(pair, False)
             bad = u[0] >= self._p_recover if bad else u[0] < cfg.burst_prob
             self._bad[pair] = bad
-            extra = 0.0
+            extra = excess = 0.0
             if u[2] < self._p_leg:
-                extra = 2.0 * (cfg.outlier_min + u[3] * (cfg.outlier_max - cfg.outlier_min))
-                extra /= cfg.sound_speed
+                excess = cfg.outlier_min + u[3] * (cfg.outlier_max - cfg.outlier_min)
+                extra = 2.0 * excess / cfg.sound_speed
             rx_start = t_start + dist / cfg.sound_speed + z * self._sigma_t + extra
             rx_start = max(rx_start, t_start)
+            if excess > 0.0:
+                self.outlier_legs.append(
+                    OutlierLeg(float(t_start), float(rx_start), src, dst, float(excess)))
             if bad:
                 fate = _LOST_BURST
             elif u[1] < cfg.loss_prob:

@@ -1,12 +1,14 @@
-"""Scoring a run from ground truth (the world's positions, never the vehicles' estimates)."""
+"""Scoring a run from ground truth (the world's positions; the vehicles' estimates only to
+score the estimates themselves, :func:`estimator_errors`)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from sitl.mission import Criteria
+from sitl.mission import Criteria, Mission
 
 
 def true_errors(truth: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
@@ -14,21 +16,32 @@ def true_errors(truth: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
 
     ``truth`` is a structured array with fields ``x1, y1, x2, y2, x3, y3``.
     """
+    z2, z3 = true_ranges(truth)
+    return 0.5 * (z2 + z3) - d, z3 - z2
+
+
+def true_ranges(truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """True ranges z2, z3 [m] from the follower to leaders 2 and 3, per truth row."""
     z2 = np.hypot(truth["x2"] - truth["x1"], truth["y2"] - truth["y1"])
     z3 = np.hypot(truth["x3"] - truth["x1"], truth["y3"] - truth["y1"])
-    return 0.5 * (z2 + z3) - d, z3 - z2
+    return z2, z3
+
+
+def formation_heading(truth: np.ndarray) -> np.ndarray:
+    """True formation heading [rad, NED]: the circular mean of the leaders' headings."""
+    return np.arctan2(np.sin(truth["psi2"]) + np.sin(truth["psi3"]),
+                      np.cos(truth["psi2"]) + np.cos(truth["psi3"]))
 
 
 def behind_leaders(truth: np.ndarray) -> np.ndarray:
     """Per row: True when the follower is behind the segment joining the leaders.
 
-    "Behind" is measured against the leaders' mean (circular) heading: the follower's offset
+    "Behind" is measured against :func:`formation_heading`: the follower's offset
     from the leaders' midpoint (local NED metres) has a negative component along it.
     """
     mid_n = 0.5 * (truth["x2"] + truth["x3"])
     mid_e = 0.5 * (truth["y2"] + truth["y3"])
-    hdg = np.arctan2(np.sin(truth["psi2"]) + np.sin(truth["psi3"]),
-                     np.cos(truth["psi2"]) + np.cos(truth["psi3"]))
+    hdg = formation_heading(truth)
     along = (truth["x1"] - mid_n) * np.cos(hdg) + (truth["y1"] - mid_e) * np.sin(hdg)
     return along < 0.0
 
@@ -85,6 +98,29 @@ def compute_metrics(
     }
 
 
+def estimator_errors(
+    estimates: np.ndarray, truth: np.ndarray, settle_time: float
+) -> dict[str, float]:
+    """How well the follower knew its situation: rms over the estimate rows at or after
+    ``settle_time`` [s] of ``z2_hat - z2``, ``z3_hat - z3`` [m] (``z2_err_rms``,
+    ``z3_err_rms``) and of ``psi_f_hat`` minus :func:`formation_heading`, wrapped to
+    [-pi, pi) (``psi_f_err_rms_deg``, degrees). The truth is interpolated to the estimates'
+    times (the same frames in ``simulate``). nan where an estimate is nan after settling
+    (never had ranges) or no estimate row is after it."""
+    names = ("z2_err_rms", "z3_err_rms", "psi_f_err_rms_deg")
+    est = estimates[estimates["t"] >= settle_time]
+    if len(est) == 0 or len(truth) == 0:
+        return dict.fromkeys(names, math.nan)
+    t, tt = est["t"], truth["t"]
+    z2, z3 = true_ranges(truth)
+    e2 = est["z2_hat"] - np.interp(t, tt, z2)
+    e3 = est["z3_hat"] - np.interp(t, tt, z3)
+    psi_f = np.interp(t, tt, np.unwrap(formation_heading(truth)))
+    ep = (est["psi_f_hat"] - psi_f + np.pi) % (2.0 * np.pi) - np.pi
+    rms = [float(np.sqrt(np.mean(e**2))) for e in (e2, e3, ep)]
+    return dict(zip(names, (rms[0], rms[1], math.degrees(rms[2])), strict=True))
+
+
 def check_criteria(metrics: dict, criteria: Criteria) -> list[str]:
     """Names of the pass criteria that failed (empty: the mission passed)."""
     failed: list[str] = []
@@ -105,6 +141,19 @@ def check_criteria(metrics: dict, criteria: Criteria) -> list[str]:
     return failed
 
 
+def record_verdict(metrics: dict, mission: Mission) -> list[str]:
+    """Write the run's verdict into ``metrics`` (``seed``, ``mission``, ``passed``,
+    ``failed_criteria``, as ``metrics.json`` keeps them) and return the failed criteria
+    (:func:`check_criteria`; empty: the mission passed)."""
+    metrics["seed"] = mission.seed
+    metrics["mission"] = mission.name
+    failed = check_criteria(metrics, mission.criteria)
+    metrics["passed"] = not failed
+    metrics["failed_criteria"] = failed
+    return failed
+
+
 def summarize(values: Sequence[float]) -> dict[str, float]:
+    """Smallest, mean and largest of ``values`` (same unit as the values)."""
     a = np.asarray(values, dtype=float)
     return {"min": float(a.min()), "mean": float(a.mean()), "max": float(a.max())}

@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from medusa_onboard.roles.follower import RANGE_LOG_COLUMNS
 from sitl.mission import LoadedMission
-from sitl.results.metrics import compute_metrics
-from sitl.world import LEADERS
+from sitl.physics.channel import OutlierLeg
+from sitl.results.metrics import compute_metrics, estimator_errors
+from sitl.world import FOLLOWER, LEADERS
 
-RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", *RANGE_LOG_COLUMNS[4:]]
+RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", *RANGE_LOG_COLUMNS[4:], "outlier"]
+"""Columns of ``ranges.csv`` in a run folder: the follower's range log plus what only the
+world knows (:data:`TRUTH_RANGE_COLUMNS`)."""
+TRUTH_RANGE_COLUMNS = ("true_range", "outlier")
+"""Range-log columns from ground truth: the true range at the exchange midpoint [m]
+(:func:`fill_true_ranges`) and whether the channel lengthened the exchange by multipath
+(1/0, nan where the shell cannot tell; :func:`mark_outliers`)."""
 
 
 @dataclass
@@ -41,13 +49,65 @@ def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
         ranges["true_range"][sel] = np.hypot(dn, de)
 
 
+def mark_outliers(
+    ranges: np.ndarray, legs: Iterable[OutlierLeg] | None, reply_timeout: float
+) -> None:
+    """Fill ``ranges["outlier"]``: 1 for an exchange the channel lengthened, else 0; nan
+    everywhere when ``legs`` is None (the channel's record is not available).
+
+    An exchange with leader L (ping sent at ``t_tx``, reply received at ``t_rx <= t_tx +
+    reply_timeout``, dated ``t_mid = (t_tx + t_rx)/2``) is an outlier when its ping was
+    delayed at L (a leg 1 -> L sent at ``t_tx``: ``t_mid`` in ``[t_start, t_start +
+    reply_timeout/2]``) or its reply was delayed at the follower (a leg L -> 1 received at
+    ``t_rx``: ``t_mid`` in ``[t_rx_start - reply_timeout/2, t_rx_start]``). Exchanges with
+    one leader are a TDMA cycle apart (at least one slot >= reply_timeout), so a leg
+    matches at most one range; legs of frames that were then lost match none.
+    """
+    if legs is None:
+        ranges["outlier"] = math.nan
+        return
+    flag = np.zeros(len(ranges), dtype=bool)
+    half = 0.5 * reply_timeout
+    tol = 1e-6  # rounding of the logged times [s]
+    for leg in legs:
+        if leg.src == FOLLOWER and leg.dst in LEADERS:
+            leader, lo, hi = leg.dst, leg.t_start, leg.t_start + half
+        elif leg.dst == FOLLOWER and leg.src in LEADERS:
+            leader, lo, hi = leg.src, leg.t_rx_start - half, leg.t_rx_start
+        else:
+            continue  # a leader's reply heard by the other leader
+        tm = ranges["t_mid"]
+        flag |= (ranges["leader"] == leader) & (tm >= lo - tol) & (tm <= hi + tol)
+    ranges["outlier"] = flag.astype(float)
+
+
+def gate_counts(ranges: np.ndarray) -> dict[str, float]:
+    """``outliers_total`` (ranges the channel lengthened), ``outliers_accepted`` (of those,
+    accepted by the follower's outlier filter or estimator gate) and
+    ``true_ranges_rejected`` (ranges not lengthened but rejected); nan when the range log
+    has no outlier flags (:func:`mark_outliers` without the channel's record)."""
+    out, acc = ranges["outlier"], ranges["accepted"]
+    if np.isnan(out).any():
+        return dict.fromkeys(("outliers_total", "outliers_accepted", "true_ranges_rejected"),
+                             math.nan)
+    return {
+        "outliers_total": int(np.sum(out == 1)),
+        "outliers_accepted": int(np.sum((out == 1) & (acc == 1))),
+        "true_ranges_rejected": int(np.sum((out == 0) & (acc == 0))),
+    }
+
+
 
 def score(res: RunResult, lm: LoadedMission, wall: float, **counters: float) -> dict:
     """The metrics of a run, the same for both shells: formation errors from ground truth,
-    range statistics from the follower's range log, plus the shell's own ``counters``."""
+    the follower's estimation errors (:func:`~sitl.results.metrics.estimator_errors`),
+    range statistics from the follower's range log (with :func:`gate_counts` when it has
+    the outlier flags), plus the shell's own ``counters``."""
     m = lm.mission
     out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria)
+    out.update(estimator_errors(res.estimates, res.truth, m.settle_time))
     r = res.ranges
+    out.update(gate_counts(r))
     sim_s = float(res.truth["t"][-1])
     out.update(
         ranges_ok=len(r),
