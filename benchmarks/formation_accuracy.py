@@ -1,7 +1,7 @@
 """Formation accuracy over many seeds: the paper's variant and ours side by side.
 
     python benchmarks/formation_accuracy.py [--workers 2] [--paper-seeds 20]
-        [--harsh-seeds 20] [--random-seeds 50] [--out DIR]
+        [--harsh-seeds 100] [--frame-loss-seeds 20] [--random-seeds 100] [--out DIR]
 
 Each case is a campaign of the campaign engine (``medusa-sitl sweep``, seeds 1..N, its
 fixed overrides as one-value swept keys) on a local pool of ``--workers`` processes: every
@@ -34,13 +34,27 @@ FRAME_LOSS_40 = {"channel.loss_prob": 0.4}
 
 
 def cases(a: argparse.Namespace) -> list[tuple[str, str, dict, int]]:
-    """(name, mission file, fixed dotted overrides, seeds) of every case of the table."""
+    """(name, mission file, fixed dotted overrides, seeds) of every case of the table.
+
+    "improved" is the improved variant as shipped (joint estimator, path heading
+    piggybacked); "improved, filters" the same with the per-leader range filters and the
+    compass heading of the previous release (harsh_improved_filters.toml and its overrides).
+    """
+    filters = {"follower.core.estimator": "ranges", "follower.core.formation_heading": "filter",
+               "leaders.core.piggyback": "heading"}
     return [
         ("paper mission, paper variant", "paper_lawnmower.toml", {}, a.paper_seeds),
+        ("paper mission, improved, filters", "paper_lawnmower_improved.toml", filters,
+         a.paper_seeds),
         ("paper mission, improved", "paper_lawnmower_improved.toml", {}, a.paper_seeds),
         ("harsh (40 % range loss), paper variant", "harsh.toml", {}, a.harsh_seeds),
+        ("harsh (40 % range loss), improved, filters", "harsh_improved_filters.toml", {},
+         a.harsh_seeds),
         ("harsh (40 % range loss), improved", "harsh_improved.toml", {}, a.harsh_seeds),
-        ("harsh, 40 % frame loss, improved", "harsh_improved.toml", FRAME_LOSS_40, a.harsh_seeds),
+        ("harsh, 40 % frame loss, improved, filters", "harsh_improved_filters.toml",
+         FRAME_LOSS_40, a.frame_loss_seeds),
+        ("harsh, 40 % frame loss, improved", "harsh_improved.toml", FRAME_LOSS_40,
+         a.frame_loss_seeds),
         ("random start <=10 m, +-60 deg, paper variant", "paper_lawnmower.toml", RANDOM_START,
          a.random_seeds),
         ("random start <=10 m, +-60 deg, improved", "paper_lawnmower_improved.toml",
@@ -63,14 +77,15 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--paper-seeds", type=int, default=20)
-    p.add_argument("--harsh-seeds", type=int, default=20)
-    p.add_argument("--random-seeds", type=int, default=50)
+    p.add_argument("--harsh-seeds", type=int, default=100)
+    p.add_argument("--frame-loss-seeds", type=int, default=20)
+    p.add_argument("--random-seeds", type=int, default=100)
     p.add_argument("--out", type=Path, default=None,
                    help="keep the campaigns here (default: a temporary folder)")
     a = p.parse_args()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}, {a.workers} worker processes")
-    hdr = (f"| {'case':46} | seeds | eps_rms mean/max | eps_max max | delta_p95 mean/max | "
+    hdr = (f"| {'case':47} | seeds | eps_rms mean/max | eps_max max | delta_p95 mean/max | "
            f"delta_max max | delta_max < 4 m | eps, delta <= 3 m | ranges ok | converged | "
            f"following |")
     print(hdr)
@@ -91,7 +106,7 @@ def main() -> None:
             ok = sum(col("ranges_ok")) / max(1, sum(col("ranges_requested")))
             eps_rms = col("eps_rms")
             print(
-                f"| {name:46} | {n:5d} | {sum(eps_rms) / n:6.2f} / {max(eps_rms):6.2f}"
+                f"| {name:47} | {n:5d} | {sum(eps_rms) / n:6.2f} / {max(eps_rms):6.2f}"
                 f" | {max(col('eps_max')):11.2f} | {sum(col('delta_p95')) / n:7.2f} / "
                 f"{max(col('delta_p95')):8.2f} | {max(col('delta_max')):13.2f} | "
                 f"{sum(d < 4.0 for d in col('delta_max')):8d}/{n:<6d} | "

@@ -3,8 +3,8 @@
     medusa-sitl simulate MISSION.toml --out DIR [--seed N] [--no-figures] [--quiet]
     medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X] [--port-base B]
         [--gcs-port P] [--vehicles DIR] [--no-figures] [--quiet]
-    medusa-sitl sweep MISSION.toml --seeds N [--set KEY=V1,V2,...]... --out DIR
-        [--workers K | --scheduler tcp://HOST:PORT] [--figures] [--quiet]
+    medusa-sitl sweep MISSION.toml [MISSION.toml ...] --seeds N [--set KEY=V1,V2,...]...
+        --out DIR [--workers K | --scheduler tcp://HOST:PORT] [--figures] [--quiet]
 
 Exit codes: 0 the mission's pass criteria hold (``sweep``: in every run), 1 they fail
 (``sweep``: a run failed them or could not run; the others are done and recorded), 2 bad
@@ -217,10 +217,11 @@ def _run(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     import os
 
-    from sitl.campaign.grid import GridError, check_params, seeds_text
+    from sitl.campaign.grid import GridError, check_sets, mission_files, seeds_text
 
     try:
-        check_params(args.sets)
+        check_sets(args.sets)
+        n_missions = len(mission_files(args.missions))
     except GridError as e:
         raise FlagError(str(e)) from None
     from sitl.campaign.engines import DaskCluster, EngineError, InProcess, LocalPool
@@ -231,13 +232,17 @@ def _sweep(args: argparse.Namespace) -> int:
     workers = args.workers or os.cpu_count() or 1
     engine = (DaskCluster(args.scheduler) if args.scheduler
               else InProcess() if workers == 1 else LocalPool(workers))
-    spec = SweepSpec(Path(args.mission), tuple(args.sets), args.seeds, args.figures)
+    missions = tuple(map(Path, args.missions))
+    spec = SweepSpec(missions[0] if n_missions == 1 else missions, tuple(args.sets),
+                     args.seeds, args.figures)
     try:
         res = run_sweep(spec, Path(args.out), engine, progress=not args.quiet)
     except (GridError, EngineError) as e:
         raise FlagError(str(e)) from None
     n = len(res.records)
-    print(f"sweep of {res.title}: {n} runs ({n // args.seeds} parameter sets x seeds "
+    sets = n // args.seeds // n_missions
+    grid = f"{n_missions} missions x {sets}" if n_missions > 1 else f"{sets}"
+    print(f"sweep of {res.title}: {n} runs ({grid} parameter sets x seeds "
           f"{seeds_text(args.seeds)}), {res.ran} run on {res.engine}, {res.reused} taken from "
           f"an earlier invocation: {res.count(STATUS_PASSED)} passed, "
           f"{res.count(STATUS_FAILED)} failed their criteria, {res.count(STATUS_ERROR)} could "
@@ -309,20 +314,25 @@ def build_parser() -> argparse.ArgumentParser:
                    "else configs/vehicles)")
     r.set_defaults(func=_run)
     w = sub.add_parser(
-        "sweep", help="campaign of in-process runs: every combination of --set values, "
-        "times seeds 1..N; resumable",
+        "sweep", help="campaign of in-process runs: every mission file and combination of "
+        "--set values, times seeds 1..N; resumable",
         description="Runs every combination of the --set values (in flag order) times seeds "
-        "1..N, skips runs already complete in --out, writes DIR/runs.csv, DIR/summary.md, "
+        "1..N, for each mission file given (two or more: the mission is one more swept key, "
+        "'mission', first in the grid, valued by the file's stem), skips runs already "
+        "complete in --out, writes DIR/runs.csv, DIR/summary.md, "
         "DIR/plot_<metric>_vs_<key>.png and DIR/runs/<run id>/. Exit 0 every run passed its "
         "criteria, 1 some run failed them or could not run, 2 bad flags or configuration "
         "(before any run).")
-    w.add_argument("mission", help="mission TOML file (configs/missions/)")
+    w.add_argument("missions", nargs="+", metavar="MISSION",
+                   help="mission TOML file(s) (configs/missions/), given together; two or "
+                   "more are swept as key 'mission' (each --set key must exist in each, and "
+                   "no two may share a file stem)")
     w.add_argument("--seeds", type=_count, required=True,
                    help="run seeds 1..N of every parameter set (the file's own seed is not "
                    "used)")
     w.add_argument("--set", dest="sets", action="append", type=_set, default=[],
                    metavar="KEY=V1,V2,...",
-                   help="sweep dotted mission key KEY (formation.d, channel.loss_prob, "
+                   help="sweep dotted mission key KEY (formation.d, channel.exchange_loss, "
                    "follower.core.heading_source, ...) over TOML scalar values; repeatable")
     w.add_argument("--out", required=True,
                    help="campaign folder (created; a second invocation resumes it)")
@@ -341,7 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check_paths(args: argparse.Namespace) -> None:
-    check_mission_file(args.mission)
+    for mission in args.missions if args.command == "sweep" else [args.mission]:
+        check_mission_file(mission)
     check_out(args.out)
 
 

@@ -41,7 +41,7 @@ class Simulation:
         m = lm.mission
         self.centre = path_from_config(m.path)
         self.world = World(m, start_poses(lm, self.centre), self.centre)
-        self.follower = Follower(lm.follower, m.vehicle)
+        self.follower = Follower(lm.follower, m.vehicle, self.centre)
         self.leaders = {
             i: Leader(lm.leader, i, self.centre, lat, m.formation.speed,
                       tuple(j for j in LEADERS if j != i), m.vehicle)

@@ -1,5 +1,6 @@
 """``medusa-sitl sweep``: the grid, the local pool and a Dask cluster, resume, failed runs,
-reproduction of a run from its folder, flags checked before any run.
+reproduction of a run from its folder, several mission files in one sweep, flags checked
+before any run.
 
 Short missions (120 s on the improved paper mission) keep each run under a second or two.
 """
@@ -14,24 +15,29 @@ import shutil
 import socket
 import subprocess
 import sys
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
+from sitl.campaign.engines import InProcess
 from sitl.campaign.grid import (
     MAX_ID_LENGTH,
     GridError,
     Param,
     check_params,
+    check_sets,
     expand,
     format_value,
+    mission_param,
     overrides,
     parse_scalar,
     parse_set,
     run_id,
 )
 from sitl.campaign.report import WALL_TIME_COLUMNS, read_runs_csv
+from sitl.campaign.sweep import SweepSpec, run_sweep
 from sitl.cli import main
 
 SHORT = "duration = 120.0\nsettle_time = 30.0\n"
@@ -40,6 +46,9 @@ SWEEP = ("--seeds", "2", "--set", "formation.d=12.0,14.0",
 IDS = [f"follower.core.formation.khp={k}__formation.d={d}__seed={s}"
        for d in ("12.0", "14.0") for k in ("0.1", "0.2") for s in (1, 2)]  # grid order
 RUN_FILES = {"mission.toml", "metrics.json", "truth.csv", "estimates.csv", "ranges.csv"}
+LOSS = ("--seeds", "2", "--set", "channel.exchange_loss=0.0,0.3")
+MISSION_IDS = [f"channel.exchange_loss={x}__mission={m}__seed={s}"
+               for m in ("calm", "rough") for x in ("0.0", "0.3") for s in (1, 2)]
 
 
 # ------------------------------------------------------------------ the grid (unit)
@@ -108,6 +117,22 @@ def test_ids_of_values_unfit_for_a_folder_are_hashed_and_stay_distinct():
 def test_keys_that_cannot_be_swept_together(keys, flag):
     with pytest.raises(GridError, match=flag):
         check_params([Param(k, (1.0,)) for k in keys])
+
+
+def test_several_mission_files_are_one_more_key_first_in_the_grid():
+    assert mission_param([Path("a/x.toml")]) is None  # one file: no such key
+    m = mission_param([Path("a/calm.toml"), Path("b/rough.toml")])
+    assert m == Param("mission", ("calm", "rough"))
+    points = expand([m, Param("formation.d", (12.0, 13.0))], 1)
+    assert [dict(p.params)["mission"] for p in points] == ["calm", "calm", "rough", "rough"]
+    assert points[0].run_id == "formation.d=12.0__mission=calm__seed=1"
+    assert points[0].overrides == {"formation": {"d": 12.0}}  # picks the file, sets no key
+    assert points[0].mission == "calm" and expand([], 1)[0].mission is None
+    with pytest.raises(GridError, match="MISSION a/calm.toml and b/calm.toml: both are named "
+                       "'calm'"):
+        mission_param([Path("a/calm.toml"), Path("b/calm.toml")])
+    with pytest.raises(GridError, match="--set mission: the missions are the mission files"):
+        check_sets([Param("mission", ("a",))])
 
 
 # ------------------------------------------------------------------ campaigns (console script)
@@ -260,6 +285,118 @@ def test_figures_on_request_in_this_process(short_mission, tmp_path, capsys):
     assert (out / "runs" / "seed=1" / "fig_paths.png").is_file()
     assert main([*args, "--figures"]) == 0
     assert "0 run on" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ several missions
+@pytest.fixture(scope="module")
+def two_missions(mission_file: Callable[..., Path]) -> tuple[Path, Path]:
+    """calm (the improved paper mission) and rough (harsh, improved), both short."""
+    return (mission_file(SHORT + 'name = "calm"\n', extends="paper_lawnmower_improved.toml",
+                         name="calm.toml"),
+            mission_file(SHORT + 'name = "rough"\n', extends="harsh_improved.toml",
+                         name="rough.toml"))
+
+
+@pytest.fixture(scope="module")
+def mission_sweep(two_missions, medusa_sitl, tmp_path_factory) -> tuple[Path, str]:
+    """calm and rough x channel.exchange_loss 0.0, 0.3 x 2 seeds: (DIR, stdout)."""
+    out = tmp_path_factory.mktemp("missions") / "sweep"
+    p = medusa_sitl("sweep", *two_missions, *LOSS, "--out", out, "--workers", "2", "--quiet",
+                    timeout=240)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return out, p.stdout
+
+
+def test_a_sweep_of_two_missions_has_the_mission_as_its_first_key(mission_sweep, two_missions):
+    out, stdout = mission_sweep
+    assert "8 runs (2 missions x 2 parameter sets x seeds 1..2), 8 run on" in stdout
+    assert f"sweep of calm ({two_missions[0]}), rough ({two_missions[1]})" in stdout
+    rows = _rows(out / "runs.csv")
+    assert [r["run_id"] for r in rows] == MISSION_IDS
+    assert list(rows[0])[:6] == ["run_id", "mission", "channel.exchange_loss", "seed",
+                                 "status", "error"]
+    assert [(r["mission"], r["channel.exchange_loss"]) for r in rows[::2]] == [
+        ("calm", "0.0"), ("calm", "0.3"), ("rough", "0.0"), ("rough", "0.3")]
+    assert all(r["status"] == "passed" for r in rows)
+    harsh_frame_loss = 0.2254  # rough's file, per frame; exchange_loss replaces it
+    for r in rows:
+        run = out / "runs" / r["run_id"]
+        mission = tomllib.loads((run / "mission.toml").read_text())
+        assert mission["name"] == r["mission"]  # each run comes from its own file
+        assert mission["channel"]["exchange_loss"] == float(r["channel.exchange_loss"])
+        assert mission["channel"].get("loss_prob", 0.0) == (
+            harsh_frame_loss if r["mission"] == "rough" else 0.0)
+    summary = (out / "summary.md").read_text()
+    assert "Swept: `mission` = calm, rough; `channel.exchange_loss` = 0.0, 0.3;" in summary
+    assert "| mission | channel.exchange_loss | seeds run | passed |" in summary
+    table = [ln for ln in summary.splitlines() if ln.startswith(("| calm", "| rough"))]
+    assert [ln.split(" | ")[:4] for ln in table] == [
+        ["| calm", "0.0", "2/2", "2/2"], ["| calm", "0.3", "2/2", "2/2"],
+        ["| rough", "0.0", "2/2", "2/2"], ["| rough", "0.3", "2/2", "2/2"]]
+    pngs = sorted(p.name for p in out.glob("plot_*.png"))
+    assert pngs == sorted(f"plot_{m}_vs_channel.exchange_loss.png" for m in (
+        "eps_rms", "eps_max", "delta_p95", "delta_max", "following_fraction"))
+
+
+def test_each_plot_of_two_missions_has_one_curve_per_mission(mission_sweep, two_missions):
+    """The API with a tuple of files, on the campaign folder: every run is taken from it,
+    and the plots get one curve per mission, labelled by its stem."""
+    from sitl.campaign.plots import curves
+
+    out = mission_sweep[0]
+    before = (out / "runs.csv").read_bytes()
+    spec = SweepSpec(two_missions, (Param("channel.exchange_loss", (0.0, 0.3)),), 2)
+    res = run_sweep(spec, out, InProcess(), progress=False)
+    assert res.ran == 0 and res.reused == 8 and len(res.plots) == 5
+    assert (out / "runs.csv").read_bytes() == before
+    lines = curves("channel.exchange_loss", res.records)
+    assert list(lines) == ["mission = calm", "mission = rough"]
+    assert all(sorted(at) == [0.0, 0.3] and all(len(v) == 2 for v in at.values())
+               for at in lines.values())
+    # a tuple of one file is that file alone: no mission key, the ids of a one-file sweep
+    one = SweepSpec((two_missions[0],), spec.params, 1)
+    assert [p.run_id for p in one.points()] == [p.run_id for p in SweepSpec(
+        two_missions[0], spec.params, 1).points()] == [
+        "channel.exchange_loss=0.0__seed=1", "channel.exchange_loss=0.3__seed=1"]
+
+
+def test_a_run_of_a_two_mission_sweep_reproduces_alone(mission_sweep, tmp_path):
+    src = mission_sweep[0] / "runs" / MISSION_IDS[-1]  # rough, exchange_loss 0.3, seed 2
+    alone = tmp_path / "alone" / "mission.toml"
+    alone.parent.mkdir()
+    shutil.copy(src / "mission.toml", alone)
+    again = tmp_path / "again"
+    assert main(["simulate", str(alone), "--out", str(again), "--no-figures", "--quiet"]) == 0
+    assert (again / "truth.csv").read_bytes() == (src / "truth.csv").read_bytes()
+    assert (again / "ranges.csv").read_bytes() == (src / "ranges.csv").read_bytes()
+
+
+def test_two_mission_files_with_the_same_stem_are_refused(two_missions, mission_file,
+                                                          tmp_path, capsys):
+    other = mission_file(SHORT, extends="paper_lawnmower_improved.toml", name="calm.toml")
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(two_missions[0]), str(other), *LOSS, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"MISSION {two_missions[0]} and {other}: both are named 'calm'" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("key, message", [
+    ("path.lawnmower.leg_length=100.0,120.0",
+     "--set path.lawnmower.leg_length: {line}: has no key path.lawnmower.leg_length (it does "
+     "not use path.lawnmower, which {calm} does)"),
+    ("formation.dd=1.0", "--set formation.dd: {calm}: formation has no key 'dd'"),
+])
+def test_a_key_missing_from_one_mission_is_refused_naming_it(key, message, two_missions,
+                                                            mission_file, tmp_path, capsys):
+    line = mission_file('name = "line"\n[path]\nsegments = [{type = "line", start = [0.0, '
+                        '0.0], end = [150.0, 0.0]}]\n', name="line.toml")
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(two_missions[0]), str(line), "--seeds", "1", "--set", key,
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message.format(line=line, calm=two_missions[0]) in err, err
+    assert not out.exists()
 
 
 # ------------------------------------------------------------------ flags, before any run

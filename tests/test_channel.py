@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import math
 import statistics
+import tomllib
+from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangeReply
+from sitl.mission import load_mission, mission_from_tables
 from sitl.physics.channel import AcousticChannel, ChannelConfig, Delivery
+
+HARSH = Path(__file__).resolve().parents[1] / "configs" / "missions" / "harsh.toml"
 
 C = 1500.0
 FRAME = bytes(range(1, 16))  # 15 bytes: 0.24 s of airtime at the default 500 bit/s
@@ -173,6 +178,47 @@ def test_mean_loss_combines_bursts_and_independent_losses() -> None:
     assert cfg.mean_loss == pytest.approx(1 - 0.9 * (1 - pi_b))
     lost = _loss_pattern(cfg, 20000)
     assert sum(lost) / len(lost) == pytest.approx(cfg.mean_loss, abs=0.02)
+
+
+def _exchanges_lost(cfg: ChannelConfig, n: int, seed: int = 5) -> int:
+    """How many of ``n`` ping/reply exchanges between two static nodes were lost (the ping
+    or the reply; a reply is sent only to a ping that arrived, as a leader does)."""
+    ch = AcousticChannel(cfg, [1, 2], seed=seed)
+    pos = {1: (0.0, 0.0), 2: (60.0, 80.0)}
+    lost = 0
+    for k in range(n):
+        ch.transmit(10.0 * k, 1, FRAME, pos)
+        ping = ch.poll(ch.next_event_time())  # delivered, or final and lost
+        if ping:
+            ch.transmit(ping[0].t_rx_start + TURNAROUND, 2, FRAME, pos)
+        lost += not (ping and ch.poll(ch.next_event_time()))
+    return lost
+
+
+def test_exchange_loss_sets_the_frame_loss_that_loses_that_share_of_exchanges() -> None:
+    cfg = ChannelConfig(exchange_loss=0.4)
+    assert cfg.loss_prob == 1.0 - math.sqrt(0.6)
+    assert (1.0 - cfg.loss_prob) ** 2 == pytest.approx(0.6, abs=1e-12)
+    n = 5000
+    lost = _exchanges_lost(cfg, n)
+    assert lost / n == pytest.approx(0.4, abs=4 * math.sqrt(0.4 * 0.6 / n))
+    assert ChannelConfig(exchange_loss=0.0).loss_prob == 0.0
+
+
+def test_exchange_loss_replaces_the_loss_prob_of_the_file_and_is_optional() -> None:
+    assert ChannelConfig().exchange_loss is None and ChannelConfig().loss_prob == 0.0
+    assert ChannelConfig(loss_prob=0.3).loss_prob == 0.3  # without it nothing changes
+    assert ChannelConfig(loss_prob=0.3, exchange_loss=0.19).loss_prob == pytest.approx(0.1)
+    harsh = load_mission(HARSH)
+    assert harsh.mission.channel.loss_prob == 0.2254  # from the file, per frame
+    lm = load_mission(HARSH, overrides={"channel": {"exchange_loss": 0.1}})
+    assert lm.mission.channel.loss_prob == 1.0 - math.sqrt(0.9)
+    # the run folder's mission.toml holds both keys and loads back to the same channel
+    back = mission_from_tables(tomllib.loads(lm.resolved_toml()), lm.file)
+    assert back.data == lm.data and back.mission.channel == lm.mission.channel
+    for bad in (1.0, -0.1, math.nan):
+        with pytest.raises(ValidationError, match="exchange_loss"):
+            ChannelConfig(exchange_loss=bad)
 
 
 def test_out_of_range_is_not_heard_and_does_not_interfere() -> None:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from medusa_onboard.acoustics.messages import HEADING_STEP, AcousticCodec, RangePing, RangeReply
+from medusa_onboard.guidance.paths import Arc, Line, Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower, FollowerConfig
 
@@ -496,20 +497,28 @@ def test_joint_estimator_needs_the_piggyback_heading_and_the_planned_speed() -> 
 
 
 def test_joint_estimator_gives_the_ranges_and_gates_an_outlier() -> None:
-    """estimator = "joint": thrusters off until both leaders were ranged; then z2_hat, z3_hat
-    are the joint filter's predicted ranges (both d for exact ranges d at the goal prior,
-    the follower keeping station at v_f), the law runs on them, and a range 6 m too long
-    is rejected in the range log while the estimates stay put."""
+    """estimator = "joint": thrusters off until the first range; from it the prior and dead
+    reckoning give both ranges, and the follower coasts with the formation (speed xi) while
+    the other leader is not heard yet; then z2_hat, z3_hat are the joint filter's predicted
+    ranges (both d for exact ranges d at the goal prior, the follower keeping station at
+    v_f), the law runs on them, and a range 6 m too long is rejected in the range log while
+    the estimates stay put."""
     sh = Shell.of(estimator="joint", speed_prior=0.5, use_speed_prior=True)
     sh.surge = 0.5  # heading EAST with the leaders: station keeping
-    sh.run_until(1.5)
-    assert math.isnan(sh.est(1.5)["z2_hat"])
-    t = both_ranges(sh, D, D)
-    sh.run_until(t - 0.1)
+    sh.run_until(0.0)
+    t1 = tick_after(sh.answer(sh.pings[0], D, EAST) + 0.3)  # leader 2's range is in
+    sh.run_until(t1 - 0.1)
+    assert math.isnan(sh.est(t1 - 0.1)["z2_hat"])
     assert all(o.cmd_port == 0.0 and o.cmd_stbd == 0.0 for o in sh.outputs.values())
-    sh.run_until(t)
+    sh.run_until(t1)
     joint = sh.follower.joint
-    assert joint is not None and joint.ready
+    assert joint is not None and joint.ready and joint.t_fused(3) is None
+    assert sh.est(t1)["z3_hat"] == pytest.approx(D, abs=0.05)  # from the prior
+    coasting = sh.outputs[t1]
+    assert coasting.cmd_port + coasting.cmd_stbd > 0.0
+    sh.run_until(SLOT)
+    t = tick_after(sh.answer(sh.pings[1], D, EAST) + 0.3)
+    sh.run_until(t)
     e = sh.est(t)
     assert (e["z2_hat"], e["z3_hat"]) == pytest.approx(joint.ranges(t), abs=1e-12)
     assert (e["z2_hat"], e["z3_hat"]) == pytest.approx((D, D), abs=0.05)
@@ -524,3 +533,53 @@ def test_joint_estimator_gives_the_ranges_and_gates_an_outlier() -> None:
     assert ev.measurement.range == pytest.approx(D + 6.0, abs=1e-9) and not ev.accepted
     assert sh.est(2 * SLOT + 1.5)["z2_hat"] == pytest.approx(D, abs=0.1)
     assert joint.stats.rejected == 1
+
+
+# --- formation heading from the planned path ---------------------------------------------------
+
+
+def east_then_turn() -> Path:
+    """100 m east, then a clockwise quarter circle of radius 20 m (to heading south)."""
+    return Path([Line((0.0, 0.0), (0.0, 100.0)),
+                 Arc((-20.0, 100.0), 20.0, start_angle=0.0, sweep=0.5 * math.pi)])
+
+
+def test_formation_heading_path_needs_the_path_and_the_plan_values() -> None:
+    with pytest.raises(ValueError, match="speed_prior"):
+        FollowerConfig(formation_heading="path")
+    cfg = FollowerConfig(formation_heading="path", speed_prior=0.5)
+    with pytest.raises(ValueError, match="centre path"):
+        Follower(cfg)
+    assert Follower(cfg, path=east_then_turn()).progress is not None
+
+
+def test_formation_heading_path_follows_the_plan_through_a_turn_without_replies() -> None:
+    """Synced by one reply heading east at t ~ 0.4 s; from then psi_f_hat is the path's at
+    s = v_f t: east on the leg, turning clockwise at v_f / R after s = 100 m (t = 200 s),
+    with no reply at all in between; the heading filter would keep heading east."""
+    f = Follower(FollowerConfig(formation_heading="path", speed_prior=0.5),
+                 path=east_then_turn())
+    sh = Shell(f, surge=0.5)
+    sh.run_until(0.0)
+    sh.answer(sh.pings[0], D, EAST)
+    sh.run_until(1.0)
+    assert f.progress is not None and f.progress.synced
+    assert f._psi_f_and_rate(150.0) == pytest.approx((0.5 * math.pi, 0.0))
+    psi, omega = f._psi_f_and_rate(220.0)  # 10 m into the turn: 0.5 rad further
+    assert psi == pytest.approx(0.5 * math.pi + 10.0 / 20.0)
+    assert omega == pytest.approx(0.5 / 20.0)
+    assert f.heading_filter.estimate(220.0)[0] == pytest.approx(EAST, abs=1e-9)
+
+
+def test_formation_heading_path_falls_back_to_the_filter_when_headings_do_not_match() -> None:
+    """Replies heading north on an eastbound leg match nowhere: after max_mismatches (3)
+    the formation heading is the heading filter's again."""
+    f = Follower(FollowerConfig(formation_heading="path", speed_prior=0.5),
+                 path=east_then_turn())
+    sh = Shell(f)
+    for k in range(4):
+        sh.run_until(2.0 * SLOT * k)
+        sh.answer(sh.pings[-1], D, 0.0)
+    sh.run_until(4.0 * SLOT * 2)
+    assert f.progress is not None and not f.progress.synced
+    assert f._psi_f_and_rate(17.0)[0] == pytest.approx(f.heading_filter.estimate(17.0)[0])

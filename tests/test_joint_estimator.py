@@ -74,14 +74,27 @@ def test_one_predict_step_by_hand() -> None:
     np.testing.assert_allclose(F[:2, 2:], wi, atol=1e-15)
     np.testing.assert_allclose(G[:2, 0], wi @ np.array([gx, gy]), atol=1e-15)
     P0 = np.diag([25.0, 25.0, 0.01, 0.01])
-    qp, qb = 0.05**2, 0.01**2
+    qp, qb, qw = 0.05**2, 0.01**2, 5e-5
+    cfg = JointConfig()
+    assert (cfg.position_noise, cfg.bias_noise, cfg.turn_rate_noise) == (qp, qb, qw)
     Q = np.zeros((4, 4))
     for i in (0, 1):
         Q[i, i] = qp * dt + qb * dt**3 / 3
         Q[i, i + 2] = Q[i + 2, i] = qb * dt**2 / 2
         Q[i + 2, i + 2] = qb * dt
-    np.testing.assert_allclose(process_noise(JointConfig(), dt), Q, atol=1e-18)
+    Q[1, 1] += qw * dt * L**2  # turn-rate error at q = (-L, 0): lever arm (qy, -qx) = (0, L)
+    np.testing.assert_allclose(process_noise(cfg, dt, (-L, 0.0)), Q, atol=1e-18)
     np.testing.assert_allclose(f.covariance(), F @ P0 @ F.T + Q, atol=1e-12)
+
+
+def test_turn_rate_noise_acts_along_the_lever_arm() -> None:
+    """A turn-rate error d_omega moves q by d_omega (qy, -qx) per second: at q = (3, 4) the
+    added covariance is qw dt (4, -3)(4, -3)'."""
+    cfg = JointConfig(position_noise=1e-9, bias_noise=1e-9, turn_rate_noise=0.01)
+    extra = process_noise(cfg, 0.5, (3.0, 4.0)) - process_noise(cfg, 0.5)
+    np.testing.assert_allclose(extra[:2, :2], 0.005 * np.array([[16.0, -12.0], [-12.0, 9.0]]),
+                               atol=1e-15)
+    np.testing.assert_array_equal(extra[2:], 0.0)
 
 
 def test_without_turn_the_step_is_the_straight_line_one() -> None:
@@ -106,8 +119,6 @@ def test_frame_conventions_in_ned() -> None:
 
     # formation at rest (v_f = 0), turning clockwise at 0.1 rad/s for 3 s: a point 10 m
     # south of the (fixed) midpoint, behind it at psi_f = 0, drifts to starboard
-    still = JointRangeFilter(JointConfig(), D, v_f=0.0)
-    still.start(0.0, JointInputs(surge=0.0, heading=0.0, psi_f=0.0, omega=0.1))
     F, G = transition(JointInputs(0.0, 0.0, 0.0, 0.1), 0.0, 3.0)
     q = (F @ np.array([[-10.0], [0.0], [0.0], [0.0]]) + G)[:2, 0]
     np.testing.assert_allclose(q, frame(-10.0, 0.0, 0.3), atol=1e-12)
@@ -274,6 +285,21 @@ def test_long_ranges_are_rejected_then_forced_after_three() -> None:
     assert errors[-1] < 0.6
 
 
+def test_the_long_gate_does_not_open_with_the_covariance() -> None:
+    """After 30 s without ranges the covariance allows a 3.5 m longer range inside
+    3 sqrt(S); gate_max_excess (3 m) rejects it still, without the cap it is fused."""
+    for cap, accepted in ((3.0, False), (math.inf, True)):
+        f = make(gate_max_excess=cap)
+        f.start(0.0, STILL)
+        for k in range(4):
+            f.step(2.0 * k, STILL)
+            f.update(2 if k % 2 == 0 else 3, 2.0 * k, D)
+        f.step(36.0, STILL)
+        dec = f.update(2, 36.0, D + 3.5)
+        assert 3.0 * math.sqrt(dec.s) > 3.5  # the plain gate would let it in
+        assert dec.accepted is accepted
+
+
 def test_the_prior_picks_the_mirror_behind_the_leaders() -> None:
     """Both ranges exactly d fit the goal and its mirror in front of the leaders equally;
     the prior at the goal keeps the estimate behind, also from an off-goal start."""
@@ -322,13 +348,15 @@ def test_a_range_is_fused_at_its_midpoint_not_at_arrival() -> None:
 
 
 def test_history_is_bounded_and_older_ranges_use_its_oldest_state() -> None:
+    """With 6 s of history at t = 20 s, a range dated 14.5 s is fused at its time, one
+    dated 3 s (17 s old) at the oldest state kept (14 s), and counted."""
     f = make(history=6.0)
     f.start(0.0, STILL)
     for k in range(1, 201):
         f.step(k / 10.0, STILL)
-    assert len(f._hist) <= 62
-    assert f.update(2, 3.0, D).accepted  # 17 s old: fused at the oldest state kept
-    assert f.stats.too_old == 1
+    assert f.update(2, 14.5, D).accepted and f.stats.too_old == 0
+    assert f.update(3, 3.0, D).accepted and f.stats.too_old == 1
+    assert f.t_fused(3) == pytest.approx(14.0)
 
 
 def test_bias_is_clamped() -> None:
@@ -342,5 +370,7 @@ def test_bias_is_clamped() -> None:
 def test_config_is_cheap_and_checked() -> None:
     with pytest.raises(ValueError, match="inflate_sigmas"):
         JointConfig(inflate_sigmas=4.0, gate_sigmas=3.0)
+    with pytest.raises(ValueError, match="gate_max_excess"):
+        JointConfig(gate_max_excess=1.0, gate_min_excess=1.2)
     with pytest.raises(ValueError):
         JointConfig(range_sigma=0.0)

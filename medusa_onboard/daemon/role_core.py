@@ -58,7 +58,7 @@ def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None 
             raise ConfigError(plan.file, "follower.core.sysid",
                               f"is {plan.follower.sysid}, the vehicle config says "
                               f"{settings.sysid}")
-        return Follower(plan.follower, model)
+        return Follower(plan.follower, model, plan.centre_path())
     sysid = settings.sysid
     if sysid not in plan.follower.ranging.leaders:
         raise ConfigError(plan.file, "ranging.leaders",

@@ -28,7 +28,9 @@ NED point drifts by ``(omega qy, -omega qx)`` in it). The model is linear in the
 inputs are held over each step (zero-order hold) and the step is integrated exactly
 (:func:`transition`). Process noise: white velocity on ``q`` [m^2/s] and white
 acceleration on ``b`` [m^2/s^3], the frame's rotation over one step (|omega dt| < 1e-3)
-neglected in ``Q``.
+neglected in ``Q``; and the error of the turn-rate input, which the lever arm turns into
+a velocity error ``d_omega (qy, -qx)`` (at the goal, ``d_omega L`` to the side: the heading
+filter's rate is the noisiest input), as white noise on ``omega``.
 
 Measurements ``z_i = |q - p_i|`` [m], dated at the exchange midpoint: the filter keeps a
 short history of states and inputs (``history`` s) and fuses a range at its own time, then
@@ -37,12 +39,13 @@ re-propagates the later steps. The update is the EKF's in Joseph form (filterpy'
 new estimate) for the first ranges and after a re-acquisition.
 
 Gate (multipath only lengthens a path): a range longer than predicted by more than
-``gate_sigmas sqrt(S)`` and ``gate_min_excess`` is rejected; one *shorter* by more than
-``gate_sigmas sqrt(S)`` cannot be multipath, so it is evidence against the state: the
-position covariance is inflated until the innovation is ``inflate_sigmas sqrt(S)``, and it
-is fused. After ``max_rejections`` rejections in a row from one leader the next long range
-is inflated for and fused the same way; the first ``ungated_first`` ranges are fused
-without the gate. The gate does not widen with losses beyond what the covariance grows.
+``gate_sigmas sqrt(S)`` and ``gate_min_excess``, or by more than ``gate_max_excess``
+whatever ``S`` (so the gate does not open as the covariance grows over losses), is
+rejected. One *shorter* by more than ``gate_sigmas sqrt(S)`` cannot be multipath, so it is
+evidence against the state: the position covariance is inflated until the innovation is
+``inflate_sigmas sqrt(S)``, and it is fused. After ``max_rejections`` rejections in a row
+from one leader the next long range is inflated for and fused the same way; the first
+``ungated_first`` ranges are fused without the gate.
 
 The prior is the goal (behind the leaders): ranges alone cannot tell it from its mirror in
 front of them, the prior picks the right one.
@@ -74,6 +77,13 @@ class JointConfig(Model):
     bias_noise: float = Field(
         0.01**2, gt=0, description="spectral density of the random walk of b [m^2/s^3]"
     )
+    turn_rate_noise: float = Field(
+        5e-5, ge=0,
+        description="spectral density of the error of the turn-rate input omega "
+        "[rad^2/s]: adds turn_rate_noise (J q)(J q)' to the position noise, J q = (qy, -qx); "
+        "5e-5 for the planned path's rate (formation_heading 'path'), about 5e-4 for the "
+        "heading filter's",
+    )
     bias_max: float = Field(0.3, gt=0, description="the bias is clamped to +-this [m/s]")
     range_sigma: float = Field(0.4, gt=0, description="std of one range [m]")
     prior_position_sigma: float = Field(
@@ -96,6 +106,11 @@ class JointConfig(Model):
     gate_min_excess: float = Field(
         1.2, ge=0, description="a long range is rejected only beyond this excess too [m]"
     )
+    gate_max_excess: float = Field(
+        3.0, gt=0,
+        description="a range longer than predicted by more than this is rejected whatever "
+        "S (the gate does not open with the covariance after losses) [m]",
+    )
     inflate_sigmas: float = Field(
         1.0, gt=0,
         description="a range fused by inflation has this innovation in sqrt(S) afterwards",
@@ -110,6 +125,8 @@ class JointConfig(Model):
     def _inflation_inside_gate(self) -> JointConfig:
         if self.inflate_sigmas > self.gate_sigmas:
             raise ValueError("inflate_sigmas must not exceed gate_sigmas (inflation would shrink)")
+        if self.gate_max_excess < self.gate_min_excess:
+            raise ValueError("gate_max_excess must not be below gate_min_excess")
         return self
 
 
@@ -181,16 +198,19 @@ def transition(inputs: JointInputs, v_f: float, dt: float) -> tuple[np.ndarray, 
     return F, G
 
 
-def process_noise(cfg: JointConfig, dt: float) -> np.ndarray:
-    """Discrete ``Q`` (4x4) over ``dt`` [s]: per axis ``[[qp dt + qb dt^3/3, qb dt^2/2],
-    [qb dt^2/2, qb dt]]`` (qp = position_noise, qb = bias_noise)."""
-    qp, qb = cfg.position_noise, cfg.bias_noise
+def process_noise(cfg: JointConfig, dt: float, q: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Discrete ``Q`` (4x4) over ``dt`` [s] at position ``q`` [m]: per axis ``[[qp dt + qb
+    dt^3/3, qb dt^2/2], [qb dt^2/2, qb dt]]`` (qp = position_noise, qb = bias_noise), plus
+    ``qw dt (J q)(J q)'`` on the position block (qw = turn_rate_noise, J q = (qy, -qx))."""
+    qp, qb, qw = cfg.position_noise, cfg.bias_noise, cfg.turn_rate_noise
     pos = qp * dt + qb * dt**3 / 3.0
     cross = qb * dt**2 / 2.0
     bias = qb * dt
+    jx, jy = q[1], -q[0]
+    w = qw * dt
     return np.array([
-        [pos, 0.0, cross, 0.0],
-        [0.0, pos, 0.0, cross],
+        [pos + w * jx * jx, w * jx * jy, cross, 0.0],
+        [w * jx * jy, pos + w * jy * jy, 0.0, cross],
         [cross, 0.0, bias, 0.0],
         [0.0, cross, 0.0, bias],
     ])
@@ -241,7 +261,6 @@ class JointRangeFilter:
         self._kf = KalmanFilter(dim_x=4, dim_z=1)
         self._R = np.array([[cfg.range_sigma**2]])
         self._B = np.eye(4)
-        self._q_cache: dict[float, np.ndarray] = {}
         self._hist: list[_Entry] = []
         self.stats = JointStats()
         self.last_decision: RangeDecision | None = None
@@ -253,8 +272,9 @@ class JointRangeFilter:
 
     @property
     def ready(self) -> bool:
-        """Started and each leader has had a range fused."""
-        return self.started and all(s.t_fused is not None for s in self._leader.values())
+        """Started and a range fused: the prior (the goal) and dead reckoning give both
+        ranges from then on, even before the other leader is heard."""
+        return self.started and self.stats.fused > 0
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -298,21 +318,14 @@ class JointRangeFilter:
             del self._hist[:n]
 
     # -- model ----------------------------------------------------------------------------
-    def _q(self, dt: float) -> np.ndarray:
-        q = self._q_cache.get(dt)
-        if q is None:
-            q = process_noise(self.cfg, dt)
-            if len(self._q_cache) < 64:
-                self._q_cache[dt] = q
-        return q
-
     def _propagate(
         self, x: np.ndarray, P: np.ndarray, inputs: JointInputs, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
         F, G = transition(inputs, self.v_f, dt)
+        Q = process_noise(self.cfg, dt, (float(x[0, 0]), float(x[1, 0])))
         kf = self._kf
         kf.x, kf.P = x, P
-        kf.predict(u=G, B=self._B, F=F, Q=self._q(dt))
+        kf.predict(u=G, B=self._B, F=F, Q=Q)
         return kf.x, kf.P
 
     # -- measurements ---------------------------------------------------------------------
@@ -365,7 +378,7 @@ class JointRangeFilter:
         inflate = False
         if self.stats.fused < cfg.ungated_first:
             kind = "ungated"
-        elif y > max(gate, cfg.gate_min_excess):
+        elif y > min(max(gate, cfg.gate_min_excess), cfg.gate_max_excess):
             if ls.rejections < cfg.max_rejections:
                 ls.rejections += 1
                 self.stats.rejected += 1

@@ -14,6 +14,12 @@ Variants behind switches (the paper's choices are the defaults):
   instead of the outlier filter and the two range filters (which it then bypasses). It
   always fuses a range at its exchange midpoint; its gate decides ``accepted`` in the range
   log. Needs the piggybacked heading and ``speed_prior`` (the planned formation speed).
+- ``formation_heading = "path"``: psi_f_hat and the turn rate from the formation's
+  progress along its planned centre path (:mod:`medusa_onboard.guidance.path_progress`,
+  corrected by the piggybacked headings) instead of the heading filter, which stays the
+  fallback while the progress is not synced. Needs the centre path (the plan gives it),
+  the piggybacked heading and ``speed_prior``; meant for leaders that piggyback their
+  path's heading (``piggyback = "path"``).
 """
 
 from __future__ import annotations
@@ -34,6 +40,8 @@ from medusa_onboard.estimation.heading_estimator import range_only_heading
 from medusa_onboard.estimation.joint import JointConfig, JointInputs, JointRangeFilter
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
+from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 
 DEG = math.pi / 180.0
@@ -68,6 +76,12 @@ class FollowerConfig(Model):
         description="what gives z2_hat, z3_hat: 'ranges' = outlier filter and one range "
         "filter per leader (the paper), 'joint' = the joint EKF of the follower's position",
     )
+    formation_heading: Literal["filter", "path"] = Field(
+        "filter",
+        description="what gives psi_f_hat and the turn rate: 'filter' = the heading filter "
+        "on the piggybacked headings (the paper), 'path' = the formation's progress along "
+        "the planned centre path, corrected by them",
+    )
     latency_compensation: bool = False
     speed_prior: float | None = Field(
         None, gt=0, description="planned formation speed [m/s], set from the mission plan"
@@ -87,6 +101,7 @@ class FollowerConfig(Model):
     )
     outlier: OutlierConfig = OutlierConfig()
     joint: JointConfig = JointConfig()
+    path_progress: PathProgressConfig = PathProgressConfig()
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
 
@@ -100,13 +115,22 @@ class FollowerConfig(Model):
                                  "speed; a mission plan sets it)")
             if len(self.ranging.leaders) < 2:
                 raise ValueError("estimator 'joint' needs two leaders")
+        if self.formation_heading == "path":
+            if self.heading_source != "piggyback":
+                raise ValueError("formation_heading 'path' needs heading_source 'piggyback'")
+            if self.speed_prior is None:
+                raise ValueError("formation_heading 'path' needs speed_prior (the planned "
+                                 "formation speed; a mission plan sets it)")
         return self
 
 
 class Follower:
     """Deterministic follower core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
 
-    def __init__(self, cfg: FollowerConfig, model: VehicleModel | None = None) -> None:
+    def __init__(
+        self, cfg: FollowerConfig, model: VehicleModel | None = None, path: Path | None = None
+    ) -> None:
+        """``path``: the formation's centre path (needed by ``formation_heading = "path"``)."""
         self.cfg = cfg
         model = model or VehicleModel()
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
@@ -119,6 +143,12 @@ class Follower:
             self.joint = JointRangeFilter(cfg.joint, cfg.d, cfg.speed_prior,
                                           cfg.ranging.leaders[:2])
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
+        self.progress: PathProgress | None = None
+        if cfg.formation_heading == "path":
+            if path is None:
+                raise ValueError("formation_heading 'path' needs the centre path of the plan")
+            assert cfg.speed_prior is not None  # the config's validator
+            self.progress = PathProgress(cfg.path_progress, path, cfg.speed_prior)
         self.formation = FormationController(cfg.formation, cfg.d)
         if cfg.use_speed_prior and cfg.speed_prior is not None:
             self.formation.xi = cfg.speed_prior
@@ -156,7 +186,7 @@ class Follower:
         try:
             if accepted:
                 self.range_filters[m.leader].update(t_range, m.range)
-            self.heading_filter.update(t_heading, m.heading)
+            self._heading_update(t_heading, m.heading)
         except ValueError:
             self.out_of_order += 1
 
@@ -166,8 +196,7 @@ class Follower:
         joint = self.joint
         assert joint is not None
         try:
-            self.heading_filter.update(m.t_rx if self.cfg.latency_compensation else t,
-                                       m.heading)
+            self._heading_update(m.t_rx if self.cfg.latency_compensation else t, m.heading)
         except ValueError:
             self.out_of_order += 1
         accepted = False
@@ -177,13 +206,27 @@ class Follower:
             accepted = joint.update(m.leader, m.t_mid, m.range).accepted
         self._events.append(RangeEvent(t, m, accepted))
 
+    def _heading_update(self, t: float, heading: float) -> None:
+        """A piggybacked heading [rad] dated ``t`` [s] into the heading filter (ValueError
+        when older than its state) and the path progress."""
+        self.heading_filter.update(t, heading)
+        if self.progress is not None:
+            self.progress.update(t, heading)
+
+    def _psi_f_and_rate(self, t: float) -> tuple[float, float]:
+        """Formation heading [rad] and turn rate [rad/s] from the piggybacked headings: the
+        path progress when it is in use and synced, else the heading filter."""
+        if self.progress is not None and self.progress.synced:
+            return self.progress.heading(t)
+        return self.heading_filter.estimate(t)
+
     def _joint_inputs(self, t: float, nav: NavSample) -> JointInputs:
-        psi_f, omega = self.heading_filter.estimate(t)
+        psi_f, omega = self._psi_f_and_rate(t)
         return JointInputs(surge=nav.surge, heading=nav.heading, psi_f=psi_f, omega=omega)
 
     def _range_estimates(self, t: float) -> list[tuple[float, float]]:
         """(z_hat [m], rate [m/s]) per leader (the first two): the range filters', or the
-        joint estimator's prediction (rate nan; nan until each leader had a range fused)."""
+        joint estimator's prediction (rate nan; nan until it fused a range)."""
         if self.joint is None:
             return [self.range_filters[i].estimate(t) for i in self.cfg.ranging.leaders[:2]]
         if not self.joint.ready:
@@ -195,6 +238,11 @@ class Follower:
         if self.joint is None:
             return self.range_filters[leader].t_last
         return self.joint.t_fused(leader)
+
+    def _stale(self, t: float, leader: int) -> bool:
+        """No range of ``leader`` used for more than ``stale_after`` s, or none yet."""
+        t_last = self._t_last_range(leader)
+        return t_last is None or t - t_last > self.cfg.stale_after
 
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t``: ranging schedule, formation law, inner loops."""
@@ -215,10 +263,7 @@ class Follower:
         if len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0]) or math.isnan(psi_f):
             self.inner.reset()  # wait for the first ranges: thrusters off
             return out
-        stale = any(
-            t - self._t_last_range(i) > self.cfg.stale_after
-            for i in self.cfg.ranging.leaders[:2]
-        )
+        stale = any(self._stale(t, i) for i in self.cfg.ranging.leaders[:2])
         if stale:
             v_ref, psi_ref = self.formation.coast(t, psi_f, self._psi_f_rate(t))
         else:
@@ -232,7 +277,7 @@ class Follower:
         """Formation turn rate [rad/s] from the heading filter (0 for the range-only source)."""
         if self.cfg.heading_source != "piggyback":
             return 0.0
-        return self.heading_filter.estimate(t)[1]
+        return self._psi_f_and_rate(t)[1]
 
     def _ping_builder(self, ping: RangePing):
         def build(t_tx: float) -> bytes:
@@ -243,7 +288,7 @@ class Follower:
 
     def _formation_heading(self, t: float, nav: NavSample, z: list[tuple[float, float]]) -> float:
         if self.cfg.heading_source == "piggyback" or len(z) < 2 or math.isnan(z[0][0] + z[1][0]):
-            return self.heading_filter.estimate(t)[0]
+            return self._psi_f_and_rate(t)[0]
         est = range_only_heading(
             z[0][0], z[1][0], z[0][1], z[1][1], self.cfg.d, nav.surge, nav.heading,
             self.formation.xi,

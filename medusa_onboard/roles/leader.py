@@ -5,12 +5,16 @@ port side, +d/2 for leader 3 to starboard) with integral line-of-sight guidance,
 surge reference ``(v_d + v_c) * speed_scale`` where ``v_c`` is the coordination correction
 on the centre-path parameter gamma (shared with the other leader over the surface radio)
 and ``speed_scale`` keeps both abreast on the turns. It answers the follower's range pings
-after the fixed turnaround with its current heading in one byte.
+after the fixed turnaround with a heading in one byte: its own compass heading (the paper,
+``piggyback = "heading"``), or the tangent heading of its path at its along-path point
+(``piggyback = "path"``): the formation heading by construction, without the vehicle's yaw
+oscillation about the path and without its crab angle in a current.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Literal
 
 from pydantic import Field
 
@@ -28,6 +32,11 @@ from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Tr
 class LeaderCoreConfig(Model):
     followers: tuple[int, ...] = Field((1,), min_length=1, description="who may ping us")
     u_max: float = Field(0.7, gt=0, description="surge reference limit [m/s] (DSOR: 0.7)")
+    piggyback: Literal["heading", "path"] = Field(
+        "heading",
+        description="heading sent on each range reply: 'heading' = own compass heading (the "
+        "paper), 'path' = the path's tangent heading at the leader's along-path point",
+    )
     ranging: RangingConfig = RangingConfig()
     path_following: PathFollowingGains = PathFollowingGains()
     coordination: CoordinationGains = CoordinationGains(k=0.1, c0=0.25)
@@ -61,6 +70,7 @@ class Leader:
         self.gamma = 0.0  # centre-path parameter [m]
         self.v_c = 0.0
         self.cross_track = 0.0
+        self.gamma_own: float | None = None  # arc length of the closest point of own path [m]
         self._t_tick: float | None = None
 
     def on_sensors(self, nav: NavSample) -> None:
@@ -77,12 +87,18 @@ class Leader:
 
     def _reply_builder(self, sched: ScheduledReply):
         def build(t_tx: float) -> bytes:
-            heading = self.nav.heading if self.nav is not None else 0.0
+            heading = self._piggyback_heading()
             return self.codec.encode(
                 RangeReply(src=self.sysid, target=sched.target, seq=sched.seq, heading=heading)
             )
 
         return build
+
+    def _piggyback_heading(self) -> float:
+        """The heading [rad] a range reply carries now (see ``piggyback``)."""
+        if self.cfg.piggyback == "path" and self.gamma_own is not None:
+            return self.path.heading(self.gamma_own)
+        return self.nav.heading if self.nav is not None else 0.0
 
     def on_radio(self, msg: RadioMessage) -> None:
         self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
@@ -97,6 +113,7 @@ class Leader:
             return out
         pf = self.follower_pf.step(t, nav.x, nav.y, nav.heading, nav.surge)
         self.gamma = pf.gamma_base
+        self.gamma_own = pf.gamma
         self.cross_track = pf.cross_track
         self.v_c, broadcast = self.coordinator.step(t, self.gamma)
         if broadcast:

@@ -8,9 +8,18 @@ were given, times the seeds ``1 .. N`` of ``--seeds N`` (innermost). The mission
 ``seed`` is not used: seed ``s`` of a sweep is the same run whatever the file says, and
 ``--seeds 20`` after ``--seeds 10`` adds seeds 11..20 to the same folder.
 
+A sweep of two or more mission files has one more swept key, :data:`MISSION_KEY`
+(``mission``), first in the grid (outermost), whose values are the files' stems in the order
+given (``harsh`` for ``configs/missions/harsh.toml``; two files with the same stem are
+refused); a point's mission file is looked up from its value (:func:`mission_files`), and
+the key is no mission table (:attr:`RunPoint.overrides` leaves it out; ``--set mission`` is
+refused). A sweep of one file has no such key: its grid, ids and tables are those of a
+single-mission sweep.
+
 A run's id, its folder name under ``DIR/runs/``, is readable and depends only on its values:
 ``KEY=VALUE`` for each swept key in sorted key order, then ``seed=S``, joined by ``__``
-(``channel.loss_prob=0.2__formation.d=13.0__seed=3``). Where a value holds characters unfit
+(``channel.loss_prob=0.2__formation.d=13.0__seed=3``; with several missions
+``channel.loss_prob=0.2__mission=harsh__seed=3``). Where a value holds characters unfit
 for a folder name, or the id would pass :data:`MAX_ID_LENGTH`, the offending characters
 become ``-`` and ``~`` plus a hash of the exact id is appended, so ids stay distinct.
 
@@ -27,9 +36,12 @@ import re
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 Scalar = bool | int | float | str
 SEED_KEY = "seed"
+MISSION_KEY = "mission"
+"""The swept key of a sweep of several mission files: its values are the files' stems."""
 MAX_ID_LENGTH = 120
 """Longest run id (a folder name) before it is shortened with a hash [characters]."""
 
@@ -63,8 +75,15 @@ class RunPoint:
 
     @property
     def overrides(self) -> dict:
-        """The swept values as nested mission tables, for ``load_mission(overrides=...)``."""
-        return overrides(dict(self.params))
+        """The swept values as nested mission tables, for ``load_mission(overrides=...)``
+        (without :data:`MISSION_KEY`, which picks the file, not a value in it)."""
+        return overrides({k: v for k, v in self.params if k != MISSION_KEY})
+
+    @property
+    def mission(self) -> str | None:
+        """The stem of the point's mission file in a sweep of several, else None."""
+        value = dict(self.params).get(MISSION_KEY)
+        return None if value is None else str(value)
 
 
 def parse_scalar(text: str) -> Scalar:
@@ -139,6 +158,38 @@ def check_params(params: Sequence[Param]) -> None:
             if b.startswith(a + "."):
                 raise GridError(f"--set {b}: conflicts with --set {a} ({a} would be a value "
                                 "and a table at once)")
+
+
+def check_sets(params: Sequence[Param]) -> None:
+    """The ``--set`` flags of a sweep: :func:`check_params`, and never :data:`MISSION_KEY`
+    (the mission files are the positional arguments)."""
+    for p in params:
+        if p.key == MISSION_KEY:
+            raise GridError(f"--set {p.key}: the missions are the mission files given, "
+                            "not a swept key")
+    check_params(params)
+
+
+def mission_files(paths: Sequence[str | Path]) -> dict[str, Path]:
+    """The mission files of a sweep by their stems (the values of :data:`MISSION_KEY`),
+    in the order given; two files with the same stem are refused."""
+    if not paths:
+        raise GridError("MISSION: give at least one mission file")
+    out: dict[str, Path] = {}
+    for path in map(Path, paths):
+        if path.stem in out:
+            raise GridError(f"MISSION {out[path.stem]} and {path}: both are named "
+                            f"{path.stem!r} in run ids (a sweep of several missions names "
+                            "each by its file name without .toml); rename one")
+        out[path.stem] = path
+    return out
+
+
+def mission_param(paths: Sequence[str | Path]) -> Param | None:
+    """The swept :data:`MISSION_KEY` of a sweep of ``paths``: their stems, or None for one
+    file (see the module docstring)."""
+    files = mission_files(paths)
+    return Param(MISSION_KEY, tuple(files)) if len(files) > 1 else None
 
 
 def overrides(assignment: Mapping[str, Scalar]) -> dict:

@@ -3,7 +3,9 @@
 ``DIR/plot_<metric>_vs_<key>.png`` for every metric of
 :data:`~sitl.campaign.report.MAIN_METRICS` and every swept key whose values are all numbers
 (two or more of them): the mean over the seeds (solid) and the worst (dashed) at each value,
-one colour per combination of the other swept keys. Runs that could not run are left out.
+one colour per combination of the other swept keys (:func:`curves`; in a sweep of several
+missions, one per mission, labelled ``mission = harsh``). Runs that could not run are left
+out.
 matplotlib is imported only here (this module is imported only to draw).
 """
 
@@ -23,11 +25,27 @@ from sitl.campaign.report import MAIN_METRICS, UNITS, RunRecord, mean_and_worst 
 DPI = 110
 LEGEND_INSIDE_MAX = 3
 """Up to this many combinations the legend sits inside the axes, beyond it to the right."""
+Curve = dict[Scalar, list[RunRecord]]
+"""One curve of a plot: the records at each value of the swept key on the x axis."""
 
 
 def plot_file(out: Path, metric: str, key: str) -> Path:
     """Where the plot of ``metric`` against swept ``key`` goes."""
     return out / f"plot_{metric}_vs_{key}.png"
+
+
+def curves(key: str, records: Sequence[RunRecord]) -> dict[str, Curve]:
+    """The curves of the plots against swept ``key``: for each combination of the other
+    swept keys (in grid order), its legend label (``mission = harsh, formation.d = 13.0``,
+    or ``all runs``) and the records that ran at each value of ``key``."""
+    out: dict[str, Curve] = {}
+    for r in records:
+        if not r.metrics:
+            continue
+        label = ", ".join(f"{k} = {format_value(v)}" for k, v in r.point.params
+                          if k != key) or "all runs"
+        out.setdefault(label, {}).setdefault(dict(r.point.params)[key], []).append(r)
+    return out
 
 
 def write_plots(out: Path, params: Sequence[Param], records: Sequence[RunRecord],
@@ -39,18 +57,13 @@ def write_plots(out: Path, params: Sequence[Param], records: Sequence[RunRecord]
         return written
     for p in numeric_params(params):
         xs = sorted(set(p.values))
-        lines: dict[tuple[tuple[str, Scalar], ...], dict[Scalar, list[RunRecord]]] = {}
-        for r in ran:
-            values = dict(r.point.params)
-            others = tuple((k, v) for k, v in r.point.params if k != p.key)
-            lines.setdefault(others, {}).setdefault(values[p.key], []).append(r)
+        lines = curves(p.key, ran)
         for metric in MAIN_METRICS:
             fig, ax = plt.subplots(figsize=(7.0, 4.2))
-            for j, (others, at) in enumerate(lines.items()):
+            for j, (label, at) in enumerate(lines.items()):
                 stats = [mean_and_worst(metric, at.get(x, [])) for x in xs]
                 mean = [s[0] if s else float("nan") for s in stats]
                 worst = [s[1] if s else float("nan") for s in stats]
-                label = ", ".join(f"{k} = {format_value(v)}" for k, v in others) or "all runs"
                 color = f"C{j % 10}"
                 ax.plot(xs, mean, "o-", color=color, label=f"{label}: mean")
                 ax.plot(xs, worst, "s--", color=color, label=f"{label}: worst")

@@ -5,11 +5,18 @@
                          (figures with ``figures``; error.txt instead of metrics for a run
                          that raised)
 
-Before any run: the mission file is loaded as it is (a configuration error there ends the
-campaign), every swept key is checked against the mission's keys, and each run's mission is
-loaded with its values and seed (a configuration error of one run, such as
-``formation.d = -1``, is that run's failure, recorded in ``runs.csv`` with status
-``error``; the others run).
+One mission file, or several: with two or more, the mission is one more swept key,
+``mission``, first in the grid, whose values are the files' stems
+(:func:`sitl.campaign.grid.mission_param`), so ``runs.csv`` has a ``mission`` column,
+``summary.md`` a row per mission and parameter set, and each plot a curve per mission. With
+one file there is no such key: the runs, their ids and every table are those of a sweep of
+that file alone (an older campaign folder resumes).
+
+Before any run: every mission file is loaded as it is (a configuration error there ends the
+campaign), every swept key is checked against the keys of every mission (the error names
+the file when there are several), and each run's mission is loaded with its values and seed
+(a configuration error of one run, such as ``formation.d = -1``, is that run's failure,
+recorded in ``runs.csv`` with status ``error``; the others run).
 
 Resume: a run whose folder ``DIR/runs/<id>/`` holds a readable ``metrics.json`` and a
 ``mission.toml`` equal, table for table, to the run's mission now (and figures if they are
@@ -31,11 +38,21 @@ import time
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from os import PathLike
 from pathlib import Path
 
 from medusa_onboard.common.config import ConfigError
 from sitl.campaign.engines import Engine
-from sitl.campaign.grid import GridError, Param, RunPoint, expand, numeric_params
+from sitl.campaign.grid import (
+    GridError,
+    Param,
+    RunPoint,
+    check_sets,
+    expand,
+    mission_files,
+    mission_param,
+    numeric_params,
+)
 from sitl.campaign.jobs import ERROR_FILE, METRICS_FILE, TRUTH_FILE, Job, Outcome
 from sitl.campaign.report import (
     RUNS_CSV,
@@ -51,21 +68,44 @@ from sitl.mission import LoadedMission, load_mission
 from sitl.results.outputs import MISSION_FILE
 
 RUNS_DIR = "runs"
+PLOT_TITLE_MISSIONS = 3
+"""Up to this many missions a plot's title names them all, beyond it counts them."""
 
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What to run: the mission file, the swept keys and values, ``n_seeds`` seeds
-    (1 .. n_seeds) for each parameter set, and whether run folders get figures."""
+    """What to run: the mission file, or a tuple of them (two or more make the swept key
+    ``mission``, see the module docstring; a tuple of one is that file alone), the swept
+    keys and values, ``n_seeds`` seeds (1 .. n_seeds) for each parameter set, and whether
+    run folders get figures."""
 
-    mission: Path
+    mission: Path | tuple[Path, ...]
     params: tuple[Param, ...] = ()
     n_seeds: int = 1
     figures: bool = False
 
+    @property
+    def missions(self) -> tuple[Path, ...]:
+        """The mission files, in the order given."""
+        if isinstance(self.mission, str | PathLike):
+            return (Path(self.mission),)
+        return tuple(map(Path, self.mission))
+
+    @property
+    def grid(self) -> tuple[Param, ...]:
+        """The swept keys of the grid: ``mission`` first when there are several files,
+        then :attr:`params`."""
+        m = mission_param(self.missions)
+        return self.params if m is None else (m, *self.params)
+
     def points(self) -> list[RunPoint]:
         """Every run, in grid order (:func:`sitl.campaign.grid.expand`)."""
-        return expand(self.params, self.n_seeds)
+        return expand(self.grid, self.n_seeds)
+
+    def mission_of(self, point: RunPoint) -> Path:
+        """The mission file of a run of the grid."""
+        files = mission_files(self.missions)
+        return files[point.mission] if point.mission is not None else self.missions[0]
 
 
 @dataclass
@@ -107,26 +147,76 @@ def _mission_keys(lm: LoadedMission) -> dict:
     return tables
 
 
-def check_keys(lm: LoadedMission, params: Sequence[Param]) -> None:
-    """Every swept key names a value of the mission (not a table, not a typo)."""
+def _walk(tables: dict, key: str, flag: str) -> str | None:
+    """Follow dotted ``key`` through a mission's ``tables`` to a value (GridError, starting
+    with ``flag``, where it does not lead to one); the dotted name of the optional table on
+    the way that the mission does not use (null: its keys cannot be told), else None."""
+    here: object = tables
+    done: list[str] = []
+    for part in key.split("."):
+        if here is None:
+            return ".".join(done)
+        if not isinstance(here, dict):
+            raise GridError(f"{flag} {'.'.join(done)} is a value, not a table")
+        if part not in here:
+            where = ".".join(done) or "the mission"
+            raise GridError(f"{flag} {where} has no key {part!r} (it has "
+                            f"{', '.join(sorted(here))})")
+        here = here[part]
+        done.append(part)
+    if isinstance(here, dict):
+        raise GridError(f"{flag} is a table; set one of its keys ({', '.join(sorted(here))})")
+    return None
+
+
+def check_keys(lm: LoadedMission, params: Sequence[Param],
+               name_file: bool = False) -> dict[str, str]:
+    """Every swept key names a value of the mission (not a table, not a typo); a key under
+    an optional table the mission does not use cannot be told and passes. Returns those
+    keys and the table (``{"path.lawnmower.legs": "path.lawnmower"}``). ``name_file``: the
+    error names the mission file (a sweep of several)."""
     tables = _mission_keys(lm)
+    unused: dict[str, str] = {}
     for p in params:
-        here: object = tables
-        done: list[str] = []
-        for part in p.key.split("."):
-            if here is None:  # an optional table the mission does not use: cannot tell
-                break
-            if not isinstance(here, dict):
-                raise GridError(f"--set {p.key}: {'.'.join(done)} is a value, not a table")
-            if part not in here:
-                where = ".".join(done) or "the mission"
-                raise GridError(f"--set {p.key}: {where} has no key {part!r} (it has "
-                                f"{', '.join(sorted(here))})")
-            here = here[part]
-            done.append(part)
-        if isinstance(here, dict):
-            raise GridError(f"--set {p.key}: is a table; set one of its keys "
-                            f"({', '.join(sorted(here))})")
+        table = _walk(tables, p.key, f"--set {p.key}: {lm.file}:" if name_file
+                      else f"--set {p.key}:")
+        if table is not None:
+            unused[p.key] = table
+    return unused
+
+
+def load_bases(spec: SweepSpec) -> list[LoadedMission]:
+    """Every mission file of ``spec`` loaded as it is, each checked against every swept
+    key (raises ConfigError or GridError, before any run). With several, a key under an
+    optional table that one mission does not use and another does (``path.lawnmower.*``
+    with a mission of ``path.segments``) is refused, naming the file without it."""
+    check_sets(spec.params)
+    mission_files(spec.missions)  # no two with the same stem
+    bases = [load_mission(path) for path in spec.missions]
+    unused = [check_keys(lm, spec.params, name_file=len(bases) > 1) for lm in bases]
+    for p in spec.params:
+        without = [(lm, u[p.key]) for lm, u in zip(bases, unused, strict=True) if p.key in u]
+        if without and len(without) < len(bases):
+            lm, table = without[0]
+            has = next(b for b, u in zip(bases, unused, strict=True) if p.key not in u)
+            raise GridError(f"--set {p.key}: {lm.file}: has no key {p.key} (it does not use "
+                            f"{table}, which {has.file} does)")
+    return bases
+
+
+def titles(spec: SweepSpec, bases: Sequence[LoadedMission]) -> tuple[str, str]:
+    """The campaign's title (each mission's name and file: ``summary.md``, the command's
+    summary line) and its short form for plot titles and the progress bar: the mission's
+    name, or with several files ``missions`` and their stems (the ``mission`` values the
+    legends show), counted beyond :data:`PLOT_TITLE_MISSIONS`."""
+    long = ", ".join(f"{lm.mission.name} ({path})"
+                     for lm, path in zip(bases, spec.missions, strict=True))
+    stems = list(mission_files(spec.missions))
+    if len(stems) == 1:
+        return long, bases[0].mission.name
+    if len(stems) > PLOT_TITLE_MISSIONS:
+        return long, f"{len(stems)} missions"
+    return long, "missions " + ", ".join(stems)
 
 
 # ------------------------------------------------------------------ run folders
@@ -183,7 +273,7 @@ def _plan(spec: SweepSpec, points: Sequence[RunPoint],
     for pt in points:
         rid = pt.run_id
         try:
-            lm = load_mission(spec.mission, seed=pt.seed, overrides=pt.overrides)
+            lm = load_mission(spec.mission_of(pt), seed=pt.seed, overrides=pt.overrides)
         except ConfigError as e:
             records[rid] = RunRecord(pt, STATUS_ERROR, _one_line(f"configuration error: {e}"))
             print(f"medusa-sitl: run {rid}: {records[rid].error}", file=sys.stderr)
@@ -223,29 +313,29 @@ def run_sweep(spec: SweepSpec, out: Path, engine: Engine, progress: bool = True)
     """Run every run of ``spec`` not already done in ``out`` on ``engine``; write the run
     folders as they finish, then ``runs.csv``, ``summary.md`` and the plots.
 
-    Raises :class:`~medusa_onboard.common.config.ConfigError` (the mission file itself),
-    :class:`~sitl.campaign.grid.GridError` (swept keys) and
+    Raises :class:`~medusa_onboard.common.config.ConfigError` (a mission file itself),
+    :class:`~sitl.campaign.grid.GridError` (swept keys, mission files with the same stem) and
     :class:`~sitl.campaign.engines.EngineError` (the engine cannot start), all before any
     run. ``progress``: a bar over the runs on stderr (runs that fail are reported there
     either way).
     """
     t0 = time.perf_counter()
-    base = load_mission(spec.mission)
-    check_keys(base, spec.params)
+    bases = load_bases(spec)
+    grid = spec.grid
     points = spec.points()
-    title = f"{base.mission.name} ({spec.mission})"
+    title, short = titles(spec, bases)
     runs = out / RUNS_DIR
     records, jobs = _plan(spec, points, runs)
     if jobs:
-        _execute(engine, jobs, points, runs, records, f"sweep {base.mission.name}", progress)
+        _execute(engine, jobs, points, runs, records, f"sweep {short}", progress)
     result = SweepResult(spec, out, title, engine.description,
                          [records[pt.run_id] for pt in points], ran=len(jobs))
     out.mkdir(parents=True, exist_ok=True)
-    write_runs_csv(out / RUNS_CSV, spec.params, result.records)
-    write_summary(out / SUMMARY_MD, title, spec.params, spec.n_seeds, result.records)
-    if numeric_params(spec.params):
+    write_runs_csv(out / RUNS_CSV, grid, result.records)
+    write_summary(out / SUMMARY_MD, title, grid, spec.n_seeds, result.records)
+    if numeric_params(grid):
         from sitl.campaign.plots import write_plots  # matplotlib only when there are plots
 
-        result.plots = write_plots(out, spec.params, result.records, base.mission.name)
+        result.plots = write_plots(out, grid, result.records, short)
     result.wall_seconds = time.perf_counter() - t0
     return result

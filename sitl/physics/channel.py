@@ -41,7 +41,14 @@ Losses, per (frame, receiver):
   and the link is bad a fraction ``pi_b = burst_prob L / (1 + burst_prob L)`` of the frames
   (``L = burst_mean_frames``);
 * independent loss with ``loss_prob`` in the good state. The mean loss from these two is
-  ``1 - (1 - loss_prob) (1 - pi_b)`` (:attr:`ChannelConfig.mean_loss`);
+  ``1 - (1 - loss_prob) (1 - pi_b)`` (:attr:`ChannelConfig.mean_loss`). A two-way exchange
+  needs two frames, so without bursts it survives with ``(1 - loss_prob)**2``; papers
+  quote loss per exchange, and ``exchange_loss`` (when given) sets
+  ``loss_prob = 1 - sqrt(1 - exchange_loss)``, so that this share of the exchanges is lost
+  to independent losses (bursts, collisions and half duplex come on top). It takes
+  precedence over any ``loss_prob`` of the same mission (one inherited through
+  ``extends``, or written beside it), so a sweep can set ``channel.exchange_loss`` over a
+  mission whose file has a ``loss_prob``; the channel itself reads only ``loss_prob``;
 * corruption: with ``corrupt_prob`` a frame is delivered with 1 to ``corrupt_max_bits``
   distinct bits flipped; the receiver's CRC must reject it.
 
@@ -62,9 +69,10 @@ import heapq
 import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ModelWrapValidatorHandler, model_validator
 
 from medusa_onboard.common.config import Model
 
@@ -90,6 +98,13 @@ class ChannelConfig(Model):
     outlier_max: float = Field(10.0, ge=0.0, description="largest extra range of an outlier [m]")
     loss_prob: float = Field(
         0.0, ge=0.0, le=1.0, description="independent loss probability per frame per receiver"
+        " (replaced when exchange_loss is given)"
+    )
+    exchange_loss: float | None = Field(
+        None, ge=0.0, lt=1.0,
+        description="independent loss probability per two-way exchange (two frames); when "
+        "given it sets loss_prob = 1 - sqrt(1 - exchange_loss), over any loss_prob of the "
+        "mission (also one inherited from an extended file)",
     )
     burst_prob: float = Field(
         0.0, ge=0.0, le=1.0, description="per-frame probability that a link enters a burst"
@@ -104,6 +119,18 @@ class ChannelConfig(Model):
         3, ge=1, le=64, description="a corrupted frame has 1..corrupt_max_bits bits flipped"
     )
     max_range: float = Field(500.0, gt=0.0, description="nothing is heard beyond this [m]")
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _exchange_loss_sets_loss_prob(
+        cls, data: Any, handler: ModelWrapValidatorHandler[ChannelConfig]
+    ) -> ChannelConfig:
+        """Validate; with ``exchange_loss`` given, validate again with the per-frame
+        ``loss_prob`` it implies in place of the one given (the model is frozen)."""
+        cfg = handler(data)
+        if cfg.exchange_loss is None or not isinstance(data, Mapping):
+            return cfg
+        return handler({**data, "loss_prob": frame_loss(cfg.exchange_loss)})
 
     @model_validator(mode="after")
     def _check_outlier_bounds(self) -> ChannelConfig:
@@ -124,6 +151,12 @@ class ChannelConfig(Model):
         """Mean loss per frame per receiver from bursts and independent losses (excludes
         collisions, half duplex and range): ``1 - (1 - loss_prob) (1 - burst_loss)``."""
         return 1.0 - (1.0 - self.loss_prob) * (1.0 - self.burst_loss)
+
+
+def frame_loss(exchange_loss: float) -> float:
+    """The independent loss per frame per receiver that loses ``exchange_loss`` of the
+    two-way exchanges (two frames each, both needed): ``1 - sqrt(1 - exchange_loss)``."""
+    return 1.0 - math.sqrt(1.0 - exchange_loss)
 
 
 @dataclass(frozen=True, slots=True)
