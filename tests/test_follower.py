@@ -583,3 +583,36 @@ def test_formation_heading_path_falls_back_to_the_filter_when_headings_do_not_ma
     sh.run_until(4.0 * SLOT * 2)
     assert f.progress is not None and not f.progress.synced
     assert f._psi_f_and_rate(17.0)[0] == pytest.approx(f.heading_filter.estimate(17.0)[0])
+
+
+# --- current feed-forward ------------------------------------------------------------------------
+
+
+def test_current_feedforward_needs_the_joint_estimator() -> None:
+    with pytest.raises(ValueError, match="current_feedforward"):
+        FollowerConfig(current_feedforward=True)
+
+
+def test_current_feedforward_crabs_against_the_bias_turned_to_ned_and_low_passed() -> None:
+    """A bias of 0.1 m/s to starboard of a formation heading north is a current toward
+    east: the crab is -asin(0.1 / v_f). The current is kept in NED: heading east, the same
+    current runs along the formation and asks for no crab; a new bias reaches the
+    low-passed current with the time constant."""
+    sh = Shell.of(estimator="joint", speed_prior=0.5, current_feedforward=True,
+                  current_time_constant=100.0)
+    f = sh.follower
+    sh.run_until(0.0)
+    sh.answer(sh.pings[0], D, 0.0)
+    sh.run_until(1.0)
+    joint = f.joint
+    assert joint is not None and joint.ready
+    head = joint._hist[-1]
+    head.x[2:, 0] = (0.0, 0.1)  # b: 0.1 m/s to starboard
+    t = head.t
+    f.current_ned = None  # the ticks so far low-passed a zero bias: start afresh
+    assert f._crab(0.1, t, 0.0) == pytest.approx(-math.asin(0.1 / 0.5))
+    assert f.current_ned == pytest.approx((0.0, 0.1))
+    assert f._crab(0.0, t, 0.5 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    head.x[2:, 0] = (0.0, 0.0)  # the bias now says no current: 1 s of 100 s
+    f._crab(1.0, t, 0.0)
+    assert f.current_ned == pytest.approx((0.0, 0.1 * (1.0 - 0.01)))

@@ -48,10 +48,11 @@ def true_range(q: tuple[float, float], leader: int) -> float:
 
 
 def test_one_predict_step_by_hand() -> None:
-    """qx' = u cos(psi - psi_f) - v_f + omega qy + bx, qy' = u sin(psi - psi_f) - omega qx + by:
-    one 0.1 s step from a given state with u = 0.55 m/s, psi - psi_f = 0.1 rad, omega =
-    0.02 rad/s. Exact ZOH values by hand (rotation E, its integral W) and, to O(dt^2), the
-    Euler step of the equations; P' = F P F' + Q."""
+    """qx' = u cos(psi - psi_f) - v_f + omega qy + bx, qy' = u sin(psi - psi_f) - omega qx + by,
+    b' = omega (by, -bx): one 0.1 s step from a given state with u = 0.55 m/s, psi - psi_f =
+    0.1 rad, omega = 0.02 rad/s. Exact ZOH values by hand (rotation E, its integral W; b
+    turns with E, its integral is dt E b) and, to O(dt^2), the Euler step of the equations;
+    P' = F P F' + Q."""
     f = make()
     inp = JointInputs(surge=0.55, heading=1.1, psi_f=1.0, omega=0.02)
     f.start(0.0, inp)
@@ -71,7 +72,13 @@ def test_one_predict_step_by_hand() -> None:
     # the covariance: prior diag(25, 25, 0.01, 0.01) through F, plus Q
     F, G = transition(inp, VF, dt)
     np.testing.assert_allclose(F[:2, :2], e, atol=1e-15)
-    np.testing.assert_allclose(F[:2, 2:], wi, atol=1e-15)
+    np.testing.assert_allclose(F[:2, 2:], dt * e, atol=1e-15)
+    np.testing.assert_allclose(F[2:, 2:], e, atol=1e-15)
+    np.testing.assert_array_equal(F[2:, :2], 0.0)
+    # a bias of 0.1 m/s to starboard, by the equations (Euler) over the step
+    b0 = np.array([0.0, 0.1])
+    np.testing.assert_allclose(F[2:, 2:] @ b0, b0 + dt * w * np.array([b0[1], -b0[0]]),
+                               atol=1e-6)
     np.testing.assert_allclose(G[:2, 0], wi @ np.array([gx, gy]), atol=1e-15)
     P0 = np.diag([25.0, 25.0, 0.01, 0.01])
     qp, qb, qw = 0.05**2, 0.01**2, 5e-5

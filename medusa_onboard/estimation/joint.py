@@ -21,10 +21,13 @@ headings) and the planned formation speed ``v_f`` [m/s]:
 
     qx' = u cos(psi - psi_f) - v_f + omega qy + bx
     qy' = u sin(psi - psi_f) - omega qx + by
-    b'  = white noise
+    bx' = omega by + white noise
+    by' = -omega bx + white noise
 
 (the midpoint moves at ``v_f`` along ``psi_f``; the frame turns at ``omega``, so a fixed
-NED point drifts by ``(omega qy, -omega qx)`` in it). The model is linear in the state;
+NED point drifts by ``(omega qy, -omega qx)`` in it, and a velocity fixed in NED, the
+water current, turns the same way: through a turn the bias keeps pointing where the
+current goes, so it need not be learnt again on every leg). The model is linear in the state;
 inputs are held over each step (zero-order hold) and the step is integrated exactly
 (:func:`transition`). Process noise: white velocity on ``q`` [m^2/s] and white
 acceleration on ``b`` [m^2/s^3], the frame's rotation over one step (|omega dt| < 1e-3)
@@ -178,7 +181,8 @@ def transition(inputs: JointInputs, v_f: float, dt: float) -> tuple[np.ndarray, 
 
     Returns ``F`` (4x4) and the input increment ``G`` (4x1): ``x(t + dt) = F x(t) + G``.
     With ``E(s) = [[cos ws, sin ws], [-sin ws, cos ws]]`` (w = omega) and ``W = int_0^dt E``:
-    ``F = [[E(dt), W], [0, I]]``, ``G = [W g; 0]``, ``g = (u cos(psi - psi_f) - v_f,
+    ``F = [[E(dt), dt E(dt)], [0, E(dt)]]`` (q and b turn alike, so b(s) = E(s) b and its
+    integral is s E(s) b), ``G = [W g; 0]``, ``g = (u cos(psi - psi_f) - v_f,
     u sin(psi - psi_f))``. For omega = 0: ``F = [[I, dt I], [0, I]]``, ``G = [dt g; 0]``.
     """
     a = inputs.omega * dt
@@ -189,10 +193,10 @@ def transition(inputs: JointInputs, v_f: float, dt: float) -> tuple[np.ndarray, 
     gx = inputs.surge * math.cos(rel) - v_f
     gy = inputs.surge * math.sin(rel)
     F = np.array([
-        [c, s, w_diag, w_off],
-        [-s, c, -w_off, w_diag],
-        [0.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
+        [c, s, dt * c, dt * s],
+        [-s, c, -dt * s, dt * c],
+        [0.0, 0.0, c, s],
+        [0.0, 0.0, -s, c],
     ])
     G = np.array([[w_diag * gx + w_off * gy], [-w_off * gx + w_diag * gy], [0.0], [0.0]])
     return F, G

@@ -82,6 +82,21 @@ class FollowerConfig(Model):
         "on the piggybacked headings (the paper), 'path' = the formation's progress along "
         "the planned centre path, corrected by them",
     )
+    current_feedforward: bool = Field(
+        False,
+        description="steer the formation heading plus the crab angle -asin(b_y / v_f) that "
+        "cancels the cross-formation velocity bias b_y of the joint estimator (water "
+        "current), instead of leaving it to a standing delta error (needs estimator "
+        "'joint')",
+    )
+    current_time_constant: float = Field(
+        120.0, gt=0,
+        description="the current feed-forward uses the bias low-passed in NED with this "
+        "time constant [s] (a steady current; the estimator's noise averaged out)",
+    )
+    max_crab_deg: float = Field(
+        30.0, gt=0, lt=90, description="limit of the current feed-forward's crab angle [deg]"
+    )
     latency_compensation: bool = False
     speed_prior: float | None = Field(
         None, gt=0, description="planned formation speed [m/s], set from the mission plan"
@@ -115,6 +130,8 @@ class FollowerConfig(Model):
                                  "speed; a mission plan sets it)")
             if len(self.ranging.leaders) < 2:
                 raise ValueError("estimator 'joint' needs two leaders")
+        if self.current_feedforward and self.estimator != "joint":
+            raise ValueError("current_feedforward needs estimator 'joint' (its velocity bias)")
         if self.formation_heading == "path":
             if self.heading_source != "piggyback":
                 raise ValueError("formation_heading 'path' needs heading_source 'piggyback'")
@@ -157,6 +174,7 @@ class Follower:
         self._t_tick: float | None = None
         self.last_range: RangeMeasurement | None = None
         self.psi_f_hat = math.nan
+        self.current_ned: tuple[float, float] | None = None  # current feed-forward [m/s]
         self.out_of_order = 0
         self._events: list[RangeEvent] = []
 
@@ -264,14 +282,39 @@ class Follower:
             self.inner.reset()  # wait for the first ranges: thrusters off
             return out
         stale = any(self._stale(t, i) for i in self.cfg.ranging.leaders[:2])
+        course = psi_f + self._crab(dt, t, psi_f)
         if stale:
-            v_ref, psi_ref = self.formation.coast(t, psi_f, self._psi_f_rate(t))
+            v_ref, psi_ref = self.formation.coast(t, course, self._psi_f_rate(t))
         else:
-            v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], psi_f, self._psi_f_rate(t))
+            v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], course,
+                                                 self._psi_f_rate(t))
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, v_ref, psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
         return out
+
+    def _crab(self, dt: float, t: float, psi_f: float) -> float:
+        """Heading offset [rad] that cancels the water current across the formation
+        (``current_feedforward``; else 0): the joint estimator's velocity bias turned to
+        NED and low-passed (``current_time_constant``) as the current ``c``, then
+        ``-asin(c_lateral / v_f)`` with ``c_lateral`` its component to starboard of
+        ``psi_f`` [rad], at most ``max_crab_deg``."""
+        cfg = self.cfg
+        if not cfg.current_feedforward or self.joint is None or not self.joint.ready:
+            return 0.0
+        assert cfg.speed_prior is not None  # the config's validator (joint)
+        bx, by = (float(v) for v in self.joint.state(t)[2:4])
+        c, s = math.cos(psi_f), math.sin(psi_f)
+        north, east = c * bx - s * by, s * bx + c * by
+        if self.current_ned is None:
+            self.current_ned = (north, east)
+        else:
+            a = min(1.0, dt / cfg.current_time_constant)
+            n0, e0 = self.current_ned
+            self.current_ned = (n0 + a * (north - n0), e0 + a * (east - e0))
+        lateral = -s * self.current_ned[0] + c * self.current_ned[1]
+        lim = math.sin(cfg.max_crab_deg * DEG)
+        return -math.asin(max(-lim, min(lim, lateral / cfg.speed_prior)))
 
     def _psi_f_rate(self, t: float) -> float:
         """Formation turn rate [rad/s] from the heading filter (0 for the range-only source)."""
