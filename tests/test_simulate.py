@@ -78,7 +78,7 @@ def test_cli_writes_every_output_and_exit_code_follows_the_criteria(short_missio
         assert (out / f).stat().st_size > 0, f
     m = json.loads((out / "metrics.json").read_text())
     for k in ("eps_rms", "eps_max", "delta_rms", "delta_p95", "delta_max", "converged",
-              "following", "ranges_requested", "ranges_ok", "outliers_rejected", "sim_seconds",
+              "following", "ranges_requested", "ranges_ok", "ranges_rejected", "sim_seconds",
               "wall_seconds", "real_time_factor"):
         assert k in m
     assert m["seed"] == 2 and m["passed"] is True

@@ -91,7 +91,7 @@ def role_report(core: Core) -> dict[str, Any]:
         rs = core.ranging.stats
         return {"ranging": {"requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
                             "stale": rs.stale, "invalid": rs.invalid,
-                            "outliers_rejected": rejected_ranges(core),
+                            "ranges_rejected": rejected_ranges(core),
                             "out_of_order": core.out_of_order}}
     return {"leader": {"pings_answered": core.responder.pings_answered,
                        "pings_ignored": core.responder.pings_ignored,

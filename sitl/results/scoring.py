@@ -111,7 +111,7 @@ def score(res: RunResult, lm: LoadedMission, wall: float, **counters: float) -> 
     sim_s = float(res.truth["t"][-1])
     out.update(
         ranges_ok=len(r),
-        outliers_rejected=int(np.sum(r["accepted"] == 0)),
+        ranges_rejected=int(np.sum(r["accepted"] == 0)),  # by the outlier filter or gate
         range_latency_mean=float(np.mean(r["t"] - r["t_mid"])) if len(r) else math.nan,
         range_error_rms=float(np.sqrt(np.mean((r["range"] - r["true_range"]) ** 2)))
         if len(r) else math.nan,
