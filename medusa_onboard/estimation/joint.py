@@ -110,7 +110,7 @@ class JointConfig(Model):
         1.2, ge=0, description="a long range is rejected only beyond this excess too [m]"
     )
     gate_max_excess: float = Field(
-        3.0, gt=0,
+        2.5, gt=0,
         description="a range longer than predicted by more than this is rejected whatever "
         "S (the gate does not open with the covariance after losses) [m]",
     )
