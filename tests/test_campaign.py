@@ -206,8 +206,8 @@ def test_a_second_invocation_redoes_only_what_is_missing(pool_sweep, short_missi
     assert read_runs_csv(out / "runs.csv") == read_runs_csv(pool_sweep[0] / "runs.csv")
 
 
-def test_a_run_folder_alone_reproduces_the_run(pool_sweep, tmp_path):
-    src = pool_sweep[0] / "runs" / IDS[5]
+def assert_reproduces_alone(src, tmp_path) -> None:
+    """The run folder ``src``'s mission.toml, copied alone, repeats its truth and ranges."""
     alone = tmp_path / "alone" / "mission.toml"
     alone.parent.mkdir()
     shutil.copy(src / "mission.toml", alone)
@@ -215,6 +215,10 @@ def test_a_run_folder_alone_reproduces_the_run(pool_sweep, tmp_path):
     assert main(["simulate", str(alone), "--out", str(again), "--no-figures", "--quiet"]) == 0
     assert (again / "truth.csv").read_bytes() == (src / "truth.csv").read_bytes()
     assert (again / "ranges.csv").read_bytes() == (src / "ranges.csv").read_bytes()
+
+
+def test_a_run_folder_alone_reproduces_the_run(pool_sweep, tmp_path):
+    assert_reproduces_alone(pool_sweep[0] / "runs" / IDS[5], tmp_path)
 
 
 def test_the_same_sweep_on_a_dask_cluster_gives_the_same_runs(pool_sweep, short_mission,
@@ -361,14 +365,8 @@ def test_each_plot_of_two_missions_has_one_curve_per_mission(mission_sweep, two_
 
 
 def test_a_run_of_a_two_mission_sweep_reproduces_alone(mission_sweep, tmp_path):
-    src = mission_sweep[0] / "runs" / MISSION_IDS[-1]  # rough, exchange_loss 0.3, seed 2
-    alone = tmp_path / "alone" / "mission.toml"
-    alone.parent.mkdir()
-    shutil.copy(src / "mission.toml", alone)
-    again = tmp_path / "again"
-    assert main(["simulate", str(alone), "--out", str(again), "--no-figures", "--quiet"]) == 0
-    assert (again / "truth.csv").read_bytes() == (src / "truth.csv").read_bytes()
-    assert (again / "ranges.csv").read_bytes() == (src / "ranges.csv").read_bytes()
+    # rough, exchange_loss 0.3, seed 2
+    assert_reproduces_alone(mission_sweep[0] / "runs" / MISSION_IDS[-1], tmp_path)
 
 
 def test_two_mission_files_with_the_same_stem_are_refused(two_missions, mission_file,

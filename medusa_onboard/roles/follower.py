@@ -121,23 +121,20 @@ class FollowerConfig(Model):
     inner_loops: InnerLoopGains = InnerLoopGains()
 
     @model_validator(mode="after")
-    def _joint_needs(self) -> FollowerConfig:
-        if self.estimator == "joint":
+    def _switch_needs(self) -> FollowerConfig:
+        for name, on in (("estimator 'joint'", self.estimator == "joint"),
+                         ("formation_heading 'path'", self.formation_heading == "path")):
+            if not on:
+                continue
             if self.heading_source != "piggyback":
-                raise ValueError("estimator 'joint' needs heading_source 'piggyback'")
+                raise ValueError(f"{name} needs heading_source 'piggyback'")
             if self.speed_prior is None:
-                raise ValueError("estimator 'joint' needs speed_prior (the planned formation "
-                                 "speed; a mission plan sets it)")
-            if len(self.ranging.leaders) < 2:
-                raise ValueError("estimator 'joint' needs two leaders")
+                raise ValueError(f"{name} needs speed_prior (the planned formation speed; a "
+                                 "mission plan sets it)")
+        if self.estimator == "joint" and len(self.ranging.leaders) < 2:
+            raise ValueError("estimator 'joint' needs two leaders")
         if self.current_feedforward and self.estimator != "joint":
             raise ValueError("current_feedforward needs estimator 'joint' (its velocity bias)")
-        if self.formation_heading == "path":
-            if self.heading_source != "piggyback":
-                raise ValueError("formation_heading 'path' needs heading_source 'piggyback'")
-            if self.speed_prior is None:
-                raise ValueError("formation_heading 'path' needs speed_prior (the planned "
-                                 "formation speed; a mission plan sets it)")
         return self
 
 
