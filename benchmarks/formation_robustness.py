@@ -37,7 +37,6 @@ import argparse
 import hashlib
 import json
 import math
-import multiprocessing
 import os
 import platform
 import sys
@@ -52,9 +51,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sitl.campaign.engines import Engine, InProcess  # noqa: E402
+from sitl.campaign.engines import Engine, InProcess, outcome_of, pool_context  # noqa: E402
 from sitl.campaign.grid import Param  # noqa: E402
-from sitl.campaign.jobs import Job, Outcome, failed, run_job  # noqa: E402
+from sitl.campaign.jobs import Job, Outcome, run_job  # noqa: E402
 from sitl.campaign.sweep import SweepSpec, run_sweep  # noqa: E402
 from sitl.mission import load_mission  # noqa: E402
 
@@ -121,16 +120,6 @@ def at_speed(mission: str, v: float) -> dict[str, float]:
 
 
 # ------------------------------------------------------------------ running the cases
-def _pool_context() -> multiprocessing.context.BaseContext:
-    """As :class:`~sitl.campaign.engines.LocalPool`: workers forked from a fork server that
-    imported the simulator once, else spawned."""
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["sitl.campaign.jobs"])
-        return ctx
-    return multiprocessing.get_context("spawn")
-
-
 class SharedPool:
     """An engine for many campaigns at once: one pool of ``workers`` processes for the
     whole script, fed by the campaigns running side by side in threads (a case has only
@@ -138,7 +127,7 @@ class SharedPool:
 
     def __init__(self, workers: int) -> None:
         self.description = f"{workers} local worker processes, shared by the cases"
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
 
     def __enter__(self) -> SharedPool:  # each campaign's with block: the pool outlives it
         return self
@@ -149,10 +138,7 @@ class SharedPool:
     def run(self, jobs: Sequence[Job]) -> Iterator[Outcome]:
         futures: dict[Future[Outcome], Job] = {self.pool.submit(run_job, j): j for j in jobs}
         for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except Exception as e:  # a lost worker, a cancelled run: that run's failure
-                yield failed(futures[fut].run_id, e)
+            yield outcome_of(fut, futures[fut])  # a lost worker: that run's failure
 
 
 @dataclass

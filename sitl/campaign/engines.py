@@ -55,7 +55,7 @@ class _NoResources:
         return None
 
 
-def _outcome(fut: Any, job: Job) -> Outcome:
+def outcome_of(fut: Any, job: Job) -> Outcome:
     """A finished future's outcome; the engine's own failure becomes the run's."""
     try:
         return fut.result()
@@ -73,7 +73,7 @@ class InProcess(_NoResources):
             yield run_job(job)
 
 
-def _pool_context() -> multiprocessing.context.BaseContext:
+def pool_context() -> multiprocessing.context.BaseContext:
     """A fork server where there is one (workers forked from a process that imported the
     simulator once, never from this possibly threaded one), else spawn."""
     if "forkserver" in multiprocessing.get_all_start_methods():
@@ -96,11 +96,11 @@ class LocalPool(_NoResources):
         if not jobs:
             return
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)),
-                                   mp_context=_pool_context())
+                                   mp_context=pool_context())
         try:
             futures: dict[Future[Outcome], Job] = {pool.submit(run_job, j): j for j in jobs}
             for fut in as_completed(futures):
-                yield _outcome(fut, futures[fut])
+                yield outcome_of(fut, futures[fut])
         except BaseException:  # interrupted, or the consumer stopped early
             pool.shutdown(wait=False, cancel_futures=True)
             raise
@@ -145,7 +145,7 @@ class DaskCluster:
                                        pure=False): j for j in jobs}
         try:
             for fut in completed(list(futures), loop=self._client.loop):
-                out = _outcome(fut, futures[fut])
+                out = outcome_of(fut, futures[fut])
                 fut.release()
                 yield out
         except BaseException:
