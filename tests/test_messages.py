@@ -153,6 +153,28 @@ def test_frame_sizes() -> None:
     assert len(c.encode(RangeReply(2, 1, 5, 0.0))) == 14  # north: trailing zero truncated
 
 
+def test_ping_status_and_reply_crab_round_trip_and_match_pymavlink() -> None:
+    """The follower's mode (ping status) and the leader's crab (reply, signed 0.25 deg
+    steps) are MAVLink 2 extension fields: a ping with a status is 15 bytes, a reply with a
+    crab 16, pymavlink packs them the same, and 0 costs no byte."""
+    follower, leader = AcousticCodec(1, [2]), AcousticCodec(2, [1])
+    ping = follower.encode(RangePing(1, 2, 9, status=5))
+    assert len(ping) == 15
+    assert ping == m.MAVLink_medusa_range_ping_message(2, 9, 5).pack(_pymavlink(1))
+    assert leader.decode(ping) == [RangePing(1, 2, 9, 5)]
+    for crab_deg, steps in ((-3.1, -12), (0.13, 1), (40.0, 127), (-40.0, -127)):
+        frame = leader.encode(RangeReply(2, 1, 9, 1.0, crab=math.radians(crab_deg)))
+        assert len(frame) == 16
+        mav = _pymavlink(2, seq=frame[4])
+        assert frame == m.MAVLink_medusa_range_reply_message(1, 9, heading_to_byte(1.0),
+                                                             steps).pack(mav)
+        (got,) = follower.decode(frame)
+        assert got.crab == pytest.approx(steps * mm.CRAB_STEP)
+    assert len(leader.encode(RangeReply(2, 1, 9, 1.0, crab=math.nan))) == 15
+    with pytest.raises(ValueError):
+        follower.encode(RangePing(1, 2, 0, status=16))
+
+
 def test_packet_sequence_increments_and_wraps() -> None:
     c = AcousticCodec(1, [2])
     seqs = [c.encode(RangePing(1, 2, 0))[4] for _ in range(258)]

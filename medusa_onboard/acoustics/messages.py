@@ -4,7 +4,8 @@ The acoustic link carries two messages of the ``medusa`` dialect (``dialect/medu
 ``MEDUSA_RANGE_PING`` (follower -> one leader) and ``MEDUSA_RANGE_REPLY`` (leader -> pinger,
 with the leader's heading in one byte). The application sees them as the frozen dataclasses
 :class:`RangePing` and :class:`RangeReply`; :class:`AcousticCodec` turns them into unsigned
-MAVLink 2 frames (14 and at most 15 bytes) and parses received modem *packets*.
+MAVLink 2 frames (14 or 15 bytes, the reply 16 with a crab angle) and parses received
+modem *packets*.
 
 Parsing is packet-oriented. A modem hands over one packet at a time; each packet is parsed
 on its own, from a fresh state, so garbage costs only the packet it arrived in (a
@@ -42,6 +43,9 @@ except ImportError:  # pragma: no cover - exercised only where fastcrc is missin
 
 HEADING_STEP = 2.0 * math.pi / 256.0
 """Resolution of the heading byte: 360/256 deg = 1.40625 deg, in radians."""
+
+CRAB_STEP = 0.25 * math.pi / 180.0
+"""Resolution of the reply's crab byte (signed): 0.25 deg, in radians; +-127 steps."""
 
 _STX = 0xFD  # MAVLink 2 start-of-frame marker
 _HEADER_LEN = 10  # STX, len, incompat, compat, seq, sysid, compid, msgid (3 bytes LE)
@@ -99,6 +103,14 @@ def heading_to_byte(psi: float) -> int:
     return math.floor(psi / HEADING_STEP + 0.5) % 256
 
 
+def crab_to_byte(crab: float) -> int:
+    """Crab angle [rad] -> signed byte: nearest 0.25 deg step, saturated at +-127 steps
+    (+-31.75 deg); a non-finite angle is sent as 0."""
+    if not math.isfinite(crab):
+        return 0
+    return max(-127, min(127, math.floor(crab / CRAB_STEP + 0.5)))
+
+
 def byte_to_heading(b: int) -> float:
     """Heading byte 0..255 -> heading in rad, NED, wrapped to [-pi, pi) (128 -> -pi)."""
     if not 0 <= b <= 255:
@@ -111,12 +123,15 @@ class RangePing:
     """Two-way ranging request from node ``src`` to node ``target`` (MAVLink system ids).
 
     ``seq`` (0..255) is the ranging sequence number, echoed by the reply; it is independent
-    of the MAVLink packet sequence of the frame that carries the message.
+    of the MAVLink packet sequence of the frame that carries the message. ``status`` (0..15)
+    is the pinger's mode (MEDUSA_FOLLOWER_MODE; 0 = not reported): the submerged
+    follower's mode reaches the surface on its pings, at no extra transmission.
     """
 
     src: int
     target: int
     seq: int
+    status: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,13 +139,16 @@ class RangeReply:
     """Answer of ``src`` to the ping ``seq`` of ``target``, with ``src``'s heading.
 
     ``heading`` is in rad (NED, 0 = north, clockwise), as decoded from the 1-byte field:
-    within half a step (0.703 deg) of the sender's heading, wrapped to [-pi, pi).
+    within half a step (0.703 deg) of the sender's heading, wrapped to [-pi, pi). ``crab``
+    [rad] is the sender's crab angle (heading minus path tangent, low-passed; + =
+    clockwise), in 0.25 deg steps within +-31.75 deg; 0 when the sender does not send it.
     """
 
     src: int
     target: int
     seq: int
     heading: float
+    crab: float = 0.0
 
 
 AcousticMessage = RangePing | RangeReply
@@ -185,9 +203,10 @@ def _load_dialect() -> None:
     _REPLY = dialect.MAVLink_medusa_range_reply_message
     PING_MSGID = _PING.id
     REPLY_MSGID = _REPLY.id
-    _PING_IDX = tuple(_PING.ordered_fieldnames.index(n) for n in ("target_system", "seq"))
+    _PING_IDX = tuple(_PING.ordered_fieldnames.index(n)
+                      for n in ("target_system", "seq", "status"))
     _REPLY_IDX = tuple(_REPLY.ordered_fieldnames.index(n)
-                       for n in ("target_system", "seq", "heading"))
+                       for n in ("target_system", "seq", "heading", "crab"))
     _PING_SIZE = _PING.unpacker.size
     _REPLY_SIZE = _REPLY.unpacker.size
     _CRC_EXTRA = {mid: bytes((cls.crc_extra,)) for mid, cls in dialect.mavlink_map.items()}
@@ -228,7 +247,8 @@ class AcousticCodec:
 
     # ------------------------------------------------------------------ encoding
     def encode(self, msg: RangePing | RangeReply) -> bytes:
-        """One unsigned MAVLink 2 frame for ``msg`` (14 bytes for a ping, at most 15 for a reply).
+        """One unsigned MAVLink 2 frame for ``msg`` (at most 15 bytes for a ping, 16 for a
+        reply; zero trailing fields cost nothing: 14 and 15 without status and crab).
 
         ``msg.src`` must be our sysid. Each call uses the next MAVLink packet sequence number
         (0, 1, ... 255, 0, ...). Raises ValueError for out-of-range fields.
@@ -237,17 +257,21 @@ class AcousticCodec:
             raise ValueError(f"message src {msg.src} is not this codec's sysid {self.sysid}")
         if type(msg) is RangePing:
             cls, size, idx = _PING, _PING_SIZE, _PING_IDX
-            values = [msg.target, msg.seq]
+            if not 0 <= msg.status <= 15:
+                raise ValueError(f"RangePing status out of 0..15: {msg.status!r}")
+            values = [msg.target, msg.seq, msg.status]
         elif type(msg) is RangeReply:
             cls, size, idx = _REPLY, _REPLY_SIZE, _REPLY_IDX
             values = [msg.target, msg.seq, heading_to_byte(msg.heading)]
         else:
             raise TypeError(f"cannot encode {type(msg).__name__}")
         ordered = [0] * size
-        for i, v in zip(idx, values, strict=True):
+        for i, v in zip(idx, values, strict=False):
             if not 0 <= v <= 255:
                 raise ValueError(f"{type(msg).__name__} field out of 0..255: {v!r}")
             ordered[i] = v
+        if cls is _REPLY:
+            ordered[idx[3]] = crab_to_byte(msg.crab)
         payload = cls.unpacker.pack(*ordered)
         plen = len(payload)
         while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 trailing-zero truncation
@@ -338,10 +362,11 @@ class AcousticCodec:
             payload += bytes(size - len(payload))
         v = cls.unpacker.unpack_from(payload)
         if cls is _PING:
-            out.append(RangePing(src, v[_PING_IDX[0]], v[_PING_IDX[1]]))
+            a, b, c = _PING_IDX
+            out.append(RangePing(src, v[a], v[b], v[c] & 0x0F))
         else:
-            a, b, c = _REPLY_IDX
-            out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c])))
+            a, b, c, e = _REPLY_IDX
+            out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c]), v[e] * CRAB_STEP))
         st.frames_ok += 1
 
     def _account_gap(self, buf: bytes, start: int, stop: int) -> None:

@@ -358,6 +358,44 @@ class Enum(Dict[int, EnumEntry]):
 
 enums: Dict[str, Enum] = {}
 
+# MEDUSA_FOLLOWER_MODE
+enums["MEDUSA_FOLLOWER_MODE"] = Enum()
+enums["MEDUSA_FOLLOWER_MODE"].bitmask = False
+MEDUSA_FOLLOWER_MODE_UNKNOWN = 0
+enums["MEDUSA_FOLLOWER_MODE"][0] = EnumEntry("MEDUSA_FOLLOWER_MODE_UNKNOWN", """Not reported (a ping without the status field).""")
+MEDUSA_FOLLOWER_MODE_WAITING = 1
+enums["MEDUSA_FOLLOWER_MODE"][1] = EnumEntry("MEDUSA_FOLLOWER_MODE_WAITING", """No range used yet; thrusters off.""")
+MEDUSA_FOLLOWER_MODE_ACQUIRING = 2
+enums["MEDUSA_FOLLOWER_MODE"][2] = EnumEntry("MEDUSA_FOLLOWER_MODE_ACQUIRING", """Ranges coming, not yet in formation; formation law running.""")
+MEDUSA_FOLLOWER_MODE_IN_FORMATION = 3
+enums["MEDUSA_FOLLOWER_MODE"][3] = EnumEntry("MEDUSA_FOLLOWER_MODE_IN_FORMATION", """Estimated errors within tolerance, both leaders heard.""")
+MEDUSA_FOLLOWER_MODE_DEGRADED = 4
+enums["MEDUSA_FOLLOWER_MODE"][4] = EnumEntry("MEDUSA_FOLLOWER_MODE_DEGRADED", """One leader's ranges stale: formation kept on what remains, slower.""")
+MEDUSA_FOLLOWER_MODE_LOST = 5
+enums["MEDUSA_FOLLOWER_MODE"][5] = EnumEntry("MEDUSA_FOLLOWER_MODE_LOST", """Both leaders stale or the estimate inconsistent: stopped, or holding heading at a safe speed.""")
+MEDUSA_FOLLOWER_MODE_RECOVERING = 6
+enums["MEDUSA_FOLLOWER_MODE"][6] = EnumEntry("MEDUSA_FOLLOWER_MODE_RECOVERING", """Ranges back after lost or degraded, not yet in formation.""")
+MEDUSA_FOLLOWER_MODE_ABORT = 7
+enums["MEDUSA_FOLLOWER_MODE"][7] = EnumEntry("MEDUSA_FOLLOWER_MODE_ABORT", """Stopped for good (surface).""")
+MEDUSA_FOLLOWER_MODE_ENUM_END = 8
+enums["MEDUSA_FOLLOWER_MODE"][8] = EnumEntry("MEDUSA_FOLLOWER_MODE_ENUM_END", """""")
+
+# MEDUSA_LEADER_MODE
+enums["MEDUSA_LEADER_MODE"] = Enum()
+enums["MEDUSA_LEADER_MODE"].bitmask = False
+MEDUSA_LEADER_MODE_UNKNOWN = 0
+enums["MEDUSA_LEADER_MODE"][0] = EnumEntry("MEDUSA_LEADER_MODE_UNKNOWN", """Not reported.""")
+MEDUSA_LEADER_MODE_WAITING = 1
+enums["MEDUSA_LEADER_MODE"][1] = EnumEntry("MEDUSA_LEADER_MODE_WAITING", """No position fix yet; thrusters off.""")
+MEDUSA_LEADER_MODE_FOLLOWING = 2
+enums["MEDUSA_LEADER_MODE"][2] = EnumEntry("MEDUSA_LEADER_MODE_FOLLOWING", """Coordinated path following.""")
+MEDUSA_LEADER_MODE_PAUSED = 3
+enums["MEDUSA_LEADER_MODE"][3] = EnumEntry("MEDUSA_LEADER_MODE_PAUSED", """Holding on the path while the follower is lost.""")
+MEDUSA_LEADER_MODE_DONE = 4
+enums["MEDUSA_LEADER_MODE"][4] = EnumEntry("MEDUSA_LEADER_MODE_DONE", """End of the path reached; thrusters off.""")
+MEDUSA_LEADER_MODE_ENUM_END = 5
+enums["MEDUSA_LEADER_MODE"][5] = EnumEntry("MEDUSA_LEADER_MODE_ENUM_END", """""")
+
 # HL_FAILURE_FLAG
 enums["HL_FAILURE_FLAG"] = Enum()
 enums["HL_FAILURE_FLAG"].bitmask = True
@@ -6543,31 +6581,32 @@ class MAVLink_medusa_range_ping_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MEDUSA_RANGE_PING
     msgname = "MEDUSA_RANGE_PING"
-    fieldnames = ["target_system", "seq"]
-    ordered_fieldnames = ["target_system", "seq"]
-    fieldtypes = ["uint8_t", "uint8_t"]
+    fieldnames = ["target_system", "seq", "status"]
+    ordered_fieldnames = ["target_system", "seq", "status"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
-    fieldenums_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {"status": "MEDUSA_FOLLOWER_MODE"}
     fieldunits_by_name: Dict[str, str] = {}
-    native_format = bytearray(b"<BB")
-    orders = [0, 1]
-    lengths = [1, 1]
-    array_lengths = [0, 0]
+    native_format = bytearray(b"<BBB")
+    orders = [0, 1, 2]
+    lengths = [1, 1, 1]
+    array_lengths = [0, 0, 0]
     crc_extra = 141
-    unpacker = struct.Struct("<BB")
+    unpacker = struct.Struct("<BBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, seq: int):
+    def __init__(self, target_system: int, seq: int, status: int = 0):
         MAVLink_message.__init__(self, MAVLink_medusa_range_ping_message.id, MAVLink_medusa_range_ping_message.msgname)
         self._fieldnames = MAVLink_medusa_range_ping_message.fieldnames
         self._instance_field = MAVLink_medusa_range_ping_message.instance_field
         self._instance_offset = MAVLink_medusa_range_ping_message.instance_offset
         self.target_system = target_system
         self.seq = seq
+        self.status = status
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.status), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6585,22 +6624,22 @@ class MAVLink_medusa_range_reply_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MEDUSA_RANGE_REPLY
     msgname = "MEDUSA_RANGE_REPLY"
-    fieldnames = ["target_system", "seq", "heading"]
-    ordered_fieldnames = ["target_system", "seq", "heading"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t"]
+    fieldnames = ["target_system", "seq", "heading", "crab"]
+    ordered_fieldnames = ["target_system", "seq", "heading", "crab"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "int8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {}
-    native_format = bytearray(b"<BBB")
-    orders = [0, 1, 2]
-    lengths = [1, 1, 1]
-    array_lengths = [0, 0, 0]
+    native_format = bytearray(b"<BBBb")
+    orders = [0, 1, 2, 3]
+    lengths = [1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0]
     crc_extra = 190
-    unpacker = struct.Struct("<BBB")
+    unpacker = struct.Struct("<BBBb")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, seq: int, heading: int):
+    def __init__(self, target_system: int, seq: int, heading: int, crab: int = 0):
         MAVLink_message.__init__(self, MAVLink_medusa_range_reply_message.id, MAVLink_medusa_range_reply_message.msgname)
         self._fieldnames = MAVLink_medusa_range_reply_message.fieldnames
         self._instance_field = MAVLink_medusa_range_reply_message.instance_field
@@ -6608,9 +6647,10 @@ class MAVLink_medusa_range_reply_message(MAVLink_message):
         self.target_system = target_system
         self.seq = seq
         self.heading = heading
+        self.crab = crab
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.heading), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.heading, self.crab), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17342,7 +17382,7 @@ class MAVLink(object):
         m._header = MAVLink_header(msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
         return m
 
-    def medusa_range_ping_encode(self, target_system: int, seq: int) -> MAVLink_medusa_range_ping_message:
+    def medusa_range_ping_encode(self, target_system: int, seq: int, status: int = 0) -> MAVLink_medusa_range_ping_message:
         """
         Acoustic two-way ranging request from the follower (AUV) to one
         leader. The follower time-stamps the start of its
@@ -17354,11 +17394,12 @@ class MAVLink(object):
 
         target_system             : System ID of the leader that must reply. (type:uint8_t)
         seq                       : Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence. (type:uint8_t)
+        status                    : Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface. (type:uint8_t, values:MEDUSA_FOLLOWER_MODE)
 
         """
-        return MAVLink_medusa_range_ping_message(target_system, seq)
+        return MAVLink_medusa_range_ping_message(target_system, seq, status)
 
-    def medusa_range_ping_send(self, target_system: int, seq: int, force_mavlink1: bool = False) -> None:
+    def medusa_range_ping_send(self, target_system: int, seq: int, status: int = 0, force_mavlink1: bool = False) -> None:
         """
         Acoustic two-way ranging request from the follower (AUV) to one
         leader. The follower time-stamps the start of its
@@ -17370,26 +17411,12 @@ class MAVLink(object):
 
         target_system             : System ID of the leader that must reply. (type:uint8_t)
         seq                       : Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence. (type:uint8_t)
+        status                    : Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface. (type:uint8_t, values:MEDUSA_FOLLOWER_MODE)
 
         """
-        self.send(self.medusa_range_ping_encode(target_system, seq), force_mavlink1=force_mavlink1)
+        self.send(self.medusa_range_ping_encode(target_system, seq, status), force_mavlink1=force_mavlink1)
 
-    def medusa_range_reply_encode(self, target_system: int, seq: int, heading: int) -> MAVLink_medusa_range_reply_message:
-        """
-        Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a
-        fixed turnaround time after the ping was received. Carries the
-        leader's heading piggybacked in one byte, so that the follower
-        can estimate the formation heading without extra
-        transmissions.
-
-        target_system             : System ID of the node whose ping is answered. (type:uint8_t)
-        seq                       : Ranging sequence number copied from the ping being answered. (type:uint8_t)
-        heading                   : Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255. (type:uint8_t)
-
-        """
-        return MAVLink_medusa_range_reply_message(target_system, seq, heading)
-
-    def medusa_range_reply_send(self, target_system: int, seq: int, heading: int, force_mavlink1: bool = False) -> None:
+    def medusa_range_reply_encode(self, target_system: int, seq: int, heading: int, crab: int = 0) -> MAVLink_medusa_range_reply_message:
         """
         Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a
         fixed turnaround time after the ping was received. Carries the
@@ -17400,9 +17427,26 @@ class MAVLink(object):
         target_system             : System ID of the node whose ping is answered. (type:uint8_t)
         seq                       : Ranging sequence number copied from the ping being answered. (type:uint8_t)
         heading                   : Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255. (type:uint8_t)
+        crab                      : Leader's crab angle, its heading minus its path's tangent heading low-passed, in steps of 0.25 deg (+ = heading clockwise of the path), saturated at +-127 steps; 0 when not sent. (type:int8_t)
 
         """
-        self.send(self.medusa_range_reply_encode(target_system, seq, heading), force_mavlink1=force_mavlink1)
+        return MAVLink_medusa_range_reply_message(target_system, seq, heading, crab)
+
+    def medusa_range_reply_send(self, target_system: int, seq: int, heading: int, crab: int = 0, force_mavlink1: bool = False) -> None:
+        """
+        Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a
+        fixed turnaround time after the ping was received. Carries the
+        leader's heading piggybacked in one byte, so that the follower
+        can estimate the formation heading without extra
+        transmissions.
+
+        target_system             : System ID of the node whose ping is answered. (type:uint8_t)
+        seq                       : Ranging sequence number copied from the ping being answered. (type:uint8_t)
+        heading                   : Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255. (type:uint8_t)
+        crab                      : Leader's crab angle, its heading minus its path's tangent heading low-passed, in steps of 0.25 deg (+ = heading clockwise of the path), saturated at +-127 steps; 0 when not sent. (type:int8_t)
+
+        """
+        self.send(self.medusa_range_reply_encode(target_system, seq, heading, crab), force_mavlink1=force_mavlink1)
 
     def medusa_coordination_encode(self, time_usec: int, gamma: float) -> MAVLink_medusa_coordination_message:
         """

@@ -1,21 +1,48 @@
 <?xml version="1.0"?>
 <mavlink>
   <!-- MEDUSA range-only formation control: messages carried by the acoustic modems.
-       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned
+       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab)
        (10 header + payload with trailing zeros truncated + 2 CRC): a frame costs
-       8 * bytes / bit_rate seconds of airtime on a link of a few hundred bit/s. -->
+       8 * bytes / bit_rate seconds of airtime on a link of a few hundred bit/s.
+       New fields go behind <extensions/>: CRC_EXTRA and old readers stay valid, and a
+       zero extension costs no byte on the wire. -->
   <include>common.xml</include>
+  <enums>
+    <enum name="MEDUSA_FOLLOWER_MODE">
+      <description>Mode of the follower's safety state machine: the status field of MEDUSA_RANGE_PING and the follower's HEARTBEAT custom_mode.</description>
+      <entry value="0" name="MEDUSA_FOLLOWER_MODE_UNKNOWN"><description>Not reported (a ping without the status field).</description></entry>
+      <entry value="1" name="MEDUSA_FOLLOWER_MODE_WAITING"><description>No range used yet; thrusters off.</description></entry>
+      <entry value="2" name="MEDUSA_FOLLOWER_MODE_ACQUIRING"><description>Ranges coming, not yet in formation; formation law running.</description></entry>
+      <entry value="3" name="MEDUSA_FOLLOWER_MODE_IN_FORMATION"><description>Estimated errors within tolerance, both leaders heard.</description></entry>
+      <entry value="4" name="MEDUSA_FOLLOWER_MODE_DEGRADED"><description>One leader's ranges stale: formation kept on what remains, slower.</description></entry>
+      <entry value="5" name="MEDUSA_FOLLOWER_MODE_LOST"><description>Both leaders stale or the estimate inconsistent: stopped, or holding heading at a safe speed.</description></entry>
+      <entry value="6" name="MEDUSA_FOLLOWER_MODE_RECOVERING"><description>Ranges back after lost or degraded, not yet in formation.</description></entry>
+      <entry value="7" name="MEDUSA_FOLLOWER_MODE_ABORT"><description>Stopped for good (surface).</description></entry>
+    </enum>
+    <enum name="MEDUSA_LEADER_MODE">
+      <description>Mode of a leader: its HEARTBEAT custom_mode.</description>
+      <entry value="0" name="MEDUSA_LEADER_MODE_UNKNOWN"><description>Not reported.</description></entry>
+      <entry value="1" name="MEDUSA_LEADER_MODE_WAITING"><description>No position fix yet; thrusters off.</description></entry>
+      <entry value="2" name="MEDUSA_LEADER_MODE_FOLLOWING"><description>Coordinated path following.</description></entry>
+      <entry value="3" name="MEDUSA_LEADER_MODE_PAUSED"><description>Holding on the path while the follower is lost.</description></entry>
+      <entry value="4" name="MEDUSA_LEADER_MODE_DONE"><description>End of the path reached; thrusters off.</description></entry>
+    </enum>
+  </enums>
   <messages>
     <message id="43000" name="MEDUSA_RANGE_PING">
       <description>Acoustic two-way ranging request from the follower (AUV) to one leader. The follower time-stamps the start of its transmission; the addressed leader answers with MEDUSA_RANGE_REPLY after a fixed turnaround time, and the follower computes the range as c * ((t_rx - t_tx) - turnaround) / 2. Other nodes ignore a ping not addressed to them.</description>
       <field type="uint8_t" name="target_system">System ID of the leader that must reply.</field>
       <field type="uint8_t" name="seq">Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence.</field>
+      <extensions/>
+      <field type="uint8_t" name="status" enum="MEDUSA_FOLLOWER_MODE">Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface.</field>
     </message>
     <message id="43001" name="MEDUSA_RANGE_REPLY">
       <description>Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a fixed turnaround time after the ping was received. Carries the leader's heading piggybacked in one byte, so that the follower can estimate the formation heading without extra transmissions.</description>
       <field type="uint8_t" name="target_system">System ID of the node whose ping is answered.</field>
       <field type="uint8_t" name="seq">Ranging sequence number copied from the ping being answered.</field>
       <field type="uint8_t" name="heading">Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255.</field>
+      <extensions/>
+      <field type="int8_t" name="crab">Leader's crab angle, its heading minus its path's tangent heading low-passed, in steps of 0.25 deg (+ = heading clockwise of the path), saturated at +-127 steps; 0 when not sent.</field>
     </message>
     <message id="43002" name="MEDUSA_COORDINATION">
       <description>Coordination state of a leader on the surface radio (not the acoustic link): the sender's centre-path parameter gamma at its vehicle time, broadcast to the other leader(s) for event-triggered coordinated path following. The sender is the frame's system id.</description>
