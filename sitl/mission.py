@@ -25,6 +25,7 @@ from medusa_onboard.common.config import Model, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import PathConfig
 from medusa_onboard.roles.plan import FormationSpec, deep_merge, plan_from_tables, read_with_extends
+from sitl.faults import Fault
 from sitl.physics.channel import ChannelConfig
 
 PING_FRAME_BYTES = 14  # the longest MEDUSA_RANGE_PING frame (tests/test_dialect.py)
@@ -102,6 +103,7 @@ class Mission(Model):
     radio: Radio = Radio()
     vehicle: VehicleModel = VehicleModel()
     criteria: Criteria = Criteria()
+    faults: list[Fault] = Field(default_factory=list, description="[[faults]] (sitl.faults)")
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:

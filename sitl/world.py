@@ -2,6 +2,11 @@
 
 It owns simulated time and the only true positions. Sensors are the vehicles' view of
 their own state with seeded noise; every sensor has a ground-truth twin in the truth log.
+The mission's channel and sensor faults (:mod:`sitl.faults`) are applied here, so both
+shells inject them identically: the channel loses what ``loss_burst`` and ``modem_silent``
+say, ``heading_corrupt`` rewrites the heading byte of the target's range replies as they go
+on the channel, and :meth:`World.clock_offset` is how far a vehicle's clock is ahead
+(``clock_jump``).
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import numpy as np
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, RadioMessage
+from sitl.faults import Faults
 from sitl.mission import LoadedMission, Mission
 from sitl.physics.channel import AcousticChannel
 from sitl.physics.dynamics import MedusaDynamics
@@ -66,7 +72,9 @@ class World:
             i: MedusaDynamics(mission.vehicle, x, y, psi, dt=mission.dt)
             for i, (x, y, psi) in starts.items()
         }
-        self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel)
+        self.faults = Faults(mission.faults)
+        self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
+                                       faults=self.faults)
         self._noise = Noise(np.random.default_rng(seeds.sensors))
         self._radio_rng = np.random.default_rng(seeds.radio)
         self._radio: list[tuple[float, int, int, RadioMessage | bytes]] = []
@@ -99,7 +107,16 @@ class World:
         return nav
 
     def transmit_acoustic(self, t_start: float, src: int, frame: bytes) -> None:
+        """Put ``src``'s frame on the channel at world time ``t_start`` [s] (a
+        ``heading_corrupt`` in force rewrites a reply's heading byte first)."""
+        offset = self.faults.heading_offset(t_start, src)
+        if offset:
+            frame = corrupt_reply_heading(frame, offset)
         self.channel.transmit(t_start, src, frame, self.positions())
+
+    def clock_offset(self, i: int) -> float:
+        """How far [s] vehicle ``i``'s clock is ahead of world time now (``clock_jump``)."""
+        return self.faults.clock_offset(self.t, i)
 
     def send_radio(self, msg: RadioMessage | bytes, dsts: tuple[int, ...]) -> None:
         """Queue a surface-radio message (a RadioMessage, or a raw frame in the world
@@ -143,6 +160,34 @@ class World:
             v = self.vehicles[i]
             row += [v.x, v.y, v.psi, v.u]
         return tuple(row)
+
+
+def corrupt_reply_heading(frame: bytes, offset: float) -> bytes:
+    """``frame`` with the heading byte of every MEDUSA_RANGE_REPLY in it off by ``offset``
+    [rad] (nearest step) and its CRC made valid again: what a faulty leader would send.
+    Other frames pass unchanged."""
+    from medusa_onboard.acoustics import messages as mm
+
+    mm._load_dialect()
+    out = bytearray()
+    i = 0
+    while i + 12 <= len(frame):
+        plen = frame[i + 1]
+        end = i + 10 + plen
+        msgid = frame[i + 7] | frame[i + 8] << 8 | frame[i + 9] << 16
+        body = bytearray(frame[i:end])
+        if frame[i] == 0xFD and msgid == mm.REPLY_MSGID and end + 2 <= len(frame):
+            k = 10 + mm._REPLY_IDX[2]
+            if len(body) <= k:  # truncated trailing zeros: restore up to the heading byte
+                body += bytes(k + 1 - len(body))
+                body[1] = len(body) - 10
+            body[k] = (body[k] + mm.heading_to_byte(offset)) % 256
+            crc = mm._crc(bytes(body[1:]), mm._CRC_EXTRA[msgid])
+            out += body + bytes((crc & 0xFF, crc >> 8))
+        else:
+            out += frame[i:end + 2]
+        i = end + 2
+    return bytes(out + frame[i:])
 
 
 TRUTH_COLUMNS = ["t"] + [f"{k}{i}" for i in VEHICLES for k in ("x", "y", "psi", "u")]

@@ -50,11 +50,14 @@ Losses, per (frame, receiver):
   ``extends``, or written beside it), so a sweep can set ``channel.exchange_loss`` over a
   mission whose file has a ``loss_prob``; the channel itself reads only ``loss_prob``;
 * corruption: with ``corrupt_prob`` a frame is delivered with 1 to ``corrupt_max_bits``
-  distinct bits flipped; the receiver's CRC must reject it.
+  distinct bits flipped; the receiver's CRC must reject it;
+* injected faults (:mod:`sitl.faults`, decided at the frame's start time): during a
+  ``loss_burst`` every frame is lost, a ``modem_silent`` node's frames and every frame to
+  it are lost (``lost_fault``), and an ``outlier_storm`` replaces ``outlier_prob``.
 
 Each (frame, receiver) pair ends in exactly one counter of :class:`ChannelStats`: out of
 range (decided at once), else, when final, the first that applies of half duplex,
-collision, burst, random loss, corruption, delivered.
+collision, injected fault, burst, random loss, corruption, delivered.
 
 Randomness: one ``numpy.random.Generator`` seeded with ``seed``. Every (frame, receiver)
 pair, in ascending receiver id order, draws the same fixed block of numbers inside
@@ -75,6 +78,7 @@ import numpy as np
 from pydantic import Field, ModelWrapValidatorHandler, model_validator
 
 from medusa_onboard.common.config import Model
+from sitl.faults import Faults
 
 
 class ChannelConfig(Model):
@@ -189,6 +193,7 @@ class ChannelStats:
     half_duplex: int = 0
     out_of_range: int = 0
     corrupted: int = 0
+    lost_fault: int = 0
 
     def as_dict(self) -> dict[str, int]:
         """The counters by name."""
@@ -212,6 +217,7 @@ class OutlierLeg:
 _LOST_BURST = 1
 _LOST_RANDOM = 2
 _CORRUPTED = 3
+_LOST_FAULT = 4
 
 
 @dataclass(slots=True)
@@ -223,7 +229,7 @@ class _Arrival:
     rx_start: float
     rx_end: float
     frame: bytes
-    fate: int  # 0 intact, or _LOST_BURST / _LOST_RANDOM / _CORRUPTED
+    fate: int  # 0 intact, or _LOST_BURST / _LOST_RANDOM / _CORRUPTED / _LOST_FAULT
     collided: bool = False
     half_duplex: bool = False
 
@@ -239,8 +245,10 @@ class AcousticChannel:
     so outcomes never depend on when ``poll`` is called. An earlier start raises ValueError.
     """
 
-    def __init__(self, cfg: ChannelConfig, nodes: Collection[int], seed: int) -> None:
+    def __init__(self, cfg: ChannelConfig, nodes: Collection[int], seed: int,
+                 faults: Faults | None = None) -> None:
         self.cfg = cfg
+        self.faults = faults if faults is not None else Faults(())
         self.nodes: tuple[int, ...] = tuple(sorted(set(nodes)))
         if len(self.nodes) < 2:
             raise ValueError("an acoustic channel needs at least two nodes")
@@ -301,6 +309,10 @@ class AcousticChannel:
         n_bits = 8 * len(frame)
         k_bits = min(cfg.corrupt_max_bits, n_bits)
         rng = self._rng
+        faults = self.faults
+        storm = faults.outlier_prob(t_start)
+        p_leg = self._p_leg if storm is None else 1.0 - math.sqrt(1.0 - storm)
+        cut = faults.all_lost(t_start) or faults.silent(t_start, src)
         for dst in self.nodes:
             if dst == src:
                 continue
@@ -318,7 +330,7 @@ class AcousticChannel:
             bad = u[0] >= self._p_recover if bad else u[0] < cfg.burst_prob
             self._bad[pair] = bad
             extra = excess = 0.0
-            if u[2] < self._p_leg:
+            if u[2] < p_leg:
                 excess = cfg.outlier_min + u[3] * (cfg.outlier_max - cfg.outlier_min)
                 extra = 2.0 * excess / cfg.sound_speed
             rx_start = t_start + dist / cfg.sound_speed + z * self._sigma_t + extra
@@ -326,7 +338,9 @@ class AcousticChannel:
             if excess > 0.0:
                 self.outlier_legs.append(
                     OutlierLeg(float(t_start), float(rx_start), src, dst, float(excess)))
-            if bad:
+            if cut or faults.silent(t_start, dst):
+                fate = _LOST_FAULT
+            elif bad:
                 fate = _LOST_BURST
             elif u[1] < cfg.loss_prob:
                 fate = _LOST_RANDOM
@@ -383,6 +397,8 @@ class AcousticChannel:
                 st.half_duplex += 1
             elif a.collided:
                 st.collisions += 1
+            elif a.fate == _LOST_FAULT:
+                st.lost_fault += 1
             elif a.fate == _LOST_BURST:
                 st.lost_burst += 1
             elif a.fate == _LOST_RANDOM:

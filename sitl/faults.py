@@ -1,0 +1,134 @@
+"""Faults a mission injects, the same ``[[faults]]`` table for ``simulate`` and ``run``.
+
+    [[faults]]
+    kind = "modem_silent"   # see KINDS
+    target = 2              # system id, where the kind has one
+    start = 300.0           # s of mission time
+    end = 330.0             # s; left out = for good (a kill restarts at ``end``)
+
+Kinds (what each does; the world applies the channel and sensor ones, identically in both
+shells, so a scenario gives the same run in ``simulate`` and ``run``):
+
+- ``loss_burst``: every frame on the acoustic channel is lost (no target).
+- ``modem_silent``: the target's modem neither sends nor hears (its frames and every frame
+  to it are lost).
+- ``outlier_storm``: each two-way range is a multipath outlier with ``outlier_prob``
+  (default 0.5) instead of the channel's own probability (no target).
+- ``heading_corrupt``: the heading byte of every range reply the target leader sends is off
+  by ``heading_offset_deg`` (default 90 deg): a leader whose compass or software is wrong.
+- ``clock_jump``: the target's clock steps ``clock_offset`` s (default 30 s) ahead at
+  ``start`` and stays there (a vehicle computer whose clock steps forward, as after a
+  resync; no ``end``: a lockstep clock never runs backwards). Its sensor time stamps,
+  acoustic times and radio time stamps all carry the offset.
+- ``kill`` (``run`` only): SIGKILL of the target's daemon at ``start``; restarted at
+  ``end`` when given. Meanwhile the world steps the vehicle with zero thrust (a rebooting
+  computer).
+- ``stall`` (``run`` only): SIGSTOP of the target's daemon at ``start``, SIGCONT after
+  ``end - start`` seconds of *wall* time: in lockstep simulated time stands still while a
+  vehicle does not answer, so a stall is measured in wall time. A stall longer than the
+  world's ``[sitl] answer_timeout`` ends the run, naming the stalled vehicle.
+- ``world_freeze`` (``run`` only): the world process stops stepping and answering at
+  ``start`` for ``end - start`` wall seconds (for good without ``end``); the orchestrator's
+  watchdog (``[sitl] watchdog_timeout``) names it and stops the run.
+
+:data:`RUN_ONLY` kinds make ``simulate`` exit 2 (there are no processes to kill there).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from medusa_onboard.common.config import Model
+
+Kind = Literal["modem_silent", "loss_burst", "outlier_storm", "heading_corrupt", "clock_jump",
+               "kill", "stall", "world_freeze"]
+KINDS: tuple[str, ...] = Kind.__args__  # type: ignore[attr-defined]
+RUN_ONLY = frozenset({"kill", "stall", "world_freeze"})
+NO_TARGET = frozenset({"loss_burst", "outlier_storm", "world_freeze"})
+LEADER_TARGET = frozenset({"heading_corrupt"})
+VEHICLE_IDS = (1, 2, 3)  # follower, leader 2, leader 3 (sitl.world.VEHICLES)
+
+
+class Fault(Model):
+    """One ``[[faults]]`` entry (see the module docstring)."""
+
+    kind: Kind
+    target: int | None = Field(None, description="system id of the vehicle it hits")
+    start: float = Field(ge=0, description="mission time it begins [s]")
+    end: float | None = Field(None, description="when it ends [s]; none = for good")
+    outlier_prob: float = Field(
+        0.5, ge=0, le=1, description="outlier_storm: outlier probability per two-way range")
+    heading_offset_deg: float = Field(
+        90.0, ge=-180, le=180, description="heading_corrupt: error of the heading byte [deg]")
+    clock_offset: float = Field(
+        30.0, gt=0, description="clock_jump: how far the target's clock steps ahead [s]")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Fault:
+        if self.end is not None and self.end <= self.start:
+            raise ValueError(f"end ({self.end}) must be after start ({self.start})")
+        if self.kind in NO_TARGET:
+            if self.target is not None:
+                raise ValueError(f"{self.kind} has no target (it hits the whole channel/world)")
+        elif self.target not in VEHICLE_IDS:
+            raise ValueError(f"{self.kind} needs a target, one of {VEHICLE_IDS}")
+        if self.kind == "clock_jump" and self.end is not None:
+            raise ValueError("clock_jump has no end: the clock steps ahead and stays there")
+        if self.kind in LEADER_TARGET and self.target == 1:
+            raise ValueError(f"{self.kind} targets a leader (2 or 3)")
+        return self
+
+    @property
+    def stop(self) -> float:
+        """``end``, or +inf for good [s]."""
+        return math.inf if self.end is None else self.end
+
+    def active(self, t: float) -> bool:
+        """In force at mission time ``t`` [s] (``start <= t < end``)."""
+        return self.start <= t < self.stop
+
+
+class Faults:
+    """The channel- and sensor-level faults of a mission, asked by time (the world's view).
+
+    Pure lookups; ``t`` is mission time [s].
+    """
+
+    def __init__(self, faults: Sequence[Fault]) -> None:
+        self.faults = tuple(faults)
+        self._by_kind: dict[str, tuple[Fault, ...]] = {
+            k: tuple(f for f in self.faults if f.kind == k) for k in KINDS}
+
+    def of(self, kind: str) -> tuple[Fault, ...]:
+        return self._by_kind[kind]
+
+    def all_lost(self, t: float) -> bool:
+        """A ``loss_burst`` in force."""
+        return any(f.active(t) for f in self._by_kind["loss_burst"])
+
+    def silent(self, t: float, node: int) -> bool:
+        """``node``'s modem is silent (``modem_silent``)."""
+        return any(f.target == node and f.active(t) for f in self._by_kind["modem_silent"])
+
+    def outlier_prob(self, t: float) -> float | None:
+        """The outlier probability of an ``outlier_storm`` in force (the largest), or None."""
+        ps = [f.outlier_prob for f in self._by_kind["outlier_storm"] if f.active(t)]
+        return max(ps) if ps else None
+
+    def heading_offset(self, t: float, node: int) -> float:
+        """Error [rad] added to ``node``'s reply heading byte (``heading_corrupt``)."""
+        return sum(math.radians(f.heading_offset_deg) for f in self._by_kind["heading_corrupt"]
+                   if f.target == node and f.active(t))
+
+    def clock_offset(self, t: float, node: int) -> float:
+        """How far [s] ``node``'s clock is ahead of mission time ``t`` (``clock_jump``)."""
+        return sum(f.clock_offset for f in self._by_kind["clock_jump"]
+                   if f.target == node and f.active(t))
+
+    def run_only(self) -> list[Fault]:
+        """The faults only ``run`` can apply."""
+        return [f for f in self.faults if f.kind in RUN_ONLY]
