@@ -2,7 +2,8 @@
 
 All three role cores (the same classes the daemon runs) are stepped in one loop with the
 world; every acoustic message crosses the channel model as a real MAVLink frame. Same
-mission and seed give the same run, bit for bit.
+mission and seed give the same run, bit for bit. The follower's mode transitions are kept
+(:attr:`SimulationResult.modes`, written to ``modes.csv``).
 """
 
 from __future__ import annotations
@@ -11,11 +12,13 @@ import heapq
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from medusa_onboard.guidance.paths import path_from_config
 from medusa_onboard.roles.core_io import Transmission
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS, Follower
 from medusa_onboard.roles.leader import Leader
+from medusa_onboard.roles.modes import Transition
 from sitl.mission import LoadedMission
 from sitl.results.scoring import (
     RANGE_COLUMNS,
@@ -31,6 +34,20 @@ from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, World, start_poses
 def _dropped(stats) -> int:
     d = stats.as_dict()
     return sum(v for k, v in d.items() if k not in ("packets", "frames_ok", "garbage_bytes"))
+
+
+@dataclass
+class SimulationResult(RunResult):
+    """A run of the in-process shell: the tables of :class:`RunResult` and the follower's
+    mode transitions, rows (t [s], sysid, mode, reason) in time order, the first the
+    initial mode at the first tick (:data:`sitl.results.outputs.MODE_COLUMNS`)."""
+
+    modes: list[tuple[float, int, str, str]] = field(default_factory=list)
+
+
+def mode_row(sysid: int, tr: Transition) -> tuple[float, int, str, str]:
+    """One row of ``modes.csv`` for a transition of vehicle ``sysid``."""
+    return (tr.t, sysid, tr.new.value, tr.reason)
 
 
 class Simulation:
@@ -73,7 +90,7 @@ class Simulation:
                 t_send = t
             self.world.transmit_acoustic(t_send, src, tx.build(t_send))
 
-    def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+    def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Step the mission frame by frame (one frame = one sensor/control period).
 
         The order inside a frame is the lockstep order of the multi-process SITL, so both
@@ -88,6 +105,7 @@ class Simulation:
         n_frame = round(period / m.dt)
         n_frames = round(m.duration / period)
         truth, est, ranges, headings = [], [], [], []
+        modes: list[tuple[float, int, str, str]] = []
         wall0 = time.perf_counter()
         for k in range(n_frames + 1):
             t = k * period
@@ -111,6 +129,7 @@ class Simulation:
                 ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
                                mm.heading, math.nan))
                 headings.append((ev.t, mm.leader, mm.heading))
+            modes.extend(mode_row(FOLLOWER, tr) for tr in self.follower.drain_transitions())
             if progress is not None and k % 100 == 0:
                 progress(t)
             if w.leaders_finished():
@@ -118,11 +137,12 @@ class Simulation:
             for _ in range(n_frame):
                 w.step()
         wall = time.perf_counter() - wall0
-        res = RunResult(
+        res = SimulationResult(
             truth=as_table(truth, TRUTH_COLUMNS),
             estimates=as_table(est, ESTIMATE_COLUMNS),
             ranges=as_table(ranges, RANGE_COLUMNS),
             headings=headings,
+            modes=modes,
         )
         fill_true_ranges(res.ranges, res.truth)
         mark_outliers(res.ranges, w.channel.outlier_legs, self.lm.follower.ranging.reply_timeout)
@@ -145,7 +165,7 @@ class Simulation:
 
 def simulate_mission(
     path: str, seed: int | None = None, overrides: dict | None = None
-) -> RunResult:
+) -> SimulationResult:
     """Load ``path`` (with ``overrides`` merged into its TOML tables) and run it."""
     from sitl.mission import load_mission
 

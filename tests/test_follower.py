@@ -616,3 +616,137 @@ def test_current_feedforward_crabs_against_the_bias_turned_to_ned_and_low_passed
     head.x[2:, 0] = (0.0, 0.0)  # the bias now says no current: 1 s of 100 s
     f._crab(1.0, t, 0.0)
     assert f.current_ned == pytest.approx((0.0, 0.1 * (1.0 - 0.01)))
+
+
+# --- modes (medusa_onboard/roles/modes.py) in the core -------------------------------------------
+
+
+def ranging_with(sh: Shell, t_end: float, r: dict[int, float]) -> None:
+    """Tick up to ``t_end`` [s], answering every new ping to a leader in ``r`` with the range
+    ``r[leader]`` [m] (the others go unanswered). A ping at ``t`` is answered on the tick
+    ``t + 0.8`` s (0.4 s turnaround, r / 750 s, 0.3 s delay)."""
+    while sh.k / 10.0 <= t_end + 1e-9:
+        n = len(sh.pings)
+        sh.run_until(sh.k / 10.0)
+        for p in sh.pings[n:]:
+            if p.msg.target in r:
+                sh.answer(p, r[p.msg.target])
+
+
+def transitions(sh: Shell) -> list[tuple[float, str | None, str]]:
+    return [(tr.t, tr.old and tr.old.value, tr.new.value)
+            for tr in sh.follower.drain_transitions()]
+
+
+def test_modes_waiting_acquiring_in_formation_from_real_frames() -> None:
+    """The initial mode on the first tick; acquiring on leader 2's first range (0.8 s); the
+    errors are known (and zero) once leader 3's range is in (2.8 s): in formation 20 s
+    later. Thrusters off while waiting, and while leader 3 is not heard yet."""
+    sh = Shell.of()
+    ranging_with(sh, 30.0, {2: D, 3: D})
+    assert transitions(sh) == [(0.0, None, "waiting"), (0.8, "waiting", "acquiring"),
+                               (22.8, "acquiring", "in_formation")]
+    assert all(sh.outputs[k / 10].cmd_port == sh.outputs[k / 10].cmd_stbd == 0.0
+               for k in range(28))
+    assert sh.follower.drain_transitions() == []  # drained
+
+
+def test_modes_waiting_for_ever_without_replies_thrusters_off() -> None:
+    sh = Shell.of()
+    sh.run_until(200.0)
+    assert transitions(sh) == [(0.0, None, "waiting")]
+    assert all(o.cmd_port == o.cmd_stbd == 0.0 for o in sh.outputs.values())
+
+
+def degraded_shell(**cfg: object) -> Shell:
+    """Leaders at 14 m and 16 m (eps = 2, delta = 2, within 3 m: in formation at 22.8 s)
+    until 8 s, then leader 2 only: leader 3's last range came on the 6.8 s tick, so
+    degraded on the 36.9 s tick."""
+    sh = Shell.of(**cfg)
+    ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
+    ranging_with(sh, 36.8, {2: 14.0})
+    assert sh.follower.range_filters[3].t_last == 6.8
+    assert sh.follower.modes.mode.value == "in_formation"
+    return sh
+
+
+def test_degraded_scales_the_laws_speed_reference() -> None:
+    sh = degraded_shell()
+    f = sh.follower
+    assert sh.est(36.8)["v_ref"] == f.formation.v_ref  # not yet
+    ranging_with(sh, 40.0, {2: 14.0})
+    (tr,) = f.drain_transitions()[-1:]
+    assert (tr.t, tr.new.value) == (36.9, "degraded")
+    assert tr.reason == "no range from leader 3 for 30.1 s"
+    e = sh.est(40.0)
+    assert f.formation.v_ref == pytest.approx(KSP * 2.0 + f.formation.xi, abs=1e-3)
+    assert e["v_ref"] == pytest.approx(0.6 * f.formation.v_ref, abs=1e-12)
+    assert e["psi_ref"] == f.formation.psi_ref == pytest.approx(EAST + math.pi / 4, abs=1e-6)
+    out = sh.outputs[40.0]
+    assert out.cmd_port + out.cmd_stbd > 0.0
+
+
+def test_lost_stops_the_thrusters_and_the_law_resumes_with_its_integrator_frozen() -> None:
+    """Both leaders silent after 8 s (leader 2's last range on the 8.8 s tick): degraded at
+    36.9 s, lost at 68.9 s, thrusters off, xi frozen; leader 2's reply to the 100 s ping
+    recovers and the law integrates from its last value, not over the silence."""
+    sh = Shell.of()
+    ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
+    ranging_with(sh, 69.0, {})
+    assert [(t, new) for t, _, new in transitions(sh)][-2:] == [(36.9, "degraded"),
+                                                             (68.9, "lost")]
+    xi = sh.est(68.9)["xi"]
+    ranging_with(sh, 99.9, {})
+    assert all(sh.outputs[k / 10].cmd_port == sh.outputs[k / 10].cmd_stbd == 0.0
+               for k in range(689, 1000))
+    assert sh.est(99.9)["v_ref"] == 0.0 and math.isnan(sh.est(99.9)["psi_ref"])
+    assert sh.est(99.9)["xi"] == xi
+    ranging_with(sh, 100.8, {2: 14.0, 3: 16.0})
+    (tr,) = sh.follower.drain_transitions()
+    assert (tr.t, tr.new.value) == (100.8, "recovering")
+    assert tr.reason == "range from leader 2 again (0.0 s old)"
+    e = sh.est(100.8)
+    assert e["xi"] == pytest.approx(xi + KI * e["eps_hat"] * 0.1, rel=1e-9)  # one tick
+    ranging_with(sh, 103.0, {2: 14.0, 3: 16.0})
+    assert e["v_ref"] > 0.0 and sh.outputs[103.0].cmd_port + sh.outputs[103.0].cmd_stbd > 0.0
+
+
+def test_lost_hold_heading_keeps_the_last_formation_heading_at_lost_speed() -> None:
+    sh = Shell.of(modes={"lost_action": "hold_heading", "lost_speed": 0.3})
+    ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
+    ranging_with(sh, 80.0, {})
+    assert sh.follower.modes.mode.value == "lost"
+    e = sh.est(80.0)
+    assert e["v_ref"] == 0.3 and e["psi_ref"] == pytest.approx(EAST, abs=1e-12)
+    out = sh.outputs[80.0]
+    assert out.cmd_port + out.cmd_stbd > 0.0  # thrust ahead towards 0.3 m/s from rest
+
+
+def test_abort_command_stops_for_good() -> None:
+    sh = Shell.of()
+    ranging_with(sh, 30.0, {2: D, 3: D})
+    sh.follower.abort(30.05, "operator abort")
+    ranging_with(sh, 60.0, {2: D, 3: D})
+    assert transitions(sh)[-1] == (30.05, "in_formation", "abort")
+    assert all(sh.outputs[k / 10].cmd_port == sh.outputs[k / 10].cmd_stbd == 0.0
+               for k in range(301, 601))
+    assert len(sh.pings) == 31  # ranging goes on
+
+
+def test_joint_estimator_sigma_feeds_the_lost_check() -> None:
+    """lost_sigma below the joint prior's 5 m: lost on the tick after acquiring."""
+    sh = Shell.of(estimator="joint", speed_prior=0.5, modes={"lost_sigma": 1.0})
+    ranging_with(sh, 2.0, {2: D, 3: D})
+    got = sh.follower.drain_transitions()
+    assert [tr.new.value for tr in got] == ["waiting", "acquiring", "lost"]
+    assert got[2].t == pytest.approx(got[1].t + 0.1)
+    assert got[2].reason.startswith("position sigma ") and got[2].reason.endswith(
+        " m above 1.0 m")
+
+
+def test_abort_before_the_first_tick_follows_the_initial_mode() -> None:
+    sh = Shell.of()
+    sh.follower.abort(0.0, "operator abort")
+    sh.run_until(10.0)
+    assert transitions(sh) == [(0.0, None, "waiting"), (0.0, "waiting", "abort")]
+    assert all(o.cmd_port == o.cmd_stbd == 0.0 for o in sh.outputs.values())

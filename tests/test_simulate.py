@@ -219,3 +219,31 @@ def test_paper_mission_meets_the_papers_bound():
     m = simulate_mission(str(PAPER), seed=1).metrics
     assert m["delta_max"] < 4.0 and m["following"] and m["converged"]
     assert m["ranges_ok"] >= 0.99 * m["ranges_requested"]
+
+
+# ------------------------------------------------------------------ the follower's modes
+def test_modes_csv_has_waiting_acquiring_in_formation_in_order(tmp_path, mission_file):
+    """The short mission cut to 150 s: modes.csv in the run folder, one row per transition
+    of the follower (sysid 1), the first its initial mode at t = 0."""
+    short = mission_file(SHORT.replace("duration = 300.0", "duration = 150.0"),
+                         name="short_150.toml")
+    out = tmp_path / "run"
+    assert main(["simulate", str(short), "--out", str(out), "--no-figures", "--quiet"]) in (0, 1)
+    with (out / "modes.csv").open(newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["t", "sysid", "mode", "reason"]
+    assert [r[2] for r in rows[1:]] == ["waiting", "acquiring", "in_formation"]
+    assert rows[1] == ["0", "1", "waiting", "initial mode"]
+    times = [float(r[0]) for r in rows[1:]]
+    assert times == sorted(times) and 0.0 < times[1] < 5.0 and times[2] < 150.0
+    assert rows[3][3].startswith("|eps_hat|, |delta_hat| within 3.0 m for 20.0 s")
+
+
+def test_no_range_ever_stays_waiting_with_the_thrusters_off(short_mission):
+    """Every frame lost: the follower stays waiting for the whole run and never moves."""
+    r = simulate_mission(str(short_mission), seed=1,
+                         overrides={"duration": 150.0, "channel": {"loss_prob": 1.0}})
+    assert r.modes == [(0.0, 1, "waiting", "initial mode")]
+    assert r.metrics["ranges_ok"] == 0
+    assert np.all(r.truth["u1"] == 0.0)
+    assert np.all(r.estimates["v_ref"] == 0.0)

@@ -20,6 +20,11 @@ Variants behind switches (the paper's choices are the defaults):
   fallback while the progress is not synced. Needs the centre path (the plan gives it),
   the piggybacked heading and ``speed_prior``; meant for leaders that piggyback their
   path's heading (``piggyback = "path"``).
+
+Modes (:mod:`medusa_onboard.roles.modes`, ``modes`` in the config): updated every tick after
+the estimates; ``waiting`` keeps the thrusters off, ``degraded`` scales the law's speed
+reference, ``lost`` stops (or holds the last formation heading), ``abort`` stops for good;
+the transitions are drained by the shell (:meth:`Follower.drain_transitions`).
 """
 
 from __future__ import annotations
@@ -33,7 +38,11 @@ from pydantic import Field, model_validator
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingConfig, RangingMaster
 from medusa_onboard.common.config import Model
-from medusa_onboard.control.formation import FormationController, FormationGains
+from medusa_onboard.control.formation import (
+    FormationController,
+    FormationGains,
+    formation_errors,
+)
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.estimation.heading_estimator import range_only_heading
@@ -43,6 +52,13 @@ from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilte
 from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
+from medusa_onboard.roles.modes import (
+    FollowerModeConfig,
+    FollowerModes,
+    Mode,
+    ModeInputs,
+    Transition,
+)
 
 DEG = math.pi / 180.0
 
@@ -119,6 +135,7 @@ class FollowerConfig(Model):
     path_progress: PathProgressConfig = PathProgressConfig()
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
+    modes: FollowerModeConfig = FollowerModeConfig()
 
     @model_validator(mode="after")
     def _switch_needs(self) -> FollowerConfig:
@@ -174,6 +191,11 @@ class Follower:
         self.current_ned: tuple[float, float] | None = None  # current feed-forward [m/s]
         self.out_of_order = 0
         self._events: list[RangeEvent] = []
+        self.modes = FollowerModes(cfg.modes)
+        self._transitions: list[Transition] = []
+        self._initial_mode_logged = False
+        self._lost_heading = math.nan  # hold_heading's heading [rad]
+        self._ref: tuple[float, float] | None = None  # (v_ref, psi_ref) set by the mode
 
     # -- events ---------------------------------------------------------------------------
     def on_sensors(self, nav: NavSample) -> None:
@@ -260,7 +282,9 @@ class Follower:
         return t_last is None or t - t_last > self.cfg.stale_after
 
     def tick(self, t: float) -> TickOutput:
-        """Control step at ``t``: ranging schedule, formation law, inner loops."""
+        """Control step at ``t``: ranging schedule, estimates, mode, formation law, inner
+        loops (or what the mode asks for instead)."""
+        self._log_initial_mode(t)
         dt = 0.0 if self._t_tick is None else t - self._t_tick
         self._t_tick = t
         out = TickOutput(0.0, 0.0)
@@ -275,7 +299,13 @@ class Follower:
         z = self._range_estimates(t)
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
-        if len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0]) or math.isnan(psi_f):
+        mode = self._update_mode(t, z, nav)
+        self._ref = None
+        if mode in (Mode.LOST, Mode.ABORT):
+            out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
+            return out
+        if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
+                or math.isnan(psi_f)):
             self.inner.reset()  # wait for the first ranges: thrusters off
             return out
         stale = any(self._stale(t, i) for i in self.cfg.ranging.leaders[:2])
@@ -285,10 +315,72 @@ class Follower:
         else:
             v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], course,
                                                  self._psi_f_rate(t))
+        if mode is Mode.DEGRADED:
+            v_ref *= self.cfg.modes.degraded_speed_factor
+            self._ref = (v_ref, psi_ref)
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, v_ref, psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
         return out
+
+    # -- modes ----------------------------------------------------------------------------
+    def _mode_inputs(self, t: float, z: list[tuple[float, float]]) -> ModeInputs:
+        """Range ages [s], the joint estimator's position sigma [m] (None without it, or
+        before its start) and the errors [m] of the estimated ranges ``z`` at ``t``."""
+        ages: dict[int, float | None] = {}
+        for i in self.cfg.ranging.leaders[:2]:
+            t_last = self._t_last_range(i)
+            ages[i] = None if t_last is None else t - t_last
+        joint = self.joint
+        sigma = joint.position_sigma() if joint is not None and joint.started else None
+        eps = delta = math.nan
+        if len(z) >= 2:
+            e = formation_errors(z[0][0], z[1][0], self.cfg.d)
+            eps, delta = e.eps, e.delta
+        return ModeInputs(ages, sigma, eps, delta)
+
+    def _log_initial_mode(self, t: float) -> None:
+        """The initial mode as the first transition (``old`` None), once, at ``t`` [s]."""
+        if not self._initial_mode_logged:
+            self._initial_mode_logged = True
+            self._transitions.append(Transition(t, None, self.modes.mode, "initial mode"))
+
+    def _update_mode(self, t: float, z: list[tuple[float, float]], nav: NavSample) -> Mode:
+        tr = self.modes.update(t, self._mode_inputs(t, z))
+        if tr is not None:
+            self._record(tr, nav)
+        return self.modes.mode
+
+    def _record(self, tr: Transition, nav: NavSample | None) -> None:
+        """Keep a transition for the shell; entering lost fixes hold_heading's heading (the
+        last formation heading, the own one if there is none)."""
+        self._transitions.append(tr)
+        if tr.new is Mode.LOST:
+            psi = self.psi_f_hat
+            self._lost_heading = nav.heading if math.isnan(psi) and nav is not None else psi
+
+    def _without_law(self, t: float, dt: float, nav: NavSample, mode: Mode) -> tuple[float, float]:
+        """Thruster commands [%] in lost and abort: off (inner loops reset), or with
+        ``lost_action = "hold_heading"`` in lost the inner loops to ``lost_speed`` on the
+        heading held since entering lost. The formation law is not run; its clock is
+        kept (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
+        cfg = self.cfg.modes
+        self.formation.coast(t, self.psi_f_hat)
+        hold = cfg.lost_action == "hold_heading" and not math.isnan(self._lost_heading)
+        if mode is Mode.LOST and hold:
+            self._ref = (cfg.lost_speed, self._lost_heading)
+            return self.inner.step(dt, cfg.lost_speed, self._lost_heading, nav.surge,
+                                   nav.heading, nav.yaw_rate)
+        self._ref = (0.0, math.nan)
+        self.inner.reset()
+        return 0.0, 0.0
+
+    def abort(self, t: float, reason: str) -> None:
+        """External abort command at ``t`` [s]: thrusters off for good (ranging goes on)."""
+        self._log_initial_mode(t)
+        tr = self.modes.abort(t, reason)
+        if tr is not None:
+            self._record(tr, self.nav)
 
     def _crab(self, dt: float, t: float, psi_f: float) -> float:
         """Heading offset [rad] that cancels the water current across the formation
@@ -343,15 +435,24 @@ class Follower:
         ev, self._events = self._events, []
         return ev
 
+    def drain_transitions(self) -> list[Transition]:
+        """Mode transitions since the last call (for logging by the shell); the first one,
+        from the first tick, is the initial mode (``old`` None)."""
+        tr, self._transitions = self._transitions, []
+        return tr
+
     def estimates(self, t: float) -> dict[str, float]:
+        """Estimates [m, rad, m/s]; ``v_ref``, ``psi_ref`` are what went to the inner loops
+        (the law's, unless the mode changed them)."""
         (z2, _), (z3, _) = self._range_estimates(t)
+        v_ref, psi_ref = self._ref or (self.formation.v_ref, self.formation.psi_ref)
         return {
             "z2_hat": z2,
             "z3_hat": z3,
             "psi_f_hat": self.psi_f_hat,
             "eps_hat": self.formation.eps,
             "delta_hat": self.formation.delta,
-            "v_ref": self.formation.v_ref,
-            "psi_ref": self.formation.psi_ref,
+            "v_ref": v_ref,
+            "psi_ref": psi_ref,
             "xi": self.formation.xi,
         }

@@ -1,5 +1,5 @@
 """Writing a run folder: mission.toml, metrics.json, truth.csv, estimates.csv, ranges.csv,
-figures.
+modes.csv (the in-process shell's runs), figures.
 
 ``mission.toml`` is the resolved mission (``extends`` chain merged, seed written out,
 :meth:`sitl.mission.LoadedMission.resolved_toml`): ``medusa-sitl simulate OUT/mission.toml``
@@ -9,7 +9,10 @@ the world and the daemons.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +24,11 @@ if TYPE_CHECKING:
     from sitl.results.scoring import RunResult
 
 MISSION_FILE = "mission.toml"
+MODES_FILE = "modes.csv"
+MODE_COLUMNS = ("t", "sysid", "mode", "reason")
+"""Columns of ``modes.csv``: one row per mode transition of a vehicle, time [s], system id,
+the new mode (``medusa_onboard.roles.modes.Mode`` value) and why; the first row of a
+vehicle is its initial mode."""
 
 
 def write_csv(path: Path, table: np.ndarray) -> None:
@@ -30,6 +38,16 @@ def write_csv(path: Path, table: np.ndarray) -> None:
     row = ",".join(["%.9g"] * len(names)) + "\n"
     path.write_text(",".join(names) + "\n" + "".join(row % r for r in table.tolist()),
                     encoding="ascii")
+
+
+def write_modes(path: Path, rows: Sequence[tuple[float, int, str, str]]) -> None:
+    """Mode transitions as CSV (:data:`MODE_COLUMNS`), the time as ``%.9g``; a reason
+    holding a comma is quoted."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(MODE_COLUMNS)
+    w.writerows((f"{t:.9g}", sysid, mode, reason) for t, sysid, mode, reason in rows)
+    path.write_text(buf.getvalue(), encoding="utf-8")
 
 
 def write_mission(lm: LoadedMission, out: Path) -> Path:
@@ -48,6 +66,9 @@ def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True
     write_csv(out / "truth.csv", res.truth)
     write_csv(out / "estimates.csv", res.estimates)
     write_csv(out / "ranges.csv", res.ranges)
+    modes = getattr(res, "modes", None)  # kept by the in-process shell only
+    if modes is not None:
+        write_modes(out / MODES_FILE, modes)
     if figures:
         from sitl.results.figures import write_figures  # matplotlib only where figures are drawn
 

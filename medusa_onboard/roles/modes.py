@@ -1,0 +1,299 @@
+"""The follower's modes: an explicit, pure state machine (no I/O, no clock; time is an
+argument).
+
+Modes (:class:`Mode`, stable lowercase values as logged in ``modes.csv``):
+
+- ``waiting``: no range used yet from either leader; thrusters off.
+- ``acquiring``: ranges coming, not yet in formation; the formation law runs.
+- ``in_formation``: the estimated errors |eps_hat| and |delta_hat| stayed within
+  ``in_formation_tol`` for ``in_formation_hold``, both leaders heard; the formation law
+  runs.
+- ``degraded``: one leader's ranges are stale (none used for more than ``degraded_after``);
+  the formation law runs with its speed reference scaled by ``degraded_speed_factor``.
+- ``lost``: neither leader's range used for more than ``lost_after``, or the estimator's
+  position sigma above ``lost_sigma`` (joint estimator only); ``lost_action``: ``stop``
+  (thrusters off) or ``hold_heading`` (the last formation heading at ``lost_speed``).
+  Ranging goes on.
+- ``recovering``: ranges back after ``lost`` or ``degraded``, not yet in formation; the
+  formation law runs.
+- ``abort``: terminal, thrusters off for good; by :meth:`FollowerModes.abort` (an external
+  command) or after ``abort_after_lost`` in ``lost``.
+
+Transitions, checked in this order at each :meth:`FollowerModes.update` (at most one per
+update; every one has a human reason):
+
+- waiting -> acquiring: a first range of either leader.
+- lost -> abort: lost for more than ``abort_after_lost``.
+- lost -> recovering: the lost condition no longer holds (a range came back, and the sigma
+  is within ``lost_sigma``).
+- acquiring, in_formation, degraded, recovering -> lost: the lost condition.
+- acquiring, in_formation, recovering -> degraded: a leader stale.
+- degraded -> in_formation: no leader stale any more (the stale one heard again) and the
+  errors within ``in_formation_tol`` for ``in_formation_hold`` (the hold timer runs through
+  ``degraded``); degraded -> recovering: no leader stale any more, the hold not met.
+- acquiring, recovering -> in_formation: the errors within ``in_formation_tol`` for
+  ``in_formation_hold`` and both leaders heard since the start of ranging or of recovering;
+  the hold timer restarts whenever an error exceeds the tolerance (or is unknown) and on
+  entering ``lost``.
+- in_formation -> acquiring: an error above ``leave_formation_tol`` (or unknown).
+
+Keys of :class:`FollowerModeConfig` (``[follower.core.modes]`` in a mission), defaults:
+``degraded_after`` 30 s, ``lost_after`` 60 s, ``lost_sigma`` 10 m (the joint estimator's
+:meth:`~medusa_onboard.estimation.joint.JointRangeFilter.position_sigma`; no check without
+it), ``in_formation_tol`` 3 m, ``in_formation_hold`` 20 s, ``leave_formation_tol`` 6 m,
+``degraded_speed_factor`` 0.6, ``lost_action`` "stop" ("hold_heading": the formation
+heading at the entry into lost), ``lost_speed`` 0.3 m/s, ``abort_after_lost`` inf (never).
+
+A leader's range age counts from its last used range, but never from before the start of
+ranging (leaving ``waiting``) or of recovering (leaving ``lost``): a leader never heard since
+then counts as silent from that instant, so one leader that never answers makes the
+follower ``degraded`` after ``degraded_after``, and a range of one leader after ``lost``
+does not leave the other one stale at once.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from medusa_onboard.common.config import Model
+
+
+class Mode(enum.Enum):
+    """The follower's mode; the value is what logs carry."""
+
+    WAITING = "waiting"
+    ACQUIRING = "acquiring"
+    IN_FORMATION = "in_formation"
+    DEGRADED = "degraded"
+    LOST = "lost"
+    RECOVERING = "recovering"
+    ABORT = "abort"
+
+
+class FollowerModeConfig(Model):
+    """When the follower changes mode and what it does in ``degraded`` and ``lost``."""
+
+    degraded_after: float = Field(
+        30.0, gt=0,
+        description="degraded when one leader's last used range is older than this [s]",
+    )
+    lost_after: float = Field(
+        60.0, gt=0,
+        description="lost when both leaders' last used ranges are older than this [s]",
+    )
+    lost_sigma: float = Field(
+        10.0, gt=0,
+        description="lost when the estimator's position sigma (worst axis) is above this "
+        "[m]; joint estimator only (the per-leader range filters have no such figure)",
+    )
+    in_formation_tol: float = Field(
+        3.0, gt=0,
+        description="in formation when the estimated |eps_hat| and |delta_hat| stay within "
+        "this [m] for in_formation_hold",
+    )
+    in_formation_hold: float = Field(
+        20.0, ge=0,
+        description="how long the estimated errors must stay within in_formation_tol [s]",
+    )
+    leave_formation_tol: float = Field(
+        6.0, gt=0,
+        description="in_formation -> acquiring when |eps_hat| or |delta_hat| exceeds this "
+        "[m] (at least in_formation_tol: a hysteresis)",
+    )
+    degraded_speed_factor: float = Field(
+        0.6, ge=0, le=1,
+        description="in degraded the formation law's speed reference is scaled by this [-]",
+    )
+    lost_action: Literal["stop", "hold_heading"] = Field(
+        "stop",
+        description="in lost: 'stop' = thrusters off, 'hold_heading' = keep the last "
+        "formation heading at lost_speed",
+    )
+    lost_speed: float = Field(
+        0.3, ge=0, description="speed reference of lost_action 'hold_heading' [m/s]"
+    )
+    abort_after_lost: float = Field(
+        math.inf, gt=0,
+        description="abort after this long in lost [s]; inf = never abort automatically",
+    )
+
+    @model_validator(mode="after")
+    def _hysteresis(self) -> FollowerModeConfig:
+        if self.leave_formation_tol < self.in_formation_tol:
+            raise ValueError("leave_formation_tol must be at least in_formation_tol")
+        return self
+
+
+@dataclass(frozen=True)
+class ModeInputs:
+    """What one update looks at, plain values from the follower's estimates.
+    ``range_age``: per leader sysid, the time since its last used range [s], None = never."""
+
+    range_age: Mapping[int, float | None]
+    sigma: float | None  # the estimator's position sigma [m], None = no such figure
+    eps_hat: float  # estimated common-mode error [m], nan = unknown
+    delta_hat: float  # estimated differential-mode error [m], nan = unknown
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A change of mode at ``t`` [s]; ``old`` is None for the initial mode."""
+
+    t: float
+    old: Mode | None
+    new: Mode
+    reason: str
+
+
+class FollowerModes:
+    """The state machine of the module docstring. Starts in ``waiting``."""
+
+    def __init__(self, cfg: FollowerModeConfig) -> None:
+        self.cfg = cfg
+        self._mode = Mode.WAITING
+        self._t_mode = math.nan  # when the current mode was entered [s]
+        self._t_epoch = math.nan  # start of ranging or of recovering [s]
+        self._t_small: float | None = None  # errors within in_formation_tol since [s]
+        self._stale: tuple[int, ...] = ()  # leaders stale at the last update
+
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    def update(self, t: float, inputs: ModeInputs) -> Transition | None:
+        """One step at ``t`` [s]; the transition it made, if any."""
+        if self._mode is Mode.ABORT:
+            return None
+        self._track_errors(t, inputs)
+        nxt = self._next(t, inputs)
+        return None if nxt is None else self._enter(t, *nxt)
+
+    def abort(self, t: float, reason: str) -> Transition | None:
+        """External abort at ``t`` [s]; None when already aborted."""
+        if self._mode is Mode.ABORT:
+            return None
+        return self._enter(t, Mode.ABORT, reason)
+
+    # -- transitions ----------------------------------------------------------------------
+    def _enter(self, t: float, new: Mode, reason: str) -> Transition:
+        old = self._mode
+        if old in (Mode.WAITING, Mode.LOST):
+            self._t_epoch = t
+        if new is Mode.LOST:
+            self._t_small = None
+        self._mode, self._t_mode = new, t
+        return Transition(t, old, new, reason)
+
+    def _next(self, t: float, x: ModeInputs) -> tuple[Mode, str] | None:
+        mode = self._mode
+        if mode is Mode.WAITING:
+            return self._from_waiting(x)
+        if mode is Mode.LOST:
+            return self._from_lost(t, x)
+        lost = self._lost_reason(t, x)
+        if lost is not None:
+            return Mode.LOST, lost
+        stale = self._stale_reason(t, x)
+        if mode is Mode.DEGRADED:
+            return None if stale is not None else self._from_degraded(t, x)
+        if stale is not None:
+            return Mode.DEGRADED, stale
+        if mode is Mode.IN_FORMATION:
+            return self._leave_formation(x)
+        return self._settled(t, x)
+
+    def _from_waiting(self, x: ModeInputs) -> tuple[Mode, str] | None:
+        heard = [str(i) for i, a in x.range_age.items() if a is not None]
+        if not heard:
+            return None
+        return Mode.ACQUIRING, f"first range from leader {' and '.join(heard)}"
+
+    def _from_lost(self, t: float, x: ModeInputs) -> tuple[Mode, str] | None:
+        cfg = self.cfg
+        if t - self._t_mode > cfg.abort_after_lost:
+            return Mode.ABORT, f"lost for {t - self._t_mode:.1f} s"
+        if self._lost_reason(t, x) is not None:
+            return None
+        leader, age = min(((i, a) for i, a in x.range_age.items() if a is not None),
+                          key=lambda ia: ia[1])
+        reason = f"range from leader {leader} again ({age:.1f} s old)"
+        if x.sigma is not None:
+            reason += f", position sigma {x.sigma:.1f} m"
+        return Mode.RECOVERING, reason
+
+    def _from_degraded(self, t: float, x: ModeInputs) -> tuple[Mode, str]:
+        heard = " and ".join(str(i) for i in self._stale)
+        if self._held(t, x):
+            return Mode.IN_FORMATION, f"leader {heard} heard again, {self._within()}"
+        return Mode.RECOVERING, f"leader {heard} heard again, not yet in formation"
+
+    def _settled(self, t: float, x: ModeInputs) -> tuple[Mode, str] | None:
+        return (Mode.IN_FORMATION, self._within()) if self._held(t, x) else None
+
+    def _leave_formation(self, x: ModeInputs) -> tuple[Mode, str] | None:
+        tol = self.cfg.leave_formation_tol
+        if abs(x.eps_hat) <= tol and abs(x.delta_hat) <= tol:
+            return None
+        return (Mode.ACQUIRING, f"|eps_hat| {abs(x.eps_hat):.1f} m, |delta_hat| "
+                f"{abs(x.delta_hat):.1f} m: above {tol:.1f} m")
+
+    # -- conditions -----------------------------------------------------------------------
+    def _ages(self, t: float, x: ModeInputs) -> dict[int, float]:
+        """Range age [s] per leader, counted at most from the start of ranging or of
+        recovering."""
+        since = t - self._t_epoch
+        return {i: since if a is None else min(a, since) for i, a in x.range_age.items()}
+
+    def _lost_reason(self, t: float, x: ModeInputs) -> str | None:
+        cfg = self.cfg
+        ages = self._ages(t, x)
+        newest = min(ages.values(), default=math.inf)
+        if newest > cfg.lost_after:
+            return f"no range from either leader for {newest:.1f} s"
+        if x.sigma is not None and x.sigma > cfg.lost_sigma:
+            return f"position sigma {x.sigma:.1f} m above {cfg.lost_sigma:.1f} m"
+        return None
+
+    def _stale_reason(self, t: float, x: ModeInputs) -> str | None:
+        """Why a leader is stale (None if none is); remembers which are."""
+        ages = self._ages(t, x)
+        stale = [i for i, a in ages.items() if a > self.cfg.degraded_after]
+        self._stale = tuple(stale) if stale else self._stale
+        if not stale:
+            return None
+        return "; ".join(self._silent(i, ages[i], x.range_age[i]) for i in stale)
+
+    @staticmethod
+    def _silent(leader: int, age: float, real: float | None) -> str:
+        reason = f"no range from leader {leader} for {age:.1f} s"
+        if real is None:
+            return reason + " (none yet)"
+        return reason + (f" (last one {real:.1f} s ago)" if real > age + 0.05 else "")
+
+    def _track_errors(self, t: float, x: ModeInputs) -> None:
+        """Restart the hold timer when an error is above in_formation_tol or unknown."""
+        tol = self.cfg.in_formation_tol
+        small = abs(x.eps_hat) <= tol and abs(x.delta_hat) <= tol  # False for nan
+        if not small or self._mode in (Mode.WAITING, Mode.LOST):
+            self._t_small = None
+        elif self._t_small is None:
+            self._t_small = t
+
+    def _held(self, t: float, x: ModeInputs) -> bool:
+        """The errors within in_formation_tol for in_formation_hold, and every leader heard
+        since the start of ranging or of recovering."""
+        since = t - self._t_epoch
+        heard = all(a is not None and a <= since for a in x.range_age.values())
+        return (heard and self._t_small is not None
+                and t - self._t_small >= self.cfg.in_formation_hold)
+
+    def _within(self) -> str:
+        cfg = self.cfg
+        return (f"|eps_hat|, |delta_hat| within {cfg.in_formation_tol:.1f} m for "
+                f"{cfg.in_formation_hold:.1f} s")
