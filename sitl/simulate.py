@@ -8,17 +8,20 @@ mission and seed give the same run, bit for bit. The follower's mode transitions
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import path_from_config
 from medusa_onboard.roles.core_io import Transmission
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS, Follower
 from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.modes import Transition
+from sitl.faults import RUN_ONLY
 from sitl.mission import LoadedMission
 from sitl.results.scoring import (
     RANGE_COLUMNS,
@@ -56,6 +59,10 @@ class Simulation:
     def __init__(self, lm: LoadedMission) -> None:
         self.lm = lm
         m = lm.mission
+        run_only = sorted({f.kind for f in m.faults if f.kind in RUN_ONLY})
+        if run_only:
+            raise ConfigError(f"{lm.file}: faults: {', '.join(run_only)} need processes: "
+                              "only `medusa-sitl run` injects them")
         self.centre = path_from_config(m.path)
         self.world = World(m, start_poses(lm, self.centre), self.centre)
         self.follower = Follower(lm.follower, m.vehicle, self.centre)
@@ -70,10 +77,13 @@ class Simulation:
         self.late_transmissions = 0
 
     def _schedule(self, src: int, txs: list[Transmission]) -> None:
+        """Queue ``src``'s transmissions; their times are on its clock (world time plus
+        its ``clock_jump`` offset), the queue is on world time."""
+        off = self.world.clock_offset(src)
         for tx in txs:
             self._tx_n += 1
             # (t_send, src) order: the order the world process puts frames on the channel
-            heapq.heappush(self._tx, (tx.t_send, src, self._tx_n, tx))
+            heapq.heappush(self._tx, (tx.t_send - off, src, self._tx_n, tx))
 
     def _transmit_due(self, t: float, period: float) -> None:
         """Put on the channel every transmission that must start before the next frame.
@@ -88,7 +98,8 @@ class Simulation:
             if t_send < t - 1e-9:
                 self.late_transmissions += 1
                 t_send = t
-            self.world.transmit_acoustic(t_send, src, tx.build(t_send))
+            frame = tx.build(t_send + self.world.clock_offset(src))
+            self.world.transmit_acoustic(t_send, src, frame)
 
     def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Step the mission frame by frame (one frame = one sensor/control period).
@@ -109,13 +120,19 @@ class Simulation:
         wall0 = time.perf_counter()
         for k in range(n_frames + 1):
             t = k * period
+            clock = {i: w.clock_offset(i) for i in self.cores}  # each vehicle's own clock
             for dlv in w.channel.poll(t):
-                self._schedule(dlv.dst, self.cores[dlv.dst].on_packet(t, dlv.t_rx_start, dlv.frame))
+                off = clock[dlv.dst]
+                self._schedule(dlv.dst, self.cores[dlv.dst].on_packet(
+                    t + off, dlv.t_rx_start + off, dlv.frame))
             for dst, msg in w.poll_radio():
                 self.leaders[dst].on_radio(msg)
             for i, core in self.cores.items():
-                core.on_sensors(w.sense(i))
-                out = core.tick(t)
+                nav = w.sense(i)
+                if clock[i]:
+                    nav = dataclasses.replace(nav, t=nav.t + clock[i])
+                core.on_sensors(nav)
+                out = core.tick(t + clock[i])
                 w.cmds[i] = (out.cmd_port, out.cmd_stbd)
                 self._schedule(i, out.acoustic)
                 for msg in out.radio:
