@@ -146,7 +146,8 @@ class Simulation:
                 ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
                                mm.heading, math.nan))
                 headings.append((ev.t, mm.leader, mm.heading))
-            modes.extend(mode_row(FOLLOWER, tr) for tr in self.follower.drain_transitions())
+            for i, core in self.cores.items():
+                modes.extend(mode_row(i, tr) for tr in core.drain_transitions())
             if progress is not None and k % 100 == 0:
                 progress(t)
             if w.leaders_finished():

@@ -11,6 +11,7 @@ import pytest
 from pydantic import ValidationError
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangeReply
+from sitl.faults import Fault, Faults
 from sitl.mission import load_mission, mission_from_tables
 from sitl.physics.channel import AcousticChannel, ChannelConfig, Delivery
 
@@ -280,7 +281,8 @@ def test_a_transmitting_node_cannot_receive() -> None:
 
 def test_stats_account_for_every_frame_and_receiver() -> None:
     cfg = ChannelConfig(loss_prob=0.2, burst_prob=0.05, corrupt_prob=0.1, max_range=20.0)
-    ch = AcousticChannel(cfg, [1, 2, 3], seed=5)
+    burst = Faults([Fault(kind="loss_burst", start=100.0, end=110.0)])
+    ch = AcousticChannel(cfg, [1, 2, 3], seed=5, faults=burst)
     for k in range(300):
         pos = {1: (0.0, 0.0), 2: (13.0, 0.0), 3: (0.0, 10.0 + (k % 20))}
         ch.poll(1.0 * k)

@@ -43,6 +43,10 @@ class Ping:
     msg: RangePing
 
 
+MODE_TIMING = {"degraded_after": 30.0, "lost_after": 60.0, "lost_action": "stop",
+               "degraded_speed_factor": 0.6}
+
+
 @dataclass
 class Shell:
     """Drives one :class:`Follower` like sitl/simulate.py: each 10 Hz frame, the deliveries
@@ -61,7 +65,10 @@ class Shell:
 
     @classmethod
     def of(cls, **cfg: object) -> Shell:
-        return cls(Follower(FollowerConfig(**cfg)))
+        """A follower of ``cfg``; its modes on :data:`MODE_TIMING` unless ``modes`` says
+        otherwise (round numbers far apart, so each test's timeline is easy to follow)."""
+        modes = {**MODE_TIMING, **cfg.pop("modes", {})}  # type: ignore[dict-item]
+        return cls(Follower(FollowerConfig(**cfg, modes=modes)))
 
     def codec(self, leader: int) -> AcousticCodec:
         if leader not in self._codecs:
@@ -670,8 +677,8 @@ def degraded_shell(**cfg: object) -> Shell:
     return sh
 
 
-def test_degraded_scales_the_laws_speed_reference() -> None:
-    sh = degraded_shell()
+def test_degraded_caps_the_laws_speed_reference_at_a_share_of_the_planned_speed() -> None:
+    sh = degraded_shell(speed_prior=0.4, modes={"degraded_speed_factor": 1.1})
     f = sh.follower
     assert sh.est(36.8)["v_ref"] == f.formation.v_ref  # not yet
     ranging_with(sh, 40.0, {2: 14.0})
@@ -680,7 +687,8 @@ def test_degraded_scales_the_laws_speed_reference() -> None:
     assert tr.reason == "no range from leader 3 for 30.1 s"
     e = sh.est(40.0)
     assert f.formation.v_ref == pytest.approx(KSP * 2.0 + f.formation.xi, abs=1e-3)
-    assert e["v_ref"] == pytest.approx(0.6 * f.formation.v_ref, abs=1e-12)
+    assert f.formation.v_ref > 0.5  # the law wants more than the cap
+    assert e["v_ref"] == pytest.approx(1.1 * 0.4, abs=1e-12)
     assert e["psi_ref"] == f.formation.psi_ref == pytest.approx(EAST + math.pi / 4, abs=1e-6)
     out = sh.outputs[40.0]
     assert out.cmd_port + out.cmd_stbd > 0.0

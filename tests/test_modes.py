@@ -4,9 +4,10 @@ A :class:`Scene` plays the follower's estimates: when each leader's last used ra
 the estimated errors and the estimator's sigma; it updates the machine at 10 Hz (tick k at
 t = k / 10 s) and keeps the transitions. A leader "heard every 2 s" has a range used on the
 ticks at 0, 2, 4, ... s, so the ages t - t_last on the ticks are multiples of 0.1 s and the
-thresholds of the default config (degraded_after 30 s, lost_after 60 s, in_formation_tol
-3 m held 20 s, leave_formation_tol 6 m, lost_sigma 10 m) fall on known ticks: an age of
-exactly 30.0 s is not stale, 30.1 s is. Times in s, errors and sigmas in m.
+thresholds of the scenes' config (:data:`TIMING`: degraded_after 30 s, lost_after 60 s,
+round numbers far apart, and the defaults in_formation_tol 3 m held 20 s,
+leave_formation_tol 6 m, lost_sigma 10 m) fall on known ticks: an age of exactly 30.0 s is
+not stale, 30.1 s is. Times in s, errors and sigmas in m.
 """
 
 from __future__ import annotations
@@ -29,9 +30,13 @@ W, A, IF, D, L, R, AB = (Mode.WAITING, Mode.ACQUIRING, Mode.IN_FORMATION, Mode.D
                          Mode.LOST, Mode.RECOVERING, Mode.ABORT)
 
 
+TIMING = {"degraded_after": 30.0, "lost_after": 60.0}
+
+
 @dataclass
 class Scene:
-    modes: FollowerModes = field(default_factory=lambda: FollowerModes(FollowerModeConfig()))
+    modes: FollowerModes = field(
+        default_factory=lambda: FollowerModes(FollowerModeConfig(**TIMING)))
     t_last: dict[int, float | None] = field(default_factory=lambda: {2: None, 3: None})
     eps: float = 0.0  # estimated errors [m]
     delta: float = 0.0
@@ -41,7 +46,7 @@ class Scene:
 
     @classmethod
     def of(cls, **cfg: object) -> Scene:
-        return cls(modes=FollowerModes(FollowerModeConfig(**cfg)))
+        return cls(modes=FollowerModes(FollowerModeConfig(**{**TIMING, **cfg})))
 
     @property
     def mode(self) -> Mode:
@@ -93,13 +98,13 @@ def test_mode_values_are_stable_lowercase_strings() -> None:
 
 def test_default_config_is_the_documented_one() -> None:
     c = FollowerModeConfig()
-    assert (c.degraded_after, c.lost_after, c.lost_sigma) == (30.0, 60.0, 10.0)
+    assert (c.degraded_after, c.lost_after, c.lost_sigma) == (40.0, 12.0, 10.0)
     assert (c.in_formation_tol, c.in_formation_hold, c.leave_formation_tol) == (3.0, 20.0, 6.0)
-    assert (c.degraded_speed_factor, c.lost_action, c.lost_speed) == (0.6, "stop", 0.3)
-    assert c.abort_after_lost == math.inf
+    assert (c.degraded_speed_factor, c.lost_action, c.lost_speed) == (1.1, "hold_heading", 0.3)
+    assert (c.lost_hold_max, c.reacquire_after, c.abort_after_lost) == (20.0, 60.0, math.inf)
 
 
-@pytest.mark.parametrize("bad", [{"leave_formation_tol": 2.0}, {"degraded_speed_factor": 1.5},
+@pytest.mark.parametrize("bad", [{"leave_formation_tol": 2.0}, {"degraded_speed_factor": 0.0},
                                  {"lost_action": "drift"}, {"lost_after": 0.0},
                                  {"unknown_key": 1.0}])
 def test_bad_config_is_refused(bad: dict) -> None:

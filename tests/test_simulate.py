@@ -232,6 +232,8 @@ def test_modes_csv_has_waiting_acquiring_in_formation_in_order(tmp_path, mission
     with (out / "modes.csv").open(newline="") as f:
         rows = list(csv.reader(f))
     assert rows[0] == ["t", "sysid", "mode", "reason"]
+    assert [r[2] for r in rows[1:] if r[1] != "1"] == ["following", "following"]  # leaders
+    rows = [rows[0]] + [r for r in rows[1:] if r[1] == "1"]
     assert [r[2] for r in rows[1:]] == ["waiting", "acquiring", "in_formation"]
     assert rows[1] == ["0", "1", "waiting", "initial mode"]
     times = [float(r[0]) for r in rows[1:]]
@@ -243,7 +245,7 @@ def test_no_range_ever_stays_waiting_with_the_thrusters_off(short_mission):
     """Every frame lost: the follower stays waiting for the whole run and never moves."""
     r = simulate_mission(str(short_mission), seed=1,
                          overrides={"duration": 150.0, "channel": {"loss_prob": 1.0}})
-    assert r.modes == [(0.0, 1, "waiting", "initial mode")]
+    assert [m for m in r.modes if m[1] == 1] == [(0.0, 1, "waiting", "initial mode")]
     assert r.metrics["ranges_ok"] == 0
     assert np.all(r.truth["u1"] == 0.0)
     assert np.all(r.estimates["v_ref"] == 0.0)

@@ -78,6 +78,11 @@ class PathProgress:
         """Predicted arc length [m] at ``t`` [s], within the path."""
         return min(self.path.length, max(0.0, self.s_ref + self.v_f * (t - self.t_ref)))
 
+    def hold(self, dt: float) -> None:
+        """The formation stood still for ``dt`` [s] (its leaders paused): the prediction
+        keeps its arc length over that time."""
+        self.t_ref += dt
+
     def heading(self, t: float) -> tuple[float, float]:
         """(psi_f [rad], omega [rad/s]) of the formation at ``t`` [s]; omega is 0 past the
         end of the path."""

@@ -22,13 +22,18 @@ Variants behind switches (the paper's choices are the defaults):
   path's heading (``piggyback = "path"``).
 
 Modes (:mod:`medusa_onboard.roles.modes`, ``modes`` in the config): updated every tick after
-the estimates; ``waiting`` keeps the thrusters off, ``degraded`` scales the law's speed
-reference, ``lost`` stops (or holds the last formation heading), ``abort`` stops for good;
-the transitions are drained by the shell (:meth:`Follower.drain_transitions`).
+the estimates; ``waiting`` keeps the thrusters off, ``degraded`` caps the law's speed
+reference, ``lost`` holds the last formation heading at a safe speed for a while, then
+stops (or stops at once), ``abort`` stops for good; the transitions are drained by the
+shell (:meth:`Follower.drain_transitions`). Every ping carries the mode (its status field)
+to the leaders. With ``leaders_pause`` (the plan sets it when the leaders pause while the
+follower is lost) the path progress holds still while the follower is lost; lost for
+``reacquire_after`` the joint estimator starts afresh from the next range.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -53,6 +58,7 @@ from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConf
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 from medusa_onboard.roles.modes import (
+    MODE_CODES,
     FollowerModeConfig,
     FollowerModes,
     Mode,
@@ -136,6 +142,10 @@ class FollowerConfig(Model):
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
     modes: FollowerModeConfig = FollowerModeConfig()
+    leaders_pause: bool = Field(
+        False, description="the leaders pause on their path while the follower is lost "
+        "(set by the plan from leaders.core.pause_when_follower_lost)",
+    )
 
     @model_validator(mode="after")
     def _switch_needs(self) -> FollowerConfig:
@@ -301,6 +311,8 @@ class Follower:
         self.psi_f_hat = psi_f
         mode = self._update_mode(t, z, nav)
         self._ref = None
+        if mode is Mode.LOST:
+            self._while_lost(t, dt)
         if mode in (Mode.LOST, Mode.ABORT):
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
             return out
@@ -315,8 +327,8 @@ class Follower:
         else:
             v_ref, psi_ref = self.formation.step(t, z[0][0], z[1][0], course,
                                                  self._psi_f_rate(t))
-        if mode is Mode.DEGRADED:
-            v_ref *= self.cfg.modes.degraded_speed_factor
+        if mode is Mode.DEGRADED and self.cfg.speed_prior is not None:
+            v_ref = min(v_ref, self.cfg.modes.degraded_speed_factor * self.cfg.speed_prior)
             self._ref = (v_ref, psi_ref)
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, v_ref, psi_ref, nav.surge, nav.heading, nav.yaw_rate
@@ -366,7 +378,8 @@ class Follower:
         kept (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
         cfg = self.cfg.modes
         self.formation.coast(t, self.psi_f_hat)
-        hold = cfg.lost_action == "hold_heading" and not math.isnan(self._lost_heading)
+        hold = (cfg.lost_action == "hold_heading" and not math.isnan(self._lost_heading)
+                and self.modes.time_in_mode(t) <= cfg.lost_hold_max)
         if mode is Mode.LOST and hold:
             self._ref = (cfg.lost_speed, self._lost_heading)
             return self.inner.step(dt, cfg.lost_speed, self._lost_heading, nav.surge,
@@ -374,6 +387,17 @@ class Follower:
         self._ref = (0.0, math.nan)
         self.inner.reset()
         return 0.0, 0.0
+
+    def _while_lost(self, t: float, dt: float) -> None:
+        """Lost: the formation's planned progress stands still when the leaders pause;
+        lost for ``reacquire_after``, the joint estimator is dropped, to start again at
+        the goal from the next range (its old state says nothing any more)."""
+        if self.cfg.leaders_pause and self.progress is not None:
+            self.progress.hold(dt)
+        joint = self.joint
+        if (joint is not None and joint.started
+                and self.modes.time_in_mode(t) > self.cfg.modes.reacquire_after):
+            self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
 
     def abort(self, t: float, reason: str) -> None:
         """External abort command at ``t`` [s]: thrusters off for good (ranging goes on)."""
@@ -414,7 +438,8 @@ class Follower:
     def _ping_builder(self, ping: RangePing):
         def build(t_tx: float) -> bytes:
             self.ranging.on_transmitted(ping.seq, t_tx)
-            return self.codec.encode(ping)
+            status = MODE_CODES[self.modes.mode]
+            return self.codec.encode(dataclasses.replace(ping, status=status))
 
         return build
 

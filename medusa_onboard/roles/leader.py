@@ -9,6 +9,14 @@ after the fixed turnaround with a heading in one byte: its own compass heading (
 ``piggyback = "heading"``), or the tangent heading of its path at its along-path point
 (``piggyback = "path"``): the formation heading by construction, without the vehicle's yaw
 oscillation about the path and without its crab angle in a current.
+
+Modes (:class:`~medusa_onboard.roles.modes.LeaderModes`): waiting for a fix, following,
+paused, done. Every ping heard from the follower (to either leader) tells its mode; with
+``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
+heading, the coordination's planned speed 0) while the follower reports lost or abort,
+or after ``follower_silent_after`` s without a ping of it, and goes on when the follower is
+heard in another mode. :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry
+the submerged follower's mode to the shore (the leader's telemetry).
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
+from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
 
 
 class LeaderCoreConfig(Model):
@@ -36,6 +45,14 @@ class LeaderCoreConfig(Model):
         "heading",
         description="heading sent on each range reply: 'heading' = own compass heading (the "
         "paper), 'path' = the path's tangent heading at the leader's along-path point",
+    )
+    pause_when_follower_lost: bool = Field(
+        True, description="hold on the path while the follower is lost (reported on its "
+        "pings, or silent for follower_silent_after)",
+    )
+    follower_silent_after: float = Field(
+        30.0, gt=0, description="no ping of the follower heard for this long counts as "
+        "lost [s] (seven ping periods: a ping is a single frame, heard by both leaders)",
     )
     ranging: RangingConfig = RangingConfig()
     path_following: PathFollowingGains = PathFollowingGains()
@@ -72,6 +89,10 @@ class Leader:
         self.cross_track = 0.0
         self.gamma_own: float | None = None  # arc length of the closest point of own path [m]
         self._t_tick: float | None = None
+        self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.follower_silent_after)
+        self._transitions: list[Transition] = []
+        self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
+        self.follower_heard: float | None = None  # when a ping of it was last heard [s]
 
     def on_sensors(self, nav: NavSample) -> None:
         self.nav = nav
@@ -80,6 +101,9 @@ class Leader:
         out = []
         for msg in self.codec.decode(packet):
             if isinstance(msg, RangePing):
+                self.follower_heard = t
+                if msg.status:
+                    self.follower_code = msg.status
                 sched = self.responder.on_ping(t_rx, msg)
                 if sched is not None:
                     out.append(Transmission(sched.t_send, self._reply_builder(sched)))
@@ -103,14 +127,31 @@ class Leader:
     def on_radio(self, msg: RadioMessage) -> None:
         self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
 
+    def _update_mode(self, t: float, has_fix: bool) -> LeaderMode:
+        age = None if self.follower_heard is None else t - self.follower_heard
+        tr = self.modes.update(t, LeaderModeInputs(has_fix, self.done, self.follower_code, age))
+        if tr is not None:
+            self._transitions.append(tr)
+        return self.modes.mode
+
+    def drain_transitions(self) -> list[Transition]:
+        """Mode transitions since the last call (for the shell's logs)."""
+        tr, self._transitions = self._transitions, []
+        return tr
+
     def tick(self, t: float) -> TickOutput:
         dt = 0.0 if self._t_tick is None else t - self._t_tick
         self._t_tick = t
         out = TickOutput(0.0, 0.0)
         nav = self.nav
-        if nav is None or nav.x is None or nav.y is None or self.done or dt <= 0.0:
+        has_fix = nav is not None and nav.x is not None and nav.y is not None
+        mode = self._update_mode(t, has_fix)
+        if not has_fix or self.done or dt <= 0.0:
             self.inner.reset()
             return out
+        assert nav is not None and nav.x is not None and nav.y is not None
+        paused = mode is LeaderMode.PAUSED
+        self.coordinator.v_d = 0.0 if paused else self.v_d
         pf = self.follower_pf.step(t, nav.x, nav.y, nav.heading, nav.surge)
         self.gamma = pf.gamma_base
         self.gamma_own = pf.gamma
@@ -120,9 +161,11 @@ class Leader:
             out.radio.append(RadioMessage(src=self.sysid, gamma=self.gamma, t=t))
         if pf.done:
             self.done = True
+            self._update_mode(t, has_fix)
             self.inner.reset()
             return out
-        u_ref = min(self.cfg.u_max, max(0.0, (self.v_d + self.v_c) * pf.speed_scale))
+        v_d = 0.0 if paused else self.v_d
+        u_ref = min(self.cfg.u_max, max(0.0, (v_d + self.v_c) * pf.speed_scale))
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )

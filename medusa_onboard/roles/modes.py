@@ -9,11 +9,14 @@ Modes (:class:`Mode`, stable lowercase values as logged in ``modes.csv``):
   ``in_formation_tol`` for ``in_formation_hold``, both leaders heard; the formation law
   runs.
 - ``degraded``: one leader's ranges are stale (none used for more than ``degraded_after``);
-  the formation law runs with its speed reference scaled by ``degraded_speed_factor``.
+  the formation law runs on what remains, its speed reference capped at
+  ``degraded_speed_factor`` times the planned formation speed (no sprint on one leader's
+  ranges).
 - ``lost``: neither leader's range used for more than ``lost_after``, or the estimator's
   position sigma above ``lost_sigma`` (joint estimator only); ``lost_action``: ``stop``
-  (thrusters off) or ``hold_heading`` (the last formation heading at ``lost_speed``).
-  Ranging goes on.
+  (thrusters off) or ``hold_heading`` (the last formation heading at ``lost_speed`` for
+  at most ``lost_hold_max``, then thrusters off): the follower never runs away. Ranging
+  goes on, and its pings carry the mode to the leaders.
 - ``recovering``: ranges back after ``lost`` or ``degraded``, not yet in formation; the
   formation law runs.
 - ``abort``: terminal, thrusters off for good; by :meth:`FollowerModes.abort` (an external
@@ -37,12 +40,22 @@ update; every one has a human reason):
   entering ``lost``.
 - in_formation -> acquiring: an error above ``leave_formation_tol`` (or unknown).
 
-Keys of :class:`FollowerModeConfig` (``[follower.core.modes]`` in a mission), defaults:
-``degraded_after`` 30 s, ``lost_after`` 60 s, ``lost_sigma`` 10 m (the joint estimator's
+Keys of :class:`FollowerModeConfig` (``[follower.core.modes]`` in a mission), defaults and
+why: ``degraded_after`` 40 s (five ranging cycles of one leader: the bad channels of the
+benchmarks lose up to four in a row), ``lost_after`` 12 s (three cycles of both leaders:
+lost is reported within 15 s of the last range; a gap that long on a bad channel costs a
+few seconds at ``lost_speed``), ``lost_sigma`` 10 m (the joint estimator's
 :meth:`~medusa_onboard.estimation.joint.JointRangeFilter.position_sigma`; no check without
 it), ``in_formation_tol`` 3 m, ``in_formation_hold`` 20 s, ``leave_formation_tol`` 6 m,
-``degraded_speed_factor`` 0.6, ``lost_action`` "stop" ("hold_heading": the formation
-heading at the entry into lost), ``lost_speed`` 0.3 m/s, ``abort_after_lost`` inf (never).
+``degraded_speed_factor`` 1.1, ``lost_action`` "hold_heading" (the formation heading at
+the entry into lost; "stop": thrusters off at once), ``lost_speed`` 0.3 m/s,
+``lost_hold_max`` 20 s (then thrusters off: with ``lost_after`` the follower moves at most
+about 12 s x the formation speed + 20 s x 0.3 m/s = 12 m at 0.5 m/s before it stops),
+``reacquire_after`` 60 s (lost that long: the estimator restarts from the next range, at
+the goal, like at the start), ``abort_after_lost`` inf (never).
+
+:data:`MODE_CODES`: the MEDUSA_FOLLOWER_MODE value of each mode (dialect ``medusa.xml``),
+as sent in the status field of every range ping and as the HEARTBEAT custom_mode.
 
 A leader's range age counts from its last used range, but never from before the start of
 ranging (leaving ``waiting``) or of recovering (leaving ``lost``): a leader never heard since
@@ -76,15 +89,20 @@ class Mode(enum.Enum):
     ABORT = "abort"
 
 
+MODE_CODES: dict[Mode, int] = {m: i for i, m in enumerate(Mode, start=1)}
+"""Mode -> MEDUSA_FOLLOWER_MODE (1 waiting .. 7 abort; 0 = not reported)."""
+MODE_OF_CODE: dict[int, Mode] = {c: m for m, c in MODE_CODES.items()}
+
+
 class FollowerModeConfig(Model):
     """When the follower changes mode and what it does in ``degraded`` and ``lost``."""
 
     degraded_after: float = Field(
-        30.0, gt=0,
+        40.0, gt=0,
         description="degraded when one leader's last used range is older than this [s]",
     )
     lost_after: float = Field(
-        60.0, gt=0,
+        12.0, gt=0,
         description="lost when both leaders' last used ranges are older than this [s]",
     )
     lost_sigma: float = Field(
@@ -107,16 +125,25 @@ class FollowerModeConfig(Model):
         "[m] (at least in_formation_tol: a hysteresis)",
     )
     degraded_speed_factor: float = Field(
-        0.6, ge=0, le=1,
-        description="in degraded the formation law's speed reference is scaled by this [-]",
+        1.1, gt=0,
+        description="in degraded the formation law's speed reference is capped at this "
+        "times the planned formation speed [-]",
     )
     lost_action: Literal["stop", "hold_heading"] = Field(
-        "stop",
+        "hold_heading",
         description="in lost: 'stop' = thrusters off, 'hold_heading' = keep the last "
-        "formation heading at lost_speed",
+        "formation heading at lost_speed for at most lost_hold_max, then thrusters off",
     )
     lost_speed: float = Field(
         0.3, ge=0, description="speed reference of lost_action 'hold_heading' [m/s]"
+    )
+    lost_hold_max: float = Field(
+        20.0, ge=0, description="how long lost_action 'hold_heading' holds before the "
+        "thrusters go off [s]",
+    )
+    reacquire_after: float = Field(
+        60.0, gt=0, description="lost for this long: the estimator starts afresh from the "
+        "next range [s]",
     )
     abort_after_lost: float = Field(
         math.inf, gt=0,
@@ -143,11 +170,12 @@ class ModeInputs:
 
 @dataclass(frozen=True)
 class Transition:
-    """A change of mode at ``t`` [s]; ``old`` is None for the initial mode."""
+    """A change of mode (a :class:`Mode` or a :class:`LeaderMode`) at ``t`` [s]; ``old``
+    is None for the initial mode."""
 
     t: float
-    old: Mode | None
-    new: Mode
+    old: enum.Enum | None
+    new: enum.Enum
     reason: str
 
 
@@ -165,6 +193,10 @@ class FollowerModes:
     @property
     def mode(self) -> Mode:
         return self._mode
+
+    def time_in_mode(self, t: float) -> float:
+        """Seconds since the current mode was entered (nan before the first update)."""
+        return t - self._t_mode
 
     def update(self, t: float, inputs: ModeInputs) -> Transition | None:
         """One step at ``t`` [s]; the transition it made, if any."""
@@ -297,3 +329,87 @@ class FollowerModes:
         cfg = self.cfg
         return (f"|eps_hat|, |delta_hat| within {cfg.in_formation_tol:.1f} m for "
                 f"{cfg.in_formation_hold:.1f} s")
+
+
+# -- the leaders ------------------------------------------------------------------------------
+
+
+class LeaderMode(enum.Enum):
+    """A leader's mode; the value is what logs carry."""
+
+    WAITING = "waiting"  # no position fix yet: thrusters off
+    FOLLOWING = "following"  # coordinated path following
+    PAUSED = "paused"  # holding on the path while the follower is lost
+    DONE = "done"  # end of the path: thrusters off
+
+
+LEADER_MODE_CODES: dict[LeaderMode, int] = {m: i for i, m in enumerate(LeaderMode, start=1)}
+"""LeaderMode -> MEDUSA_LEADER_MODE (1 waiting .. 4 done; 0 = not reported)."""
+
+_PAUSE_FOR = frozenset({MODE_CODES[Mode.LOST], MODE_CODES[Mode.ABORT]})
+
+
+@dataclass(frozen=True)
+class LeaderModeInputs:
+    """What one leader update looks at: a position fix now, the end of the path reached,
+    and the follower's last reported mode (MEDUSA_FOLLOWER_MODE code, 0 = never heard) with
+    the time since any of its pings was last heard [s] (None = never)."""
+
+    has_fix: bool
+    done: bool
+    follower_code: int
+    follower_age: float | None
+
+
+class LeaderModes:
+    """A leader's state machine, pure (time is an argument). Starts in ``waiting``.
+
+    - waiting -> following: a position fix.
+    - following -> paused (only with ``pause``): the follower reports lost or abort on its
+      pings, or no ping of it heard for ``silent_after`` s (a channel that died: its own
+      report cannot arrive) once it was heard at all.
+    - paused -> following: a ping heard from the follower again with another mode.
+    - following, paused -> done: the end of the path (terminal).
+    """
+
+    def __init__(self, pause: bool, silent_after: float) -> None:
+        self.pause = pause
+        self.silent_after = silent_after
+        self._mode = LeaderMode.WAITING
+
+    @property
+    def mode(self) -> LeaderMode:
+        return self._mode
+
+    def update(self, t: float, x: LeaderModeInputs) -> Transition | None:
+        nxt = self._next(x)
+        if nxt is None:
+            return None
+        old, self._mode = self._mode, nxt[0]
+        return Transition(t, old, nxt[0], nxt[1])
+
+    def _next(self, x: LeaderModeInputs) -> tuple[LeaderMode, str] | None:
+        mode = self._mode
+        if mode is LeaderMode.DONE:
+            return None
+        if mode is LeaderMode.WAITING:
+            return (LeaderMode.FOLLOWING, "position fix") if x.has_fix else None
+        if x.done:
+            return LeaderMode.DONE, "end of the path"
+        lost = self._follower_lost(x)
+        if mode is LeaderMode.FOLLOWING and lost is not None:
+            return LeaderMode.PAUSED, lost
+        if mode is LeaderMode.PAUSED and lost is None:
+            heard = MODE_OF_CODE.get(x.follower_code)
+            return LeaderMode.FOLLOWING, (f"follower {heard.value if heard else 'heard'} "
+                                          "again")
+        return None
+
+    def _follower_lost(self, x: LeaderModeInputs) -> str | None:
+        if not self.pause or x.follower_age is None:
+            return None
+        if x.follower_age > self.silent_after:
+            return f"no ping from the follower for {x.follower_age:.1f} s"
+        if x.follower_code in _PAUSE_FOR:
+            return f"follower reports {MODE_OF_CODE[x.follower_code].value}"
+        return None

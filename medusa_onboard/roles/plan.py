@@ -83,17 +83,19 @@ class Plan:
         self.tables = tables
         self.file = Path(file)
         ranging = tables.ranging.model_dump()
-        self.follower = validate(
-            FollowerConfig,
-            _with(tables.follower.core, {"d": tables.formation.d, "ranging": ranging,
-                                         "speed_prior": tables.formation.speed},
-                  self.file, "follower.core"),
-            self.file, "follower.core",
-        )
         self.leader = validate(
             LeaderCoreConfig,
             _with(tables.leaders.core, {"ranging": ranging}, self.file, "leaders.core"),
             self.file, "leaders.core",
+        )
+        self.follower = validate(
+            FollowerConfig,
+            _with(tables.follower.core, {
+                "d": tables.formation.d, "ranging": ranging,
+                "speed_prior": tables.formation.speed,
+                "leaders_pause": self.leader.pause_when_follower_lost,
+            }, self.file, "follower.core"),
+            self.file, "follower.core",
         )
         centre = self.centre_path()
         for lateral in self.leader_offsets():  # each leader's path must exist
