@@ -23,12 +23,13 @@ Variants behind switches (the paper's choices are the defaults):
 
 Modes (:mod:`medusa_onboard.roles.modes`, ``modes`` in the config): updated every tick after
 the estimates; ``waiting`` keeps the thrusters off, ``degraded`` caps the law's speed
-reference, ``lost`` holds the last formation heading at a safe speed for a while, then
-stops (or stops at once), ``abort`` stops for good; the transitions are drained by the
-shell (:meth:`Follower.drain_transitions`). Every ping carries the mode (its status field)
-to the leaders. With ``leaders_pause`` (the plan sets it when the leaders pause while the
-follower is lost) the path progress holds still while the follower is lost; lost for
-``reacquire_after`` the joint estimator starts afresh from the next range.
+reference, ``lost`` goes on a while on dead reckoning (or on the formation heading at a
+safe speed), then stops (or stops at once), ``abort`` stops for good; the transitions are
+drained by the shell (:meth:`Follower.drain_transitions`). Every ping carries the mode
+(its status field) to the leaders. With ``leaders_pause_after`` (the plan sets it when the
+leaders pause while the follower is lost) the path progress holds still while the follower
+has been lost longer than that; lost for ``reacquire_after`` the joint estimator starts
+afresh from the next range.
 """
 
 from __future__ import annotations
@@ -142,9 +143,10 @@ class FollowerConfig(Model):
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
     modes: FollowerModeConfig = FollowerModeConfig()
-    leaders_pause: bool = Field(
-        False, description="the leaders pause on their path while the follower is lost "
-        "(set by the plan from leaders.core.pause_when_follower_lost)",
+    leaders_pause_after: float | None = Field(
+        None, ge=0, description="the leaders pause on their path once the follower has "
+        "been lost this long [s]; None = they never pause (set by the plan from "
+        "leaders.core)",
     )
 
     @model_validator(mode="after")
@@ -313,7 +315,9 @@ class Follower:
         self._ref = None
         if mode is Mode.LOST:
             self._while_lost(t, dt)
-        if mode in (Mode.LOST, Mode.ABORT):
+        coast = (mode is Mode.LOST and self.cfg.modes.lost_action == "coast"
+                 and self.modes.time_in_mode(t) <= self.cfg.modes.lost_hold_max)
+        if mode is Mode.ABORT or (mode is Mode.LOST and not coast):
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
@@ -381,9 +385,14 @@ class Follower:
         hold = (cfg.lost_action == "hold_heading" and not math.isnan(self._lost_heading)
                 and self.modes.time_in_mode(t) <= cfg.lost_hold_max)
         if mode is Mode.LOST and hold:
-            self._ref = (cfg.lost_speed, self._lost_heading)
-            return self.inner.step(dt, cfg.lost_speed, self._lost_heading, nav.surge,
-                                   nav.heading, nav.yaw_rate)
+            speed = cfg.lost_speed
+            if speed is None:
+                speed = self.cfg.speed_prior if self.cfg.speed_prior is not None else 0.3
+            heading = self._lost_heading
+            if self.progress is not None and self.progress.synced:
+                heading = self.progress.heading(t)[0]  # the plan's turns go on
+            self._ref = (speed, heading)
+            return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
         self._ref = (0.0, math.nan)
         self.inner.reset()
         return 0.0, 0.0
@@ -392,7 +401,9 @@ class Follower:
         """Lost: the formation's planned progress stands still when the leaders pause;
         lost for ``reacquire_after``, the joint estimator is dropped, to start again at
         the goal from the next range (its old state says nothing any more)."""
-        if self.cfg.leaders_pause and self.progress is not None:
+        pause = self.cfg.leaders_pause_after
+        if (pause is not None and self.progress is not None
+                and self.modes.time_in_mode(t) > pause):
             self.progress.hold(dt)
         joint = self.joint
         if (joint is not None and joint.started

@@ -13,10 +13,11 @@ oscillation about the path and without its crab angle in a current.
 Modes (:class:`~medusa_onboard.roles.modes.LeaderModes`): waiting for a fix, following,
 paused, done. Every ping heard from the follower (to either leader) tells its mode; with
 ``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
-heading, the coordination's planned speed 0) while the follower reports lost or abort,
-or after ``follower_silent_after`` s without a ping of it, and goes on when the follower is
-heard in another mode. :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry
-the submerged follower's mode to the shore (the leader's telemetry).
+heading, the coordination's planned speed 0) once the follower has reported lost or abort
+for ``pause_after_lost`` s (when it stops), or after ``follower_silent_after`` s without a
+ping of it, and goes on when the follower is heard in another mode.
+:attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
+follower's mode to the shore (the leader's telemetry).
 """
 
 from __future__ import annotations
@@ -49,6 +50,10 @@ class LeaderCoreConfig(Model):
     pause_when_follower_lost: bool = Field(
         True, description="hold on the path while the follower is lost (reported on its "
         "pings, or silent for follower_silent_after)",
+    )
+    pause_after_lost: float = Field(
+        15.0, ge=0, description="pause once the follower has reported lost this long [s] "
+        "(the follower's modes.lost_hold_max: it stops then)",
     )
     follower_silent_after: float = Field(
         30.0, gt=0, description="no ping of the follower heard for this long counts as "
@@ -89,7 +94,8 @@ class Leader:
         self.cross_track = 0.0
         self.gamma_own: float | None = None  # arc length of the closest point of own path [m]
         self._t_tick: float | None = None
-        self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.follower_silent_after)
+        self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.pause_after_lost,
+                                 cfg.follower_silent_after)
         self._transitions: list[Transition] = []
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]

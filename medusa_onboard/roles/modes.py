@@ -13,9 +13,11 @@ Modes (:class:`Mode`, stable lowercase values as logged in ``modes.csv``):
   ``degraded_speed_factor`` times the planned formation speed (no sprint on one leader's
   ranges).
 - ``lost``: neither leader's range used for more than ``lost_after``, or the estimator's
-  position sigma above ``lost_sigma`` (joint estimator only); ``lost_action``: ``stop``
-  (thrusters off) or ``hold_heading`` (the last formation heading at ``lost_speed`` for
-  at most ``lost_hold_max``, then thrusters off): the follower never runs away. Ranging
+  position sigma above ``lost_sigma`` (joint estimator only); ``lost_action``: ``coast``
+  (the formation law goes on, on the estimator's dead reckoning, for at most
+  ``lost_hold_max``, then thrusters off), ``hold_heading`` (the formation's heading at
+  ``lost_speed`` for at most ``lost_hold_max``, then thrusters off) or ``stop`` (thrusters
+  off at once): the follower never runs away. Ranging
   goes on, and its pings carry the mode to the leaders.
 - ``recovering``: ranges back after ``lost`` or ``degraded``, not yet in formation; the
   formation law runs.
@@ -43,14 +45,17 @@ update; every one has a human reason):
 Keys of :class:`FollowerModeConfig` (``[follower.core.modes]`` in a mission), defaults and
 why: ``degraded_after`` 40 s (five ranging cycles of one leader: the bad channels of the
 benchmarks lose up to four in a row), ``lost_after`` 12 s (three cycles of both leaders:
-lost is reported within 15 s of the last range; a gap that long on a bad channel costs a
-few seconds at ``lost_speed``), ``lost_sigma`` 10 m (the joint estimator's
+lost is reported within 15 s of the last range), ``lost_sigma`` 10 m (the joint estimator's
 :meth:`~medusa_onboard.estimation.joint.JointRangeFilter.position_sigma`; no check without
 it), ``in_formation_tol`` 3 m, ``in_formation_hold`` 20 s, ``leave_formation_tol`` 6 m,
-``degraded_speed_factor`` 1.1, ``lost_action`` "hold_heading" (the formation heading at
-the entry into lost; "stop": thrusters off at once), ``lost_speed`` 0.3 m/s,
-``lost_hold_max`` 20 s (then thrusters off: with ``lost_after`` the follower moves at most
-about 12 s x the formation speed + 20 s x 0.3 m/s = 12 m at 0.5 m/s before it stops),
+``degraded_speed_factor`` 1.1, ``lost_action`` "coast" (a gap of 12-25 s, which the bad
+channels of the benchmarks have, then costs nothing: the estimator bridges it; with
+"hold_heading" it costs up to 3 m of eps or delta there), ``lost_speed`` none (= the
+planned formation speed; 0.3 m/s without a plan; "hold_heading" holds the plan's heading at
+the formation's predicted progress when the follower carries the plan, else the last
+formation heading at the entry into lost), ``lost_hold_max`` 15 s (then thrusters off: with
+``lost_after`` the follower moves about 27 s x 0.5 m/s = 13.5 m, plus 2-3 m gliding to rest,
+from the last range to a stop),
 ``reacquire_after`` 60 s (lost that long: the estimator restarts from the next range, at
 the goal, like at the start), ``abort_after_lost`` inf (never).
 
@@ -129,17 +134,19 @@ class FollowerModeConfig(Model):
         description="in degraded the formation law's speed reference is capped at this "
         "times the planned formation speed [-]",
     )
-    lost_action: Literal["stop", "hold_heading"] = Field(
-        "hold_heading",
-        description="in lost: 'stop' = thrusters off, 'hold_heading' = keep the last "
-        "formation heading at lost_speed for at most lost_hold_max, then thrusters off",
+    lost_action: Literal["coast", "hold_heading", "stop"] = Field(
+        "coast",
+        description="in lost: 'coast' = the formation law on dead reckoning, 'hold_heading' "
+        "= the formation heading at lost_speed, each for at most lost_hold_max, then "
+        "thrusters off; 'stop' = thrusters off at once",
     )
-    lost_speed: float = Field(
-        0.3, ge=0, description="speed reference of lost_action 'hold_heading' [m/s]"
+    lost_speed: float | None = Field(
+        None, ge=0, description="speed reference of lost_action 'hold_heading' [m/s]; "
+        "none = the planned formation speed (0.3 m/s without one)",
     )
     lost_hold_max: float = Field(
-        20.0, ge=0, description="how long lost_action 'hold_heading' holds before the "
-        "thrusters go off [s]",
+        15.0, ge=0, description="how long lost_action 'coast' or 'hold_heading' goes on "
+        "before the thrusters go off [s]",
     )
     reacquire_after: float = Field(
         60.0, gt=0, description="lost for this long: the estimator starts afresh from the "
@@ -365,30 +372,38 @@ class LeaderModes:
     """A leader's state machine, pure (time is an argument). Starts in ``waiting``.
 
     - waiting -> following: a position fix.
-    - following -> paused (only with ``pause``): the follower reports lost or abort on its
-      pings, or no ping of it heard for ``silent_after`` s (a channel that died: its own
-      report cannot arrive) once it was heard at all.
+    - following -> paused (only with ``pause``): the follower has reported lost or abort on
+      every ping heard for ``pause_after`` s (it holds its heading that long before it
+      stops: a short loss of the channel does not stop the formation), or no ping of it
+      heard for ``silent_after`` s (a channel that died: its own report cannot arrive) once
+      it was heard at all.
     - paused -> following: a ping heard from the follower again with another mode.
     - following, paused -> done: the end of the path (terminal).
     """
 
-    def __init__(self, pause: bool, silent_after: float) -> None:
+    def __init__(self, pause: bool, pause_after: float, silent_after: float) -> None:
         self.pause = pause
+        self.pause_after = pause_after
         self.silent_after = silent_after
         self._mode = LeaderMode.WAITING
+        self._lost_since: float | None = None  # first ping reporting lost, this episode [s]
 
     @property
     def mode(self) -> LeaderMode:
         return self._mode
 
     def update(self, t: float, x: LeaderModeInputs) -> Transition | None:
-        nxt = self._next(x)
+        if x.follower_code not in _PAUSE_FOR:
+            self._lost_since = None
+        elif self._lost_since is None:
+            self._lost_since = t
+        nxt = self._next(t, x)
         if nxt is None:
             return None
         old, self._mode = self._mode, nxt[0]
         return Transition(t, old, nxt[0], nxt[1])
 
-    def _next(self, x: LeaderModeInputs) -> tuple[LeaderMode, str] | None:
+    def _next(self, t: float, x: LeaderModeInputs) -> tuple[LeaderMode, str] | None:
         mode = self._mode
         if mode is LeaderMode.DONE:
             return None
@@ -396,7 +411,7 @@ class LeaderModes:
             return (LeaderMode.FOLLOWING, "position fix") if x.has_fix else None
         if x.done:
             return LeaderMode.DONE, "end of the path"
-        lost = self._follower_lost(x)
+        lost = self._follower_lost(t, x)
         if mode is LeaderMode.FOLLOWING and lost is not None:
             return LeaderMode.PAUSED, lost
         if mode is LeaderMode.PAUSED and lost is None:
@@ -405,11 +420,12 @@ class LeaderModes:
                                           "again")
         return None
 
-    def _follower_lost(self, x: LeaderModeInputs) -> str | None:
+    def _follower_lost(self, t: float, x: LeaderModeInputs) -> str | None:
         if not self.pause or x.follower_age is None:
             return None
         if x.follower_age > self.silent_after:
             return f"no ping from the follower for {x.follower_age:.1f} s"
-        if x.follower_code in _PAUSE_FOR:
-            return f"follower reports {MODE_OF_CODE[x.follower_code].value}"
+        if self._lost_since is not None and t - self._lost_since >= self.pause_after:
+            return (f"follower reports {MODE_OF_CODE[x.follower_code].value} for "
+                    f"{t - self._lost_since:.1f} s")
         return None

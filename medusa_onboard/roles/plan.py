@@ -93,7 +93,8 @@ class Plan:
             _with(tables.follower.core, {
                 "d": tables.formation.d, "ranging": ranging,
                 "speed_prior": tables.formation.speed,
-                "leaders_pause": self.leader.pause_when_follower_lost,
+                "leaders_pause_after": (self.leader.pause_after_lost
+                                        if self.leader.pause_when_follower_lost else None),
             }, self.file, "follower.core"),
             self.file, "follower.core",
         )
