@@ -10,7 +10,11 @@ import pytest
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
-from medusa_onboard.guidance.paths import lawnmower
+from medusa_onboard.guidance.paths import Line, lawnmower
+from medusa_onboard.guidance.paths import Path as PathOf
+from medusa_onboard.roles.core_io import NavSample, RadioMessage
+from medusa_onboard.roles.leader import Leader as LeaderCore
+from medusa_onboard.roles.leader import LeaderCoreConfig
 
 D = 13.0
 V_D = 0.5
@@ -49,6 +53,63 @@ def test_ignores_strangers_itself_and_stale_messages() -> None:
     c.on_broadcast(5.0, 3, 2.5)
     c.on_broadcast(4.0, 3, 50.0)  # older than what is held
     assert c.predicted(5.0, 3) == pytest.approx(2.5)
+
+
+# --- which message is held: reordering and restarts, transition by transition -------------
+
+
+def test_message_transitions_reorder_window_and_restart() -> None:
+    """Per neighbour: nothing held -> the first message; newer or equal stamp -> replaces;
+    older by <= reorder_window (2 s) -> dropped; older by more -> a restart, taken."""
+    c = Coordinator(2, [3], CoordinationGains(reorder_window=2.0), V_D)
+    assert c.predicted(100.0, 3) is None  # nothing held
+    c.on_broadcast(100.0, 3, 50.0)  # first: taken
+    assert c.predicted(100.0, 3) == pytest.approx(50.0)
+    c.on_broadcast(101.0, 3, 50.6)  # newer: replaces
+    assert c.predicted(101.0, 3) == pytest.approx(50.6)
+    c.on_broadcast(101.0, 3, 50.7)  # same stamp (a repeat): replaces
+    assert c.predicted(101.0, 3) == pytest.approx(50.7)
+    c.on_broadcast(100.5, 3, 99.0)  # 0.5 s older: a reordered datagram, dropped
+    c.on_broadcast(99.0, 3, 99.0)  # exactly the window older: still dropped
+    assert c.predicted(101.0, 3) == pytest.approx(50.7)
+    assert (c.dropped, c.restarts) == (2, 0)
+    c.on_broadcast(98.9, 3, 3.0)  # 2.1 s older: the neighbour's clock went back, taken
+    assert (c.dropped, c.restarts) == (2, 1)
+    assert c.predicted(101.0, 3) == pytest.approx(3.0 + V_D * 2.1)
+    c.on_broadcast(99.5, 3, 3.4)  # after the restart: newer than the new epoch, taken
+    assert c.predicted(99.5, 3) == pytest.approx(3.4)
+    c.on_broadcast(99.2, 3, 7.0)  # within the window of the new epoch: dropped
+    assert c.predicted(99.5, 3) == pytest.approx(3.4)
+    assert (c.dropped, c.restarts) == (3, 1)
+
+
+def test_a_neighbour_restarted_on_its_own_clock_is_taken_back_at_once() -> None:
+    """A leader whose stamps restart near 0 (a daemon clock since start) after 600 s: its
+    first new message is used, not ignored for the rest of the mission."""
+    c = Coordinator(2, [3], CoordinationGains(), V_D)
+    c.on_broadcast(600.0, 3, 300.0)
+    c.on_broadcast(0.5, 3, 295.0)  # restarted: 599.5 s back, 5 m behind where it was
+    assert c.restarts == 1 and c.dropped == 0
+    assert c.predicted(0.5, 3) == pytest.approx(295.0)
+    c.on_broadcast(1.5, 3, 295.6)  # and it goes on from there
+    assert c.predicted(1.5, 3) == pytest.approx(295.6)
+
+
+def test_each_neighbour_has_its_own_held_message() -> None:
+    c = Coordinator(2, [3, 4], CoordinationGains(), V_D)
+    c.on_broadcast(50.0, 3, 10.0)
+    c.on_broadcast(10.0, 4, 20.0)  # much older than 3's, but 4's first: taken
+    c.on_broadcast(49.0, 3, 0.0)  # 3's reordered one: dropped
+    assert c.predicted(50.0, 3) == pytest.approx(10.0)
+    assert c.predicted(10.0, 4) == pytest.approx(20.0)
+    assert (c.dropped, c.restarts) == (1, 0)
+
+
+def test_reorder_window_zero_takes_every_older_message_as_a_restart() -> None:
+    c = Coordinator(2, [3], CoordinationGains(reorder_window=0.0), V_D)
+    c.on_broadcast(10.0, 3, 5.0)
+    c.on_broadcast(9.99, 3, 4.0)
+    assert c.restarts == 1 and c.predicted(9.99, 3) == pytest.approx(4.0)
 
 
 def test_threshold_constant_part() -> None:
@@ -113,6 +174,92 @@ def test_two_coordinators_converge(loss: float) -> None:
     for i in (2, 3):
         assert r["late"][i] <= 150.0 / 10.0 + 1
     assert sum(r["total"].values()) < 0.05 * 2 * 200.0 / DT
+
+
+def started_apart(stamp_offset3: float, start3: float = 20.0,
+                  duration: float = 160.0) -> list[tuple[float, float]]:
+    """(t, gamma_2 - gamma_3) of two kinematic leaders (gamma' = v_d + v_c) from gamma = 0,
+    leader 3 held still until ``start3`` [s]; leader 3 stamps its messages and makes its
+    predictions ``stamp_offset3`` s behind leader 2's clock (0: a common clock)."""
+    co = {i: Coordinator(i, [5 - i], CoordinationGains(k=0.2, c0=0.25), V_D) for i in (2, 3)}
+    offset = {2: 0.0, 3: stamp_offset3}
+    gamma = {2: 0.0, 3: 0.0}
+    out = []
+    for n in range(int(duration / DT)):
+        t = n * DT
+        v = {2: 0.0, 3: -V_D}  # leader 3 not running yet
+        for i in (2, 3) if t >= start3 else (2,):
+            ti = t - offset[i]
+            v[i], send = co[i].step(ti, gamma[i])
+            if send:
+                co[5 - i].on_broadcast(ti, i, gamma[i])
+        for i in (2, 3):
+            gamma[i] += (V_D + v[i]) * DT
+        out.append((t, gamma[2] - gamma[3]))
+    return out
+
+
+def test_leaders_started_20_s_apart_converge_on_a_common_clock_only() -> None:
+    """The issue: stamps on each daemon's clock since start put leaders started 20 s apart
+    v_d * 20 s = 10 m apart for good; on a common clock they close the gap (at 2 k = 0.4
+    m/s while saturated) and stay within the event threshold c0 = 0.25 m."""
+    common = started_apart(0.0)
+    apart = started_apart(20.0)
+    assert common[199][1] == pytest.approx(V_D * 20.0, abs=0.1)  # the gap when 3 starts
+    assert max(abs(e) for t, e in common if t >= 60.0) < 0.3
+    assert min(e for t, e in apart if t >= 60.0) == pytest.approx(10.0, abs=0.3)
+
+
+# --- the leader core hands the coordinator the common clock --------------------------------
+
+
+def leader_core() -> LeaderCore:
+    """Leader 2's core (port, -d/2) on a centre path heading north from the origin."""
+    centre = PathOf([Line((0.0, 0.0), (500.0, 0.0))])
+    return LeaderCore(LeaderCoreConfig(), 2, centre, -D / 2, V_D, neighbours=(3,))
+
+
+def nav_at(t: float, x: float, offset: float | None) -> NavSample:
+    """Leader 2 on its path at ``x`` [m north], heading north at v_d, vehicle time ``t``."""
+    return NavSample(t=t, heading=0.0, yaw_rate=0.0, surge=V_D, x=x, y=-D / 2,
+                     common_offset=offset)
+
+
+UTC0 = 1.8e9  # s since the Unix epoch (2027): the common clock of a hardware leader
+
+
+def test_leader_stamps_and_predicts_on_the_common_clock() -> None:
+    leader = leader_core()
+    offset = UTC0 - 5.0  # vehicle clock 5 s after the daemon's start = UTC0
+    leader.on_sensors(nav_at(5.0, 10.0, offset))
+    leader.tick(4.9)
+    leader.on_sensors(nav_at(5.0, 10.0, offset))
+    out = leader.tick(5.0)
+    (msg,) = out.radio  # the first coordinated tick broadcasts
+    assert msg.t == UTC0 and msg.src == 2 and msg.gamma == pytest.approx(10.0)
+    # leader 3 said 12 m at UTC0 - 2 s: predicted 13 m now, so leader 2 speeds up
+    leader.on_radio(RadioMessage(src=3, gamma=12.0, t=UTC0 - 2.0))
+    leader.on_sensors(nav_at(5.1, 10.05, offset))
+    leader.tick(5.1)
+    assert leader.coordinator.last_error == pytest.approx(10.05 - (12.0 + V_D * 2.1))
+    assert leader.v_c == pytest.approx(-0.1 * math.tanh(leader.coordinator.last_error))
+
+
+def test_leader_without_common_time_follows_at_v_d_sends_nothing_and_waits() -> None:
+    """No GNSS time yet (common_offset None): no broadcast, a neighbour's message is kept but
+    not used (v_c = 0: the path at v_d); with the first offset, it coordinates at once."""
+    leader = leader_core()
+    leader.on_radio(RadioMessage(src=3, gamma=40.0, t=UTC0))  # far ahead
+    for n in range(30):
+        leader.on_sensors(nav_at(0.1 * n, 0.05 * n, None))
+        out = leader.tick(0.1 * n)
+        assert out.radio == [] and leader.v_c == 0.0
+    assert leader.coordinator.broadcasts == 0
+    assert out.cmd_port > 0.0 and out.cmd_stbd > 0.0  # following its path meanwhile
+    leader.on_sensors(nav_at(3.0, 1.5, UTC0 - 3.0))
+    out = leader.tick(3.0)
+    assert [m.t for m in out.radio] == [UTC0]
+    assert leader.v_c == pytest.approx(0.1 * math.tanh(40.0 - 1.5), rel=1e-9)  # catches up
 
 
 # --- two leaders on the offset lawnmower paths ---------------------------------------------

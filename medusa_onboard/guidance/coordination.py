@@ -11,8 +11,13 @@ Coordination law (DSOR style, after Ribeiro, MSc thesis, IST 2011):
 
     v_c = -k * tanh(gamma_i - mean_j gamma_hat_j),   gamma_hat_j(t) = gamma_j + v_d (t - t_j),
 
-where ``(gamma_j, t_j)`` is the last value received from neighbour ``j`` and its arrival
-time. Each leader tracks the centre-path speed ``v_d + v_c``, i.e. surge reference
+where ``(gamma_j, t_j)`` is the last value received from neighbour ``j`` and the time the
+neighbour stamped it with. Every time here (``t`` of :meth:`Coordinator.step`, the stamps
+sent and received) is on the *common clock* the leaders share (simulated time in SITL, GNSS
+time on hardware: see :class:`medusa_onboard.roles.core_io.NavSample`); a prediction
+compares a neighbour's stamp with our own time, so leaders on different clocks settle
+``v_d`` times their clock difference apart. Each leader tracks the centre-path speed
+``v_d + v_c``, i.e. surge reference
 ``(v_d + v_c) * speed_scale`` on its offset path (see
 :mod:`medusa_onboard.guidance.path_following`).
 
@@ -22,6 +27,17 @@ than ``c0 + c1 exp(-alpha (t - t_start))``, with ``t_start`` the time of the fir
 :meth:`Coordinator.step`. It also broadcasts on its first step, and (a safeguard against
 lost packets, which the trigger alone cannot see) whenever ``refresh_period`` seconds have
 passed since its last broadcast. Messages go over the surface radio (UDP), not acoustics.
+
+Which message is held, per neighbour (:meth:`Coordinator.on_broadcast`): the first one; then
+a message stamped at or after the held one replaces it; one stamped before it by at most
+``reorder_window`` is a datagram the network reordered or duplicated and is dropped
+(counted in ``dropped``); one stamped before it by *more* than ``reorder_window`` means that
+the neighbour's clock went back, which on a common clock only a restart on a clock that is
+not the common one, or a correction of the neighbour's time, can do: it replaces the held one
+(counted in ``restarts``) rather than having the neighbour ignored for the rest of the
+mission. A datagram delayed by longer than the window and accepted this way does little
+harm: on the common clock its prediction ``gamma_j + v_d (t - t_j)`` is still right, only
+older, and the next message replaces it.
 
 Units: metres, seconds, m/s. Pure and deterministic: time is an argument.
 """
@@ -49,6 +65,13 @@ class CoordinationGains(Model):
         description="broadcast at least this often [s] so that a lost message is repaired "
         "(inf = pure event triggering)",
     )
+    reorder_window: float = Field(
+        2.0,
+        ge=0,
+        description="a neighbour's message stamped before the one held by at most this much "
+        "[s] is a reordered datagram and dropped; by more, the neighbour's clock went back "
+        "(it restarted): the message is taken",
+    )
 
 
 class Coordinator:
@@ -72,6 +95,7 @@ class Coordinator:
         self._c1 = gains.c1
         self._alpha = gains.alpha
         self._refresh = gains.refresh_period
+        self._reorder = gains.reorder_window
         self._heard: dict[int, tuple[float, float]] = {}  # src -> (gamma_j, t_j)
         self._t_start: float | None = None
         self._b_gamma = 0.0
@@ -80,19 +104,30 @@ class Coordinator:
         """Number of broadcasts requested so far."""
         self.last_error = 0.0
         """Last coordination error ``gamma_i - mean_j gamma_hat_j`` [m] (0 before any news)."""
+        self.dropped = 0
+        """Neighbours' messages dropped as reordered (older than the held one, within the
+        reorder window)."""
+        self.restarts = 0
+        """Neighbours' messages taken although older than the held one by more than the
+        reorder window (the neighbour's clock went back: a restart)."""
 
     def on_broadcast(self, t: float, src: int, gamma: float) -> None:
-        """A neighbour's ``gamma`` [m] received at time ``t`` [s]; other sources are ignored,
-        and so is a message older than the one already held."""
+        """Neighbour ``src``'s ``gamma`` [m] stamped ``t`` [s, common clock]; other sources
+        are ignored. Older than the held message by at most ``reorder_window``: dropped;
+        by more: taken as the neighbour's restart (module docstring)."""
         if src not in self.neighbours:
             return
         held = self._heard.get(src)
         if held is not None and t < held[1]:
-            return
+            if held[1] - t <= self._reorder:
+                self.dropped += 1
+                return
+            self.restarts += 1
         self._heard[src] = (gamma, t)
 
     def predicted(self, t: float, src: int) -> float | None:
-        """Prediction [m] of neighbour ``src``'s gamma at ``t`` (``None`` if never heard)."""
+        """Prediction [m] of neighbour ``src``'s gamma at ``t`` [s, common clock] (``None`` if
+        never heard)."""
         held = self._heard.get(src)
         if held is None:
             return None
@@ -104,9 +139,11 @@ class Coordinator:
         return self._c0 + self._c1 * math.exp(-self._alpha * (t - t0))
 
     def step(self, t: float, gamma: float) -> tuple[float, bool]:
-        """Own centre-path parameter ``gamma`` [m] at ``t`` [s] -> ``(v_c [m/s], broadcast)``.
+        """Own centre-path parameter ``gamma`` [m] at ``t`` [s, common clock] ->
+        ``(v_c [m/s], broadcast)``.
 
-        When ``broadcast`` is true, the caller sends ``gamma`` to the neighbours now.
+        When ``broadcast`` is true, the caller sends ``gamma`` stamped ``t`` to the
+        neighbours now.
         """
         heard = self._heard
         if heard:

@@ -2,7 +2,10 @@
 
 Both shells (the asyncio daemon and the in-process simulator) feed a core with these
 values and carry out what it returns; a core never reads a clock or touches I/O.
-Times are seconds on the vehicle's clock (simulated time in SITL).
+Times are seconds on the vehicle's clock (simulated time in SITL), except where a value says
+it is on the *common* clock: the time base both leaders share for coordination (simulated
+time in SITL; on hardware GNSS time, UTC seconds since the Unix epoch, see
+:attr:`NavSample.common_offset`).
 """
 
 from __future__ import annotations
@@ -18,6 +21,13 @@ class NavSample:
     heading [rad, NED, clockwise from north], yaw_rate [rad/s], surge speed through water
     [m/s]; position (x north, y east) [m in the mission's local frame] only where the vehicle
     has GNSS *for navigation* (the leaders). The follower never gets a position.
+
+    ``common_offset`` [s]: the common clock minus the vehicle clock, so that ``t +
+    common_offset`` is the time on the clock the leaders share (their coordination stamps and
+    predictions). 0 where the vehicle clock is itself the common clock (SITL: every vehicle
+    runs on the world's simulated time); on hardware the offset of GNSS time (UTC [s since
+    the Unix epoch]) measured by the vehicle link, and ``None`` while it is not known yet
+    (before the first GNSS time): then a leader does not coordinate.
     """
 
     t: float
@@ -26,6 +36,7 @@ class NavSample:
     surge: float
     x: float | None = None
     y: float | None = None
+    common_offset: float | None = 0.0
 
 
 @dataclass(frozen=True)
@@ -48,7 +59,7 @@ class RadioMessage:
 
     src: int
     gamma: float  # centre-path parameter [m]
-    t: float  # sender's time of the value [s]
+    t: float  # time of the value on the common clock [s] (see NavSample.common_offset)
 
 
 @dataclass

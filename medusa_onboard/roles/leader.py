@@ -9,6 +9,12 @@ after the fixed turnaround with a heading in one byte: its own compass heading (
 ``piggyback = "heading"``), or the tangent heading of its path at its along-path point
 (``piggyback = "path"``): the formation heading by construction, without the vehicle's yaw
 oscillation about the path and without its crab angle in a current.
+
+Time: the core runs on the vehicle clock (``t``), except the coordination, which runs on the
+common clock the leaders share, ``t + nav.common_offset`` (the same in SITL; GNSS time on
+hardware, see :class:`~medusa_onboard.roles.core_io.NavSample`): its broadcasts are stamped
+and its neighbours' predicted in it. While ``common_offset`` is ``None`` (no GNSS time yet)
+the leader follows its path at ``v_d``, sends nothing and uses no neighbour's stamp.
 """
 
 from __future__ import annotations
@@ -115,9 +121,13 @@ class Leader:
         self.gamma = pf.gamma_base
         self.gamma_own = pf.gamma
         self.cross_track = pf.cross_track
-        self.v_c, broadcast = self.coordinator.step(t, self.gamma)
-        if broadcast:
-            out.radio.append(RadioMessage(src=self.sysid, gamma=self.gamma, t=t))
+        # coordination on the common clock; before it is known: none, the path at v_d
+        self.v_c = 0.0
+        if nav.common_offset is not None:
+            t_common = t + nav.common_offset
+            self.v_c, broadcast = self.coordinator.step(t_common, self.gamma)
+            if broadcast:
+                out.radio.append(RadioMessage(src=self.sysid, gamma=self.gamma, t=t_common))
         if pf.done:
             self.done = True
             self.inner.reset()
