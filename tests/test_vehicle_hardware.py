@@ -7,6 +7,7 @@ import contextlib
 import math
 import os
 import random
+import time
 import tty
 from collections.abc import Awaitable, Callable
 from pathlib import Path
@@ -196,6 +197,116 @@ def test_follower_position_is_truth_only_and_gps_raw_int_needs_a_3d_fix() -> Non
     with_llc(body, sysid=1, position_source="gps_raw_int")
 
 
+class ManualClock(Clock):
+    """A vehicle clock the test sets (``t`` [s])."""
+
+    def __init__(self, t: float = 0.0) -> None:
+        self.t = t
+
+    def now(self) -> float:
+        return self.t
+
+    async def sleep_until(self, t: float) -> None:
+        self.t = max(self.t, t)
+
+
+# ---------------------------------------------------------------------- common clock (GNSS time)
+UTC_US = 1_800_000_000_000_000  # 2027-01-15 [us since the Unix epoch]
+
+
+def test_gnss_time_from_system_time_sets_the_common_offset() -> None:
+    """Before the first SYSTEM_TIME a sample has no common time (None); 0 (unknown) is not a
+    time; a valid one gives common_offset = UTC - vehicle time of arrival [s]."""
+
+    async def body(llc: FakeLLC, veh: HardwareVehicle, clock: MonotonicClock) -> None:
+        it = veh.samples()
+        llc.send(llc.stw(0.5), llc.attitude(0.0, 0.0))
+        assert (await next_sample(veh, it)).common_offset is None
+        llc.send(llc.mav.system_time_encode(0, 1000), llc.attitude(0.0, 0.0))  # 0: unknown
+        assert (await next_sample(veh, it)).common_offset is None
+        t0 = clock.now()
+        llc.send(llc.mav.system_time_encode(UTC_US, 2000), llc.attitude(0.0, 0.0))
+        s = await next_sample(veh, it)
+        t1 = clock.now()
+        assert UTC_US / 1e6 - t1 <= s.common_offset <= UTC_US / 1e6 - t0
+        rep = veh.report()
+        assert rep["time_source"] == "system_time" and rep["common_offset"] == s.common_offset
+        assert rep["time_messages"] == 1 and rep["no_time"] == 1 and rep["time_steps"] == 0
+
+    with_llc(body)
+
+
+def _llc_bytes(*msgs: str | tuple) -> bytes:
+    """Frames from the LLC (sysid 2, component 1), built from (encoder name, *args)."""
+    mav = mavlink.MAVLink(None, 2, 1)
+    return b"".join(pack(mav, getattr(mav, f"{m[0]}_encode")(*m[1:])) for m in msgs)
+
+
+SAMPLE = (("named_value_float", 0, b"STW", 0.5), ("attitude", 0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0))
+
+
+def _offsets(veh: HardwareVehicle, clock: ManualClock, steps: list[tuple[float, tuple]]
+             ) -> list[float | None]:
+    """Feed (vehicle time [s], message) pairs, each followed by a sample; their offsets."""
+    out = []
+    for t, msg in steps:
+        clock.t = t
+        veh._on_bytes(_llc_bytes(msg, *SAMPLE))
+        out.append(veh._queue.get_nowait().common_offset)
+    return out
+
+
+def test_system_time_transitions_on_a_manual_clock() -> None:
+    clock = ManualClock()
+    veh = HardwareVehicle(HardwareConfig(), 2, clock=clock)
+    utc = UTC_US / 1e6
+    got = _offsets(veh, clock, [
+        (1.0, ("heartbeat", 11, 0, 0, 0, 4)),  # no time yet
+        (2.0, ("system_time", 1_000_000_000_000_000, 0)),  # 2001: not a GNSS time
+        (3.0, ("system_time", UTC_US, 0)),  # first time: offset utc - 3
+        (4.0, ("heartbeat", 11, 0, 0, 0, 4)),  # held between time messages
+        (5.0, ("system_time", UTC_US + 2_000_500, 0)),  # 2.0005 s later at 2 s: jitter
+        (6.0, ("system_time", UTC_US + 5_000_000, 0)),  # 3 s later at 1 s: a 2 s step
+        (7.0, ("system_time", 5_000_000_000_000_000, 0)),  # 2128: garbage, offset kept
+    ])
+    assert got[:2] == [None, None]
+    assert got[2:] == [utc - 3.0, utc - 3.0, pytest.approx(utc - 3.0 + 0.0005, abs=1e-6),
+                       utc - 1.0, utc - 1.0]
+    assert (veh.hw.time_messages, veh.hw.no_time, veh.hw.time_steps) == (3, 2, 1)
+
+
+def test_gps_raw_int_time_only_as_a_unix_time_with_a_fix() -> None:
+    clock = ManualClock()
+    veh = HardwareVehicle(HardwareConfig(time_source="gps_raw_int"), 2, clock=clock)
+    lat, lon = FRAME.to_latlon_e7(10.0, 20.0)
+
+    def raw(usec: int, fix: int) -> tuple:
+        return ("gps_raw_int", usec, fix, lat, lon, 0, 100, 100, 0, 0, 8)
+
+    got = _offsets(veh, clock, [
+        (1.0, raw(12_000_000, 3)),  # time since boot (ArduPilot, PX4): not a Unix time
+        (2.0, raw(UTC_US, 1)),  # no fix: not trusted
+        (3.0, raw(UTC_US, 2)),  # 2D fix: taken
+        (4.0, ("system_time", UTC_US + 9_000_000_000, 0)),  # not the source: ignored
+    ])
+    assert got == [None, None, UTC_US / 1e6 - 3.0, UTC_US / 1e6 - 3.0]
+    assert (veh.hw.time_messages, veh.hw.no_time) == (1, 2)
+    assert veh.gnss is None  # position_source is still GLOBAL_POSITION_INT
+
+
+def test_host_and_vehicle_time_sources() -> None:
+    """'host': this computer's real-time clock at each sample; 'vehicle': offset 0 (the
+    daemon's clock is the common clock, the behaviour before issue 9)."""
+    clock = ManualClock(42.0)
+    host = HardwareVehicle(HardwareConfig(time_source="host"), 2, clock=clock)
+    before = time.time()
+    (off,) = _offsets(host, clock, [(42.0, ("system_time", UTC_US, 0))])  # SYSTEM_TIME unused
+    assert before - 42.0 - 1e-3 <= off <= time.time() - 42.0 + 1e-3
+    own = HardwareVehicle(HardwareConfig(time_source="vehicle"), 2, clock=clock)
+    assert own.common_offset == 0.0
+    assert _offsets(own, clock, [(43.0, ("system_time", UTC_US, 0))]) == [0.0]
+
+
 # ---------------------------------------------------------------------- commands, heartbeats
 
 
@@ -258,17 +369,6 @@ def test_watchdog_zeroes_thrust_until_heartbeats_return() -> None:
         assert rep["watchdog_trips"] == 1 and rep["link_ups"] == 2 and rep["commands_zeroed"] == 1
 
     with_llc(body, watchdog_timeout=0.3)
-
-
-class ManualClock(Clock):
-    def __init__(self, t: float = 0.0) -> None:
-        self.t = t
-
-    def now(self) -> float:
-        return self.t
-
-    async def sleep_until(self, t: float) -> None:
-        self.t = max(self.t, t)
 
 
 def test_watchdog_threshold_on_a_manual_clock() -> None:

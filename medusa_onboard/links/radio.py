@@ -2,9 +2,11 @@
 
 Wire format: one unsigned MAVLink 2 frame per datagram, message ``MEDUSA_COORDINATION``
 (id 43002, ``dialect/medusa.xml``) from system id = the sending leader, component 1:
-``time_usec`` = the sender's vehicle time of the value [us] (``round(t * 1e6)``; simulated
-time in SITL), ``gamma`` = its centre-path parameter [m, float32]. A frame is 24 bytes
-(13 when both fields are zero, MAVLink 2 truncating trailing zeros).
+``time_usec`` = the time of the value on the leaders' common clock [us] (``round(t * 1e6)``;
+simulated time in SITL, GNSS time as UTC since the Unix epoch on hardware: see
+:class:`~medusa_onboard.roles.core_io.NavSample`), ``gamma`` = the sender's centre-path
+parameter [m, float32]. A frame is 24 bytes (13 when both fields are zero, MAVLink 2
+truncating trailing zeros).
 
 Who talks to whom:
 
@@ -45,7 +47,8 @@ Tap = Callable[[bytes], None]
 
 
 def time_to_usec(t: float) -> int:
-    """Vehicle time [s] -> MAVLink ``time_usec`` [us], rounded; ValueError if not in range."""
+    """Common-clock time [s] -> MAVLink ``time_usec`` [us], rounded; ValueError if not in
+    range."""
     if not math.isfinite(t) or t < 0.0:
         raise ValueError(f"coordination time must be finite and >= 0, got {t!r}")
     us = round(t * 1e6)
@@ -107,7 +110,7 @@ class RadioLink:
         self.accept = None if accept is None else frozenset(accept)
         self.tap = tap
         self.stats = RadioStats()
-        self.t_last_rx: float | None = None  # sender time of the last accepted message [s]
+        self.t_last_rx: float | None = None  # stamp of the last accepted message [s, common]
         self._mav = mavlink.MAVLink(None, sysid, RADIO_COMPID)
         self._parser = MavParser()
         self._udp = DatagramEndpoint(self.local, name="radio")

@@ -52,6 +52,15 @@ class HardwareConfig(ReopenConfig):
     stw_source: Literal["named_value_float", "vfr_hud"] = "named_value_float"
     stw_name: str = Field("STW", min_length=1, max_length=10)
     yaw_rate_source: Literal["attitude", "scaled_imu"] = "attitude"
+    time_source: Literal["system_time", "gps_raw_int", "host", "vehicle"] = Field(
+        "system_time",
+        description="the leaders' common clock (coordination stamps): 'system_time' = the "
+        "LLC's SYSTEM_TIME.time_unix_usec (UTC from its GNSS), 'gps_raw_int' = "
+        "GPS_RAW_INT.time_usec where the LLC sends a Unix-epoch time there, 'host' = this "
+        "computer's real-time clock (only if NTP/chrony/PTP keeps it synchronised), "
+        "'vehicle' = the daemon's own clock since start (the behaviour before issue 9: "
+        "leaders started apart coordinate apart; bench tests only)",
+    )
     queue_size: int = Field(64, ge=1, description="samples buffered for a slow consumer")
 
 

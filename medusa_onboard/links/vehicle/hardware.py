@@ -16,6 +16,23 @@ Messages read (from system ``target_system``; any component unless stated):
   converted to local NED by :mod:`medusa_onboard.common.geo`. Leaders navigate on it; the
   follower keeps it as ground truth only (see :mod:`.base`).
 - ``HEARTBEAT`` from (``target_system``, ``target_component``): the link watchdog.
+- the common clock of the leaders' coordination (``time_source``), GNSS time as UTC
+  [us since the Unix epoch]: ``SYSTEM_TIME.time_unix_usec`` (the default: the MAVLink field
+  for UTC, which ArduPilot and PX4 fill from their GNSS once it has time; 0 = unknown), or
+  ``GPS_RAW_INT.time_usec`` with ``time_source = "gps_raw_int"`` (only with fix_type >= 2D:
+  the spec allows time since boot there, which ArduPilot and PX4 send, so it is taken only
+  from an LLC known to put UTC in it). A time outside 2020-01-01 .. 2100-01-01 is not a
+  UTC and is counted (``no_time``). Each one sets ``common_offset`` = UTC - vehicle time of
+  arrival [s] (the serial link's few ms of latency are its error: millimetres along the
+  path at 0.5 m/s); the offset is held between messages and, if they stop, for good (the
+  monotonic clock drifts by tens of ppm: 0.2 s in an hour at 50 ppm); a change of more than
+  1 s (a GNSS time correction) is counted (``time_steps``) and logged. ``time_source =
+  "host"`` takes UTC from this computer's real-time clock at each sample instead (for a lab
+  whose computers are synchronised by NTP/chrony/PTP and whose LLC sends no time);
+  ``"vehicle"`` makes the vehicle clock itself the common clock (offset 0: the behaviour
+  before issue 9, right only for leaders started at the same instant). Every NavSample
+  carries the offset, ``None`` until the first valid time (the leader does not coordinate
+  until then, see :mod:`medusa_onboard.roles.leader`).
 
 A sample is only produced when its yaw rate and speed through water are no older than
 ``sensor_timeout``; otherwise the ATTITUDE is counted as ``incomplete``. A leader's
@@ -45,6 +62,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import time
 from collections.abc import AsyncIterator
 from dataclasses import asdict, dataclass
 
@@ -61,6 +79,12 @@ from medusa_onboard.roles.core_io import NavSample
 log = logging.getLogger(__name__)
 
 N_CONTROLS = 8
+MIN_UNIX_USEC = 1_577_836_800_000_000
+"""2020-01-01T00:00:00Z [us since the Unix epoch]: an earlier time is not a GNSS time."""
+MAX_UNIX_USEC = 4_102_444_800_000_000
+"""2100-01-01T00:00:00Z [us since the Unix epoch]: a later time is garbage."""
+TIME_STEP = 1.0
+"""A common-clock offset change larger than this [s] is a time step (counted, logged)."""
 
 
 @dataclass
@@ -78,6 +102,9 @@ class HardwareCounters:
     open_failures: int = 0  # failed open attempts
     port_losses: int = 0  # open port lost (EIO, unplugged)
     ignored: int = 0  # valid frames from the LLC of messages we do not use
+    time_messages: int = 0  # GNSS times used for the common clock
+    no_time: int = 0  # time messages without a usable UTC (0, out of range, no fix)
+    time_steps: int = 0  # common-clock offset changes larger than TIME_STEP
 
 
 class _SerialProtocol(asyncio.Protocol):
@@ -122,6 +149,8 @@ class HardwareVehicle(VehicleInterface):
         self._stw: tuple[float, float] | None = None  # (t, m/s)
         self._imu_rate: tuple[float, float] | None = None  # (t, rad/s)
         self._frame_on_port = False  # a valid frame arrived since the port was opened
+        self.common_offset: float | None = 0.0 if cfg.time_source == "vehicle" else None
+        """Common clock (UTC [s]) minus vehicle clock [s]; None until the first GNSS time."""
 
     # ------------------------------------------------------------------ lifecycle
     async def open(self) -> None:
@@ -326,13 +355,40 @@ class HardwareVehicle(VehicleInterface):
                 self.hw.no_fix += 1
             else:
                 self._on_fix(t, m.lat * 1e-7, m.lon * 1e-7)
-        elif mid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT and cfg.position_source == "gps_raw_int":
-            if m.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
-                self.hw.no_fix += 1
-            else:
-                self._on_fix(t, m.lat * 1e-7, m.lon * 1e-7)
+        elif mid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT and "gps_raw_int" in (
+            cfg.position_source, cfg.time_source
+        ):
+            if cfg.time_source == "gps_raw_int":
+                if m.fix_type < mavlink.GPS_FIX_TYPE_2D_FIX:
+                    self.hw.no_time += 1
+                else:
+                    self._on_utc(t, m.time_usec)
+            if cfg.position_source == "gps_raw_int":
+                if m.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
+                    self.hw.no_fix += 1
+                else:
+                    self._on_fix(t, m.lat * 1e-7, m.lon * 1e-7)
+        elif mid == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME and cfg.time_source == "system_time":
+            self._on_utc(t, m.time_unix_usec)
         else:
             self.hw.ignored += 1
+
+    def _on_utc(self, t: float, usec: int) -> None:
+        """A UTC ``usec`` [us since the Unix epoch] valid at vehicle time ``t`` [s]."""
+        if not MIN_UNIX_USEC <= usec <= MAX_UNIX_USEC:
+            self.hw.no_time += 1
+            return
+        offset = usec / 1e6 - t
+        prev = self.common_offset
+        if prev is None:
+            log.info("vehicle link: common clock from %s, UTC - vehicle time = %.6f s",
+                     self.cfg.time_source, offset)
+        elif abs(offset - prev) > TIME_STEP:
+            self.hw.time_steps += 1
+            log.warning("vehicle link: %s time stepped by %+.3f s", self.cfg.time_source,
+                        offset - prev)
+        self.common_offset = offset
+        self.hw.time_messages += 1
 
     def _on_attitude(self, t: float, m: mavlink.MAVLink_attitude_message) -> None:
         timeout = self.cfg.sensor_timeout
@@ -351,7 +407,10 @@ class HardwareVehicle(VehicleInterface):
             self.hw.incomplete += 1
             return
         x, y = self._nav_position(t)
-        sample = NavSample(t=t, heading=wrap_pi(m.yaw), yaw_rate=rate, surge=stw[1], x=x, y=y)
+        if self.cfg.time_source == "host":
+            self._on_utc(t, time.time_ns() // 1000)
+        sample = NavSample(t=t, heading=wrap_pi(m.yaw), yaw_rate=rate, surge=stw[1], x=x, y=y,
+                           common_offset=self.common_offset)
         if self._queue.qsize() >= self.cfg.queue_size:
             self._queue.get_nowait()
             self.counters.overruns += 1
@@ -364,4 +423,6 @@ class HardwareVehicle(VehicleInterface):
         rep["reopens"] = max(0, self.hw.opens - 1)
         rep["garbage_bytes"] = self._parser.stats.garbage_bytes
         rep["last_error"] = self.last_error
+        rep["time_source"] = self.cfg.time_source
+        rep["common_offset"] = self.common_offset
         return rep
