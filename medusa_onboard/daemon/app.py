@@ -16,8 +16,11 @@ the open :class:`~medusa_onboard.daemon.logs.RunLogs`, :meth:`Daemon.main`:
    line of ``NAME.log``), close the logs.
 
 The clock is the world's (:class:`~medusa_onboard.common.clock.LockstepClock`, simulated
-seconds) in the sim profile, the monotonic clock on hardware. Exit codes are
-:mod:`~medusa_onboard.daemon.cli`'s.
+seconds) in the sim profile, the monotonic clock since start on hardware. The leaders'
+coordination runs on their common clock instead: the world's time in SITL, GNSS time on
+hardware, whose offset from this clock the vehicle link measures and hands to the core in
+each sample (``NavSample.common_offset``, ``time_source`` of the hardware vehicle link).
+Exit codes are :mod:`~medusa_onboard.daemon.cli`'s.
 """
 
 from __future__ import annotations

@@ -86,7 +86,8 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
 
 def role_report(core: Core) -> dict[str, Any]:
     """The role's counters for the stop event: ``{"ranging": ...}`` (follower) or
-    ``{"leader": ...}`` (pings answered, coordination broadcasts, gamma [m], done)."""
+    ``{"leader": ...}`` (pings answered, coordination broadcasts, neighbours' messages
+    dropped as reordered and taken as restarts, gamma [m], done)."""
     if isinstance(core, Follower):
         rs = core.ranging.stats
         return {"ranging": {"requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
@@ -96,6 +97,8 @@ def role_report(core: Core) -> dict[str, Any]:
     return {"leader": {"pings_answered": core.responder.pings_answered,
                        "pings_ignored": core.responder.pings_ignored,
                        "broadcasts": core.coordinator.broadcasts,
+                       "radio_dropped": core.coordinator.dropped,
+                       "radio_restarts": core.coordinator.restarts,
                        "gamma": core.gamma, "done": core.done}}
 
 
