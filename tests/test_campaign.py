@@ -45,7 +45,8 @@ SWEEP = ("--seeds", "2", "--set", "formation.d=12.0,14.0",
          "--set", "follower.core.formation.khp=0.1,0.2")
 IDS = [f"follower.core.formation.khp={k}__formation.d={d}__seed={s}"
        for d in ("12.0", "14.0") for k in ("0.1", "0.2") for s in (1, 2)]  # grid order
-RUN_FILES = {"mission.toml", "metrics.json", "truth.csv", "estimates.csv", "ranges.csv"}
+RUN_FILES = {"mission.toml", "metrics.json", "truth.csv", "estimates.csv", "ranges.csv",
+             "modes.csv"}
 LOSS = ("--seeds", "2", "--set", "channel.exchange_loss=0.0,0.3")
 MISSION_IDS = [f"channel.exchange_loss={x}__mission={m}__seed={s}"
                for m in ("calm", "rough") for x in ("0.0", "0.3") for s in (1, 2)]

@@ -45,6 +45,7 @@ from medusa_onboard.daemon.loop import ControlLoop, StopRequest
 from medusa_onboard.daemon.role_core import RunSetup, plan_summary, role_report
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.modes import Transition, mode_code, severity_of
 
 log = logging.getLogger(DAEMON_LOGGER)
 
@@ -108,6 +109,7 @@ class Daemon:
         """Logs and telemetry of the frame just run at ``nav.t`` (never affects control)."""
         t = nav.t
         core = self.core
+        self._log_modes(core.drain_transitions())
         est: dict[str, float] | None = None
         if isinstance(core, Follower):
             est = core.estimates(t)
@@ -121,6 +123,21 @@ class Daemon:
                                        mm.heading])
         if self.feed is not None:
             self.feed.publish(nav, est)
+
+    def _log_modes(self, transitions: list[Transition]) -> None:
+        """Each mode change: a row of ``NAME.modes.csv``, a ``mode`` event, a STATUSTEXT
+        and the HEARTBEAT's custom_mode."""
+        for tr in transitions:
+            sysid = self.s.sysid
+            self.logs.modes.write([tr.t, sysid, tr.new.value, tr.reason])
+            log.info("mode %s: %s", tr.new.value, tr.reason,
+                     extra={"event": "mode", "t": tr.t, "mode": tr.new.value,
+                            "old": None if tr.old is None else tr.old.value,
+                            "reason": tr.reason})
+            if self.links.gcs is not None:
+                self.links.gcs.custom_mode = mode_code(tr.new)
+                self.links.gcs.statustext(f"{tr.new.value}: {tr.reason}",
+                                          severity_of(tr.new))
 
     async def _monitor_loop(self) -> None:
         while True:

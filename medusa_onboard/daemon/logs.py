@@ -4,9 +4,10 @@
 sent or received on the acoustic, radio and GCS links), ``NAME.log`` (JSON lines, one
 object per event: ``start``, ``config``, ``link`` up/down, ``error``, ``stop``, and records
 from the drivers) and, for the follower, ``estimates.csv`` (every tick) and ``ranges.csv``
-(every range, accepted or not); start, stop and link events and every warning also go to
-stderr as ``medusa-onboard[NAME] LEVEL: message``. Every daemon module logs as
-:data:`DAEMON_LOGGER`.
+(every range, accepted or not), and ``NAME.modes.csv`` (every mode change of the role core:
+t, sysid, mode, reason; also a ``mode`` event of the JSON log); start, stop, link and mode
+events and every warning also go to stderr as ``medusa-onboard[NAME] LEVEL: message``.
+Every daemon module logs as :data:`DAEMON_LOGGER`.
 
 ``.tlog`` (the QGroundControl / MAVProxy telemetry log): for each frame, an 8-byte
 big-endian timestamp [us since the Unix epoch, wall clock], then the raw MAVLink frame.
@@ -43,6 +44,10 @@ DAEMON_LOGGER = "medusa_onboard.daemon"
 _TS = struct.Struct(">Q")
 _V2, _V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
 _SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+
+
+MODE_COLUMNS = ("t", "sysid", "mode", "reason")
+"""Columns of ``NAME.modes.csv`` (the same as a SITL run's ``modes.csv``)."""
 
 
 def unix_us() -> int:
@@ -242,7 +247,8 @@ class CsvLog(_AppendFile):
     """Append-only CSV table with a fixed header (written when the file is empty).
 
     Floats are written with ``repr`` (shortest string that reads back to the same
-    double), booleans as 1/0, None as an empty field.
+    double), booleans as 1/0, None as an empty field, a string holding a comma, quote or
+    line break quoted as RFC 4180 says (a mode change's reason).
     """
 
     def __init__(self, path: str | Path, columns: Sequence[str]) -> None:
@@ -273,7 +279,10 @@ def _cell(v: Any) -> str:
         return "1" if v else "0"
     if isinstance(v, float):
         return repr(v)
-    return str(v)
+    text = str(v)
+    if any(c in text for c in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
 
 
 # ---------------------------------------------------------------------- one run's files
@@ -284,7 +293,7 @@ class _StderrFilter(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         return record.levelno >= logging.WARNING or (
             record.name == DAEMON_LOGGER
-            and getattr(record, "event", "") in ("start", "stop", "link")
+            and getattr(record, "event", "") in ("start", "stop", "link", "mode")
         )
 
 
@@ -308,6 +317,7 @@ class RunLogs:
                               self._keep(CsvLog(log_dir / "estimates.csv", estimate_columns)))
             self.ranges = (None if range_columns is None else
                            self._keep(CsvLog(log_dir / "ranges.csv", range_columns)))
+            self.modes = self._keep(CsvLog(log_dir / f"{name}.modes.csv", MODE_COLUMNS))
         except OSError:
             self.close()
             raise

@@ -8,8 +8,12 @@ frame (up to ``max_peers``):
   a daemon task, so a ground station sees the vehicle even while the SITL world is paused):
   type MAV_TYPE_SUBMARINE (12) for the follower (sysid 1), MAV_TYPE_SURFACE_BOAT (11) for
   the leaders, autopilot MAV_AUTOPILOT_GENERIC, base_mode AUTO_ENABLED (+ HIL_ENABLED in
-  SITL, + SAFETY_ARMED while thrusters are commanded), system_status STANDBY / ACTIVE /
-  CRITICAL (vehicle link lost) / POWEROFF (last one, on stop);
+  SITL, + SAFETY_ARMED while thrusters are commanded, + CUSTOM_MODE_ENABLED once the role
+  core has a mode), custom_mode the role core's mode (MEDUSA_FOLLOWER_MODE or
+  MEDUSA_LEADER_MODE of the dialect), system_status STANDBY / ACTIVE / CRITICAL (vehicle
+  link lost) / POWEROFF (last one, on stop);
+- ``STATUSTEXT`` on every mode change (:meth:`GcsLink.statustext`: the mode and its reason,
+  50 characters);
 - at ``stream_rate`` Hz of *vehicle* time (:meth:`GcsLink.publish`, from the control loop):
   ``ATTITUDE`` (roll = pitch = 0, yaw = heading [rad, NED], yawspeed [rad/s]),
   ``GLOBAL_POSITION_INT`` when the vehicle has a position (the leaders' GNSS: lat/lon by
@@ -65,6 +69,7 @@ class GcsStats:
     """Counters of a :class:`GcsLink`, one increment per event."""
 
     heartbeats_out: int = 0
+    statustexts_out: int = 0
     streams_out: int = 0  # stream bursts (ATTITUDE + position + values) sent
     frames_out: int = 0
     send_errors: int = 0
@@ -120,6 +125,7 @@ class GcsLink:
         self.stats = GcsStats()
         self.state = STANDBY
         self.armed = False
+        self.custom_mode = 0  # the role core's mode, MEDUSA_FOLLOWER_MODE / _LEADER_MODE
         self.last_gcs_heartbeat: float | None = None  # wall clock of the last one
         self._wall = wall_clock
         self._mav = mavlink.MAVLink(None, sysid, GCS_COMPID)
@@ -175,13 +181,21 @@ class GcsLink:
         if state is not None:
             self.state = state
         mode = mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+        if self.custom_mode:
+            mode |= mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.hil:
             mode |= mavlink.MAV_MODE_FLAG_HIL_ENABLED
         if self.armed:
             mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         self._send(self._mav.heartbeat_encode(
-            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, self.state))
+            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, self.custom_mode,
+            self.state))
         self.stats.heartbeats_out += 1
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
+        """Send one STATUSTEXT (``text`` cut to the field's 50 bytes)."""
+        self._send(self._mav.statustext_encode(severity, text.encode()[:50]))
+        self.stats.statustexts_out += 1
 
     def due(self, t: float) -> bool:
         """True when a stream burst is due at vehicle time ``t`` [s]."""

@@ -429,3 +429,20 @@ class LeaderModes:
             return (f"follower reports {MODE_OF_CODE[x.follower_code].value} for "
                     f"{t - self._lost_since:.1f} s")
         return None
+
+
+def mode_code(mode: enum.Enum) -> int:
+    """The dialect's code of a follower or leader mode (HEARTBEAT custom_mode)."""
+    if isinstance(mode, Mode):
+        return MODE_CODES[mode]
+    assert isinstance(mode, LeaderMode)
+    return LEADER_MODE_CODES[mode]
+
+
+_SEVERITY = {Mode.LOST: 2, Mode.ABORT: 1, Mode.DEGRADED: 4, LeaderMode.PAUSED: 4}
+
+
+def severity_of(mode: enum.Enum) -> int:
+    """MAV_SEVERITY of a change into ``mode``: ALERT (1) abort, CRITICAL (2) lost, WARNING
+    (4) degraded or paused, NOTICE (5) otherwise."""
+    return _SEVERITY.get(mode, 5)
