@@ -61,7 +61,7 @@ class Simulation:
         m = lm.mission
         run_only = sorted({f.kind for f in m.faults if f.kind in RUN_ONLY})
         if run_only:
-            raise ConfigError(f"{lm.file}: faults: {', '.join(run_only)} need processes: "
+            raise ConfigError(lm.file, "faults", f"{', '.join(run_only)} need processes: "
                               "only `medusa-sitl run` injects them")
         self.centre = path_from_config(m.path)
         self.world = World(m, start_poses(lm, self.centre), self.centre)

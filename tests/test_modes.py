@@ -100,8 +100,8 @@ def test_default_config_is_the_documented_one() -> None:
     c = FollowerModeConfig()
     assert (c.degraded_after, c.lost_after, c.lost_sigma) == (40.0, 12.0, 10.0)
     assert (c.in_formation_tol, c.in_formation_hold, c.leave_formation_tol) == (3.0, 20.0, 6.0)
-    assert (c.degraded_speed_factor, c.lost_action, c.lost_speed) == (1.1, "hold_heading", 0.3)
-    assert (c.lost_hold_max, c.reacquire_after, c.abort_after_lost) == (20.0, 60.0, math.inf)
+    assert (c.degraded_speed_factor, c.lost_action, c.lost_speed) == (1.1, "coast", None)
+    assert (c.lost_hold_max, c.reacquire_after, c.abort_after_lost) == (15.0, 60.0, math.inf)
 
 
 @pytest.mark.parametrize("bad", [{"leave_formation_tol": 2.0}, {"degraded_speed_factor": 0.0},
@@ -333,3 +333,78 @@ def test_abort_is_terminal() -> None:
     assert sc.run(200.0, 2, 3) == [] and sc.run(500.0) == []
     assert sc.modes.abort(500.0, "again") is None
     assert sc.mode is AB
+
+
+# --- the leaders ---------------------------------------------------------------------------
+
+from medusa_onboard.roles.modes import (  # noqa: E402
+    LEADER_MODE_CODES,
+    MODE_CODES,
+    LeaderMode,
+    LeaderModeInputs,
+    LeaderModes,
+    mode_code,
+)
+
+LOST_CODE, OK_CODE = MODE_CODES[Mode.LOST], MODE_CODES[Mode.IN_FORMATION]
+
+
+def _lm(t: float, lm: LeaderModes, code: int = OK_CODE, age: float | None = 1.0,
+        fix: bool = True, done: bool = False) -> Transition | None:
+    return lm.update(t, LeaderModeInputs(fix, done, code, age))
+
+
+def test_mode_codes_are_the_dialects() -> None:
+    from medusa_onboard.dialect import medusa as d
+
+    assert MODE_CODES[Mode.WAITING] == d.MEDUSA_FOLLOWER_MODE_WAITING
+    assert MODE_CODES[Mode.LOST] == d.MEDUSA_FOLLOWER_MODE_LOST
+    assert MODE_CODES[Mode.ABORT] == d.MEDUSA_FOLLOWER_MODE_ABORT
+    assert LEADER_MODE_CODES[LeaderMode.PAUSED] == d.MEDUSA_LEADER_MODE_PAUSED
+    assert mode_code(LeaderMode.DONE) == d.MEDUSA_LEADER_MODE_DONE
+
+
+def test_leader_waits_for_a_fix_then_follows() -> None:
+    lm = LeaderModes(True, 15.0, 30.0)
+    assert _lm(0.0, lm, fix=False) is None and lm.mode is LeaderMode.WAITING
+    tr = _lm(0.1, lm)
+    assert (tr.old, tr.new, tr.reason) == (LeaderMode.WAITING, LeaderMode.FOLLOWING,
+                                           "position fix")
+
+
+def test_leader_pauses_once_the_follower_reported_lost_for_pause_after() -> None:
+    lm = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, lm)
+    assert _lm(10.0, lm, LOST_CODE) is None  # first lost report
+    assert _lm(24.9, lm, LOST_CODE) is None
+    tr = _lm(25.0, lm, LOST_CODE)
+    assert tr.new is LeaderMode.PAUSED and tr.reason == "follower reports lost for 15.0 s"
+    tr = _lm(40.0, lm, MODE_CODES[Mode.RECOVERING])
+    assert (tr.new, tr.reason) == (LeaderMode.FOLLOWING, "follower recovering again")
+
+
+def test_a_short_lost_report_does_not_pause() -> None:
+    lm = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, lm)
+    _lm(10.0, lm, LOST_CODE)
+    assert _lm(20.0, lm, OK_CODE) is None  # the episode ended
+    assert _lm(30.0, lm, LOST_CODE) is None  # a new one starts its own clock
+    assert _lm(44.9, lm, LOST_CODE) is None and lm.mode is LeaderMode.FOLLOWING
+
+
+def test_leader_pauses_when_the_follower_falls_silent_and_never_without_pause() -> None:
+    lm = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, lm, age=None)
+    assert _lm(100.0, lm, 0, age=None) is None  # never heard: nothing to miss
+    tr = _lm(131.0, lm, OK_CODE, age=30.1)
+    assert tr.new is LeaderMode.PAUSED and tr.reason == "no ping from the follower for 30.1 s"
+    off = LeaderModes(False, 15.0, 30.0)
+    _lm(0.0, off)
+    assert _lm(100.0, off, LOST_CODE, age=99.0) is None and off.mode is LeaderMode.FOLLOWING
+
+
+def test_leader_done_is_terminal() -> None:
+    lm = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, lm)
+    assert _lm(5.0, lm, done=True).new is LeaderMode.DONE
+    assert _lm(6.0, lm, LOST_CODE, age=1e6) is None and lm.mode is LeaderMode.DONE

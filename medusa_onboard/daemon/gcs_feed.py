@@ -10,7 +10,9 @@ and, at the link's ``stream_rate`` [Hz of vehicle time], sends ATTITUDE, GLOBAL_
 - follower: ``z2_hat``, ``z3_hat`` [m], ``eps_hat``, ``delta_hat`` [m], ``psi_f_hat`` [rad],
   ``v_ref`` [m/s], ``xi``, and the counts ``rng_ok``, ``rng_tout``, ``rng_rej``;
 - leaders: ``gamma`` [m], ``v_c`` [m/s], ``xtrack`` [m], ``pings_ans``, ``radio_rx``,
-  ``radio_tx``;
+  ``radio_tx``, and the follower's mode as its pings report it, ``f_mode``
+  (MEDUSA_FOLLOWER_MODE, 0 = not heard) and ``f_heard`` (vehicle time of its last ping
+  heard [s]): how the submerged vehicle's mode reaches the shore;
 - both: the acoustic counts ``ac_rx``, ``ac_tx``, ``ac_err`` and ``late_tx``.
 """
 
@@ -94,6 +96,9 @@ class GcsFeed:
             vals["pings_ans"] = core.responder.pings_answered
             vals["radio_rx"] = st.radio_in
             vals["radio_tx"] = st.radio_out
+            vals["f_mode"] = core.follower_code  # the submerged follower's mode, relayed
+            if core.follower_heard is not None:
+                vals["f_heard"] = core.follower_heard
         vals["ac_rx"] = rep.packets_in
         vals["ac_tx"] = rep.packets_out
         vals["ac_err"] = rep.errors
