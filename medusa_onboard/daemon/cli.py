@@ -2,6 +2,7 @@
 
     medusa-onboard --config configs/vehicles/NAME.toml [--profile sim|hardware]
                    [--mission M.toml] [--port-base B] [--gcs-port PORT] [--log-dir DIR]
+                   [--link-timeout S]
 
 Flags are checked before anything is read, opened or created, and each error names its
 flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
@@ -12,7 +13,10 @@ flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
 - ``--gcs-port PORT``: the UDP port (1..65535) of the GCS telemetry target for this run;
   default the config's ``gcs.port`` (14550), or B + 4 with ``gcs.follow_port_base``;
 - ``--log-dir``: a writable folder, or creatable in one (tried with a temporary file,
-  removed at once).
+  removed at once);
+- ``--link-timeout S``: replaces the config's ``link_timeout`` [s, wall] for this run,
+  within the bounds of that key (the SITL orchestrator passes one longer than the world's
+  own timeouts, so the world names a silent process before a daemon gives up).
 
 Then the vehicle config, the mission's plan and the role core are validated
 (:mod:`medusa_onboard.daemon.role_core`): a bad value is reported as
@@ -70,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="UDP port of the GCS telemetry target for this run (default: the "
                    "config's gcs.port, 14550; B+4 with gcs.follow_port_base)")
     p.add_argument("--log-dir", default="logs", help="log folder (default logs/)")
+    p.add_argument("--link-timeout", type=float, default=None, metavar="S",
+                   help="sim: no sensor frame for S wall seconds = the world is gone, exit 4 "
+                   "(default: the config's link_timeout)")
     return p
 
 
@@ -121,6 +128,12 @@ def check_args(args: argparse.Namespace) -> str | None:
     problem = _file_problem("--config", args.config)
     if problem is None and args.mission is not None:
         problem = _file_problem("--mission", args.mission)
+    if problem is None and args.link_timeout is not None:
+        from medusa_onboard.daemon.vehicle_config import link_timeout_range
+
+        lo, hi = link_timeout_range()
+        if not lo < args.link_timeout <= hi:  # also refuses nan
+            problem = f"--link-timeout: must be > {lo:g} and <= {hi:g} s, got {args.link_timeout}"
     if problem is None and (args.port_base is not None or args.gcs_port is not None):
         from medusa_onboard.daemon.vehicle_config import (
             RUN_PORTS,
@@ -164,6 +177,12 @@ def main(argv: list[str] | None = None) -> int:
 
         setup = load_run(args.config, args.profile, args.port_base, args.mission,
                          args.gcs_port)
+        if args.link_timeout is not None:
+            from dataclasses import replace
+
+            from medusa_onboard.daemon.vehicle_config import with_link_timeout
+
+            setup = replace(setup, settings=with_link_timeout(setup.settings, args.link_timeout))
     except ConfigError as e:
         print(f"{PROG}: configuration error: {e}", file=sys.stderr)
         return EXIT_CONFIG

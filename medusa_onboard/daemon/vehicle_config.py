@@ -34,7 +34,7 @@ The simulated modem binds an ephemeral port (the world learns it from the modem'
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal, NamedTuple
 
@@ -220,6 +220,25 @@ def port_base_range() -> tuple[int, int]:
 def gcs_port_range() -> tuple[int, int]:
     """Bounds of a GCS target port (``GcsConfig.port``)."""
     return _field_range(GcsConfig, "port", 1, 65535)
+
+
+def link_timeout_range() -> tuple[float, float]:
+    """``(lo, hi)`` [s, wall]: a link timeout must be > lo and <= hi (the bounds of
+    ``VehicleFile.link_timeout``, which ``--link-timeout`` is checked against)."""
+    lo, hi = 0.0, math.inf
+    for bound in VehicleFile.model_fields["link_timeout"].metadata:
+        lo = max(lo, getattr(bound, "gt", lo))
+        hi = min(hi, getattr(bound, "le", hi))
+    return lo, hi
+
+
+def with_link_timeout(settings: DaemonSettings, link_timeout: float) -> DaemonSettings:
+    """``settings`` with ``link_timeout`` [s, wall] instead of the config file's (the
+    ``--link-timeout`` flag); ValueError outside :func:`link_timeout_range`."""
+    lo, hi = link_timeout_range()
+    if not lo < link_timeout <= hi:
+        raise ValueError(f"link_timeout must be > {lo:g} and <= {hi:g} s, got {link_timeout}")
+    return replace(settings, link_timeout=link_timeout)
 
 
 # ---------------------------------------------------------------------- resolved
