@@ -17,7 +17,9 @@ reads it; the ``medusa`` messages decode with ``--dialect medusa`` once
 
 All writers append (a restarted daemon does not wipe its previous log) and buffer: nothing
 is flushed per line. The daemon calls ``flush()`` from a periodic task (at least once a
-second of wall time) and on stop, so a killed process loses at most its last second.
+second of wall time) and on stop, so a killed process loses at most its last second. A
+killed process may leave a torn last line in a text log; the next run's first line starts
+on a line of its own (:func:`_open_text_log`), so a reader loses only the torn line.
 """
 
 from __future__ import annotations
@@ -187,7 +189,7 @@ class JsonLinesHandler(logging.Handler):
     def __init__(self, path: str | Path, level: int = logging.INFO) -> None:
         super().__init__(level)
         self.path = Path(path)
-        self._f: IO[str] | None = self.path.open("a", encoding="utf-8", buffering=64 * 1024)
+        self._f: IO[str] | None = _open_text_log(self.path, None, 64 * 1024)
 
     def format_record(self, record: logging.LogRecord) -> dict[str, Any]:
         obj: dict[str, Any] = {
@@ -248,8 +250,7 @@ class CsvLog(_AppendFile):
     def __init__(self, path: str | Path, columns: Sequence[str]) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
-        self._f: IO[str] | None = self.path.open("a", encoding="utf-8", newline="",
-                                                  buffering=64 * 1024)
+        self._f: IO[str] | None = _open_text_log(self.path, "", 64 * 1024)
         if self._f.tell() == 0:
             self._f.write(",".join(self.columns) + "\n")
         self.rows = 0
@@ -264,6 +265,18 @@ class CsvLog(_AppendFile):
         f.write(",".join(_cell(v) for v in row) + "\n")
         self.rows += 1
 
+
+
+def _open_text_log(path: Path, newline: str | None, buffering: int) -> IO[str]:
+    """``path`` opened to append text; when it ends in a torn line (the process that wrote
+    it was killed mid-line), a newline is written first, so appended lines stay whole."""
+    f = path.open("a", encoding="utf-8", newline=newline, buffering=buffering)
+    if f.tell() > 0:
+        with path.open("rb") as r:
+            r.seek(-1, 2)
+            if r.read(1) != b"\n":
+                f.write("\n")
+    return f
 
 
 def _cell(v: Any) -> str:
