@@ -86,6 +86,40 @@ class Criteria(Model):
     converge_window: float = Field(60.0, gt=0, description="over the last this many s [s]")
 
 
+class SitlSection(Model):
+    """``[sitl]``: how ``medusa-sitl run`` watches its processes (``simulate`` ignores it).
+
+    Wall-clock bounds are wall seconds: in lockstep simulated time stands still while the
+    world waits. The daemons are started with a link timeout longer than every one of them
+    (:func:`daemon_link_timeout`), so the world or the orchestrator decides, and names the
+    process, before a daemon gives up on its own.
+    """
+
+    answer_timeout: float = Field(
+        10.0, gt=0, le=600, description="the world waits this long for a vehicle's answer "
+        "before it names the vehicle and ends the run (exit 4) [s, wall]")
+    watchdog_timeout: float = Field(
+        10.0, gt=0, le=600, description="no line from the world for this long: the "
+        "orchestrator names the world frozen and stops the run [s, wall]")
+    startup_timeout: float = Field(
+        30.0, gt=0, le=600, description="the world waits this long for a (re)started "
+        "daemon's first answer [s, wall]")
+    restart_on_death: bool = Field(
+        False, description="a daemon that dies unplanned is restarted (like a kill with "
+        "end = now + restart_delay); false: its death ends the run, naming it")
+    restart_delay: float = Field(
+        5.0, ge=0, le=600, description="restart_on_death: the restart comes this long after "
+        "the death [s, mission time]")
+
+
+def daemon_link_timeout(s: SitlSection) -> float:
+    """The link timeout [s, wall] the orchestrator gives the daemons: the world's longest
+    wait for one vehicle (an answer or a restarted daemon's first answer) plus the
+    watchdog plus 10 s, so that a daemon never gives up on the world before the world or
+    the orchestrator has named the culprit and stopped the run."""
+    return max(s.answer_timeout, s.startup_timeout) + s.watchdog_timeout + 10.0
+
+
 class Mission(Model):
     name: str = Field(min_length=1)
     seed: int = Field(1, ge=0)
@@ -104,6 +138,7 @@ class Mission(Model):
     vehicle: VehicleModel = VehicleModel()
     criteria: Criteria = Criteria()
     faults: list[Fault] = Field(default_factory=list, description="[[faults]] (sitl.faults)")
+    sitl: SitlSection = SitlSection()
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:

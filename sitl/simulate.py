@@ -3,7 +3,7 @@
 All three role cores (the same classes the daemon runs) are stepped in one loop with the
 world; every acoustic message crosses the channel model as a real MAVLink frame. Same
 mission and seed give the same run, bit for bit. The follower's mode transitions are kept
-(:attr:`SimulationResult.modes`, written to ``modes.csv``).
+(:attr:`RunResult.modes`, written to ``modes.csv``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import heapq
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import path_from_config
@@ -41,11 +41,8 @@ def _dropped(stats) -> int:
 
 @dataclass
 class SimulationResult(RunResult):
-    """A run of the in-process shell: the tables of :class:`RunResult` and the follower's
-    mode transitions, rows (t [s], sysid, mode, reason) in time order, the first the
-    initial mode at the first tick (:data:`sitl.results.outputs.MODE_COLUMNS`)."""
-
-    modes: list[tuple[float, int, str, str]] = field(default_factory=list)
+    """A run of the in-process shell (:class:`RunResult`; its ``modes`` are the
+    follower's, the first the initial mode at the first tick)."""
 
 
 def mode_row(sysid: int, tr: Transition) -> tuple[float, int, str, str]:

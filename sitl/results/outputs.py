@@ -1,5 +1,5 @@
 """Writing a run folder: mission.toml, metrics.json, truth.csv, estimates.csv, ranges.csv,
-modes.csv (the in-process shell's runs), figures.
+modes.csv, figures.
 
 ``mission.toml`` is the resolved mission (``extends`` chain merged, seed written out,
 :meth:`sitl.mission.LoadedMission.resolved_toml`): ``medusa-sitl simulate OUT/mission.toml``
@@ -66,9 +66,7 @@ def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True
     write_csv(out / "truth.csv", res.truth)
     write_csv(out / "estimates.csv", res.estimates)
     write_csv(out / "ranges.csv", res.ranges)
-    modes = getattr(res, "modes", None)  # kept by the in-process shell only
-    if modes is not None:
-        write_modes(out / MODES_FILE, modes)
+    write_modes(out / MODES_FILE, res.modes)
     if figures:
         from sitl.results.figures import write_figures  # matplotlib only where figures are drawn
 

@@ -25,11 +25,17 @@ TRUTH_RANGE_COLUMNS = ("true_range", "outlier")
 
 @dataclass
 class RunResult:
+    """The tables of a run, either shell: ground truth, the follower's estimates and range
+    log, the piggybacked headings, the vehicles' mode transitions (rows (t [s], sysid, mode,
+    reason) in time order, each vehicle's first row its initial mode:
+    :data:`sitl.results.outputs.MODE_COLUMNS`) and the metrics."""
+
     truth: np.ndarray
     estimates: np.ndarray
     ranges: np.ndarray
     headings: list[tuple[float, int, float]]  # (t, leader, piggybacked heading [rad])
     metrics: dict = field(default_factory=dict)
+    modes: list[tuple[float, int, str, str]] = field(default_factory=list)
 
 
 def as_table(rows: list[tuple], columns: list[str]) -> np.ndarray:
