@@ -9,7 +9,9 @@
 Exit codes: 0 the mission's pass criteria hold (``sweep``: in every run), 1 they fail
 (``sweep``: a run failed them or could not run; the others are done and recorded), 2 bad
 configuration or flags (checked before any work or run: the message names the flag or the
-file).
+file); ``run`` also: 4 a process of the run failed (stalled, froze, died, did not start;
+named on stderr, what was collected is written), 130 / 143 stopped by SIGINT / SIGTERM
+(every child stopped, what was collected written).
 
 Only the standard library is imported until the flags are checked, so ``--help`` and flag
 errors answer at once; the simulator (numpy, pydantic, the dialect, filterpy and scipy,
@@ -203,15 +205,32 @@ def _run(args: argparse.Namespace) -> int:
     lm = _load(args)
     speed = 1.0 if args.realtime else (args.speed or 0.0)
     m = lm.mission
-    try:
-        with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)", not args.quiet) as bar:
-            res = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
-                              args.gcs_port, progress=bar)
-            bar.finish(res.metrics["sim_seconds"])
-    except RuntimeError as e:  # a process failed: its log is named
-        print(f"medusa-sitl: {e}", file=sys.stderr)
-        return EXIT_FAIL
-    return _finish(res, lm, args)
+    with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)", not args.quiet) as bar:
+        report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
+                             args.gcs_port, progress=bar)
+        if report.exit_code is None:
+            bar.finish(report.result.metrics["sim_seconds"])
+    if report.exit_code is None:
+        return _finish(report.result, lm, args)
+    return _failed_run(report.result, lm, args, report.outcome.failure or "", report.exit_code)
+
+
+def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, failure: str,
+                code: int) -> int:
+    """A run a process failure or a signal ended: name it, write what was collected (no
+    figures), return ``code``."""
+    from sitl.results.metrics import record_verdict
+    from sitl.results.outputs import write_run
+
+    print(f"medusa-sitl: {failure}", file=sys.stderr)
+    mt = res.metrics
+    if "eps_rms" in mt:
+        record_verdict(mt, lm.mission)
+    mt.update(passed=False, failure=failure, seed=lm.mission.seed, mission=lm.mission.name)
+    write_run(res, lm, Path(args.out), figures=False)
+    print(f"stopped at t = {mt['sim_seconds']:.1f} s; what was collected is in {args.out} "
+          "(faults.json: what happened)")
+    return code
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -19,17 +19,27 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
 - ``clock_jump``: the target's clock steps ``clock_offset`` s (default 30 s) ahead at
   ``start`` and stays there (a vehicle computer whose clock steps forward, as after a
   resync; no ``end``: a lockstep clock never runs backwards). Its sensor time stamps,
-  acoustic times and radio time stamps all carry the offset.
+  acoustic times and radio time stamps all carry the offset. One difference between the
+  shells: a transmission the vehicle had already scheduled before the jump goes at its
+  world time in ``simulate``, at once in ``run`` (the daemon's modem holds it on the
+  vehicle's clock, on which its time has passed), as a real modem would.
 - ``kill`` (``run`` only): SIGKILL of the target's daemon at ``start``; restarted at
-  ``end`` when given. Meanwhile the world steps the vehicle with zero thrust (a rebooting
-  computer).
+  ``end`` when given (the same command; its logs are appended, its core starts afresh, so
+  a follower re-acquires the formation from ranges alone). Meanwhile the world steps the
+  vehicle with zero thrust (a rebooting computer) and what the channel delivers to it is
+  lost; at the restart, simulated time stands still until the new daemon answers (at most
+  ``[sitl] startup_timeout``). A daemon that dies unplanned ends the run, or, with
+  ``[sitl] restart_on_death``, is restarted like a kill with ``end`` = its death +
+  ``restart_delay``.
 - ``stall`` (``run`` only): SIGSTOP of the target's daemon at ``start``, SIGCONT after
   ``end - start`` seconds of *wall* time: in lockstep simulated time stands still while a
   vehicle does not answer, so a stall is measured in wall time. A stall longer than the
-  world's ``[sitl] answer_timeout`` ends the run, naming the stalled vehicle.
+  world's ``[sitl] answer_timeout`` ends the run, naming the stalled vehicle. ``end`` is
+  required in practice: a stall without one lasts for good (the run ends at the timeout).
 - ``world_freeze`` (``run`` only): the world process stops stepping and answering at
   ``start`` for ``end - start`` wall seconds (for good without ``end``); the orchestrator's
-  watchdog (``[sitl] watchdog_timeout``) names it and stops the run.
+  watchdog (``[sitl] watchdog_timeout``) names it and stops the run; a freeze shorter than
+  the watchdog only delays the run.
 
 :data:`RUN_ONLY` kinds make ``simulate`` exit 2 (there are no processes to kill there).
 """

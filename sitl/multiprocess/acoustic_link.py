@@ -116,15 +116,17 @@ class AcousticLinkServer:
             self._addr[sysid] = addr
 
     # ------------------------------------------------------------------ world -> vehicle
-    def deliver(self, delivery: Delivery) -> bool:
-        """Send ``delivery`` to its dst vehicle; False (counted) if its address is unknown
-        or the send failed."""
+    def deliver(self, delivery: Delivery, clock_offset: float = 0.0) -> bool:
+        """Send ``delivery`` to its dst vehicle, its times on that vehicle's clock (world
+        time plus ``clock_offset`` [s], a ``clock_jump``); False (counted) if its address
+        is unknown or the send failed."""
         addr = self._addr.get(delivery.dst)
         if addr is None:
             self.stats.undeliverable += 1
             return False
-        ok = self._send(RX_HEADER.pack(delivery.t_rx_start, delivery.t_deliver) + delivery.frame,
-                        addr)
+        header = RX_HEADER.pack(delivery.t_rx_start + clock_offset,
+                                delivery.t_deliver + clock_offset)
+        ok = self._send(header + delivery.frame, addr)
         if ok:
             self.stats.deliveries += 1
         return ok

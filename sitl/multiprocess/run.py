@@ -5,33 +5,44 @@
 (``sitl.results.outputs.write_mission``), starts ``python -m sitl.multiprocess.world_process``
 on it and, once the world is listening, one daemon per vehicle
 (``configs/vehicles/{follower,leader2,leader3}.toml``, profile ``sim``, that same file for
-the plan, GCS telemetry to ``127.0.0.1:P``). Lockstep by default (as fast as the processes
-answer); ``--realtime`` / ``--speed X`` pace the world by the wall clock. Every child runs
-in its own process group and is stopped on success, failure and Ctrl-C (SIGTERM, then
-SIGKILL after a grace period): no orphans, no ports left bound. The run folder gets each
-process's log, the daemons' ``.tlog`` files, the same ``metrics.json``, ``truth.csv``,
-``estimates.csv``, ``ranges.csv`` and figures as ``medusa-sitl simulate``; same exit codes.
+the plan, GCS telemetry to ``127.0.0.1:P``, ``--link-timeout`` longer than the world's and
+the watchdog's bounds: :func:`sitl.mission.daemon_link_timeout`). Lockstep by default (as
+fast as the processes answer); ``--realtime`` / ``--speed X`` pace the world by the wall
+clock.
+
+The processes are watched by :class:`~sitl.multiprocess.supervisor.Supervisor`: the
+mission's ``kill``, ``stall`` and ``world_freeze`` faults are injected at their simulated
+time (the world drives the schedule), a daemon killed with an ``end`` is started again
+then, an unplanned death ends the run (or is restarted, ``[sitl] restart_on_death``), a
+silent world is named by the watchdog, SIGINT / SIGTERM end the run. Every child runs in
+its own process group and is stopped whatever happens (daemons first, SIGTERM, SIGKILL
+after a grace period): no orphans, no ports left bound.
+
+The run folder gets each process's log, the daemons' ``.tlog`` files, the same
+``metrics.json``, ``truth.csv``, ``estimates.csv``, ``ranges.csv``, ``modes.csv`` (the
+daemons' ``NAME.modes.csv`` merged in time order) and figures as ``medusa-sitl simulate``,
+and ``faults.json`` (:meth:`~sitl.multiprocess.supervisor.Outcome.as_dict`: what was
+injected and what happened, with simulated and wall times, exit codes, the failure). A run
+that ended early is still collected (:func:`collect` needs only what exists: the world
+appends ``truth.csv`` as it goes) and scored where it lasted past the settle time.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
+import math
 import shutil
-import signal
-import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
-from sitl.mission import LoadedMission
+from sitl.mission import LoadedMission, daemon_link_timeout
+from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
+from sitl.multiprocess.tables import read_modes, read_table
 from sitl.physics.channel import OutlierLeg
 from sitl.results.outputs import write_mission
 from sitl.results.scoring import (
@@ -41,10 +52,13 @@ from sitl.results.scoring import (
     mark_outliers,
     score,
 )
-from sitl.world import VEHICLES
+from sitl.world import TRUTH_COLUMNS, VEHICLES
 
 VEHICLE_CONFIGS = ("follower.toml", "leader2.toml", "leader3.toml")  # sysids 1, 2, 3
-EXIT_LINK = 4
+EXIT_PROCESS = 4
+"""Exit code of ``medusa-sitl run`` when a process failed (named on stderr); a signal
+gives 128 + its number (130 SIGINT, 143 SIGTERM)."""
+FAULTS_FILE = "faults.json"
 
 
 def check_port_base(port_base: int) -> None:
@@ -85,85 +99,87 @@ def vehicle_configs(vehicles_dir: Path) -> list[Path]:
     return paths
 
 
-class Child:
-    """A subprocess in its own session, with its output in a log file."""
+@dataclass
+class RunReport:
+    """What ``run_mission`` gives back: the collected, scored run and how it ended."""
 
-    def __init__(self, name: str, argv: list[str], log: Path, stdout_pipe: bool = False):
-        self.name = name
-        self.log = log.open("wb")
-        self.proc = subprocess.Popen(
-            argv, stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE if stdout_pipe else self.log, stderr=self.log,
-            start_new_session=True,
-        )
+    result: RunResult
+    outcome: Outcome
 
-    def stop(self, grace: float = 10.0) -> int | None:
-        """SIGTERM the process group, SIGKILL it after ``grace`` seconds."""
-        if self.proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.proc.pid, signal.SIGTERM)
-            try:
-                self.proc.wait(grace)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-        self.log.close()
-        return self.proc.returncode
+    @property
+    def exit_code(self) -> int | None:
+        """None when the mission ran to its end (the criteria decide), else
+        :data:`EXIT_PROCESS` or 128 + the signal."""
+        if self.outcome.signal is not None:
+            return 128 + self.outcome.signal
+        return None if self.outcome.failure is None else EXIT_PROCESS
 
 
-def _watch(world: Child, daemons: list[Child], failed: list[str]) -> None:
-    """Stop the world as soon as a daemon dies: nothing would answer it any more."""
-    while world.proc.poll() is None:
-        for d in daemons:
-            code = d.proc.poll()
-            if code is not None:
-                failed.append(f"{d.name} exited with code {code}")
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(world.proc.pid, signal.SIGTERM)
-                return
-        time.sleep(0.2)
+def _world_info(out: Path) -> dict:
+    """``world.json``, or {} when the world did not write it (it was killed)."""
+    try:
+        return json.loads((out / "world.json").read_text())
+    except (OSError, ValueError):
+        return {}
 
 
-def _read_csv(path: Path, columns: list[str]) -> np.ndarray:
-    dtype = [(c, "f8") for c in columns]
-    if not path.exists() or path.stat().st_size == 0:
-        return np.zeros(0, dtype=dtype)
-    raw = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    out = np.zeros(len(raw), dtype=dtype)
-    for c in columns:
-        out[c] = raw[c] if c in (raw.dtype.names or ()) else np.nan
-    return out
+def merged_modes(logs: Path) -> list[tuple[float, int, str, str]]:
+    """The daemons' mode transitions (``NAME.modes.csv`` of each vehicle, absent ones
+    skipped), merged in time order (ties: by sysid, then as written)."""
+    rows = []
+    for cfg in VEHICLE_CONFIGS:
+        rows += read_modes(logs / f"{Path(cfg).stem}.modes.csv")
+    return sorted(rows, key=lambda r: (r[0], r[1]))
 
 
 def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
-    """Read what the processes wrote and score it like ``simulate`` does."""
-    from sitl.world import TRUTH_COLUMNS
-
-    truth = _read_csv(out / "truth.csv", TRUTH_COLUMNS)
-    est = _read_csv(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
-    ranges = _read_csv(out / "logs" / "ranges.csv", RANGE_COLUMNS)
-    fill_true_ranges(ranges, truth)
-    world = json.loads((out / "world.json").read_text())
+    """Read what the processes wrote and score it like ``simulate`` does. Works on the
+    folder of a run that died: missing files are empty tables, a missing ``world.json``
+    leaves its counters nan and the outlier flags unknown, and a run that did not last
+    past the settle time keeps the metrics it has (``sim_seconds``, ``wall_seconds``,
+    ``scoring_error``)."""
+    truth = read_table(out / "truth.csv", TRUTH_COLUMNS)
+    est = read_table(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
+    ranges = read_table(out / "logs" / "ranges.csv", RANGE_COLUMNS)
+    if len(truth):
+        fill_true_ranges(ranges, truth)
+    world = _world_info(out)
     legs = world.get("outlier_legs")
     mark_outliers(ranges, None if legs is None else [OutlierLeg(**leg) for leg in legs],
                   lm.follower.ranging.reply_timeout)
     headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges]
-    res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings)
-    res.metrics = score(
-        res, lm, wall,
-        ranges_requested=world["pings_sent"],
-        ranges_timeout=max(0, world["pings_sent"] - len(ranges)),
-        late_transmissions=world["late_transmissions"],
-        radio_sent=world["radio_sent"],
-        radio_lost=world["radio_lost"],
-    )
+    res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings,
+                    modes=merged_modes(out / "logs"))
+    pings = world.get("pings_sent", math.nan)
+    try:
+        res.metrics = score(
+            res, lm, wall,
+            ranges_requested=pings,
+            ranges_timeout=max(0, pings - len(ranges)) if not math.isnan(pings) else math.nan,
+            late_transmissions=world.get("late_transmissions", math.nan),
+            radio_sent=world.get("radio_sent", math.nan),
+            radio_lost=world.get("radio_lost", math.nan),
+        )
+    except (ValueError, IndexError) as e:  # ended before settling, or no truth at all
+        res.metrics = {"sim_seconds": float(truth["t"][-1]) if len(truth) else 0.0,
+                       "wall_seconds": wall, "scoring_error": str(e)}
     return res
+
+
+def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: Path,
+                link_timeout: float) -> list[str]:
+    """The command of one vehicle's daemon in a run (the same at a restart)."""
+    return [sys.executable, "-m", "medusa_onboard.daemon", "--config", str(cfg),
+            "--profile", "sim", "--mission", str(mission), "--port-base", str(port_base),
+            "--gcs-port", str(gcs_port), "--log-dir", str(logs),
+            "--link-timeout", f"{link_timeout:g}"]
 
 
 def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                 vehicles_dir: Path, gcs_port: int,
-                progress: Callable[[float], None] | None = None) -> RunResult:
-    """Start the world and the daemons, wait for the end, stop everything, score.
+                progress: Callable[[float], None] | None = None) -> RunReport:
+    """Start the world and the daemons, watch them to the end, stop everything, collect
+    and score what was written (also after a failure or a signal), write ``faults.json``.
 
     ``speed``: 0 = lockstep, else X times real time. ``gcs_port``: the daemons' GCS
     telemetry target on 127.0.0.1. ``progress`` is called with the simulated time [s] the
@@ -174,37 +190,18 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     if logs.exists():  # the daemons append to their logs: start this run's from empty
         shutil.rmtree(logs)
     logs.mkdir()
-    py = sys.executable
-    children: list[Child] = []
+    for stale in ("truth.csv", "world.json", FAULTS_FILE):
+        (out / stale).unlink(missing_ok=True)
+    link_timeout = daemon_link_timeout(lm.mission.sitl)
+    specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
+                                                     link_timeout),
+                        logs / f"{cfg.stem}.stderr.log")
+             for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)]
+    world_argv = [sys.executable, "-m", "sitl.multiprocess.world_process", str(mission),
+                  "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
     wall0 = time.perf_counter()
-    try:
-        world = Child("world", [py, "-m", "sitl.multiprocess.world_process", str(mission),
-                                "--out", str(out), "--port-base", str(port_base),
-                                "--speed", str(speed)],
-                      logs / "world.log", stdout_pipe=True)
-        children.append(world)
-        line = world.proc.stdout.readline().decode().strip()
-        if line != "ready":
-            raise RuntimeError(f"the world did not start (see {logs / 'world.log'})")
-        for cfg in vehicle_configs(vehicles_dir):
-            children.append(Child(cfg.stem, [
-                py, "-m", "medusa_onboard.daemon", "--config", str(cfg),
-                "--profile", "sim", "--mission", str(mission), "--port-base", str(port_base),
-                "--gcs-port", str(gcs_port), "--log-dir", str(logs)],
-                logs / f"{cfg.stem}.stderr.log"))
-        failed: list[str] = []
-        watcher = threading.Thread(target=_watch, args=(world, children[1:], failed), daemon=True)
-        watcher.start()
-        for raw in world.proc.stdout:
-            parts = raw.decode().split()
-            if progress is not None and len(parts) == 2 and parts[0] in ("t", "done"):
-                progress(float(parts[1]))
-        code = world.proc.wait()
-        if failed:
-            raise RuntimeError(f"{failed[0]} (see its log in {logs})")
-        if code != 0:
-            raise RuntimeError(f"the world exited with code {code} (see {logs / 'world.log'})")
-    finally:
-        for c in reversed(children):  # daemons first: they zero thrust and flush their logs
-            c.stop()
-    return collect(lm, out, time.perf_counter() - wall0)
+    outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
+                         progress).run()
+    res = collect(lm, out, time.perf_counter() - wall0)
+    (out / FAULTS_FILE).write_text(json.dumps(outcome.as_dict(), indent=2, default=str) + "\n")
+    return RunReport(res, outcome)
