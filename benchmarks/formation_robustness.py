@@ -224,11 +224,13 @@ def current_table(rows: list[CurrentRow]) -> None:
 
 # ------------------------------------------------------------------ table 2: regression
 def plain_missions() -> list[str]:
-    """Every mission file of configs/missions/ but the variants (``*_improved*``): the
-    four of this benchmark first, then any other in name order."""
+    """Every mission file of configs/missions/ but the variants (``*_improved*``) and the
+    process-fault scenarios of ``medusa-sitl run`` (``fault_*``, which ``simulate``
+    refuses): the four of this benchmark first, then any other in name order."""
     known = [PAPER, HARSH, ZIGZAG, LONG_LEGS]
     others = sorted(p.name for p in MISSIONS.glob("*.toml")
-                    if "_improved" not in p.stem and p.name not in known)
+                    if "_improved" not in p.stem and not p.stem.startswith("fault_")
+                    and p.name not in known)
     return known + others
 
 

@@ -1,0 +1,184 @@
+"""Fault scenarios in the multi-process SITL: what ``medusa-sitl run`` does when its processes fail.
+
+    python benchmarks/fault_run.py [--scenarios NAME ...] [--keep DIR]
+
+Runs each scenario mission of ``configs/missions/`` (``fault_*.toml``; first the improved
+paper mission without faults, the reference) with ``medusa-sitl run`` in lockstep, each on
+a free port block, and prints one table row per scenario:
+
+- outcome: the exit code and, for a run ended early, the orchestrator's message (it names
+  the process);
+- time to name / stop [s wall], from ``faults.json``: from the fault to the failure being
+  named (the configured timeout plus the detection delay), then from there to every child
+  gone; for a kill, how long the restarted daemon took to answer; for a brief stall, how
+  long the run stood still;
+- max abs(eps), abs(delta) [m] from ground truth from the restart + 90 s to the end (the
+  kill; the target is 2 m);
+- truth: continuous (every 0.1 s frame present, read back with numpy from the ``truth.csv``
+  written as the run went) and, for the brief stall, byte-identical to the reference's;
+- left: processes of the run still alive (found by the port base on their command line,
+  and every pid ``faults.json`` records) and ports of its block that cannot be bound again.
+
+Targets: the follower back within 2 m of the formation 90 s after its restart, truth and
+logs complete; a frozen world or a stalled daemon named and everything stopped within 10 s
+(or the run resumed when the stall was brief); no process or port left behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from conftest import free_port_base, free_udp_port, medusa_sitl_argv  # noqa: E402
+
+MISSIONS = ROOT / "configs" / "missions"
+REFERENCE = "paper_lawnmower_improved"
+SCENARIOS = ("fault_follower_kill", "fault_stall_brief", "fault_stall_long",
+             "fault_world_freeze")
+REJOIN_AFTER = 90.0  # [s] after the restart
+D = 13.0  # formation side of the paper mission [m]
+
+
+def processes_of(base: int) -> list[int]:
+    """Live (not zombie) processes whose command line has ``--port-base B``."""
+    needle = f"--port-base\0{base}\0".encode()
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if needle in (d / "cmdline").read_bytes() and _state(int(d.name)) not in (
+                        None, "Z"):
+                    out.append(int(d.name))
+            except OSError:
+                pass
+    return out
+
+
+def _state(pid: int) -> str | None:
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text[text.rindex(")") + 2:].split(" ", 1)[0]
+
+
+def ports_taken(base: int) -> list[int]:
+    taken = []
+    for port in [base + 2, base + 3] + [base + 10 * i + k for i in (1, 2, 3) for k in (0, 1, 3)]:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            taken.append(port)
+        finally:
+            s.close()
+    return taken
+
+
+def run(name: str, out: Path) -> dict:
+    base = free_port_base()
+    t0 = time.monotonic()
+    p = subprocess.run([*medusa_sitl_argv(), "run", str(MISSIONS / f"{name}.toml"), "--out",
+                        str(out), "--port-base", str(base), "--gcs-port", str(free_udp_port()),
+                        "--quiet", "--no-figures"], capture_output=True, text=True)
+    wall = time.monotonic() - t0
+    faults = json.loads((out / "faults.json").read_text())
+    pids = [e["pid"] for e in faults["events"] if "pid" in e]
+    left = sorted(set(processes_of(base)) | {p for p in pids if _state(p) not in (None, "Z")})
+    return {"name": name, "code": p.returncode, "stderr": p.stderr, "stdout": p.stdout,
+            "wall": wall, "faults": faults, "left": left, "ports": ports_taken(base),
+            "out": out}
+
+
+def _ev(r: dict, what: str) -> dict | None:
+    return next((e for e in r["faults"]["events"] if e["what"] == what), None)
+
+
+def outcome(r: dict) -> str:
+    f = r["faults"]["failure"]
+    if f is None:
+        verdict = "PASS" if r["code"] == 0 else "FAIL (criteria)"
+        return f"completed, exit {r['code']} {verdict}"
+    return f"exit {r['code']}: {f.split(' (see ')[0]}"
+
+
+def timing(r: dict) -> str:
+    failure, stopped = _ev(r, "failure"), _ev(r, "stopped")
+    if failure is not None:
+        start = _ev(r, "stall") or _ev(r, "world_freeze")
+        named = failure["wall"] - start["wall"] if start else float("nan")
+        return f"named {named:.1f}, stopped +{stopped['wall'] - failure['wall']:.1f}"
+    up = _ev(r, "answered after restart")
+    if up is not None:
+        return f"restarted daemon answered {up['wall_after_restart']:.1f}"
+    stall, cont = _ev(r, "stall"), _ev(r, "continue")
+    if stall is not None and cont is not None:
+        return f"stood still {cont['wall'] - stall['wall']:.1f}, resumed"
+    return "-"
+
+
+def truth_of(out: Path) -> np.ndarray:
+    return np.genfromtxt(out / "truth.csv", delimiter=",", names=True)
+
+
+def rejoin(r: dict) -> str:
+    restart = _ev(r, "restart")
+    if restart is None:
+        return "-"
+    tr = truth_of(r["out"])
+    z2 = np.hypot(tr["x2"] - tr["x1"], tr["y2"] - tr["y1"])
+    z3 = np.hypot(tr["x3"] - tr["x1"], tr["y3"] - tr["y1"])
+    after = tr["t"] >= restart["t"] + REJOIN_AFTER
+    eps, delta = 0.5 * (z2 + z3)[after] - D, (z3 - z2)[after]
+    return f"{np.abs(eps).max():.2f}, {np.abs(delta).max():.2f}"
+
+
+def truth_note(r: dict, reference: Path | None) -> str:
+    tr = truth_of(r["out"])
+    continuous = bool(np.allclose(np.diff(tr["t"]), 0.1, atol=1e-6))
+    note = f"{'continuous' if continuous else 'GAPS'} to {tr['t'][-1]:.1f} s"
+    if r["name"] == "fault_stall_brief" and reference is not None:
+        same = (r["out"] / "truth.csv").read_bytes() == (reference / "truth.csv").read_bytes()
+        note += ", = reference" if same else ", differs from reference"
+    if r["name"] == "fault_follower_kill":
+        logs = r["out"] / "logs" / "follower.log"
+        starts = sum('"event": "start"' in line for line in logs.read_text().splitlines())
+        note += f", follower.log: {starts} starts"
+    return note
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--keep", default=None, help="keep the run folders here")
+    args = ap.parse_args()
+    root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="fault_run_"))
+    print(f"# machine: {platform.machine()}, {__import__('os').cpu_count()} cores, "
+          f"Python {platform.python_version()}; lockstep, [sitl] defaults (timeouts 10 s)")
+    print("| scenario | outcome | time to name / stop [s wall] | max abs(eps), abs(delta) "
+          "from restart + 90 s [m] | truth | processes / ports left | run [s wall] |")
+    print("|---|---|---|---|---|---|---|")
+    reference = None
+    for name in [REFERENCE, *args.scenarios]:
+        r = run(name, root / name)
+        if name == REFERENCE:
+            reference = r["out"]
+        left = f"{len(r['left'])} / {len(r['ports'])}"
+        print(f"| {name} | {outcome(r)} | {timing(r)} | {rejoin(r)} | "
+              f"{truth_note(r, reference)} | {left} | {r['wall']:.0f} |", flush=True)
+    print(f"# run folders in {root}")
+
+
+if __name__ == "__main__":
+    main()
