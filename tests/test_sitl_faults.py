@@ -30,6 +30,7 @@ from sitl.mission import SitlSection, daemon_link_timeout
 from sitl.multiprocess import protocol
 from sitl.multiprocess.children import describe_exit, process_state
 from sitl.multiprocess.fault_plan import Action, FaultPlan
+from sitl.multiprocess.run import merged_modes
 from sitl.multiprocess.tables import CsvAppender, read_modes, read_table
 from sitl.results.metrics import true_errors
 from sitl.simulate import simulate_mission
@@ -530,6 +531,18 @@ def test_modes_read_back_skipping_what_is_malformed(tmp_path):
     assert read_modes(path) == [(0.0, 1, "waiting", "initial mode"),
                                 (12.5, 1, "in_formation", "ranges, both leaders")]
     assert read_modes(tmp_path / "absent.csv") == []
+
+
+def test_collect_merges_the_daemons_modes_in_time_order(tmp_path):
+    """modes.csv of a run: the daemons' NAME.modes.csv (absent ones skipped) by time."""
+    (tmp_path / "follower.modes.csv").write_text(
+        "t,sysid,mode,reason\n0,1,waiting,initial mode\n30.5,1,in_formation,converged\n")
+    (tmp_path / "leader3.modes.csv").write_text("t,sysid,mode,reason\n0,3,leading,initial\n"
+                                                "30.5,3,done,path end\n")
+    assert merged_modes(tmp_path) == [
+        (0.0, 1, "waiting", "initial mode"), (0.0, 3, "leading", "initial"),
+        (30.5, 1, "in_formation", "converged"), (30.5, 3, "done", "path end")]
+    assert merged_modes(tmp_path / "nowhere") == []
 
 
 def test_daemon_link_timeout_exceeds_the_worlds_bounds():

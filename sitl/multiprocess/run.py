@@ -147,7 +147,8 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     legs = world.get("outlier_legs")
     mark_outliers(ranges, None if legs is None else [OutlierLeg(**leg) for leg in legs],
                   lm.follower.ranging.reply_timeout)
-    headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges]
+    headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges
+                if r["leader"] == r["leader"]]  # a row without its leader (nan) has none
     res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings,
                     modes=merged_modes(out / "logs"))
     pings = world.get("pings_sent", math.nan)

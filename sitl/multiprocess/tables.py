@@ -44,6 +44,12 @@ class CsvAppender:
         if time.monotonic() - self._flushed >= self.period:
             self.flush()
 
+    def flush_due(self) -> None:
+        """:meth:`flush` if ``period`` has passed since the last one (call it while no row
+        comes, e.g. while the world waits for a vehicle)."""
+        if time.monotonic() - self._flushed >= self.period:
+            self.flush()
+
     def flush(self) -> None:
         """Hand every row waiting to the kernel, in one write of whole lines."""
         self._flushed = time.monotonic()

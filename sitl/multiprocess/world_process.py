@@ -288,6 +288,7 @@ class WorldRun:
             if ans is not None:
                 return ans, time.monotonic() - t0
             self.ctl.alive(self.t)
+            self.truth.flush_due()
             self._orchestrator_news()
             if i in self.plan.down:
                 raise VehicleGone
