@@ -390,7 +390,11 @@ def test_leaders_started_20_s_apart_converge_along_the_path_on_gnss_time(
     # the stamps: GNSS time on one pair (UTC0 + wall), each daemon's own clock on the other
     for w, stamp, _ in gnss.stamps[2] + gnss.stamps[3]:
         assert abs(stamp - (UTC0_US / 1e6 + w)) < 1.0
-    assert max(s for _, s, _ in own.stamps[3]) < max(s for _, s, _ in own.stamps[2]) - 15.0
+    # (each clock's offset from the wall clock: leader 3's started about 20 s later; compared
+    # as offsets, not last stamps, which the 10 s refresh leaves up to 10 s apart)
+    off2 = max(s - w for w, s, _ in own.stamps[2])
+    off3 = max(s - w for w, s, _ in own.stamps[3])
+    assert off3 < off2 - 15.0
     for i in (2, 3):
         rep = gnss.stop_event(i)["reports"]
         assert rep["vehicle"]["time_source"] == "system_time"

@@ -228,7 +228,8 @@ end = {RESTART_AT}
 
 def test_follower_killed_for_good_drifts_to_the_end(missions, tmp_path, port_base):
     """A kill without end: the run goes on to the end of the mission with the follower
-    drifting (zero thrust: its speed decays, the formation is lost)."""
+    drifting (zero thrust: its speed decays, the formation is lost); the leaders, hearing
+    no ping of it, pause on their path."""
     out = tmp_path / "run"
     p = sitl_run(missions("""
 [[faults]]
@@ -241,7 +242,10 @@ start = 60.0
     assert tr["t"][-1] > 115.0
     assert tr["u1"][-1] < 0.1 < 0.45 < tr["u1"][tr["t"] < 60.0][-1]
     eps, _ = true_errors(tr, D)
-    assert eps[-1] > 10.0  # the leaders went on without it
+    assert eps[-1] > 5.0  # the leaders went on without it, then paused
+    paused = [line for line in (out / "modes.csv").read_text().splitlines()
+              if ",paused,no ping from the follower" in line]
+    assert {line.split(",")[1] for line in paused} == {"2", "3"}
     world = json.loads((out / "world.json").read_text())
     assert world["down_at_end"] == [1] and world["status"] == 0
     assert faults_json(out)["exit_codes"]["follower"] == -9
