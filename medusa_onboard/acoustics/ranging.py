@@ -57,6 +57,7 @@ class RangeMeasurement:
     t_mid: float  # midpoint of the exchange [s]: when the range was true
     t_rx: float  # reply reception start [s]
     heading: float  # leader heading piggybacked in the reply [rad]
+    crab: float = 0.0  # leader crab angle piggybacked in the reply [rad] (0 if not sent)
 
 
 @dataclass
@@ -145,7 +146,8 @@ class RangingMaster:
         self.stats.ok += 1
         self.stats.per_leader_ok[reply.src] = self.stats.per_leader_ok.get(reply.src, 0) + 1
         return RangeMeasurement(
-            leader=reply.src, range=r, t_mid=0.5 * (p.t_tx + t_rx), t_rx=t_rx, heading=reply.heading
+            leader=reply.src, range=r, t_mid=0.5 * (p.t_tx + t_rx), t_rx=t_rx,
+            heading=reply.heading, crab=reply.crab,
         )
 
 

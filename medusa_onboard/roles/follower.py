@@ -20,6 +20,11 @@ Variants behind switches (the paper's choices are the defaults):
   fallback while the progress is not synced. Needs the centre path (the plan gives it),
   the piggybacked heading and ``speed_prior``; meant for leaders that piggyback their
   path's heading (``piggyback = "path"``).
+- ``current_feedforward``: steer the formation heading plus a crab angle against the water
+  current: ``"joint"`` from the joint estimator's velocity bias, ``"leaders"`` the mean of
+  the crab angles the leaders piggyback on their replies (``piggyback = "path"``; each
+  used while younger than ``crab_max_age``), instead of holding a cross-current by a
+  standing delta error (``"off"``, the paper).
 
 Modes (:mod:`medusa_onboard.roles.modes`, ``modes`` in the config): updated every tick after
 the estimates; ``waiting`` keeps the thrusters off, ``degraded`` scales the law's speed
@@ -33,7 +38,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingConfig, RangingMaster
@@ -98,12 +103,19 @@ class FollowerConfig(Model):
         "on the piggybacked headings (the paper), 'path' = the formation's progress along "
         "the planned centre path, corrected by them",
     )
-    current_feedforward: bool = Field(
-        False,
-        description="steer the formation heading plus the crab angle -asin(b_y / v_f) that "
-        "cancels the cross-formation velocity bias b_y of the joint estimator (water "
-        "current), instead of leaving it to a standing delta error (needs estimator "
-        "'joint')",
+    current_feedforward: Literal["off", "joint", "leaders"] = Field(
+        "off",
+        description="steer the formation heading plus a crab angle against the water "
+        "current instead of leaving it to a standing delta error: 'off' (the paper), "
+        "'joint' = -asin(b_y / v_f) from the cross-formation velocity bias b_y of the joint "
+        "estimator (needs estimator 'joint'), 'leaders' = the mean of the crab angles the "
+        "leaders piggyback (piggyback 'path'; those younger than crab_max_age); true and "
+        "false are read as 'joint' and 'off'",
+    )
+    crab_max_age: float = Field(
+        30.0, gt=0,
+        description="current_feedforward 'leaders' uses a leader's last crab angle while "
+        "its reply is at most this old [s]; 0 crab when neither is",
     )
     current_time_constant: float = Field(
         120.0, gt=0,
@@ -137,6 +149,14 @@ class FollowerConfig(Model):
     inner_loops: InnerLoopGains = InnerLoopGains()
     modes: FollowerModeConfig = FollowerModeConfig()
 
+    @field_validator("current_feedforward", mode="before")
+    @classmethod
+    def _feedforward_of_bool(cls, v: object) -> object:
+        """The switch was a bool before 'leaders': true = 'joint', false = 'off'."""
+        if isinstance(v, bool):
+            return "joint" if v else "off"
+        return v
+
     @model_validator(mode="after")
     def _switch_needs(self) -> FollowerConfig:
         for name, on in (("estimator 'joint'", self.estimator == "joint"),
@@ -150,8 +170,12 @@ class FollowerConfig(Model):
                                  "mission plan sets it)")
         if self.estimator == "joint" and len(self.ranging.leaders) < 2:
             raise ValueError("estimator 'joint' needs two leaders")
-        if self.current_feedforward and self.estimator != "joint":
-            raise ValueError("current_feedforward needs estimator 'joint' (its velocity bias)")
+        if self.current_feedforward == "joint" and self.estimator != "joint":
+            raise ValueError("current_feedforward 'joint' needs estimator 'joint' (its "
+                             "velocity bias)")
+        if self.current_feedforward == "leaders" and self.heading_source != "piggyback":
+            raise ValueError("current_feedforward 'leaders' needs heading_source 'piggyback' "
+                             "(the crab angle rides on the replies whose heading it uses)")
         return self
 
 
@@ -189,6 +213,7 @@ class Follower:
         self.last_range: RangeMeasurement | None = None
         self.psi_f_hat = math.nan
         self.current_ned: tuple[float, float] | None = None  # current feed-forward [m/s]
+        self.leader_crabs: dict[int, tuple[float, float]] = {}  # leader: (t_rx [s], crab [rad])
         self.out_of_order = 0
         self._events: list[RangeEvent] = []
         self.modes = FollowerModes(cfg.modes)
@@ -212,6 +237,7 @@ class Follower:
 
     def _fuse(self, t: float, m: RangeMeasurement) -> None:
         self.last_range = m
+        self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
         if self.joint is not None:
             self._fuse_joint(t, m)
             return
@@ -384,12 +410,18 @@ class Follower:
 
     def _crab(self, dt: float, t: float, psi_f: float) -> float:
         """Heading offset [rad] that cancels the water current across the formation
-        (``current_feedforward``; else 0): the joint estimator's velocity bias turned to
-        NED and low-passed (``current_time_constant``) as the current ``c``, then
+        (``current_feedforward``; 0 when ``"off"``), at most ``max_crab_deg``. ``"leaders"``:
+        the mean of the leaders' last piggybacked crab angles at most ``crab_max_age`` old
+        at ``t`` [s] (0 if none is). ``"joint"``: the joint estimator's velocity bias turned
+        to NED and low-passed (``current_time_constant``) as the current ``c``, then
         ``-asin(c_lateral / v_f)`` with ``c_lateral`` its component to starboard of
-        ``psi_f`` [rad], at most ``max_crab_deg``."""
+        ``psi_f`` [rad]."""
         cfg = self.cfg
-        if not cfg.current_feedforward or self.joint is None or not self.joint.ready:
+        if cfg.current_feedforward == "leaders":
+            fresh = [c for t_rx, c in self.leader_crabs.values() if t - t_rx <= cfg.crab_max_age]
+            lim = cfg.max_crab_deg * DEG
+            return max(-lim, min(lim, sum(fresh) / len(fresh))) if fresh else 0.0
+        if cfg.current_feedforward != "joint" or self.joint is None or not self.joint.ready:
             return 0.0
         assert cfg.speed_prior is not None  # the config's validator (joint)
         bx, by = (float(v) for v in self.joint.state(t)[2:4])

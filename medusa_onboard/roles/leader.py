@@ -8,7 +8,15 @@ and ``speed_scale`` keeps both abreast on the turns. It answers the follower's r
 after the fixed turnaround with a heading in one byte: its own compass heading (the paper,
 ``piggyback = "heading"``), or the tangent heading of its path at its along-path point
 (``piggyback = "path"``): the formation heading by construction, without the vehicle's yaw
-oscillation about the path and without its crab angle in a current.
+oscillation about the path and without its crab angle in a current. With ``"path"`` the
+reply also carries that crab angle (``RangeReply.crab``, 0.25 deg steps; the paper's
+``"heading"`` sends 0, which costs no byte): the heading minus the path's tangent that the
+leader needs at its surge reference in the current it measures (GNSS velocity minus its
+velocity through the water, low-passed in NED over ``crab_time_constant``;
+:mod:`medusa_onboard.estimation.current`). Measured against heading minus tangent
+low-passed over the same 30-60 s, which lags the crab's change along a turn by up to
+10-15 deg, and against the ILOS integral, which also holds the turns' heading-loop lag:
+benchmarks/README.md, "Formation robustness".
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from medusa_onboard.acoustics.ranging import RangingConfig, RangingResponder, Sc
 from medusa_onboard.common.config import Model
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.estimation.current import CurrentEstimator, crab_angle
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
@@ -35,7 +44,14 @@ class LeaderCoreConfig(Model):
     piggyback: Literal["heading", "path"] = Field(
         "heading",
         description="heading sent on each range reply: 'heading' = own compass heading (the "
-        "paper), 'path' = the path's tangent heading at the leader's along-path point",
+        "paper), 'path' = the path's tangent heading at the leader's along-path point, and "
+        "the crab angle",
+    )
+    crab_time_constant: float = Field(
+        60.0, gt=0,
+        description="time constant [s] of the first-order low-pass (in NED) of the current "
+        "the crab angle is computed from (piggyback 'path'): a steady current's estimate "
+        "from 10 Hz GNSS differences settles to about 0.5 deg of crab in 60 s",
     )
     ranging: RangingConfig = RangingConfig()
     path_following: PathFollowingGains = PathFollowingGains()
@@ -71,6 +87,8 @@ class Leader:
         self.v_c = 0.0
         self.cross_track = 0.0
         self.gamma_own: float | None = None  # arc length of the closest point of own path [m]
+        self.current = CurrentEstimator(cfg.crab_time_constant)  # water current [m/s, NED]
+        self.u_ref = v_d  # last surge reference [m/s]
         self._t_tick: float | None = None
 
     def on_sensors(self, nav: NavSample) -> None:
@@ -87,9 +105,9 @@ class Leader:
 
     def _reply_builder(self, sched: ScheduledReply):
         def build(t_tx: float) -> bytes:
-            heading = self._piggyback_heading()
             return self.codec.encode(
-                RangeReply(src=self.sysid, target=sched.target, seq=sched.seq, heading=heading)
+                RangeReply(src=self.sysid, target=sched.target, seq=sched.seq,
+                           heading=self._piggyback_heading(), crab=self.crab())
             )
 
         return build
@@ -99,6 +117,16 @@ class Leader:
         if self.cfg.piggyback == "path" and self.gamma_own is not None:
             return self.path.heading(self.gamma_own)
         return self.nav.heading if self.nav is not None else 0.0
+
+    def crab(self) -> float:
+        """The crab angle [rad, + = clockwise] a range reply carries now: with ``piggyback =
+        "path"``, the heading minus its path's tangent at its along-path point that holds
+        the path at the surge reference in the estimated current; 0 with ``"heading"`` (the
+        compass heading has it already) or before an estimate."""
+        c = self.current.current
+        if self.cfg.piggyback != "path" or self.gamma_own is None or c is None:
+            return 0.0
+        return crab_angle(c, self.path.heading(self.gamma_own), self.u_ref)
 
     def on_radio(self, msg: RadioMessage) -> None:
         self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
@@ -111,6 +139,7 @@ class Leader:
         if nav is None or nav.x is None or nav.y is None or self.done or dt <= 0.0:
             self.inner.reset()
             return out
+        self.current.update(nav.t, nav.x, nav.y, nav.heading, nav.surge)
         pf = self.follower_pf.step(t, nav.x, nav.y, nav.heading, nav.surge)
         self.gamma = pf.gamma_base
         self.gamma_own = pf.gamma
@@ -122,8 +151,8 @@ class Leader:
             self.done = True
             self.inner.reset()
             return out
-        u_ref = min(self.cfg.u_max, max(0.0, (self.v_d + self.v_c) * pf.speed_scale))
+        self.u_ref = min(self.cfg.u_max, max(0.0, (self.v_d + self.v_c) * pf.speed_scale))
         out.cmd_port, out.cmd_stbd = self.inner.step(
-            dt, u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
+            dt, self.u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
         return out

@@ -1,0 +1,87 @@
+"""Water current seen by a vehicle with GNSS, and the crab angle that holds a course in it.
+
+A leader knows its velocity over ground (GNSS) and through the water (surge ``u`` along its
+heading ``psi``; sway is not measured and taken as 0), so the current is their difference,
+
+    c = (p_k - p_{k-1}) / dt - u (cos psi, sin psi)        [m/s, NED],
+
+with the water velocity averaged over the step (trapezoid). :class:`CurrentEstimator`
+low-passes it in NED with a first-order filter of time constant ``tau``: a steady current
+is a constant there, so the estimate does not lag on a turn, where the crab angle itself
+changes with the path's tangent. The filter starts as the running mean of the samples so
+far (gain ``dt / elapsed`` while less than ``tau`` has elapsed), so it neither starts from
+an arbitrary zero nor weights the first noisy sample for ``tau`` seconds. A step longer
+than ``MAX_DT`` (a GNSS gap, a pause) is not used: the water velocity of its end samples
+says nothing of what happened in between; the position is taken as the new reference.
+
+:func:`crab_angle` is the heading minus course [rad] that a vehicle moving at ``u`` through
+the water needs for its velocity over ground to point along ``chi``: the current's
+component across ``chi`` (to starboard) must be cancelled, ``u sin(crab) = -c_perp``.
+
+Frames and units: NED metres (x north, y east), headings in radians clockwise from north,
+time in seconds, speeds in m/s. Pure: time is an argument.
+"""
+
+from __future__ import annotations
+
+import math
+
+MAX_DT = 1.0
+"""Longest step [s] between two GNSS samples whose velocity is used (10 sensor periods)."""
+
+
+def crab_angle(current: tuple[float, float], chi: float, u: float) -> float:
+    """Crab angle [rad, + = clockwise] = heading minus ``chi`` [rad] that makes the velocity
+    over ground of a vehicle at surge ``u`` [m/s] through the current ``current`` (north,
+    east) [m/s] point along ``chi``: ``-asin(c_perp / u)``, ``c_perp`` the current's
+    component to starboard of ``chi``. A current across faster than ``u`` (or ``u <= 0``)
+    gives the limit +-pi/2 (its sign; 0 without a current across)."""
+    c_perp = -math.sin(chi) * current[0] + math.cos(chi) * current[1]
+    if u <= 0.0:
+        return -math.copysign(math.pi / 2, c_perp) if c_perp else 0.0
+    return -math.asin(max(-1.0, min(1.0, c_perp / u)))
+
+
+class CurrentEstimator:
+    """Low-passed water current [m/s, NED] from GNSS positions, heading and surge (module
+    docstring). ``time_constant`` [s]: the first-order filter's."""
+
+    def __init__(self, time_constant: float) -> None:
+        if not time_constant > 0.0:
+            raise ValueError(f"time_constant must be > 0, got {time_constant!r}")
+        self.time_constant = time_constant
+        self._last: tuple[float, float, float, float, float] | None = None  # t, x, y, vw_n, vw_e
+        self._t0: float | None = None  # time of the first velocity sample's start [s]
+        self._c: tuple[float, float] | None = None
+
+    @property
+    def current(self) -> tuple[float, float] | None:
+        """The estimate (north, east) [m/s]; None before two samples ``MAX_DT`` apart."""
+        return self._c
+
+    def reset(self) -> None:
+        """Forget everything (the next samples start a new running mean)."""
+        self._last = None
+        self._t0 = None
+        self._c = None
+
+    def update(self, t: float, x: float, y: float, heading: float, surge: float) -> None:
+        """A sample at ``t`` [s]: GNSS position ``x``, ``y`` [m, NED], heading [rad] and
+        surge [m/s] through the water."""
+        vw_n, vw_e = surge * math.cos(heading), surge * math.sin(heading)
+        last, self._last = self._last, (t, x, y, vw_n, vw_e)
+        if last is None:
+            return
+        t1, x1, y1, vn1, ve1 = last
+        dt = t - t1
+        if not 0.0 < dt <= MAX_DT:
+            return
+        cn = (x - x1) / dt - 0.5 * (vw_n + vn1)
+        ce = (y - y1) / dt - 0.5 * (vw_e + ve1)
+        if self._t0 is None or self._c is None:
+            self._t0 = t1
+            self._c = (cn, ce)
+            return
+        a = dt / min(self.time_constant, t - self._t0)
+        n0, e0 = self._c
+        self._c = (n0 + a * (cn - n0), e0 + a * (ce - e0))
