@@ -16,7 +16,9 @@ says nothing of what happened in between; the position is taken as the new refer
 
 :func:`crab_angle` is the heading minus course [rad] that a vehicle moving at ``u`` through
 the water needs for its velocity over ground to point along ``chi``: the current's
-component across ``chi`` (to starboard) must be cancelled, ``u sin(crab) = -c_perp``.
+component across ``chi`` (to starboard) must be cancelled, ``u sin(crab) = -c_perp``;
+:func:`surge_for` the speed through the water that makes that velocity over ground a given
+speed.
 
 Frames and units: NED metres (x north, y east), headings in radians clockwise from north,
 time in seconds, speeds in m/s. Pure: time is an argument.
@@ -40,6 +42,18 @@ def crab_angle(current: tuple[float, float], chi: float, u: float) -> float:
     if u <= 0.0:
         return -math.copysign(math.pi / 2, c_perp) if c_perp else 0.0
     return -math.asin(max(-1.0, min(1.0, c_perp / u)))
+
+
+def surge_for(current: tuple[float, float], chi: float, v_ground: float) -> float:
+    """Speed through the water [m/s] that gives a velocity over ground of ``v_ground``
+    [m/s] along ``chi`` [rad] in the current ``current`` (north, east) [m/s], with the crab
+    angle of :func:`crab_angle`: ``sqrt((v_ground - c_along)^2 + c_perp^2)`` (a current
+    along ``chi`` faster than ``v_ground`` counts as ``c_along = v_ground``: the vehicle
+    is not asked to go astern)."""
+    c, s = math.cos(chi), math.sin(chi)
+    c_along = c * current[0] + s * current[1]
+    c_perp = -s * current[0] + c * current[1]
+    return math.hypot(max(0.0, v_ground - c_along), c_perp)
 
 
 class CurrentEstimator:

@@ -4,8 +4,11 @@ Each leader follows the centre path offset by ``lateral`` [m] (-d/2 for leader 2
 port side, +d/2 for leader 3 to starboard) with integral line-of-sight guidance, at the
 surge reference ``(v_d + v_c) * speed_scale`` where ``v_c`` is the coordination correction
 on the centre-path parameter gamma (shared with the other leader over the surface radio)
-and ``speed_scale`` keeps both abreast on the turns. It answers the follower's range pings
-after the fixed turnaround with a heading in one byte: its own compass heading (the paper,
+and ``speed_scale`` keeps both abreast on the turns (with ``speed_over_ground``, the speed
+through the water that makes that the speed over ground in the estimated current, so the
+formation keeps its planned schedule in a current along the path). It answers the
+follower's range pings after the fixed turnaround with a heading in one byte: its own
+compass heading (the paper,
 ``piggyback = "heading"``), or the tangent heading of its path at its along-path point
 (``piggyback = "path"``): the formation heading by construction, without the vehicle's yaw
 oscillation about the path and without its crab angle in a current. With ``"path"`` the
@@ -31,7 +34,7 @@ from medusa_onboard.acoustics.ranging import RangingConfig, RangingResponder, Sc
 from medusa_onboard.common.config import Model
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
-from medusa_onboard.estimation.current import CurrentEstimator, crab_angle
+from medusa_onboard.estimation.current import CurrentEstimator, crab_angle, surge_for
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
@@ -47,10 +50,18 @@ class LeaderCoreConfig(Model):
         "paper), 'path' = the path's tangent heading at the leader's along-path point, and "
         "the crab angle",
     )
+    speed_over_ground: bool = Field(
+        False,
+        description="track the centre-path speed over ground: surge reference "
+        "sqrt((v - c_along)^2 + c_perp^2) from the estimated current, so that the formation "
+        "keeps the plan's schedule in a current along its path (the follower's path "
+        "progress assumes it); false = the speed through the water (the paper)",
+    )
     crab_time_constant: float = Field(
         60.0, gt=0,
         description="time constant [s] of the first-order low-pass (in NED) of the current "
-        "the crab angle is computed from (piggyback 'path'): a steady current's estimate "
+        "the crab angle (piggyback 'path') and speed_over_ground are computed from: a "
+        "steady current's estimate "
         "from 10 Hz GNSS differences settles to about 0.5 deg of crab in 60 s",
     )
     ranging: RangingConfig = RangingConfig()
@@ -151,7 +162,11 @@ class Leader:
             self.done = True
             self.inner.reset()
             return out
-        self.u_ref = min(self.cfg.u_max, max(0.0, (self.v_d + self.v_c) * pf.speed_scale))
+        v = (self.v_d + self.v_c) * pf.speed_scale  # along own path [m/s]
+        c = self.current.current
+        if self.cfg.speed_over_ground and c is not None:
+            v = surge_for(c, self.path.heading(pf.gamma), v)
+        self.u_ref = min(self.cfg.u_max, max(0.0, v))
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, self.u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
