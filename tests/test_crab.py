@@ -81,7 +81,10 @@ def test_current_estimator_starts_as_a_running_mean_and_settles_within_noise() -
     assert math.dist(est.current, (0.02, -0.07)) < 0.01
 
 
-def test_current_estimator_low_passes_with_its_time_constant_and_skips_gaps() -> None:
+def test_current_estimator_low_passes_in_two_stages_and_skips_gaps_and_holds() -> None:
+    """Two first-order stages of tau / 2 = 5 s: once 5 s of samples are in, one sample of
+    0.1 m/s north moves the first stage by 0.1 a and the estimate by 0.1 a^2, a = dt / 5 s.
+    A gap longer than MAX_DT and a held sample leave the estimate as it was."""
     est = CurrentEstimator(10.0)
     est.update(0.0, 0.0, 0.0, 0.0, 0.0)
     est.update(20.0, 1.0, 0.0, 0.0, 0.0)  # a step longer than MAX_DT: not used
@@ -90,8 +93,14 @@ def test_current_estimator_low_passes_with_its_time_constant_and_skips_gaps() ->
     for k in range(1, 101):  # 10 s at rest: running mean of zeros
         est.update(20.0 + 0.1 * k, 1.0, 0.0, 0.0, 0.0)
     assert est.current == pytest.approx((0.0, 0.0))
-    est.update(30.1, 1.01, 0.0, 0.0, 0.0)  # one sample of 0.1 m/s north: gain dt / tau
-    assert est.current == pytest.approx((0.1 * 0.1 / 10.0, 0.0))
+    est.update(30.1, 1.01, 0.0, 0.0, 0.0)  # one sample of 0.1 m/s north
+    a = 0.1 / 5.0
+    assert est.current == pytest.approx((0.1 * a * a, 0.0))
+    held = est.current
+    est.update(30.2, 1.5, 0.3, 0.0, 0.0, hold=True)  # 5 m/s for 0.1 s: held, not used
+    assert est.current == held
+    est.update(30.3, 1.5, 0.3, 0.0, 0.0)  # at rest from the held sample on
+    assert est.current is not None and est.current[0] < 0.1 * a * a * 3
     est.reset()
     assert est.current is None
 

@@ -6,13 +6,22 @@ heading ``psi``; sway is not measured and taken as 0), so the current is their d
     c = (p_k - p_{k-1}) / dt - u (cos psi, sin psi)        [m/s, NED],
 
 with the water velocity averaged over the step (trapezoid). :class:`CurrentEstimator`
-low-passes it in NED with a first-order filter of time constant ``tau``: a steady current
-is a constant there, so the estimate does not lag on a turn, where the crab angle itself
-changes with the path's tangent. The filter starts as the running mean of the samples so
-far (gain ``dt / elapsed`` while less than ``tau`` has elapsed), so it neither starts from
-an arbitrary zero nor weights the first noisy sample for ``tau`` seconds. A step longer
+low-passes it in NED with two first-order stages of time constant ``tau / 2`` each: a
+steady current is a constant there, so the estimate does not lag on a turn, where the
+crab angle itself changes with the path's tangent. Two stages, because the difference of
+two noisy fixes is white noise of ``sqrt(2) sigma_gnss / dt`` (1.4 m/s at 0.1 m and 10 Hz)
+and a single first-order stage passes its last sample with the gain ``dt / tau``: about
+0.003 m/s of jitter (0.35 deg of crab at 0.5 m/s) at any instant, which a held estimate
+would keep for a whole turn; the second stage takes it under 1e-3 m/s. Each stage starts
+as the running mean of its input (gain ``dt / elapsed`` while less than ``tau / 2`` of
+samples were used), so the estimate neither starts from an arbitrary zero nor weights the
+first noisy sample for ``tau`` seconds. A step longer
 than ``MAX_DT`` (a GNSS gap, a pause) is not used: the water velocity of its end samples
 says nothing of what happened in between; the position is taken as the new reference.
+A sample given with ``hold`` (the leader is on a turn of its path) only moves that
+reference: on a turn the vehicle sideslips, and its sway velocity, which it does not
+measure, would read as current (0.01-0.02 m/s on MEDUSA's 30 m turns at 0.5 m/s; through
+the low-pass, up to 1.3 deg of crab angle after a turn without any current).
 
 :func:`crab_angle` is the heading minus course [rad] that a vehicle moving at ``u`` through
 the water needs for its velocity over ground to point along ``chi``: the current's
@@ -58,15 +67,16 @@ def surge_for(current: tuple[float, float], chi: float, v_ground: float) -> floa
 
 class CurrentEstimator:
     """Low-passed water current [m/s, NED] from GNSS positions, heading and surge (module
-    docstring). ``time_constant`` [s]: the first-order filter's."""
+    docstring). ``time_constant`` [s]: the sum of the two first-order stages' (tau/2 each)."""
 
     def __init__(self, time_constant: float) -> None:
         if not time_constant > 0.0:
             raise ValueError(f"time_constant must be > 0, got {time_constant!r}")
         self.time_constant = time_constant
         self._last: tuple[float, float, float, float, float] | None = None  # t, x, y, vw_n, vw_e
-        self._t0: float | None = None  # time of the first velocity sample's start [s]
-        self._c: tuple[float, float] | None = None
+        self._used = 0.0  # time covered by the samples used so far [s]
+        self._c1: tuple[float, float] = (0.0, 0.0)  # first stage [m/s]
+        self._c: tuple[float, float] | None = None  # second stage: the estimate [m/s]
 
     @property
     def current(self) -> tuple[float, float] | None:
@@ -76,15 +86,18 @@ class CurrentEstimator:
     def reset(self) -> None:
         """Forget everything (the next samples start a new running mean)."""
         self._last = None
-        self._t0 = None
+        self._used = 0.0
+        self._c1 = (0.0, 0.0)
         self._c = None
 
-    def update(self, t: float, x: float, y: float, heading: float, surge: float) -> None:
+    def update(self, t: float, x: float, y: float, heading: float, surge: float,
+               hold: bool = False) -> None:
         """A sample at ``t`` [s]: GNSS position ``x``, ``y`` [m, NED], heading [rad] and
-        surge [m/s] through the water."""
+        surge [m/s] through the water; with ``hold`` it only becomes the reference of the
+        next one (the estimate is held)."""
         vw_n, vw_e = surge * math.cos(heading), surge * math.sin(heading)
         last, self._last = self._last, (t, x, y, vw_n, vw_e)
-        if last is None:
+        if last is None or hold:
             return
         t1, x1, y1, vn1, ve1 = last
         dt = t - t1
@@ -92,10 +105,9 @@ class CurrentEstimator:
             return
         cn = (x - x1) / dt - 0.5 * (vw_n + vn1)
         ce = (y - y1) / dt - 0.5 * (vw_e + ve1)
-        if self._t0 is None or self._c is None:
-            self._t0 = t1
-            self._c = (cn, ce)
-            return
-        a = dt / min(self.time_constant, t - self._t0)
-        n0, e0 = self._c
-        self._c = (n0 + a * (cn - n0), e0 + a * (ce - e0))
+        self._used += dt
+        a = dt / min(0.5 * self.time_constant, self._used)  # 1 on the first sample
+        n1, e1 = self._c1
+        self._c1 = n1, e1 = (n1 + a * (cn - n1), e1 + a * (ce - e1))
+        n2, e2 = self._c if self._c is not None else self._c1
+        self._c = (n2 + a * (n1 - n2), e2 + a * (e1 - e2))

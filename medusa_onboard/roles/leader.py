@@ -15,7 +15,8 @@ oscillation about the path and without its crab angle in a current. With ``"path
 reply also carries that crab angle (``RangeReply.crab``, 0.25 deg steps; the paper's
 ``"heading"`` sends 0, which costs no byte): the heading minus the path's tangent that the
 leader needs at its surge reference in the current it measures (GNSS velocity minus its
-velocity through the water, low-passed in NED over ``crab_time_constant``;
+velocity through the water, low-passed in NED over ``crab_time_constant``, held while the
+leader is on a turn of its path, where its unmeasured sway would read as current;
 :mod:`medusa_onboard.estimation.current`). Measured against heading minus tangent
 low-passed over the same 30-60 s, which lags the crab's change along a turn by up to
 10-15 deg, and against the ILOS integral, which also holds the turns' heading-loop lag:
@@ -59,7 +60,8 @@ class LeaderCoreConfig(Model):
     )
     crab_time_constant: float = Field(
         60.0, gt=0,
-        description="time constant [s] of the first-order low-pass (in NED) of the current "
+        description="time constant [s] of the low-pass (in NED; two first-order stages of "
+        "half of it) of the current "
         "the crab angle (piggyback 'path') and speed_over_ground are computed from: a "
         "steady current's estimate "
         "from 10 Hz GNSS differences settles to about 0.5 deg of crab in 60 s",
@@ -150,8 +152,9 @@ class Leader:
         if nav is None or nav.x is None or nav.y is None or self.done or dt <= 0.0:
             self.inner.reset()
             return out
-        self.current.update(nav.t, nav.x, nav.y, nav.heading, nav.surge)
         pf = self.follower_pf.step(t, nav.x, nav.y, nav.heading, nav.surge)
+        turning = abs(self.path.curvature(pf.gamma)) > 0.0  # sway would read as current
+        self.current.update(nav.t, nav.x, nav.y, nav.heading, nav.surge, hold=turning)
         self.gamma = pf.gamma_base
         self.gamma_own = pf.gamma
         self.cross_track = pf.cross_track
