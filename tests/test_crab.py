@@ -22,7 +22,7 @@ from conftest import MISSIONS
 
 from medusa_onboard.acoustics.messages import CRAB_STEP, AcousticCodec, RangePing, RangeReply
 from medusa_onboard.estimation.current import MAX_DT, CurrentEstimator, crab_angle, surge_for
-from medusa_onboard.guidance.paths import Line, Path
+from medusa_onboard.guidance.paths import Arc, Line, Path
 from medusa_onboard.roles.core_io import NavSample
 from medusa_onboard.roles.follower import Follower, FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
@@ -69,11 +69,13 @@ def drift(est: CurrentEstimator, t_end: float, current: tuple[float, float], hea
 
 
 def test_current_estimator_starts_as_a_running_mean_and_settles_within_noise() -> None:
-    """Exact without noise from the second sample on (no lag from a zero start); with the
-    simulator's GNSS noise (0.1 m at 10 Hz) within 0.01 m/s after 120 s."""
+    """Given out once tau / 2 of samples are in, exact then without noise (no lag from a
+    zero start); with the simulator's GNSS noise (0.1 m at 10 Hz) within 0.01 m/s after
+    120 s."""
     est = CurrentEstimator(60.0)
+    drift(est, 29.9, (0.02, -0.07), 1.0, 0.5)
     assert est.current is None
-    drift(est, 0.1, (0.02, -0.07), 1.0, 0.5)
+    drift(est, 30.0, (0.02, -0.07), 1.0, 0.5)
     assert est.current == pytest.approx((0.02, -0.07))
     est = CurrentEstimator(60.0)
     drift(est, 120.0, (0.02, -0.07), 1.0, 0.5, gps_sigma=0.1)
@@ -92,6 +94,7 @@ def test_current_estimator_low_passes_in_two_stages_and_skips_gaps_and_holds() -
     assert MAX_DT < 20.0
     for k in range(1, 101):  # 10 s at rest: running mean of zeros
         est.update(20.0 + 0.1 * k, 1.0, 0.0, 0.0, 0.0)
+        assert (est.current is None) == (k < 50)  # given out from tau / 2 = 5 s
     assert est.current == pytest.approx((0.0, 0.0))
     est.update(30.1, 1.01, 0.0, 0.0, 0.0)  # one sample of 0.1 m/s north
     a = 0.1 / 5.0
@@ -188,16 +191,31 @@ def test_a_path_leader_s_reply_frame_holds_its_crab() -> None:
     """One tick on a path heading north in a known current estimate: the reply's crab."""
     leader = Leader(LeaderCoreConfig(piggyback="path"), 2, Path([Line((0.0, 0.0), (200.0, 0.0))]),
                     lateral=-5.0, v_d=0.5, neighbours=(3,))
-    for k in range(3):  # 0.1 m/s toward east seen by GNSS while heading north at 0.5 m/s
+    for k in range(302):  # 0.1 m/s toward east seen by GNSS while heading north at 0.5 m/s
         leader.on_sensors(NavSample(t=0.1 * k, heading=0.0, yaw_rate=0.0, surge=0.5,
                                     x=20.0 + 0.05 * k, y=-5.0 + 0.01 * k))
         leader.tick(0.1 * k)
+        assert (leader.crab() == 0.0) == (k < 301)  # 30 s of samples (from the 2nd tick)
     assert leader.current.current == pytest.approx((0.0, 0.1))
     follower = AcousticCodec(1, known_systems=(2,))
-    (tx,) = leader.on_packet(0.3, 0.3, follower.encode(RangePing(src=1, target=2, seq=7)))
+    (tx,) = leader.on_packet(30.2, 30.2, follower.encode(RangePing(src=1, target=2, seq=7)))
     (reply,) = follower.decode(tx.build(tx.t_send))
     assert reply.crab == pytest.approx(crab_angle((0.0, 0.1), 0.0, leader.u_ref),
                                        abs=CRAB_STEP / 2)
+
+
+def test_a_leader_on_a_turn_holds_its_current_estimate() -> None:
+    """On an arc of its path the leader's sway would read as current: no sample is used
+    (a whole circle: no estimate at all, so no crab)."""
+    circle = Path([Arc(center=(0.0, 0.0), radius=50.0, start_angle=0.0, sweep=2 * math.pi)])
+    leader = Leader(LeaderCoreConfig(piggyback="path"), 3, circle, lateral=0.0, v_d=0.5,
+                    neighbours=(2,))
+    for k in range(50):
+        leader.on_sensors(NavSample(t=0.1 * k, heading=0.5 * math.pi, yaw_rate=0.01,
+                                    surge=0.5, x=50.0, y=0.07 * k))
+        leader.tick(0.1 * k)
+    assert leader.gamma_own is not None
+    assert leader.current.current is None and leader.crab() == 0.0
 
 
 # --- the follower core -------------------------------------------------------------------------

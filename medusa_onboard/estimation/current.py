@@ -15,7 +15,8 @@ and a single first-order stage passes its last sample with the gain ``dt / tau``
 would keep for a whole turn; the second stage takes it under 1e-3 m/s. Each stage starts
 as the running mean of its input (gain ``dt / elapsed`` while less than ``tau / 2`` of
 samples were used), so the estimate neither starts from an arbitrary zero nor weights the
-first noisy sample for ``tau`` seconds. A step longer
+first noisy sample for ``tau`` seconds; it is given out once ``tau / 2`` of samples are
+in (before that, a leader sends no crab angle). A step longer
 than ``MAX_DT`` (a GNSS gap, a pause) is not used: the water velocity of its end samples
 says nothing of what happened in between; the position is taken as the new reference.
 A sample given with ``hold`` (the leader is on a turn of its path) only moves that
@@ -80,8 +81,10 @@ class CurrentEstimator:
 
     @property
     def current(self) -> tuple[float, float] | None:
-        """The estimate (north, east) [m/s]; None before two samples ``MAX_DT`` apart."""
-        return self._c
+        """The estimate (north, east) [m/s]; None until samples covering ``time_constant /
+        2`` were used (the running means' start: after 1 s of 10 Hz fixes of 0.1 m the
+        mean is still within about 0.14 m/s, a crab angle of 16 deg at 0.5 m/s)."""
+        return self._c if self._used >= 0.5 * self.time_constant else None
 
     def reset(self) -> None:
         """Forget everything (the next samples start a new running mean)."""
