@@ -1,13 +1,15 @@
 """Formation robustness: steady currents, and the improved follower against the paper's elsewhere.
 
     python benchmarks/formation_robustness.py [--seeds 6] [--workers 2]
-        [--only current|regression] [--out DIR]
+        [--only current|regression] [--current-missions paper_lawnmower,zigzag,long_legs]
+        [--improved KEY=VALUE]... [--out DIR]
 
 Two tables (markdown), every number over seeds 1..N of full in-process simulations scored on
 ground truth after the mission's settle time (metres):
 
-1. current: the improved variant on the paper mission and on ``zigzag.toml`` under a steady
-   current of 0.05 and 0.1 m/s toward each of 8 directions (N, NE, ..., NW; "toward" as a
+1. current: the improved variant on the paper mission, ``zigzag.toml`` and ``long_legs.toml``
+   (``--current-missions``) under a steady current of 0.05 and 0.1 m/s toward each of 8
+   directions (N, NE, ..., NW; "toward" as a
    current is named at sea: a current toward E carries the vehicles east), and without
    current. delta_p95 (mean over the seeds), the worst abs(delta) of any seed and the change
    of the mean delta_p95 from the same mission without current; target: it grows by at
@@ -20,8 +22,10 @@ ground truth after the mission's settle time (metres):
 The improved variant is read at run time from the role cores' tables of
 configs/missions/paper_lawnmower_improved.toml (``[follower.core]`` and ``[leaders.core]``,
 the one place it is written) and applied to every mission, the paper's included, as fixed
-dotted overrides (``follower.core.formation.khp`` ...); the missions' own ``[criteria]`` are
-kept (they change no number in these tables). Each case is
+dotted overrides (``follower.core.formation.khp`` ...), changed by ``--improved KEY=VALUE``
+(e.g. ``--improved follower.core.current_feedforward=off`` for the variant before a switch
+went on); the missions' own ``[criteria]`` are kept (they change no number in these tables).
+Each case is
 a campaign of the campaign engine (``medusa-sitl sweep``: seeds 1..N, its overrides as
 one-value swept keys); the campaigns run side by side in threads on one local pool of
 ``--workers`` processes (or one after the other in this process with ``--workers 1``),
@@ -52,7 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sitl.campaign.engines import Engine, InProcess, outcome_of, pool_context  # noqa: E402
-from sitl.campaign.grid import Param  # noqa: E402
+from sitl.campaign.grid import Param, parse_set  # noqa: E402
 from sitl.campaign.jobs import Job, Outcome, run_job  # noqa: E402
 from sitl.campaign.sweep import SweepSpec, run_sweep  # noqa: E402
 from sitl.mission import load_mission  # noqa: E402
@@ -61,7 +65,7 @@ MISSIONS = ROOT / "configs" / "missions"
 IMPROVED_FILE = MISSIONS / "paper_lawnmower_improved.toml"
 PAPER, ZIGZAG, LONG_LEGS, HARSH = ("paper_lawnmower.toml", "zigzag.toml", "long_legs.toml",
                                    "harsh.toml")
-CURRENT_MISSIONS = (PAPER, ZIGZAG)
+CURRENT_MISSIONS = (PAPER, ZIGZAG, LONG_LEGS)  # the default of --current-missions
 CURRENT_SPEEDS = (0.05, 0.1)  # m/s
 DIRECTIONS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")  # toward, every 45 deg from north
 P95_GROWTH_MAX = 0.3  # m: target of table 1
@@ -193,11 +197,12 @@ def table_rule(hdr: str) -> str:
 CurrentRow = tuple[str, float, str, "Future[list[dict]]"]
 
 
-def current_rows(run: Runner, imp: dict[str, Scalar]) -> list[CurrentRow]:
+def current_rows(run: Runner, imp: dict[str, Scalar],
+                 missions: Sequence[str] = CURRENT_MISSIONS) -> list[CurrentRow]:
     """(mission, current speed, toward, its campaign) of every row of table 1; the first
     row of each mission is the one without current."""
     rows: list[CurrentRow] = []
-    for mission in CURRENT_MISSIONS:
+    for mission in missions:
         rows.append((mission, 0.0, "-", run.submit(mission, imp, "improved")))
         for c in CURRENT_SPEEDS:
             for toward in DIRECTIONS:
@@ -285,12 +290,29 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--only", choices=("current", "regression"), default=None,
                    help="print only this table")
+    p.add_argument("--current-missions", default=",".join(Path(m).stem for m in CURRENT_MISSIONS),
+                   help="comma-separated mission stems of table 1 (default: %(default)s)")
+    p.add_argument("--improved", action="append", default=[], metavar="KEY=VALUE",
+                   help="change the improved variant: a dotted mission key and one value "
+                   "(repeatable)")
     p.add_argument("--out", type=Path, default=None,
                    help="keep the campaigns here (default: a temporary folder)")
     a = p.parse_args()
     if a.seeds < 1 or a.workers < 1:
         p.error("--seeds and --workers must be at least 1")
+    cur_missions = [f"{m.strip()}.toml" for m in a.current_missions.split(",") if m.strip()]
+    for m in cur_missions:
+        if not (MISSIONS / m).is_file():
+            p.error(f"--current-missions: no mission {MISSIONS / m}")
     imp = improved_overrides()
+    for text in a.improved:
+        try:
+            param = parse_set(text)
+        except ValueError as e:
+            p.error(f"--improved: {e}")
+        if len(param.values) != 1:
+            p.error(f"--improved {text}: one value")
+        imp[param.key] = param.values[0]
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}, {a.workers} worker processes; seeds 1..{a.seeds}")
     print(f"# improved variant (from {IMPROVED_FILE.name}): "
@@ -304,7 +326,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="formation-robustness-") as tmp:
         run = Runner(a.seeds, a.out or Path(tmp), engine, threads)
         try:
-            cur = current_rows(run, imp) if a.only in (None, "current") else []
+            cur = current_rows(run, imp, cur_missions) if a.only in (None, "current") else []
             reg = regression_rows(run, imp) if a.only in (None, "regression") else []
             if cur:
                 print()
