@@ -41,7 +41,8 @@ def cases(a: argparse.Namespace) -> list[tuple[str, str, dict, int]]:
     compass heading of the previous release (harsh_improved_filters.toml and its overrides).
     """
     filters = {"follower.core.estimator": "ranges", "follower.core.formation_heading": "filter",
-               "leaders.core.piggyback": "heading"}
+               "follower.core.current_feedforward": "off", "leaders.core.piggyback": "heading",
+               "leaders.core.speed_over_ground": False}
     return [
         ("paper mission, paper variant", "paper_lawnmower.toml", {}, a.paper_seeds),
         ("paper mission, improved, filters", "paper_lawnmower_improved.toml", filters,
