@@ -4,11 +4,23 @@ Each leader follows the centre path offset by ``lateral`` [m] (-d/2 for leader 2
 port side, +d/2 for leader 3 to starboard) with integral line-of-sight guidance, at the
 surge reference ``(v_d + v_c) * speed_scale`` where ``v_c`` is the coordination correction
 on the centre-path parameter gamma (shared with the other leader over the surface radio)
-and ``speed_scale`` keeps both abreast on the turns. It answers the follower's range pings
-after the fixed turnaround with a heading in one byte: its own compass heading (the paper,
+and ``speed_scale`` keeps both abreast on the turns (with ``speed_over_ground``, the speed
+through the water that makes that the speed over ground in the estimated current, so the
+formation keeps its planned schedule in a current along the path). It answers the
+follower's range pings after the fixed turnaround with a heading in one byte: its own
+compass heading (the paper,
 ``piggyback = "heading"``), or the tangent heading of its path at its along-path point
 (``piggyback = "path"``): the formation heading by construction, without the vehicle's yaw
-oscillation about the path and without its crab angle in a current.
+oscillation about the path and without its crab angle in a current. With ``"path"`` the
+reply also carries that crab angle (``RangeReply.crab``, 0.25 deg steps; the paper's
+``"heading"`` sends 0, which costs no byte): the heading minus the path's tangent that the
+leader needs at its surge reference in the current it measures (GNSS velocity minus its
+velocity through the water, low-passed in NED over ``crab_time_constant``, held while the
+leader is on a turn of its path, where its unmeasured sway would read as current;
+:mod:`medusa_onboard.estimation.current`). Measured against heading minus tangent
+low-passed over the same 30-60 s, which lags the crab's change along a turn by up to
+10-15 deg, and against the ILOS integral, which also holds the turns' heading-loop lag:
+benchmarks/README.md, "Formation robustness".
 
 Modes (:class:`~medusa_onboard.roles.modes.LeaderModes`): waiting for a fix, following,
 paused, done. Every ping heard from the follower (to either leader) tells its mode; with
@@ -38,6 +50,7 @@ from medusa_onboard.acoustics.ranging import RangingConfig, RangingResponder, Sc
 from medusa_onboard.common.config import Model
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
+from medusa_onboard.estimation.current import CurrentEstimator, crab_angle, surge_for
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
@@ -51,7 +64,23 @@ class LeaderCoreConfig(Model):
     piggyback: Literal["heading", "path"] = Field(
         "heading",
         description="heading sent on each range reply: 'heading' = own compass heading (the "
-        "paper), 'path' = the path's tangent heading at the leader's along-path point",
+        "paper), 'path' = the path's tangent heading at the leader's along-path point, and "
+        "the crab angle",
+    )
+    speed_over_ground: bool = Field(
+        False,
+        description="track the centre-path speed over ground: surge reference "
+        "sqrt((v - c_along)^2 + c_perp^2) from the estimated current, so that the formation "
+        "keeps the plan's schedule in a current along its path (the follower's path "
+        "progress assumes it); false = the speed through the water (the paper)",
+    )
+    crab_time_constant: float = Field(
+        60.0, gt=0,
+        description="time constant [s] of the low-pass (in NED; two first-order stages of "
+        "half of it) of the current "
+        "the crab angle (piggyback 'path') and speed_over_ground are computed from: a "
+        "steady current's estimate "
+        "from 10 Hz GNSS differences settles to about 0.5 deg of crab in 60 s",
     )
     pause_when_follower_lost: bool = Field(
         True, description="hold on the path while the follower is lost (reported on its "
@@ -99,6 +128,8 @@ class Leader:
         self.v_c = 0.0
         self.cross_track = 0.0
         self.gamma_own: float | None = None  # arc length of the closest point of own path [m]
+        self.current = CurrentEstimator(cfg.crab_time_constant)  # water current [m/s, NED]
+        self.u_ref = v_d  # last surge reference [m/s]
         self._t_tick: float | None = None
         self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.pause_after_lost,
                                  cfg.follower_silent_after)
@@ -123,9 +154,9 @@ class Leader:
 
     def _reply_builder(self, sched: ScheduledReply):
         def build(t_tx: float) -> bytes:
-            heading = self._piggyback_heading()
             return self.codec.encode(
-                RangeReply(src=self.sysid, target=sched.target, seq=sched.seq, heading=heading)
+                RangeReply(src=self.sysid, target=sched.target, seq=sched.seq,
+                           heading=self._piggyback_heading(), crab=self.crab())
             )
 
         return build
@@ -135,6 +166,16 @@ class Leader:
         if self.cfg.piggyback == "path" and self.gamma_own is not None:
             return self.path.heading(self.gamma_own)
         return self.nav.heading if self.nav is not None else 0.0
+
+    def crab(self) -> float:
+        """The crab angle [rad, + = clockwise] a range reply carries now: with ``piggyback =
+        "path"``, the heading minus its path's tangent at its along-path point that holds
+        the path at the surge reference in the estimated current; 0 with ``"heading"`` (the
+        compass heading has it already) or before an estimate."""
+        c = self.current.current
+        if self.cfg.piggyback != "path" or self.gamma_own is None or c is None:
+            return 0.0
+        return crab_angle(c, self.path.heading(self.gamma_own), self.u_ref)
 
     def on_radio(self, msg: RadioMessage) -> None:
         self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
@@ -165,6 +206,8 @@ class Leader:
         paused = mode is LeaderMode.PAUSED
         self.coordinator.v_d = 0.0 if paused else self.v_d
         pf = self.follower_pf.step(t, nav.x, nav.y, nav.heading, nav.surge)
+        turning = abs(self.path.curvature(pf.gamma)) > 0.0  # sway would read as current
+        self.current.update(nav.t, nav.x, nav.y, nav.heading, nav.surge, hold=turning)
         self.gamma = pf.gamma_base
         self.gamma_own = pf.gamma
         self.cross_track = pf.cross_track
@@ -181,8 +224,12 @@ class Leader:
             self.inner.reset()
             return out
         v_d = 0.0 if paused else self.v_d
-        u_ref = min(self.cfg.u_max, max(0.0, (v_d + self.v_c) * pf.speed_scale))
+        v = (v_d + self.v_c) * pf.speed_scale  # along own path [m/s]
+        c = self.current.current
+        if self.cfg.speed_over_ground and c is not None and not paused:
+            v = surge_for(c, self.path.heading(pf.gamma), v)
+        self.u_ref = min(self.cfg.u_max, max(0.0, v))
         out.cmd_port, out.cmd_stbd = self.inner.step(
-            dt, u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
+            dt, self.u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
         return out
