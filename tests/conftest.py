@@ -72,6 +72,24 @@ MISSIONS = Path(__file__).resolve().parents[1] / "configs" / "missions"
 VEHICLES = MISSIONS.parent / "vehicles"
 
 
+def short_mission(name: str) -> str:
+    """A one-leg lawnmower mission (60 m, ends at about 121 s) for the multi-process SITL
+    tests: its TOML text, named ``name``."""
+    return f"""
+name = "{name}"
+duration = 150.0
+settle_time = 60.0
+[path.lawnmower]
+start = [0.0, 0.0]
+heading_deg = 90.0
+leg_length = 60.0
+spacing = 40.0
+legs = 1
+[criteria]
+require_converged = false
+"""
+
+
 @pytest.fixture(scope="session")
 def mission_file(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
     """A function writing a small mission TOML and returning its path.

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv
+from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv, short_mission
 
 from sitl.faults import Fault
 from sitl.mission import SitlSection, daemon_link_timeout
@@ -36,19 +36,7 @@ from sitl.results.metrics import true_errors
 from sitl.simulate import simulate_mission
 from sitl.world import TRUTH_COLUMNS
 
-SHORT = """
-name = "short_faults"
-duration = 150.0
-settle_time = 60.0
-[path.lawnmower]
-start = [0.0, 0.0]
-heading_deg = 90.0
-leg_length = 60.0
-spacing = 40.0
-legs = 1
-[criteria]
-require_converged = false
-"""  # ends at about 121 s (the leaders reach the end of the path)
+SHORT = short_mission("short_faults")  # ends at about 121 s
 LONG = SHORT.replace("leg_length = 60.0", "leg_length = 120.0").replace(
     "duration = 150.0", "duration = 300.0")  # ends at about 241 s
 QUICK = """

@@ -22,25 +22,20 @@ from types import SimpleNamespace
 from typing import IO
 
 import pytest
-from conftest import MISSIONS, VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv
+from conftest import (
+    MISSIONS,
+    VEHICLES,
+    free_port_base,
+    free_udp_port,
+    medusa_sitl_argv,
+    short_mission,
+)
 
 from sitl.cli import main
 from sitl.simulate import simulate_mission
 
 IMPROVED = MISSIONS / "paper_lawnmower_improved.toml"
-SHORT = """
-name = "short_sitl"
-duration = 150.0
-settle_time = 60.0
-[path.lawnmower]
-start = [0.0, 0.0]
-heading_deg = 90.0
-leg_length = 60.0
-spacing = 40.0
-legs = 1
-[criteria]
-require_converged = false
-"""
+SHORT = short_mission("short_sitl")
 SEED = "3"
 PAUSE = 0.5  # [s, wall] each SIGSTOP of the follower's daemon
 
