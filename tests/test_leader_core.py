@@ -45,3 +45,58 @@ def test_before_its_first_tick_a_path_leader_sends_its_compass_heading() -> None
     """No along-path point yet: the compass heading is the best it has."""
     got = replied_heading("path", ticked=False)
     assert abs(wrap_pi(got - COMPASS)) <= HEADING_STEP / 2 + 1e-12
+
+
+def _pair() -> tuple[Leader, Leader]:
+    centre = Path([Line((0.0, 0.0), (500.0, 0.0))])
+    cfg = LeaderCoreConfig()
+    return (Leader(cfg, 2, centre, lateral=-5.0, v_d=0.5, neighbours=(3,)),
+            Leader(cfg, 3, centre, lateral=5.0, v_d=0.5, neighbours=(2,)))
+
+
+def _run_pair(leaders: tuple[Leader, Leader], t_end: float, hears: dict[int, int],
+              t0: float = 0.0) -> float:
+    """Tick both leaders at 10 Hz on their paths from ``t0`` to ``t_end`` [s] (still, on the
+    common clock), delivering every radio message at once; every 4 s each leader in
+    ``hears`` hears a follower ping with that status. Returns the end time."""
+    follower = AcousticCodec(1, known_systems=(2, 3))
+    t = t0
+    while t < t_end - 1e-9:
+        for ldr in leaders:
+            ldr.on_sensors(NavSample(t=t, heading=0.0, yaw_rate=0.0, surge=0.0,
+                                     x=10.0, y=5.0 if ldr.sysid == 3 else -5.0,
+                                     common_offset=0.0))
+        if round(t * 10) % 40 == 0:
+            for ldr in leaders:
+                if ldr.sysid in hears:
+                    ping = RangePing(src=1, target=ldr.sysid, seq=0, status=hears[ldr.sysid])
+                    ldr.on_packet(t, t, follower.encode(ping))
+        outs = [ldr.tick(t) for ldr in leaders]
+        for ldr, out in zip(leaders, outs, strict=True):
+            for msg in out.radio:
+                for other in leaders:
+                    if other is not ldr:
+                        other.on_radio(msg)
+        t = round(t + 0.1, 6)
+    return t
+
+
+def test_the_leaders_pause_together_or_not_at_all() -> None:
+    """One leader hearing the follower report lost (the other hearing it in formation)
+    votes but does not stop; when both hear lost, both stop within a radio message; the
+    vote is on the coordination messages."""
+    from medusa_onboard.roles.modes import MODE_CODES, LeaderMode, Mode
+
+    lost, ok = MODE_CODES[Mode.LOST], MODE_CODES[Mode.IN_FORMATION]
+    l2, l3 = pair = _pair()
+    t = _run_pair(pair, 5.0, {2: ok, 3: ok})
+    t = _run_pair(pair, 40.0, {2: lost, 3: ok}, t)
+    assert l2.modes.vote and not l3.modes.vote
+    assert l2.modes.mode is l3.modes.mode is LeaderMode.FOLLOWING
+    t = _run_pair(pair, 70.0, {2: lost, 3: lost}, t)
+    assert l2.modes.mode is l3.modes.mode is LeaderMode.PAUSED
+    paused_at = [tr.t for ldr in pair for tr in ldr.drain_transitions()
+                 if tr.new is LeaderMode.PAUSED]
+    assert len(paused_at) == 2 and abs(paused_at[0] - paused_at[1]) <= 0.2
+    _run_pair(pair, 80.0, {3: MODE_CODES[Mode.RECOVERING]}, t)  # only leader 3 hears it
+    assert l2.modes.mode is l3.modes.mode is LeaderMode.FOLLOWING

@@ -350,8 +350,9 @@ LOST_CODE, OK_CODE = MODE_CODES[Mode.LOST], MODE_CODES[Mode.IN_FORMATION]
 
 
 def _lm(t: float, lm: LeaderModes, code: int = OK_CODE, age: float | None = 1.0,
-        fix: bool = True, done: bool = False) -> Transition | None:
-    return lm.update(t, LeaderModeInputs(fix, done, code, age))
+        fix: bool = True, done: bool = False, partner: bool | None = None
+        ) -> Transition | None:
+    return lm.update(t, LeaderModeInputs(fix, done, code, age, partner))
 
 
 def test_mode_codes_are_the_dialects() -> None:
@@ -408,3 +409,33 @@ def test_leader_done_is_terminal() -> None:
     _lm(0.0, lm)
     assert _lm(5.0, lm, done=True).new is LeaderMode.DONE
     assert _lm(6.0, lm, LOST_CODE, age=1e6) is None and lm.mode is LeaderMode.DONE
+
+
+def test_leaders_pause_together_or_not_at_all() -> None:
+    """The vote: a leader that finds the follower lost waits for the other's vote; one that
+    has not heard the other decides alone; either one's vote ending resumes both."""
+    lm = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, lm)
+    _lm(10.0, lm, LOST_CODE, partner=False)
+    assert _lm(25.0, lm, LOST_CODE, partner=False) is None  # it votes, the other does not
+    assert lm.vote and lm.mode is LeaderMode.FOLLOWING
+    tr = _lm(26.0, lm, LOST_CODE, partner=True)
+    assert tr.new is LeaderMode.PAUSED and tr.reason.endswith("(both leaders)")
+    tr = _lm(30.0, lm, LOST_CODE, partner=False)  # the other hears the follower again
+    assert (tr.new, tr.reason) == (LeaderMode.FOLLOWING, "the other leader hears the follower")
+    assert lm.vote  # its own view has not changed
+    alone = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, alone)
+    _lm(10.0, alone, LOST_CODE)
+    assert _lm(25.0, alone, LOST_CODE, partner=None).new is LeaderMode.PAUSED  # not heard
+    assert _lm(30.0, alone, OK_CODE, partner=True).new is LeaderMode.FOLLOWING
+    assert not alone.vote
+
+
+def test_a_deaf_leader_votes_but_never_pauses_the_formation_alone() -> None:
+    """A leader whose own modem hears nothing counts the follower silent; the other leader
+    hears it in formation and votes no: nobody stops."""
+    deaf = LeaderModes(True, 15.0, 30.0)
+    _lm(0.0, deaf)
+    assert _lm(40.0, deaf, OK_CODE, age=40.0, partner=False) is None
+    assert deaf.vote and deaf.mode is LeaderMode.FOLLOWING

@@ -6668,31 +6668,32 @@ class MAVLink_medusa_coordination_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MEDUSA_COORDINATION
     msgname = "MEDUSA_COORDINATION"
-    fieldnames = ["time_usec", "gamma"]
-    ordered_fieldnames = ["time_usec", "gamma"]
-    fieldtypes = ["uint64_t", "float"]
+    fieldnames = ["time_usec", "gamma", "pause_vote"]
+    ordered_fieldnames = ["time_usec", "gamma", "pause_vote"]
+    fieldtypes = ["uint64_t", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "gamma": "m"}
-    native_format = bytearray(b"<Qf")
-    orders = [0, 1]
-    lengths = [1, 1]
-    array_lengths = [0, 0]
+    native_format = bytearray(b"<QfB")
+    orders = [0, 1, 2]
+    lengths = [1, 1, 1]
+    array_lengths = [0, 0, 0]
     crc_extra = 40
-    unpacker = struct.Struct("<Qf")
+    unpacker = struct.Struct("<QfB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, gamma: float):
+    def __init__(self, time_usec: int, gamma: float, pause_vote: int = 0):
         MAVLink_message.__init__(self, MAVLink_medusa_coordination_message.id, MAVLink_medusa_coordination_message.msgname)
         self._fieldnames = MAVLink_medusa_coordination_message.fieldnames
         self._instance_field = MAVLink_medusa_coordination_message.instance_field
         self._instance_offset = MAVLink_medusa_coordination_message.instance_offset
         self.time_usec = time_usec
         self.gamma = gamma
+        self.pause_vote = pause_vote
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.gamma), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.gamma, self.pause_vote), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17448,7 +17449,7 @@ class MAVLink(object):
         """
         self.send(self.medusa_range_reply_encode(target_system, seq, heading, crab), force_mavlink1=force_mavlink1)
 
-    def medusa_coordination_encode(self, time_usec: int, gamma: float) -> MAVLink_medusa_coordination_message:
+    def medusa_coordination_encode(self, time_usec: int, gamma: float, pause_vote: int = 0) -> MAVLink_medusa_coordination_message:
         """
         Coordination state of a leader on the surface radio (not the acoustic
         link): the sender's centre-path parameter gamma at its vehicle
@@ -17458,11 +17459,12 @@ class MAVLink(object):
 
         time_usec                 : Sender's vehicle time of the value (simulated time in SITL). [us] (type:uint64_t)
         gamma                     : Centre-path parameter: arc length along the formation's centre path. [m] (type:float)
+        pause_vote                : 1 = the sender finds the follower lost and votes to pause on the path; 0 = it does not. The leaders pause only when both vote (a leader that has not heard the other decides alone). (type:uint8_t)
 
         """
-        return MAVLink_medusa_coordination_message(time_usec, gamma)
+        return MAVLink_medusa_coordination_message(time_usec, gamma, pause_vote)
 
-    def medusa_coordination_send(self, time_usec: int, gamma: float, force_mavlink1: bool = False) -> None:
+    def medusa_coordination_send(self, time_usec: int, gamma: float, pause_vote: int = 0, force_mavlink1: bool = False) -> None:
         """
         Coordination state of a leader on the surface radio (not the acoustic
         link): the sender's centre-path parameter gamma at its vehicle
@@ -17472,9 +17474,10 @@ class MAVLink(object):
 
         time_usec                 : Sender's vehicle time of the value (simulated time in SITL). [us] (type:uint64_t)
         gamma                     : Centre-path parameter: arc length along the formation's centre path. [m] (type:float)
+        pause_vote                : 1 = the sender finds the follower lost and votes to pause on the path; 0 = it does not. The leaders pause only when both vote (a leader that has not heard the other decides alone). (type:uint8_t)
 
         """
-        self.send(self.medusa_coordination_encode(time_usec, gamma), force_mavlink1=force_mavlink1)
+        self.send(self.medusa_coordination_encode(time_usec, gamma, pause_vote), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

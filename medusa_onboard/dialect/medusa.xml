@@ -48,6 +48,8 @@
       <description>Coordination state of a leader on the surface radio (not the acoustic link): the sender's centre-path parameter gamma at its vehicle time, broadcast to the other leader(s) for event-triggered coordinated path following. The sender is the frame's system id.</description>
       <field type="uint64_t" name="time_usec" units="us">Sender's vehicle time of the value (simulated time in SITL).</field>
       <field type="float" name="gamma" units="m">Centre-path parameter: arc length along the formation's centre path.</field>
+      <extensions/>
+      <field type="uint8_t" name="pause_vote">1 = the sender finds the follower lost and votes to pause on the path; 0 = it does not. The leaders pause only when both vote (a leader that has not heard the other decides alone).</field>
     </message>
   </messages>
 </mavlink>

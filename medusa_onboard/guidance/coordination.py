@@ -138,12 +138,12 @@ class Coordinator:
         t0 = self._t_start if self._t_start is not None else t
         return self._c0 + self._c1 * math.exp(-self._alpha * (t - t0))
 
-    def step(self, t: float, gamma: float) -> tuple[float, bool]:
+    def step(self, t: float, gamma: float, force: bool = False) -> tuple[float, bool]:
         """Own centre-path parameter ``gamma`` [m] at ``t`` [s, common clock] ->
         ``(v_c [m/s], broadcast)``.
 
-        When ``broadcast`` is true, the caller sends ``gamma`` stamped ``t`` to the
-        neighbours now.
+        When ``broadcast`` is true (always with ``force``: the caller has news of its own
+        for the neighbours), the caller sends ``gamma`` stamped ``t`` to the neighbours now.
         """
         heard = self._heard
         if heard:
@@ -162,7 +162,8 @@ class Coordinator:
         else:
             dt = t - self._b_t
             thr = self._c0 + self._c1 * math.exp(-self._alpha * (t - self._t_start))
-            send = abs(gamma - self._b_gamma - self.v_d * dt) > thr or dt >= self._refresh
+            send = (force or abs(gamma - self._b_gamma - self.v_d * dt) > thr
+                    or dt >= self._refresh)
         if send:
             self._b_gamma = gamma
             self._b_t = t

@@ -5,8 +5,9 @@ Wire format: one unsigned MAVLink 2 frame per datagram, message ``MEDUSA_COORDIN
 ``time_usec`` = the time of the value on the leaders' common clock [us] (``round(t * 1e6)``;
 simulated time in SITL, GNSS time as UTC since the Unix epoch on hardware: see
 :class:`~medusa_onboard.roles.core_io.NavSample`), ``gamma`` = the sender's centre-path
-parameter [m, float32]. A frame is 24 bytes (13 when both fields are zero, MAVLink 2
-truncating trailing zeros).
+parameter [m, float32], ``pause_vote`` (extension, uint8) = 1 while the sender finds the
+follower lost (:class:`~medusa_onboard.roles.modes.LeaderModes`). A frame is 24 bytes (25
+with a vote; 13 when every field is zero, MAVLink 2 truncating trailing zeros).
 
 Who talks to whom:
 
@@ -67,7 +68,8 @@ def encode_coordination(mav: mavlink.MAVLink, msg: RadioMessage) -> bytes:
         raise ValueError(f"message src {msg.src} is not this link's sysid {mav.srcSystem}")
     if not math.isfinite(msg.gamma):
         raise ValueError(f"gamma must be finite, got {msg.gamma!r}")
-    return pack(mav, mav.medusa_coordination_encode(time_to_usec(msg.t), float(msg.gamma)))
+    return pack(mav, mav.medusa_coordination_encode(time_to_usec(msg.t), float(msg.gamma),
+                                                    int(msg.pause_vote)))
 
 
 @dataclass(slots=True)
@@ -177,7 +179,8 @@ class RadioLink:
             if not math.isfinite(m.gamma):
                 st.invalid += 1
                 continue
-            msg = RadioMessage(src=src, gamma=float(m.gamma), t=m.time_usec / 1e6)
+            msg = RadioMessage(src=src, gamma=float(m.gamma), t=m.time_usec / 1e6,
+                               pause_vote=bool(m.pause_vote))
             self.t_last_rx = msg.t
             st.received += 1
             out.append(msg)

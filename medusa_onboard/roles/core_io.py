@@ -60,6 +60,7 @@ class RadioMessage:
     src: int
     gamma: float  # centre-path parameter [m]
     t: float  # time of the value on the common clock [s] (see NavSample.common_offset)
+    pause_vote: bool = False  # the sender finds the follower lost (LeaderModes.vote)
 
 
 @dataclass

@@ -27,7 +27,10 @@ paused, done. Every ping heard from the follower (to either leader) tells its mo
 ``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
 heading, the coordination's planned speed 0) once the follower has reported lost or abort
 for ``pause_after_lost`` s (when it stops), or after ``follower_silent_after`` s without a
-ping of it, and goes on when the follower is heard in another mode.
+ping of it, and goes on when the follower is heard in another mode. The two leaders pause
+together or not at all: each sends its vote on every coordination message (forced out when
+it changes) and pauses only while the other votes too, or has not been heard for
+``partner_vote_timeout`` s.
 :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
 follower's mode to the shore (the leader's telemetry).
 
@@ -94,6 +97,12 @@ class LeaderCoreConfig(Model):
         30.0, gt=0, description="no ping of the follower heard for this long counts as "
         "lost [s] (seven ping periods: a ping is a single frame, heard by both leaders)",
     )
+    partner_vote_timeout: float = Field(
+        25.0, gt=0, description="the other leader's pause vote counts while its last "
+        "coordination message is younger than this [s, common clock]; older, or never "
+        "heard, this leader decides alone (two coordination refresh periods of 10 s and "
+        "the radio's latency)",
+    )
     ranging: RangingConfig = RangingConfig()
     path_following: PathFollowingGains = PathFollowingGains()
     coordination: CoordinationGains = CoordinationGains(k=0.1, c0=0.25)
@@ -136,6 +145,7 @@ class Leader:
         self._transitions: list[Transition] = []
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]
+        self._votes: dict[int, tuple[bool, float]] = {}  # leader -> (pause vote, stamp [s])
 
     def on_sensors(self, nav: NavSample) -> None:
         self.nav = nav
@@ -170,19 +180,35 @@ class Leader:
     def crab(self) -> float:
         """The crab angle [rad, + = clockwise] a range reply carries now: with ``piggyback =
         "path"``, the heading minus its path's tangent at its along-path point that holds
-        the path at the surge reference in the estimated current; 0 with ``"heading"`` (the
-        compass heading has it already) or before an estimate."""
+        the path at the planned formation speed in the estimated current (the follower's
+        speed: not the leader's own surge reference, which is 0 while it pauses and would
+        make any current across a crab of 90 deg); 0 with ``"heading"`` (the compass
+        heading has it already) or before an estimate."""
         c = self.current.current
         if self.cfg.piggyback != "path" or self.gamma_own is None or c is None:
             return 0.0
-        return crab_angle(c, self.path.heading(self.gamma_own), self.u_ref)
+        return crab_angle(c, self.path.heading(self.gamma_own), self.v_d)
 
     def on_radio(self, msg: RadioMessage) -> None:
         self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
+        held = self._votes.get(msg.src)
+        if msg.src in self.coordinator.neighbours and (held is None or msg.t >= held[1]):
+            self._votes[msg.src] = (msg.pause_vote, msg.t)
 
-    def _update_mode(self, t: float, has_fix: bool) -> LeaderMode:
+    def partner_vote(self, t_common: float | None) -> bool | None:
+        """The other leaders' pause vote at ``t_common`` [s, common clock]: True when every
+        one heard within ``partner_vote_timeout`` votes, False when one of them does not,
+        None when none was heard that recently (or no common time yet)."""
+        if t_common is None:
+            return None
+        fresh = [v for v, ts in self._votes.values()
+                 if t_common - ts <= self.cfg.partner_vote_timeout]
+        return all(fresh) if fresh else None
+
+    def _update_mode(self, t: float, has_fix: bool, t_common: float | None = None) -> LeaderMode:
         age = None if self.follower_heard is None else t - self.follower_heard
-        tr = self.modes.update(t, LeaderModeInputs(has_fix, self.done, self.follower_code, age))
+        tr = self.modes.update(t, LeaderModeInputs(has_fix, self.done, self.follower_code, age,
+                                                   self.partner_vote(t_common)))
         if tr is not None:
             self._transitions.append(tr)
         return self.modes.mode
@@ -198,7 +224,9 @@ class Leader:
         out = TickOutput(0.0, 0.0)
         nav = self.nav
         has_fix = nav is not None and nav.x is not None and nav.y is not None
-        mode = self._update_mode(t, has_fix)
+        t_common = None if nav is None or nav.common_offset is None else t + nav.common_offset
+        vote = self.modes.vote
+        mode = self._update_mode(t, has_fix, t_common)
         if not has_fix or self.done or dt <= 0.0:
             self.inner.reset()
             return out
@@ -213,11 +241,12 @@ class Leader:
         self.cross_track = pf.cross_track
         # coordination on the common clock; before it is known: none, the path at v_d
         self.v_c = 0.0
-        if nav.common_offset is not None:
-            t_common = t + nav.common_offset
-            self.v_c, broadcast = self.coordinator.step(t_common, self.gamma)
+        if t_common is not None:
+            self.v_c, broadcast = self.coordinator.step(t_common, self.gamma,
+                                                        force=self.modes.vote != vote)
             if broadcast:
-                out.radio.append(RadioMessage(src=self.sysid, gamma=self.gamma, t=t_common))
+                out.radio.append(RadioMessage(src=self.sysid, gamma=self.gamma, t=t_common,
+                                              pause_vote=self.modes.vote))
         if pf.done:
             self.done = True
             self._update_mode(t, has_fix)

@@ -359,25 +359,33 @@ _PAUSE_FOR = frozenset({MODE_CODES[Mode.LOST], MODE_CODES[Mode.ABORT]})
 @dataclass(frozen=True)
 class LeaderModeInputs:
     """What one leader update looks at: a position fix now, the end of the path reached,
-    and the follower's last reported mode (MEDUSA_FOLLOWER_MODE code, 0 = never heard) with
-    the time since any of its pings was last heard [s] (None = never)."""
+    the follower's last reported mode (MEDUSA_FOLLOWER_MODE code, 0 = never heard) with
+    the time since any of its pings was last heard [s] (None = never), and the other
+    leader's pause vote as last heard over the radio (None = not heard recently: this
+    leader decides alone)."""
 
     has_fix: bool
     done: bool
     follower_code: int
     follower_age: float | None
+    partner_vote: bool | None = None
 
 
 class LeaderModes:
     """A leader's state machine, pure (time is an argument). Starts in ``waiting``.
 
     - waiting -> following: a position fix.
-    - following -> paused (only with ``pause``): the follower has reported lost or abort on
-      every ping heard for ``pause_after`` s (it holds its heading that long before it
-      stops: a short loss of the channel does not stop the formation), or no ping of it
-      heard for ``silent_after`` s (a channel that died: its own report cannot arrive) once
-      it was heard at all.
-    - paused -> following: a ping heard from the follower again with another mode.
+    - following -> paused (only with ``pause``): this leader *votes* to pause, and the
+      other leader votes too (or has not been heard recently). A leader votes while the
+      follower has reported lost or abort on every ping it heard for ``pause_after`` s (it
+      holds its heading that long before it stops: a short loss of the channel does not
+      stop the formation), or no ping of it heard for ``silent_after`` s (a channel that
+      died: its own report cannot arrive) once it was heard at all. The vote travels on
+      every coordination message (:attr:`vote`): one leader alone never stops, which would
+      bend the triangle (on a lossy channel one leader can miss the pings that the other
+      hears), and a leader whose own modem went deaf does not stop the formation.
+    - paused -> following: this leader's vote ends (a ping heard from the follower again
+      with another mode) or the other leader's does.
     - following, paused -> done: the end of the path (terminal).
     """
 
@@ -387,6 +395,8 @@ class LeaderModes:
         self.silent_after = silent_after
         self._mode = LeaderMode.WAITING
         self._lost_since: float | None = None  # first ping reporting lost, this episode [s]
+        self.vote = False
+        """This leader finds the follower lost and votes to pause (sent to the other)."""
 
     @property
     def mode(self) -> LeaderMode:
@@ -397,13 +407,15 @@ class LeaderModes:
             self._lost_since = None
         elif self._lost_since is None:
             self._lost_since = t
-        nxt = self._next(t, x)
+        lost = self._follower_lost(t, x)
+        self.vote = lost is not None and self._mode is not LeaderMode.DONE
+        nxt = self._next(x, lost)
         if nxt is None:
             return None
         old, self._mode = self._mode, nxt[0]
         return Transition(t, old, nxt[0], nxt[1])
 
-    def _next(self, t: float, x: LeaderModeInputs) -> tuple[LeaderMode, str] | None:
+    def _next(self, x: LeaderModeInputs, lost: str | None) -> tuple[LeaderMode, str] | None:
         mode = self._mode
         if mode is LeaderMode.DONE:
             return None
@@ -411,13 +423,14 @@ class LeaderModes:
             return (LeaderMode.FOLLOWING, "position fix") if x.has_fix else None
         if x.done:
             return LeaderMode.DONE, "end of the path"
-        lost = self._follower_lost(t, x)
-        if mode is LeaderMode.FOLLOWING and lost is not None:
-            return LeaderMode.PAUSED, lost
+        if mode is LeaderMode.FOLLOWING and lost is not None and x.partner_vote is not False:
+            return LeaderMode.PAUSED, lost + (" (both leaders)" if x.partner_vote else "")
         if mode is LeaderMode.PAUSED and lost is None:
             heard = MODE_OF_CODE.get(x.follower_code)
             return LeaderMode.FOLLOWING, (f"follower {heard.value if heard else 'heard'} "
                                           "again")
+        if mode is LeaderMode.PAUSED and x.partner_vote is False:
+            return LeaderMode.FOLLOWING, "the other leader hears the follower"
         return None
 
     def _follower_lost(self, t: float, x: LeaderModeInputs) -> str | None:
