@@ -73,7 +73,9 @@ def test_ready_is_non_blocking_and_empty_without_traffic() -> None:
 def test_malformed_foreign_and_echoed_frames_are_counted_and_dropped() -> None:
     taps: list[bytes] = []
     a, b = _pair(taps)
+    a.close()  # the test sends from a's address, b's peer
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.bind(a.local)
     dst = b.local_address
     try:
         mav2 = mavlink.MAVLink(None, 2, 1)
@@ -107,7 +109,8 @@ def test_malformed_foreign_and_echoed_frames_are_counted_and_dropped() -> None:
     st = b.stats
     assert st.datagrams_in == len(datagrams)
     assert st.malformed == 5  # empty, garbage, bad CRC, truncated, junk prefix
-    assert st.foreign == 2 and st.own_echo == 1 and st.invalid == 1 and st.received == 1
+    assert st.foreign == 1 and st.wrong_sysid == 1 and st.own_echo == 1
+    assert st.invalid == 1 and st.received == 1 and st.not_peer == 0
     assert len(taps) == 5  # every valid frame received goes to the tlog tap
 
 
@@ -126,9 +129,10 @@ def test_send_refuses_what_it_cannot_encode_and_counts_socket_errors() -> None:
 def test_every_peer_gets_each_message_and_the_tap_sees_the_frame() -> None:
     ports = [_free_port() for _ in range(2)]
     taps: list[bytes] = []
-    sender = RadioLink(2, ("127.0.0.1", 0), [("127.0.0.1", p) for p in ports], tap=taps.append)
-    rx = [RadioLink(i, ("127.0.0.1", p), [], accept=(2,)) for i, p in zip((3, 4), ports,
-                                                                           strict=True)]
+    tx_addr = ("127.0.0.1", _free_port())
+    sender = RadioLink(2, tx_addr, [("127.0.0.1", p) for p in ports], tap=taps.append)
+    rx = [RadioLink(i, ("127.0.0.1", p), [tx_addr], accept=(2,))
+          for i, p in zip((3, 4), ports, strict=True)]
     for link in (sender, *rx):
         link.open()
     try:
@@ -154,3 +158,167 @@ def test_open_fails_loudly_on_a_port_in_use() -> None:
         assert not link.is_open
     finally:
         busy.close()
+
+
+# ---------------------------------------------------------------- peer filter and signing
+FLEET = bytes(range(100, 132))
+WRONG = bytes(range(32))
+
+
+def _signed_pair(tmp_path, key2: bytes = FLEET, key3: bytes = FLEET,
+                 state: str = "") -> tuple[RadioLink, RadioLink]:
+    p2, p3 = _free_port(), _free_port()
+    d = tmp_path / state if state else tmp_path
+    a = RadioLink(2, ("127.0.0.1", p2), [("127.0.0.1", p3)], accept=(3,), key=key2,
+                  rx_state=d / "2.rx.json", tx_state=d / "2.tx.json")
+    b = RadioLink(3, ("127.0.0.1", p3), [("127.0.0.1", p2)], accept=(2,), key=key3,
+                  rx_state=d / "3.rx.json", tx_state=d / "3.tx.json")
+    a.open()
+    b.open()
+    return a, b
+
+
+def _forged(sysid: int, key: bytes, timestamp: int, gamma: float, t: float) -> bytes:
+    """A MEDUSA_COORDINATION frame signed by hand with ``key`` at ``timestamp``, link id
+    ``sysid`` (what a leader's own frames carry)."""
+    mav = mavlink.MAVLink(None, sysid, 1)
+    mav.signing.secret_key = key
+    mav.signing.link_id = sysid
+    mav.signing.timestamp = timestamp
+    mav.signing.sign_outgoing = True
+    return encode_coordination(mav, RadioMessage(sysid, gamma, t))
+
+
+def _drain(link: RadioLink, settle: float = 0.1) -> list[RadioMessage]:
+    time.sleep(settle)
+    return link.ready()
+
+
+def test_datagrams_from_an_address_not_a_peer_are_dropped_and_counted() -> None:
+    a, b = _pair()
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        mav2 = mavlink.MAVLink(None, 2, 1)
+        stranger.sendto(encode_coordination(mav2, RadioMessage(2, 99.0, 5.0)), b.local_address)
+        stranger.sendto(b"junk", b.local_address)
+        a.send(RadioMessage(2, 1.0, 6.0))
+        got = _ready(b, 1)
+        got += _drain(b)
+    finally:
+        stranger.close()
+        a.close()
+        b.close()
+    assert got == [RadioMessage(2, 1.0, 6.0)]
+    assert b.stats.not_peer == 2 and b.stats.malformed == 0 and b.report()["not_peer"] == 2
+
+
+def test_peers_given_by_host_name_are_resolved_at_open() -> None:
+    p2, p3 = _free_port(), _free_port()
+    a = RadioLink(2, ("127.0.0.1", p2), [("localhost", p3)])
+    b = RadioLink(3, ("127.0.0.1", p3), [("localhost", p2)], accept=(2,))
+    a.open()
+    b.open()
+    try:
+        a.send(RadioMessage(2, 3.0, 1.0))
+        assert _ready(b, 1) == [RadioMessage(2, 3.0, 1.0)]
+    finally:
+        a.close()
+        b.close()
+    bad = RadioLink(2, ("127.0.0.1", 0), [("no-such-host.invalid", 1)])
+    with pytest.raises(OSError):
+        bad.open()
+
+
+def test_signed_links_round_trip_and_refuse_unsigned_wrong_key_and_replays(tmp_path) -> None:
+    taps: list[bytes] = []
+    a, b = _signed_pair(tmp_path)
+    b.tap = taps.append
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        assert a.send(RadioMessage(2, 1.0, 1.0)) == 1
+        got = _ready(b, 1)
+        (frame,) = taps
+        assert len(frame) == 37 and frame[2] & 0x01 and frame[-13] == 2  # link id = sysid
+        a.close()  # from now on the test speaks from a's address
+        raw.bind(a.local)
+        mav2 = mavlink.MAVLink(None, 2, 1)
+        raw.sendto(encode_coordination(mav2, RadioMessage(2, 50.0, 2.0)), b.local_address)
+        raw.sendto(_forged(2, WRONG, 2**48 - 1, 60.0, 3.0), b.local_address)
+        raw.sendto(frame, b.local_address)  # the good frame again
+        got += _drain(b)
+    finally:
+        raw.close()
+        a.close()
+        b.close()
+    assert got == [RadioMessage(2, 1.0, 1.0)]
+    st = b.stats
+    assert (st.signed_ok, st.unsigned, st.bad_signature, st.replay) == (1, 1, 1, 1)
+    assert b.report()["signed"] is True
+
+
+def test_a_forged_far_future_frame_from_the_peer_address_blocks_nothing(tmp_path) -> None:
+    """Wrong key, the largest timestamp, the other leader's sysid, from the peer's own
+    address: refused, and the next good frame is taken."""
+    a, b = _signed_pair(tmp_path)
+    try:
+        a.send(RadioMessage(2, 1.0, 1.0))
+        got = _ready(b, 1)
+        forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        a.close()
+        forger.bind(a.local)
+        forger.sendto(_forged(2, WRONG, 2**48 - 1, 1e6, 1e9), b.local_address)
+        got += _drain(b)
+        forger.close()
+        a2 = RadioLink(2, a.local, a.peers, accept=(3,), key=FLEET,
+                       rx_state=tmp_path / "2.rx.json", tx_state=tmp_path / "2.tx.json")
+        a2.open()  # leader 2's daemon restarted: its timestamps go on from the saved one
+        a2.send(RadioMessage(2, 2.0, 2.0))
+        got += _ready(b, 1)
+        a2.close()
+    finally:
+        a.close()
+        b.close()
+    assert got == [RadioMessage(2, 1.0, 1.0), RadioMessage(2, 2.0, 2.0)]
+    assert b.stats.bad_signature == 1 and b.stats.signed_ok == 2 and b.stats.replay == 0
+
+
+def test_a_replay_after_the_receiver_restarts_is_refused(tmp_path) -> None:
+    taps: list[bytes] = []
+    a, b = _signed_pair(tmp_path)
+    b.tap = taps.append
+    try:
+        a.send(RadioMessage(2, 1.0, 1.0))
+        assert len(_ready(b, 1)) == 1
+        b.close()
+        b2 = RadioLink(3, b.local, b.peers, accept=(2,), key=FLEET,
+                       rx_state=tmp_path / "3.rx.json", tx_state=tmp_path / "3.tx.json")
+        b2.open()
+        a.close()
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        raw.bind(a.local)
+        raw.sendto(taps[0], b2.local_address)
+        got = _drain(b2)
+        raw.close()
+        b2.close()
+    finally:
+        a.close()
+        b.close()
+    assert got == [] and b2.stats.replay == 1
+
+
+def test_a_link_without_the_key_takes_nothing_from_a_signed_one(tmp_path) -> None:
+    a, b = _signed_pair(tmp_path, key3=WRONG)
+    try:
+        a.send(RadioMessage(2, 1.0, 1.0))
+        got = _drain(b, 0.2)
+    finally:
+        a.close()
+        b.close()
+    assert got == [] and b.stats.bad_signature == 1
+
+
+def test_a_broken_radio_state_file_fails_open_naming_it(tmp_path) -> None:
+    (tmp_path / "3.rx.json").write_text("garbage")
+    link = RadioLink(3, ("127.0.0.1", 0), [], key=FLEET, rx_state=tmp_path / "3.rx.json")
+    with pytest.raises(ValueError, match="3.rx.json"):
+        link.open()

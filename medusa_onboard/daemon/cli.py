@@ -2,7 +2,7 @@
 
     medusa-onboard --config configs/vehicles/NAME.toml [--profile sim|hardware]
                    [--mission M.toml] [--port-base B] [--gcs-port PORT] [--log-dir DIR]
-                   [--link-timeout S]
+                   [--link-timeout S] [--keys DIR]
 
 Flags are checked before anything is read, opened or created, and each error names its
 flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
@@ -16,7 +16,10 @@ flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
   removed at once);
 - ``--link-timeout S``: replaces the config's ``link_timeout`` [s, wall] for this run,
   within the bounds of that key (the SITL orchestrator passes one longer than the world's
-  own timeouts, so the world names a silent process before a daemon gives up).
+  own timeouts, so the world names a silent process before a daemon gives up);
+- ``--keys DIR``: a folder of signing keys (``medusa-monitor keygen --out DIR``) replacing
+  the config's ``[security]`` key files by ``DIR/vehicle-<sysid>.key`` and, for a leader,
+  ``DIR/fleet.key`` (a missing or bad one: configuration error naming it).
 
 Then the vehicle config, the mission's plan and the role core are validated
 (:mod:`medusa_onboard.daemon.role_core`): a bad value is reported as
@@ -77,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--link-timeout", type=float, default=None, metavar="S",
                    help="sim: no sensor frame for S wall seconds = the world is gone, exit 4 "
                    "(default: the config's link_timeout)")
+    p.add_argument("--keys", default=None, metavar="DIR",
+                   help="signing keys: DIR/vehicle-<sysid>.key (commands) and DIR/fleet.key "
+                   "(leaders' radio) instead of the config's [security] files")
     return p
 
 
@@ -126,6 +132,8 @@ def check_args(args: argparse.Namespace) -> str | None:
     nothing (the port ranges come from the config models, imported only when a port flag
     is given)."""
     problem = _file_problem("--config", args.config)
+    if problem is None and args.keys is not None and not Path(args.keys).is_dir():
+        problem = f"--keys: {args.keys}: not a folder"
     if problem is None and args.mission is not None:
         problem = _file_problem("--mission", args.mission)
     if problem is None and args.link_timeout is not None:
@@ -173,13 +181,15 @@ def main(argv: list[str] | None = None) -> int:
     from medusa_onboard.common.config import ConfigError
 
     try:
+        from dataclasses import replace
+
         from medusa_onboard.daemon.role_core import load_run
+        from medusa_onboard.daemon.vehicle_config import with_signing_state
 
         setup = load_run(args.config, args.profile, args.port_base, args.mission,
-                         args.gcs_port)
+                         args.gcs_port, args.keys)
+        setup = replace(setup, settings=with_signing_state(setup.settings, Path(args.log_dir)))
         if args.link_timeout is not None:
-            from dataclasses import replace
-
             from medusa_onboard.daemon.vehicle_config import with_link_timeout
 
             setup = replace(setup, settings=with_link_timeout(setup.settings, args.link_timeout))

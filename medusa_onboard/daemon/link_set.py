@@ -8,7 +8,12 @@ them (each close bounded to 5 s of wall time). :meth:`Links.mark` records a link
 and logs a ``link`` event (``link``, ``state`` up/down, ``t`` [s, vehicle clock]) when it
 changes; :meth:`Links.check` is called every flush period: serial vehicle heartbeat, modem
 report, radio silent for more than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than
-:data:`GCS_QUIET` s (all wall time).
+:data:`GCS_QUIET` s (all wall time); it also saves the radio's outgoing signing timestamp.
+
+The surface radio is signed with the fleet key when the settings have one
+(``DaemonSettings.fleet_key``), its replay-protection files in ``signing_state``
+(:func:`~medusa_onboard.links.signing.rx_state_path` / ``tx_state_path``, link ``"radio"``);
+without one it is unsigned and :meth:`Links.open` logs a warning.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from medusa_onboard.daemon.vehicle_config import DaemonSettings
 from medusa_onboard.links.modem import make_driver
 from medusa_onboard.links.modem.simulated import SimulatedModem
 from medusa_onboard.links.radio import RadioLink
+from medusa_onboard.links.signing import rx_state_path, tx_state_path
 from medusa_onboard.links.telemetry import GcsLink
 from medusa_onboard.links.vehicle import HardwareVehicle, make_vehicle
 from medusa_onboard.roles.plan import LEADERS, Plan
@@ -59,8 +65,12 @@ class Links:
         self.radio: RadioLink | None = None
         if s.radio is not None:
             accept = tuple(j for j in LEADERS if j != s.sysid)
-            self.radio = RadioLink(s.sysid, s.radio.local, s.radio.peers, accept=accept,
-                                   tap=tap)
+            state = s.signing_state
+            self.radio = RadioLink(
+                s.sysid, s.radio.local, s.radio.peers, accept=accept, tap=tap,
+                key=s.fleet_key,
+                rx_state=None if state is None else rx_state_path(state, "radio"),
+                tx_state=None if state is None else tx_state_path(state, "radio"))
         self.gcs: GcsLink | None = None
         if s.gcs is not None:
             g = s.gcs
@@ -72,6 +82,7 @@ class Links:
             )
         self.states: dict[str, bool] = {}  # link name -> up, once known
         self.radio_rx_wall: float | None = None  # monotonic time of the last radio message
+        self._tx_saved = True  # the last save of the radio's signing timestamp worked
 
     @property
     def simulated_modem(self) -> SimulatedModem | None:
@@ -89,6 +100,8 @@ class Links:
         if isinstance(self.vehicle, HardwareVehicle):
             await self._wait_vehicle_port(self.vehicle, stopping)
         await self._open_modem()
+        if self.radio is not None:
+            self._prepare_radio_signing(self.radio)
         for what, udp in (("surface radio", self.radio), ("GCS link", self.gcs)):
             if udp is None:
                 continue
@@ -97,8 +110,28 @@ class Links:
             except OSError as e:
                 raise LinkError(f"{what}: cannot bind {udp.local[0]}:{udp.local[1]}: "
                                 f"{e}") from None
+            except ValueError as e:  # a broken signing state file, named
+                raise LinkError(f"{what}: {e}") from None
         if self.gcs is not None:
             asyncio.get_running_loop().add_reader(self.gcs.fileno(), self.gcs.poll)
+
+    def _prepare_radio_signing(self, radio: RadioLink) -> None:
+        """Warn when the radio is unsigned; create the signing state folder (LinkError)."""
+        if not radio.signed:
+            log.warning("surface radio unsigned: no fleet key ([security] fleet_key or "
+                        "--keys): any host on the radio network can steer coordination",
+                        extra={"event": "security", "radio_signed": False})
+            return
+        state = self.s.signing_state
+        if state is not None:
+            try:
+                state.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise LinkError(f"surface radio: cannot create the signing state folder "
+                                f"{state}: {e}") from None
+        log.info("surface radio signed with %s", self.s.fleet_key_file,
+                 extra={"event": "security", "radio_signed": True,
+                        "fleet_key": str(self.s.fleet_key_file)})
 
     async def _open_modem(self) -> None:
         await self.modem.open()
@@ -160,8 +193,14 @@ class Links:
         if isinstance(self.vehicle, HardwareVehicle):
             self.mark("vehicle", self.vehicle.link_up)
         self.mark("modem", self.modem.report().up)
-        if self.radio is not None and self.radio_rx_wall is not None:
-            self.mark("radio", time.monotonic() - self.radio_rx_wall <= RADIO_QUIET)
+        if self.radio is not None:
+            saved = self.radio.save_signing_state()
+            if not saved and self._tx_saved:  # logged once per failure, not every second
+                log.warning("surface radio: cannot save the signing timestamp in %s",
+                            self.radio.tx_state, extra={"event": "error"})
+            self._tx_saved = saved
+            if self.radio_rx_wall is not None:
+                self.mark("radio", time.monotonic() - self.radio_rx_wall <= RADIO_QUIET)
         if self.gcs is not None and self.gcs.last_gcs_heartbeat is not None:
             self.mark("gcs_heartbeat", self.gcs.gcs_alive(GCS_QUIET))
 

@@ -69,10 +69,11 @@ def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None 
 
 
 def load_run(config: str | Path, profile: str, port_base: int | None = None,
-             mission: str | Path | None = None, gcs_port: int | None = None) -> RunSetup:
+             mission: str | Path | None = None, gcs_port: int | None = None,
+             keys: str | Path | None = None) -> RunSetup:
     """Settings, plan and core of a run (arguments as :func:`load_vehicle_config`'s).
-    Opens nothing; raises ConfigError."""
-    settings = load_vehicle_config(config, profile, port_base, mission, gcs_port)
+    Opens nothing but the key files; raises ConfigError."""
+    settings = load_vehicle_config(config, profile, port_base, mission, gcs_port, keys)
     plan = load_plan(settings.mission)
     core = build_core(settings, plan, mission_vehicle_model(settings.mission))
     return RunSetup(settings, plan, core)

@@ -16,6 +16,11 @@ table per *profile* selecting the link implementations, as DUNE does::
     radio = { kind = "udp", peers = ["192.168.1.3:14583"] }  # the other leader(s)
     gcs = { host = "192.168.1.10", bind_host = "0.0.0.0" }
 
+    [security]                         # MAVLink 2 signing (medusa_onboard.links.signing)
+    command_key = "keys/vehicle-2.key" # commands and parameter sets must be signed with it
+    fleet_key = "keys/fleet.key"       # leaders: the surface radio's key
+    signing_state = "state"            # replay-protection files (default: the log folder)
+
 :func:`load_vehicle_config` validates the file (every profile in it, so a typo in the
 profile not selected is caught too), then resolves the selected profile into
 :class:`DaemonSettings`: concrete endpoints, with the sim profile's UDP ports derived from
@@ -29,6 +34,14 @@ The SITL port layout is :mod:`medusa_onboard.links.sim_ports`: a run uses the bl
 ``--gcs-port`` are checked against, taken from the config models so they have one place.
 
 The simulated modem binds an ephemeral port (the world learns it from the modem's hello).
+
+``[security]`` paths are relative to the config file; ``keys`` (the daemon's ``--keys DIR``)
+replaces both key paths by ``DIR/vehicle-<sysid>.key`` and ``DIR/fleet.key``. The keys are
+read here (:func:`~medusa_onboard.links.signing.read_key_file`): a missing or broken key
+file is a ConfigError naming the config file, the key (``security.command_key``, or
+``--keys``) and the reason with the key file's path. No ``command_key``: every command and
+parameter set is refused. No ``fleet_key``: the leaders' radio is unsigned (a warning at
+start).
 """
 
 from __future__ import annotations
@@ -49,6 +62,7 @@ from medusa_onboard.links.modem import (
     SimulatedModemConfig,
     parse_modem_config,
 )
+from medusa_onboard.links.signing import fleet_key_path, read_key_file, vehicle_key_path
 from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
 from medusa_onboard.links.vehicle.config import PORT_STRIDE, HardwareConfig, HilConfig
 from medusa_onboard.roles.plan import FOLLOWER, LEADERS
@@ -153,6 +167,21 @@ class HardwareProfile(Model):
     )
 
 
+class SecurityConfig(Model):
+    """``[security]``: MAVLink 2 signing keys and where the replay protection is kept
+    (paths relative to the vehicle config file)."""
+
+    command_key: str | None = Field(
+        None, min_length=1, description="this vehicle's key file: commands and parameter "
+        "sets must be signed with it (absent: every one is refused)")
+    fleet_key: str | None = Field(
+        None, min_length=1, description="leaders: the surface radio's key file, shared by "
+        "the leaders (absent: the radio is unsigned, with a warning at start)")
+    signing_state: str | None = Field(
+        None, min_length=1, description="folder of the replay-protection state files "
+        "(default: the log folder)")
+
+
 class Profiles(Model):
     sim: SimProfile | None = None
     hardware: HardwareProfile | None = None
@@ -181,6 +210,7 @@ class VehicleFile(Model):
         1.0, gt=0, le=1.0, description="log files are flushed this often [s, wall]"
     )
     profile: Profiles
+    security: SecurityConfig = SecurityConfig()
 
     @field_validator("role")
     @classmethod
@@ -282,6 +312,15 @@ class DaemonSettings:
     control_rate: float | None  # None: a tick per sample (lockstep)
     open_timeout: float
     ports: SimPorts | None
+    command_key: bytes | None = None
+    """This vehicle's signing key (commands, parameter sets); None: all refused."""
+    command_key_file: Path | None = None
+    fleet_key: bytes | None = None
+    """The leaders' radio key; None: the radio is unsigned."""
+    fleet_key_file: Path | None = None
+    signing_state: Path | None = None
+    """Folder of the replay-protection files; None until the daemon sets it to the log
+    folder (:func:`with_signing_state`)."""
 
     @property
     def lockstep(self) -> bool:
@@ -308,7 +347,55 @@ class DaemonSettings:
             "start_timeout": self.start_timeout,
             "control_rate": self.control_rate,
             "ports": None if self.ports is None else self.ports.__dict__,
+            "security": {  # the files, never the keys
+                "command_key": None if self.command_key_file is None
+                else str(self.command_key_file),
+                "fleet_key": None if self.fleet_key_file is None else str(self.fleet_key_file),
+                "signing_state": None if self.signing_state is None
+                else str(self.signing_state)},
         }
+
+
+def with_signing_state(settings: DaemonSettings, log_dir: Path) -> DaemonSettings:
+    """``settings`` with the replay-protection folder set: the config's, or ``log_dir``."""
+    if settings.signing_state is not None:
+        return settings
+    return replace(settings, signing_state=Path(log_dir))
+
+
+class _Keys(NamedTuple):
+    command: bytes | None
+    command_file: Path | None
+    fleet: bytes | None
+    fleet_file: Path | None
+
+
+def _read_key(path: Path, file: Path, key: str) -> bytes:
+    try:
+        return read_key_file(path)
+    except ValueError as e:
+        raise ConfigError(file, key, str(e)) from None
+
+
+def _keys(vf: VehicleFile, file: Path, keys: Path | None) -> _Keys:
+    """The signing keys of ``[security]``, or of the ``--keys`` folder (ConfigError)."""
+    if keys is not None:
+        command_file: Path | None = vehicle_key_path(keys, vf.sysid)
+        fleet_file = fleet_key_path(keys) if vf.role == "leader" else None
+        where_c = where_f = "--keys"
+    else:
+        sec = vf.security
+        if sec.fleet_key is not None and vf.role != "leader":
+            raise ConfigError(file, "security.fleet_key", "the follower has no surface radio")
+        command_file = None if sec.command_key is None else file.parent / sec.command_key
+        fleet_file = None if sec.fleet_key is None else file.parent / sec.fleet_key
+        where_c, where_f = "security.command_key", "security.fleet_key"
+    return _Keys(
+        None if command_file is None else _read_key(command_file, file, where_c),
+        command_file,
+        None if fleet_file is None else _read_key(fleet_file, file, where_f),
+        fleet_file,
+    )
 
 
 def _modem(data: dict[str, Any], file: Path, key: str) -> Any:
@@ -403,13 +490,15 @@ def load_vehicle_config(
     port_base: int | None = None,
     mission: str | Path | None = None,
     gcs_port: int | None = None,
+    keys: str | Path | None = None,
 ) -> DaemonSettings:
     """Read, validate and resolve a vehicle config for ``profile``.
 
     ``port_base`` (sim only) replaces ``profile.sim.vehicle.base_port``; ``mission``
     (relative to the working directory) replaces the file's default mission (relative to
     the file); ``gcs_port`` replaces the GCS target's UDP port (``gcs.port``, or B + 4 with
-    ``follow_port_base``), the host staying the config's. Raises ConfigError.
+    ``follow_port_base``), the host staying the config's; ``keys`` (a folder) replaces the
+    ``[security]`` key files. Reads the keys. Raises ConfigError.
     """
     file = Path(path)
     vf = validate(VehicleFile, read_toml(file), file)
@@ -437,6 +526,8 @@ def load_vehicle_config(
     links = resolved[profile]
     hw = vf.profile.hardware if profile == HARDWARE else None
     mission_path = Path(mission) if mission is not None else file.parent / vf.mission
+    ks = _keys(vf, file, None if keys is None else Path(keys))
+    state = vf.security.signing_state
     return DaemonSettings(
         file=file,
         name=vf.name or file.stem,
@@ -455,4 +546,9 @@ def load_vehicle_config(
         control_rate=hw.control_rate if hw is not None else None,
         open_timeout=hw.open_timeout if hw is not None else math.inf,
         ports=links.ports,
+        command_key=ks.command,
+        command_key_file=ks.command_file,
+        fleet_key=ks.fleet,
+        fleet_key_file=ks.fleet_file,
+        signing_state=None if state is None else file.parent / state,
     )

@@ -1,12 +1,13 @@
 """Surface radio between the leaders: MAVLink 2 ``MEDUSA_COORDINATION`` frames over UDP.
 
-Wire format: one unsigned MAVLink 2 frame per datagram, message ``MEDUSA_COORDINATION``
+Wire format: one MAVLink 2 frame per datagram, signed with the fleet key when the link has
+one (below), message ``MEDUSA_COORDINATION``
 (id 43002, ``dialect/medusa.xml``) from system id = the sending leader, component 1:
 ``time_usec`` = the time of the value on the leaders' common clock [us] (``round(t * 1e6)``;
 simulated time in SITL, GNSS time as UTC since the Unix epoch on hardware: see
 :class:`~medusa_onboard.roles.core_io.NavSample`), ``gamma`` = the sender's centre-path
 parameter [m, float32]. A frame is 24 bytes (13 when both fields are zero, MAVLink 2
-truncating trailing zeros).
+truncating trailing zeros), 37 signed.
 
 Who talks to whom:
 
@@ -17,24 +18,44 @@ Who talks to whom:
   the receiver reads it in that frame;
 - hardware profile: each leader sends straight to the other leaders' addresses.
 
+Signing (``key``, the fleet key: :mod:`medusa_onboard.links.signing`): every frame sent is
+signed by pymavlink's signer with link id = our sysid, its timestamps continuing across a
+restart from ``tx_state`` (:meth:`RadioLink.save_signing_state`, called about once a second,
+saves it); every frame received goes through our
+:class:`~medusa_onboard.links.signing.FrameVerifier` (signature first, then its stream's
+timestamp, kept in ``rx_state`` across restarts), and only an OK one is used: unsigned,
+wrongly signed and replayed frames are counted and dropped, and a forged one never makes a
+later good one fail. Without a key the link sends and takes unsigned frames (the daemon warns).
+
 Reception is non-blocking and polled: :meth:`RadioLink.ready` reads every datagram waiting
-in the socket and returns the coordination messages in arrival order. Datagrams are
-accepted from any address (the relay or a peer may send from any port); the *frame* decides:
-a MEDUSA_COORDINATION frame from one of the ``accept`` system ids with finite values.
+in the socket and returns the coordination messages in arrival order. Only datagrams from
+one of the ``peers`` (the addresses we send to, resolved at :meth:`RadioLink.open`; in SITL
+the world's relay) are read further: any other sender is counted in ``not_peer`` and
+dropped unparsed. Then the *frame* decides: a MEDUSA_COORDINATION frame from one of the
+``accept`` system ids, validly signed when the link has a key, with finite values.
 Everything else is counted and dropped, never raised: ``malformed`` (datagrams with bytes
 that are not a valid MAVLink frame: garbage, bad CRC, truncation), ``foreign`` (valid frames
-of another message or from a system id not accepted), ``own_echo`` (our own frames heard
-back), ``invalid`` (non-finite gamma).
+of another message), ``wrong_sysid`` (coordination frames from a system id not accepted),
+``own_echo`` (our own frames heard back), ``unsigned`` / ``bad_signature`` / ``replay``
+(refused by the verifier), ``invalid`` (non-finite gamma).
 """
 
 from __future__ import annotations
 
 import math
+import socket
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.datagram import DatagramEndpoint
+from medusa_onboard.links.signing import (
+    FrameVerifier,
+    Verdict,
+    save_tx_timestamp,
+    setup_signing,
+)
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.roles.core_io import RadioMessage
 
@@ -79,9 +100,15 @@ class RadioStats:
     send_errors: int = 0  # sendto failures (no route, peer not up: ICMP)
     datagrams_in: int = 0  # datagrams read
     received: int = 0  # coordination messages returned by ready()
+    not_peer: int = 0  # datagrams from an address that is not one of the peers
     malformed: int = 0  # datagrams holding bytes that are not a valid frame
-    foreign: int = 0  # valid frames of other messages or from systems not accepted
+    foreign: int = 0  # valid frames of other messages
+    wrong_sysid: int = 0  # coordination frames from a system id not accepted
     own_echo: int = 0  # our own frames heard back
+    signed_ok: int = 0  # coordination frames whose signature and timestamp passed
+    unsigned: int = 0  # coordination frames refused: no signature (link with a key)
+    bad_signature: int = 0  # ... refused: not signed with the fleet key (or altered)
+    replay: int = 0  # ... refused: timestamp not newer than its stream's last one
     invalid: int = 0  # coordination frames with a non-finite gamma
 
 
@@ -90,8 +117,11 @@ class RadioLink:
     message to each of ``peers``.
 
     ``accept``: system ids whose coordination messages are returned (default: any but our
-    own). ``tap`` receives every valid frame sent or received. Call :meth:`open` first;
-    it raises OSError if the socket cannot be bound.
+    own). ``tap`` receives every valid frame sent or received from a peer. ``key``: the
+    fleet key (None: unsigned), ``rx_state`` / ``tx_state``: the verifier's and the
+    signer's state files (None: kept in memory only). Call :meth:`open` first; it raises
+    OSError if the socket cannot be bound or a peer's host not resolved, ValueError for a
+    broken state file.
     """
 
     def __init__(
@@ -101,6 +131,9 @@ class RadioLink:
         peers: Sequence[tuple[str, int]],
         accept: Collection[int] | None = None,
         tap: Tap | None = None,
+        key: bytes | None = None,
+        rx_state: Path | None = None,
+        tx_state: Path | None = None,
     ) -> None:
         if not 1 <= sysid <= 255:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
@@ -114,11 +147,34 @@ class RadioLink:
         self._mav = mavlink.MAVLink(None, sysid, RADIO_COMPID)
         self._parser = MavParser()
         self._udp = DatagramEndpoint(self.local, name="radio")
+        self.key = key
+        self.rx_state = rx_state
+        self.tx_state = tx_state
+        self.verifier: FrameVerifier | None = None  # built at open() when signed
+        self._peer_addrs: frozenset[tuple[str, int]] = frozenset()
+
+    @property
+    def signed(self) -> bool:
+        """True when the link signs and verifies (it has a key)."""
+        return self.key is not None
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
-        """Bind the socket (non-blocking). Raises OSError (address in use, bad host)."""
+        """Resolve the peers, load the signing state, bind the socket (non-blocking).
+        Raises OSError (address in use, bad host), ValueError (broken state file)."""
+        self._peer_addrs = frozenset(a for h, p in self.peers for a in _resolve(h, p))
+        if self.key is not None:
+            self.verifier = FrameVerifier(self.key, self.rx_state)
+            setup_signing(self._mav, self.key, self.sysid, self.tx_state)
         self._udp.open()
+
+    def save_signing_state(self) -> bool:
+        """Save the outgoing signing timestamp (about once a second; see
+        :func:`~medusa_onboard.links.signing.save_tx_timestamp`). False if it could not be
+        written; True, doing nothing, when there is nothing to save."""
+        if self.key is None or self.tx_state is None or self.verifier is None:
+            return True
+        return save_tx_timestamp(self._mav, self.tx_state)
 
     def close(self) -> None:
         self._udp.close()
@@ -152,13 +208,16 @@ class RadioLink:
     def ready(self) -> list[RadioMessage]:
         """Every coordination message waiting in the socket now (non-blocking)."""
         out: list[RadioMessage] = []
-        for data, _ in self._udp.datagrams():
-            self._on_datagram(data, out)
+        for data, addr in self._udp.datagrams():
+            self._on_datagram(data, addr, out)
         return out
 
-    def _on_datagram(self, data: bytes, out: list[RadioMessage]) -> None:
+    def _on_datagram(self, data: bytes, addr: tuple, out: list[RadioMessage]) -> None:
         st = self.stats
         st.datagrams_in += 1
+        if (addr[0], addr[1]) not in self._peer_addrs:
+            st.not_peer += 1
+            return
         msgs, malformed = self._parser.parse_datagram(data)
         if malformed:
             st.malformed += 1
@@ -169,11 +228,19 @@ class RadioLink:
             if src == self.sysid:
                 st.own_echo += 1
                 continue
-            if m.get_msgId() != COORDINATION_MSGID or (
-                self.accept is not None and src not in self.accept
-            ):
+            if m.get_msgId() != COORDINATION_MSGID:
                 st.foreign += 1
                 continue
+            if self.accept is not None and src not in self.accept:
+                st.wrong_sysid += 1
+                continue
+            if self.verifier is not None:
+                verdict = self.verifier.check(bytes(m.get_msgbuf()))
+                if verdict is not Verdict.OK:
+                    field = verdict.value  # unsigned, bad_signature, replay, malformed
+                    setattr(st, field, getattr(st, field) + 1)
+                    continue
+                st.signed_ok += 1
             if not math.isfinite(m.gamma):
                 st.invalid += 1
                 continue
@@ -187,4 +254,14 @@ class RadioLink:
         rep: dict = asdict(self.stats)
         rep["local"] = list(self.local_address or self.local)
         rep["peers"] = [list(p) for p in self.peers]
+        rep["signed"] = self.signed
+        if self.verifier is not None:
+            rep["state_save_errors"] = self.verifier.save_errors
         return rep
+
+
+def _resolve(host: str, port: int) -> set[tuple[str, int]]:
+    """The (IP address, port) pairs ``host:port`` names (IPv4 and IPv6), as ``recvfrom``
+    reports a sender. Raises OSError for a host that cannot be resolved."""
+    infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    return {(str(info[4][0]), int(info[4][1])) for info in infos}

@@ -37,8 +37,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from medusa_onboard.dialect import medusa as mavlink
+if TYPE_CHECKING:  # the vehicle config reads keys without importing pymavlink
+    from medusa_onboard.dialect import medusa as mavlink
 
 KEY_LEN = 32
 """Bytes of a MAVLink 2 signing key."""
