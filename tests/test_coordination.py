@@ -49,7 +49,7 @@ def test_ignores_strangers_itself_and_stale_messages() -> None:
     c = Coordinator(2, [3], CoordinationGains(), V_D)
     c.on_broadcast(0.0, 9, 100.0)
     c.on_broadcast(0.0, 2, 100.0)
-    assert c.step(0.0, 0.0)[0] == 0.0
+    assert c.step(5.0, 0.0)[0] == 0.0
     c.on_broadcast(5.0, 3, 2.5)
     c.on_broadcast(4.0, 3, 50.0)  # older than what is held
     assert c.predicted(5.0, 3) == pytest.approx(2.5)
@@ -340,3 +340,112 @@ def test_leaders_stay_abreast_at_distance_d(loss: float) -> None:
     assert max(abs(r[1] - D) for r in settled) < 0.05
     assert max(r[2] for r in settled) < 2.0
     assert max(r[2] for r in turns) < 2.0
+
+
+# --- forged and wrong-clock stamps (issue 10) ----------------------------------------------
+
+
+def kinematic_pair(inject: dict[float, tuple[float, float]] | None = None,
+                   clock3: float = 0.0, duration: float = 200.0,
+                   gains: CoordinationGains | None = None) -> tuple[list, dict]:
+    """(t, gamma_2 - gamma_3) of two kinematic leaders on the shipped gains (k = 0.1 m/s,
+    c0 = 0.25 m), from 5 m apart, and their coordinators. ``inject``: at mission time t,
+    leader 2 receives one extra message (stamp, gamma) claiming to be leader 3's (a forged
+    frame that got through). ``clock3``: leader 3's common clock is this far ahead [s]."""
+    gains = gains or LeaderCoreConfig().coordination
+    co = {i: Coordinator(i, [5 - i], gains, V_D) for i in (2, 3)}
+    gamma = {2: 5.0, 3: 0.0}
+    offset = {2: 0.0, 3: clock3}
+    pending = dict(inject or {})
+    out = []
+    for n in range(int(duration / DT)):
+        t = n * DT
+        for t_inj in [k for k in pending if k <= t]:
+            stamp, g = pending.pop(t_inj)
+            co[2].on_broadcast(stamp, 3, g)
+        v = {}
+        for i in (2, 3):
+            ti = t + offset[i]
+            v[i], send = co[i].step(ti, gamma[i])
+            if send:
+                co[5 - i].on_broadcast(ti, i, gamma[i])
+        for i in (2, 3):
+            gamma[i] += (V_D + v[i]) * DT
+        out.append((t, gamma[2] - gamma[3]))
+    return out, co
+
+
+FAR = 2**64 / 1e6 - 1.0  # the largest MEDUSA_COORDINATION.time_usec [s]
+UNBOUNDED = LeaderCoreConfig().coordination.model_copy(
+    update={"future_window": math.inf, "max_age": math.inf})  # the code before issue 10
+
+
+def test_one_forged_far_future_stamp_is_refused_and_counted() -> None:
+    """Issue 10: one forged coordination frame stamped far in the future (here at 100 s,
+    once converged). Before the bound, leader 2 held it as leader 3's message: its
+    prediction gamma + v_d (t - t_j) was minus 10^13 m, v_c saturated at -k until leader 3's
+    next message (up to refresh_period = 10 s once converged, event triggering sends
+    nothing else), which the restart rule then took: the gap swung by ~1 m. Now the stamp
+    is more than future_window ahead of leader 2's own time: refused, counted, nothing
+    moves."""
+    clean, _ = kinematic_pair()
+    before, co = kinematic_pair(inject={100.0: (FAR, 0.0)}, gains=UNBOUNDED)
+    assert co[2].restarts == 1  # the next genuine message taken as a "restart"
+    assert max(abs(e) for t, e in before if t >= 100.0) > 0.5  # measured: 0.64 m
+    assert abs(before[-1][1]) < 0.3  # then recovered: not "for the rest of the mission"
+    forged, co = kinematic_pair(inject={100.0: (FAR, 0.0)})
+    assert co[2].future == 1 and co[2].restarts == 0
+    after = [abs(e) for t, e in forged if t >= 60.0]
+    assert max(after) < 0.3  # within the event threshold c0 = 0.25 m (+ a step)
+    assert [e for _, e in forged] == [e for _, e in clean]
+
+
+def test_a_forged_stamp_just_inside_the_window_does_little() -> None:
+    """A stamp 0.9 s ahead (inside future_window = 1 s) with a gamma 50 m off: held until
+    leader 3's next message replaces it; the gap stays within 1 m."""
+    forged, co = kinematic_pair(inject={100.0: (100.9, 50.0)})
+    assert co[2].future == 0
+    assert max(abs(e) for t, e in forged if t >= 60.0) < 1.0
+
+
+def test_a_neighbour_whose_clock_is_an_hour_ahead_does_not_drive_the_leaders_apart() -> None:
+    """A signed but wrong clock: leader 3's common time an hour ahead. Before the bounds
+    leader 2 predicted leader 3 1800 m behind and leader 3 predicted leader 2 1800 m ahead,
+    for good: both saturated, the gap grew at 2 k = 0.2 m/s for the rest of the mission.
+    Now each refuses the other's stamps (counted: future, stale): no coordination, but the
+    gap stays where it was (5 m, each at v_d)."""
+    before, _ = kinematic_pair(clock3=3600.0, gains=UNBOUNDED)
+    assert before[-1][1] == pytest.approx(5.0 - 2 * 0.1 * 200.0, abs=0.5)  # -35 m
+    out, co = kinematic_pair(clock3=3600.0)
+    assert co[2].future > 0 and co[3].stale > 0
+    assert all(e == pytest.approx(5.0) for _, e in out)
+
+
+def test_a_message_received_before_the_first_step_is_checked_at_it() -> None:
+    """A leader without common time yet holds what it hears; its first step refuses what is
+    too far ahead of (or behind) that time."""
+    g = CoordinationGains(k=0.1, c0=0.25)
+    c = Coordinator(2, [3], g, V_D)
+    c.on_broadcast(FAR, 3, 0.0)
+    assert c.step(100.0, 50.0)[0] == 0.0 and c.future == 1
+    c2 = Coordinator(2, [3], g, V_D)
+    c2.on_broadcast(10.0, 3, 0.0)
+    assert c2.step(100.0, 50.0)[0] == 0.0 and c2.stale == 1
+    c3 = Coordinator(2, [3], g, V_D)
+    c3.on_broadcast(99.5, 3, 50.0)
+    c3.step(100.0, 50.0)
+    assert (c3.future, c3.stale) == (0, 0) and c3.predicted(100.0, 3) == pytest.approx(50.25)
+
+
+def test_the_bounds_are_config_keys() -> None:
+    g = CoordinationGains(future_window=5.0, max_age=60.0)
+    c = Coordinator(2, [3], g, V_D)
+    c.step(100.0, 0.0)
+    c.on_broadcast(104.0, 3, 0.0)
+    c.on_broadcast(41.0, 3, 0.0)
+    assert (c.future, c.stale, c.restarts) == (0, 0, 1)
+    c.on_broadcast(106.0, 3, 0.0)
+    c.on_broadcast(39.0, 3, 0.0)
+    assert (c.future, c.stale) == (1, 1)
+    with pytest.raises(ValueError):
+        CoordinationGains(future_window=-1.0)

@@ -12,7 +12,8 @@ report, radio silent for more than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent f
 
 The surface radio is signed with the fleet key when the settings have one
 (``DaemonSettings.fleet_key``), its replay-protection files in ``signing_state``
-(:func:`~medusa_onboard.links.signing.rx_state_path` / ``tx_state_path``, link ``"radio"``);
+(:func:`~medusa_onboard.links.signing.rx_state_path` / ``tx_state_path``, link
+``"NAME.radio"``: the vehicles of a SITL run share one log folder);
 without one it is unsigned and :meth:`Links.open` logs a warning.
 """
 
@@ -69,8 +70,8 @@ class Links:
             self.radio = RadioLink(
                 s.sysid, s.radio.local, s.radio.peers, accept=accept, tap=tap,
                 key=s.fleet_key,
-                rx_state=None if state is None else rx_state_path(state, "radio"),
-                tx_state=None if state is None else tx_state_path(state, "radio"))
+                rx_state=None if state is None else rx_state_path(state, f"{s.name}.radio"),
+                tx_state=None if state is None else tx_state_path(state, f"{s.name}.radio"))
         self.gcs: GcsLink | None = None
         if s.gcs is not None:
             g = s.gcs

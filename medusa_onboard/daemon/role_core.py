@@ -88,7 +88,8 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
 def role_report(core: Core) -> dict[str, Any]:
     """The role's counters for the stop event: ``{"ranging": ...}`` (follower) or
     ``{"leader": ...}`` (pings answered, coordination broadcasts, neighbours' messages
-    dropped as reordered and taken as restarts, gamma [m], done)."""
+    dropped as reordered, taken as restarts, refused as stamped too far ahead of or behind
+    our own time, gamma [m], done)."""
     if isinstance(core, Follower):
         rs = core.ranging.stats
         return {"ranging": {"requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
@@ -100,6 +101,8 @@ def role_report(core: Core) -> dict[str, Any]:
                        "broadcasts": core.coordinator.broadcasts,
                        "radio_dropped": core.coordinator.dropped,
                        "radio_restarts": core.coordinator.restarts,
+                       "radio_future": core.coordinator.future,
+                       "radio_stale": core.coordinator.stale,
                        "gamma": core.gamma, "done": core.done}}
 
 

@@ -39,6 +39,22 @@ mission. A datagram delayed by longer than the window and accepted this way does
 harm: on the common clock its prediction ``gamma_j + v_d (t - t_j)`` is still right, only
 older, and the next message replaces it.
 
+Stamps off our own clock (issue 10). Before any of the above, a message stamped more than
+``future_window`` after our own time (that of our last :meth:`Coordinator.step`), or more
+than ``max_age`` before it, is refused (counted in ``future`` / ``stale``); messages held
+before the first step are judged at it. On a common clock a stamp can be ahead of our time
+only by the two leaders' clock disagreement and one control period, and behind it by the
+radio's delay: anything further is a forged frame or a wrong clock. Without the bounds,
+one forged message stamped far ahead was held as the neighbour's (prediction minus 10^13
+m, ``v_c`` saturated until the neighbour's next message: a ~0.6 m swing, measured in
+``tests/test_coordination.py``), and a neighbour whose clock was wrong by an hour drove
+both leaders apart at ``2 k`` for the rest of the mission (each predicted the other 1800 m
+away); now neither is used, each leader goes on at ``v_d`` and the counters show why. So
+the restart rule above takes a neighbour whose clock went back by more than
+``reorder_window`` and at most ``max_age``; one restarted on its own clock since start (far
+behind ours) is refused as stale, as is the rest of that clock's stamps (the leaders need
+the common clock: issue 9).
+
 Units: metres, seconds, m/s. Pure and deterministic: time is an argument.
 """
 
@@ -72,6 +88,23 @@ class CoordinationGains(Model):
         "[s] is a reordered datagram and dropped; by more, the neighbour's clock went back "
         "(it restarted): the message is taken",
     )
+    future_window: float = Field(
+        1.0,
+        ge=0,
+        description="a neighbour's message stamped more than this after our own time [s] is "
+        "refused: on a common clock a stamp is ahead of ours only by the leaders' clock "
+        "disagreement (GNSS: ms; NTP hosts: ~20 ms) plus one control period (0.1 s), so 1 s "
+        "refuses forged and wrong-clock stamps while costing at most v_d x 1 s = 0.5 m "
+        "along the path for a clock error it lets through",
+    )
+    max_age: float = Field(
+        10.0,
+        gt=0,
+        description="a neighbour's message stamped more than this before our own time [s] "
+        "when it arrives is refused: the radio delays a datagram by well under a second "
+        "(the missions' relay: 0.05 s), so an older stamp is on another clock; 10 s is the "
+        "refresh period, a lost-and-repaired message's age",
+    )
 
 
 class Coordinator:
@@ -96,6 +129,9 @@ class Coordinator:
         self._alpha = gains.alpha
         self._refresh = gains.refresh_period
         self._reorder = gains.reorder_window
+        self._ahead = gains.future_window
+        self._behind = gains.max_age
+        self._t_now: float | None = None  # our own time at the last step [s, common]
         self._heard: dict[int, tuple[float, float]] = {}  # src -> (gamma_j, t_j)
         self._t_start: float | None = None
         self._b_gamma = 0.0
@@ -110,12 +146,30 @@ class Coordinator:
         self.restarts = 0
         """Neighbours' messages taken although older than the held one by more than the
         reorder window (the neighbour's clock went back: a restart)."""
+        self.future = 0
+        """Neighbours' messages refused: stamped more than ``future_window`` after our time."""
+        self.stale = 0
+        """Neighbours' messages refused: stamped more than ``max_age`` before our time."""
+
+    def _off_our_clock(self, t: float, now: float) -> bool:
+        """True (and counted) if stamp ``t`` is outside ``[now - max_age, now +
+        future_window]``."""
+        if t > now + self._ahead:
+            self.future += 1
+            return True
+        if t < now - self._behind:
+            self.stale += 1
+            return True
+        return False
 
     def on_broadcast(self, t: float, src: int, gamma: float) -> None:
         """Neighbour ``src``'s ``gamma`` [m] stamped ``t`` [s, common clock]; other sources
-        are ignored. Older than the held message by at most ``reorder_window``: dropped;
-        by more: taken as the neighbour's restart (module docstring)."""
+        are ignored. Off our own time by more than ``future_window`` / ``max_age``: refused;
+        older than the held message by at most ``reorder_window``: dropped; by more: taken
+        as the neighbour's restart (module docstring)."""
         if src not in self.neighbours:
+            return
+        if self._t_now is not None and self._off_our_clock(t, self._t_now):
             return
         held = self._heard.get(src)
         if held is not None and t < held[1]:
@@ -146,6 +200,10 @@ class Coordinator:
         neighbours now.
         """
         heard = self._heard
+        if self._t_now is None:  # what was heard before our first step, judged now
+            for src in [j for j, (_, t_j) in heard.items() if self._off_our_clock(t_j, t)]:
+                del heard[src]
+        self._t_now = t
         if heard:
             v_d = self.v_d
             acc = 0.0

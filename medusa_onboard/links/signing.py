@@ -122,7 +122,8 @@ def vehicle_key_path(key_dir: Path, sysid: int) -> Path:
 
 def rx_state_path(folder: Path, link: str) -> Path:
     """The replay-protection state of a link's :class:`FrameVerifier` in ``folder``
-    (``link``: ``"radio"``, ``"gcs"``)."""
+    (``link``: the vehicle's name and the link, ``"leader2.radio"``, ``"leader2.gcs"``:
+    the daemons of a SITL run share their log folder)."""
     return Path(folder) / f"{link}.rx-signing.json"
 
 

@@ -6,9 +6,11 @@
 on it and, once the world is listening, one daemon per vehicle
 (``configs/vehicles/{follower,leader2,leader3}.toml``, profile ``sim``, that same file for
 the plan, GCS telemetry to ``127.0.0.1:P``, ``--link-timeout`` longer than the world's and
-the watchdog's bounds: :func:`sitl.mission.daemon_link_timeout`). Lockstep by default (as
-fast as the processes answer); ``--realtime`` / ``--speed X`` pace the world by the wall
-clock.
+the watchdog's bounds: :func:`sitl.mission.daemon_link_timeout`, and ``--keys DIR/keys``:
+fresh signing keys written for each run by :func:`write_run_keys`, so the leaders' radio is
+signed end to end through the world's relay, which forwards the frames unchanged).
+Lockstep by default (as fast as the processes answer); ``--realtime`` / ``--speed X`` pace
+the world by the wall clock.
 
 The processes are watched by :class:`~sitl.multiprocess.supervisor.Supervisor`: the
 mission's ``kill``, ``stall`` and ``world_freeze`` faults are injected at their simulated
@@ -38,6 +40,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
 from sitl.mission import LoadedMission, daemon_link_timeout
@@ -59,6 +62,18 @@ EXIT_PROCESS = 4
 """Exit code of ``medusa-sitl run`` when a process failed (named on stderr); a signal
 gives 128 + its number (130 SIGINT, 143 SIGTERM)."""
 FAULTS_FILE = "faults.json"
+KEYS_DIR = "keys"
+"""The run folder's signing keys (``fleet.key``, ``vehicle-N.key``), fresh for each run."""
+
+
+def write_run_keys(folder: Path) -> Path:
+    """Fresh keys in ``folder`` (created, old keys replaced): ``fleet.key`` and
+    ``vehicle-N.key`` for every vehicle. Returns ``folder`` (the daemons' ``--keys``)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    write_key_file(fleet_key_path(folder), overwrite=True)
+    for sysid in VEHICLES:
+        write_key_file(vehicle_key_path(folder, sysid), overwrite=True)
+    return folder
 
 
 def check_port_base(port_base: int) -> None:
@@ -168,12 +183,13 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
 
 
 def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: Path,
-                link_timeout: float) -> list[str]:
+                link_timeout: float, keys: Path | None = None) -> list[str]:
     """The command of one vehicle's daemon in a run (the same at a restart)."""
-    return [sys.executable, "-m", "medusa_onboard.daemon", "--config", str(cfg),
+    argv = [sys.executable, "-m", "medusa_onboard.daemon", "--config", str(cfg),
             "--profile", "sim", "--mission", str(mission), "--port-base", str(port_base),
             "--gcs-port", str(gcs_port), "--log-dir", str(logs),
             "--link-timeout", f"{link_timeout:g}"]
+    return argv if keys is None else [*argv, "--keys", str(keys)]
 
 
 def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
@@ -194,8 +210,9 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     for stale in ("truth.csv", "world.json", FAULTS_FILE):
         (out / stale).unlink(missing_ok=True)
     link_timeout = daemon_link_timeout(lm.mission.sitl)
+    keys = write_run_keys(out / KEYS_DIR)
     specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
-                                                     link_timeout),
+                                                     link_timeout, keys),
                         logs / f"{cfg.stem}.stderr.log")
              for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)]
     world_argv = [sys.executable, "-m", "sitl.multiprocess.world_process", str(mission),
