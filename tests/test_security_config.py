@@ -90,3 +90,45 @@ def test_keys_flag_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     err = capsys.readouterr().err
     assert f"configuration error: {cfg}: --keys: " in err and "vehicle-2.key" in err
     assert not logs.exists()
+
+
+# ---------------------------------------------------------------- the daemon at start
+def _events(log: Path) -> list[dict]:
+    import json
+
+    return [json.loads(s) for s in log.read_text().splitlines()]
+
+
+def test_a_broken_radio_state_file_stops_the_daemon_at_start_naming_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], port_base: int, udp_port) -> None:
+    keys = tmp_path / "keys"
+    _keys(keys)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "leader2.radio.rx-signing.json").write_text("{torn")
+    cfg = write_config(tmp_path, "leader2")
+    code = cli.main(["--config", str(cfg), "--port-base", str(port_base), "--gcs-port",
+                     str(udp_port()), "--log-dir", str(logs), "--keys", str(keys)])
+    assert code == cli.EXIT_LINK_START
+    assert "leader2.radio.rx-signing.json: not a signing state file" in capsys.readouterr().err
+    ev = _events(logs / "leader2.log")
+    assert any(e.get("event") == "security" and e["radio_signed"] for e in ev)
+
+
+def test_an_unsigned_radio_is_a_warning_at_start(
+        tmp_path: Path, port_base: int, udp_port) -> None:
+    import socket
+
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))  # the GCS port is taken: the daemon stops after the radio
+    try:
+        cfg = write_config(tmp_path, "leader3", gcs={"local_port": busy.getsockname()[1]})
+        code = cli.main(["--config", str(cfg), "--port-base", str(port_base), "--gcs-port",
+                         str(udp_port()), "--log-dir", str(tmp_path / "logs")])
+    finally:
+        busy.close()
+    assert code == cli.EXIT_LINK_START
+    ev = _events(tmp_path / "logs" / "leader3.log")
+    (warn,) = [e for e in ev if e.get("event") == "security"]
+    assert warn["level"] == "warning" and warn["radio_signed"] is False
+    assert "unsigned" in warn["msg"]

@@ -130,6 +130,9 @@ def test_a_forged_far_future_frame_does_not_block_the_next_good_one() -> None:
 def test_pymavlink_own_check_is_blocked_by_that_forgery() -> None:
     """Why we verify ourselves: the same two frames through pymavlink's parser with the key
     set. If pymavlink is fixed, this test fails and the README's reason can be revisited."""
+    fresh = mavlink.MAVLink(None)
+    fresh.signing.secret_key = KEY
+    assert fresh.decode(bytearray(_sign(_unsigned(), KEY, _now_ts())))._signed  # control
     rx = mavlink.MAVLink(None)
     rx.signing.secret_key = KEY
     with pytest.raises(mavlink.MAVError):

@@ -101,8 +101,7 @@ class Links:
         if isinstance(self.vehicle, HardwareVehicle):
             await self._wait_vehicle_port(self.vehicle, stopping)
         await self._open_modem()
-        if self.radio is not None:
-            self._prepare_radio_signing(self.radio)
+        self._prepare_signing()
         for what, udp in (("surface radio", self.radio), ("GCS link", self.gcs)):
             if udp is None:
                 continue
@@ -116,23 +115,27 @@ class Links:
         if self.gcs is not None:
             asyncio.get_running_loop().add_reader(self.gcs.fileno(), self.gcs.poll)
 
-    def _prepare_radio_signing(self, radio: RadioLink) -> None:
-        """Warn when the radio is unsigned; create the signing state folder (LinkError)."""
-        if not radio.signed:
-            log.warning("surface radio unsigned: no fleet key ([security] fleet_key or "
-                        "--keys): any host on the radio network can steer coordination",
-                        extra={"event": "security", "radio_signed": False})
-            return
-        state = self.s.signing_state
-        if state is not None:
+    def _prepare_signing(self) -> None:
+        """Create the signing state folder when a key is configured (LinkError if it
+        cannot be); log whether the radio is signed (a warning when it is not)."""
+        s = self.s
+        state = s.signing_state
+        if state is not None and (s.fleet_key is not None or s.command_key is not None):
             try:
                 state.mkdir(parents=True, exist_ok=True)
             except OSError as e:
-                raise LinkError(f"surface radio: cannot create the signing state folder "
-                                f"{state}: {e}") from None
-        log.info("surface radio signed with %s", self.s.fleet_key_file,
-                 extra={"event": "security", "radio_signed": True,
-                        "fleet_key": str(self.s.fleet_key_file)})
+                raise LinkError(f"signing: cannot create the state folder {state}: "
+                                f"{e}") from None
+        if self.radio is None:
+            return
+        if not self.radio.signed:
+            log.warning("surface radio unsigned: no fleet key ([security] fleet_key or "
+                        "--keys): any host on the radio network can steer coordination",
+                        extra={"event": "security", "radio_signed": False})
+        else:
+            log.info("surface radio signed with %s", s.fleet_key_file,
+                     extra={"event": "security", "radio_signed": True,
+                            "fleet_key": str(s.fleet_key_file)})
 
     async def _open_modem(self) -> None:
         await self.modem.open()

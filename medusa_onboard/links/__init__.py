@@ -2,7 +2,8 @@
 
 ``modem/`` (acoustic modem drivers: the base abstraction, then simulated, serial, CAN),
 ``vehicle/`` (the vehicle interface: HIL lockstep for SITL, MAVLink to the low-level
-controller on hardware), ``radio`` (the leaders' surface radio), ``telemetry`` (the GCS
+controller on hardware), ``radio`` (the leaders' surface radio), ``signing`` (MAVLink 2
+signing: key files, our frame verifier, the signer's set-up), ``telemetry`` (the GCS
 link), ``datagram`` (the one non-blocking UDP endpoint they all use).
 
 Imports: ``roles.core_io`` (the data they carry), the pure floors, ``common`` and
