@@ -225,7 +225,7 @@ def test_peers_given_by_host_name_are_resolved_at_open() -> None:
         a.close()
         b.close()
     bad = RadioLink(2, ("127.0.0.1", 0), [("no-such-host.invalid", 1)])
-    with pytest.raises(OSError):
+    with pytest.raises(ValueError, match="peer no-such-host.invalid:1: cannot be resolved"):
         bad.open()
 
 

@@ -178,3 +178,40 @@ def test_forged_radio_frames_are_refused_and_coordination_goes_on(
     assert leader["radio_future"] == 0 and leader["radio_restarts"] == 0, leader
     gap = along_gap(out, 20.0)
     assert np.abs(gap).max() < 1.0, np.abs(gap).max()
+
+
+def stop_events(log: Path) -> list[dict]:
+    """Every stop event of a daemon's log, one per start (a restarted daemon appends)."""
+    return [e for e in map(json.loads, log.read_text().splitlines())
+            if e.get("event") == "stop"]
+
+
+def test_a_leader_killed_and_restarted_signs_on_past_its_last_timestamp(
+        mission_file: Callable[..., Path], tmp_path: Path) -> None:
+    """Leader 2's daemon SIGKILLed at 40 s and started again at 45 s (mission time): its
+    radio's timestamps go on past the ones leader 3 has seen (saved once a second, with the
+    margin), so leader 3 refuses none of its new frames; and the restarted leader 2 loads
+    what it had accepted from leader 3 and takes leader 3's next frames."""
+    m = mission_file(short_mission("signed_restart") + """
+[[faults]]
+kind = "kill"
+target = 2
+start = 40.0
+end = 45.0
+""", extends="paper_lawnmower_improved.toml", name="restart.toml")
+    out = tmp_path / "run"
+    p = run(m, out, free_port_base())
+    assert p.returncode in (0, 1), p.stdout + p.stderr  # the criteria decide
+    logs = out / "logs"
+    starts = [e for e in map(json.loads, (logs / "leader2.log").read_text().splitlines())
+              if e.get("event") == "start"]
+    assert len(starts) == 2  # SIGKILLed: the first run wrote no stop event
+    (second,) = stop_events(logs / "leader2.log")
+    r3 = stop_reports(logs / "leader3.log")["radio"]
+    assert r3["replay"] == 0 and r3["bad_signature"] == 0 and r3["unsigned"] == 0, r3
+    assert second["reports"]["radio"]["signed_ok"] > 10, second["reports"]["radio"]
+    assert second["reports"]["radio"]["replay"] == 0
+    after = coordination_frames(logs / "leader3.tlog", 2)
+    stamps = [int.from_bytes(f[-12:-6], "little") for f in after]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert np.abs(along_gap(out, 60.0)).max() < 1.0

@@ -120,8 +120,8 @@ class RadioLink:
     own). ``tap`` receives every valid frame sent or received from a peer. ``key``: the
     fleet key (None: unsigned), ``rx_state`` / ``tx_state``: the verifier's and the
     signer's state files (None: kept in memory only). Call :meth:`open` first; it raises
-    OSError if the socket cannot be bound or a peer's host not resolved, ValueError for a
-    broken state file.
+    OSError if the socket cannot be bound, ValueError for a peer's host that cannot be
+    resolved or a broken state file.
     """
 
     def __init__(
@@ -161,7 +161,8 @@ class RadioLink:
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
         """Resolve the peers, load the signing state, bind the socket (non-blocking).
-        Raises OSError (address in use, bad host), ValueError (broken state file)."""
+        Raises OSError (address in use, bad local host), ValueError (a peer that cannot be
+        resolved, a broken state file)."""
         self._peer_addrs = frozenset(a for h, p in self.peers for a in _resolve(h, p))
         if self.key is not None:
             self.verifier = FrameVerifier(self.key, self.rx_state)
@@ -262,6 +263,9 @@ class RadioLink:
 
 def _resolve(host: str, port: int) -> set[tuple[str, int]]:
     """The (IP address, port) pairs ``host:port`` names (IPv4 and IPv6), as ``recvfrom``
-    reports a sender. Raises OSError for a host that cannot be resolved."""
-    infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    reports a sender. Raises ValueError for a host that cannot be resolved."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    except OSError as e:
+        raise ValueError(f"peer {host}:{port}: cannot be resolved: {e}") from None
     return {(str(info[4][0]), int(info[4][1])) for info in infos}
