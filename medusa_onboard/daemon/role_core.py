@@ -69,10 +69,11 @@ def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None 
 
 
 def load_run(config: str | Path, profile: str, port_base: int | None = None,
-             mission: str | Path | None = None, gcs_port: int | None = None) -> RunSetup:
+             mission: str | Path | None = None, gcs_port: int | None = None,
+             keys: str | Path | None = None) -> RunSetup:
     """Settings, plan and core of a run (arguments as :func:`load_vehicle_config`'s).
-    Opens nothing; raises ConfigError."""
-    settings = load_vehicle_config(config, profile, port_base, mission, gcs_port)
+    Opens nothing but the key files; raises ConfigError."""
+    settings = load_vehicle_config(config, profile, port_base, mission, gcs_port, keys)
     plan = load_plan(settings.mission)
     core = build_core(settings, plan, mission_vehicle_model(settings.mission))
     return RunSetup(settings, plan, core)
@@ -87,7 +88,8 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
 def role_report(core: Core) -> dict[str, Any]:
     """The role's counters for the stop event: ``{"ranging": ...}`` (follower) or
     ``{"leader": ...}`` (pings answered, coordination broadcasts, neighbours' messages
-    dropped as reordered and taken as restarts, gamma [m], done)."""
+    dropped as reordered, taken as restarts, refused as stamped too far ahead of or behind
+    our own time, gamma [m], done)."""
     if isinstance(core, Follower):
         rs = core.ranging.stats
         return {"ranging": {"requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
@@ -99,6 +101,8 @@ def role_report(core: Core) -> dict[str, Any]:
                        "broadcasts": core.coordinator.broadcasts,
                        "radio_dropped": core.coordinator.dropped,
                        "radio_restarts": core.coordinator.restarts,
+                       "radio_future": core.coordinator.future,
+                       "radio_stale": core.coordinator.stale,
                        "gamma": core.gamma, "done": core.done}}
 
 
