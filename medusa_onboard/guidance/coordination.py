@@ -162,22 +162,23 @@ class Coordinator:
             return True
         return False
 
-    def on_broadcast(self, t: float, src: int, gamma: float) -> None:
+    def on_broadcast(self, t: float, src: int, gamma: float) -> bool:
         """Neighbour ``src``'s ``gamma`` [m] stamped ``t`` [s, common clock]; other sources
         are ignored. Off our own time by more than ``future_window`` / ``max_age``: refused;
         older than the held message by at most ``reorder_window``: dropped; by more: taken
-        as the neighbour's restart (module docstring)."""
+        as the neighbour's restart (module docstring). Returns whether it was taken."""
         if src not in self.neighbours:
-            return
+            return False
         if self._t_now is not None and self._off_our_clock(t, self._t_now):
-            return
+            return False
         held = self._heard.get(src)
         if held is not None and t < held[1]:
             if held[1] - t <= self._reorder:
                 self.dropped += 1
-                return
+                return False
             self.restarts += 1
         self._heard[src] = (gamma, t)
+        return True
 
     def predicted(self, t: float, src: int) -> float | None:
         """Prediction [m] of neighbour ``src``'s gamma at ``t`` [s, common clock] (``None`` if

@@ -190,10 +190,8 @@ class Leader:
         return crab_angle(c, self.path.heading(self.gamma_own), self.v_d)
 
     def on_radio(self, msg: RadioMessage) -> None:
-        self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma)
-        held = self._votes.get(msg.src)
-        if msg.src in self.coordinator.neighbours and (held is None or msg.t >= held[1]):
-            self._votes[msg.src] = (msg.pause_vote, msg.t)
+        if self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma):
+            self._votes[msg.src] = (msg.pause_vote, msg.t)  # the message the law holds
 
     def partner_vote(self, t_common: float | None) -> bool | None:
         """The other leaders' pause vote at ``t_common`` [s, common clock]: True when every
@@ -202,7 +200,7 @@ class Leader:
         if t_common is None:
             return None
         fresh = [v for v, ts in self._votes.values()
-                 if t_common - ts <= self.cfg.partner_vote_timeout]
+                 if abs(t_common - ts) <= self.cfg.partner_vote_timeout]
         return all(fresh) if fresh else None
 
     def _update_mode(self, t: float, has_fix: bool, t_common: float | None = None) -> LeaderMode:
