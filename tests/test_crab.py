@@ -200,8 +200,23 @@ def test_a_path_leader_s_reply_frame_holds_its_crab() -> None:
     follower = AcousticCodec(1, known_systems=(2,))
     (tx,) = leader.on_packet(30.2, 30.2, follower.encode(RangePing(src=1, target=2, seq=7)))
     (reply,) = follower.decode(tx.build(tx.t_send))
-    assert reply.crab == pytest.approx(crab_angle((0.0, 0.1), 0.0, leader.u_ref),
+    # the crab at the speed through the water that makes the planned 0.5 m/s over ground
+    assert reply.crab == pytest.approx(-math.asin(0.1 / math.hypot(0.5, 0.1)),
                                        abs=CRAB_STEP / 2)
+
+
+def test_a_paused_leader_sends_the_crab_of_the_formation_speed() -> None:
+    """Paused, the leader's own surge reference is 0, at which any current across would
+    be a crab of 90 deg: the reply carries the crab at the formation's planned speed."""
+    leader = Leader(LeaderCoreConfig(piggyback="path"), 2, Path([Line((0.0, 0.0), (200.0, 0.0))]),
+                    lateral=-5.0, v_d=0.5, neighbours=(3,))
+    for k in range(302):
+        leader.on_sensors(NavSample(t=0.1 * k, heading=0.0, yaw_rate=0.0, surge=0.5,
+                                    x=20.0 + 0.05 * k, y=-5.0 + 0.01 * k))
+        leader.tick(0.1 * k)
+    moving = leader.crab()
+    leader.u_ref = 0.0  # what a paused leader's tick leaves
+    assert leader.crab() == moving == pytest.approx(-math.asin(0.1 / math.hypot(0.5, 0.1)))
 
 
 def test_a_leader_on_a_turn_holds_its_current_estimate() -> None:

@@ -180,14 +180,16 @@ class Leader:
     def crab(self) -> float:
         """The crab angle [rad, + = clockwise] a range reply carries now: with ``piggyback =
         "path"``, the heading minus its path's tangent at its along-path point that holds
-        the path at the planned formation speed in the estimated current (the follower's
-        speed: not the leader's own surge reference, which is 0 while it pauses and would
-        make any current across a crab of 90 deg); 0 with ``"heading"`` (the compass
-        heading has it already) or before an estimate."""
+        the path in the estimated current at the speed through the water that makes the
+        planned formation speed over ground (the follower's speed: not the leader's own
+        surge reference, which is 0 while it pauses and would make any current across a
+        crab of 90 deg); 0 with ``"heading"`` (the compass heading has it already) or
+        before an estimate."""
         c = self.current.current
         if self.cfg.piggyback != "path" or self.gamma_own is None or c is None:
             return 0.0
-        return crab_angle(c, self.path.heading(self.gamma_own), self.v_d)
+        chi = self.path.heading(self.gamma_own)
+        return crab_angle(c, chi, surge_for(c, chi, self.v_d))
 
     def on_radio(self, msg: RadioMessage) -> None:
         if self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma):
