@@ -4,12 +4,14 @@ Usage::
 
     python -m medusa_onboard.dialect.install            # copy into the installed pymavlink
     python -m medusa_onboard.dialect.install --check    # exit 1 if missing or different
+    medusa-monitor install-dialect [--check]            # the same
 
 ``mavutil.set_dialect(name)`` (used by ``mavlogdump.py --dialect NAME``, MAVProxy, ...)
-imports ``pymavlink.dialects.v20.NAME`` (with MAVLINK20 set, which mavlogdump does by
-default). This copies the committed ``medusa.py`` (mavgen output, wire protocol 2.0) and
-its source ``medusa.xml`` into that package directory of the pymavlink this interpreter
-imports, so that afterwards::
+imports ``pymavlink.dialects.v20.NAME`` with MAVLINK20 set (which mavlogdump does by
+default) and ``pymavlink.dialects.v10.NAME`` without it (MAVProxy's default). This copies
+the committed ``medusa.py`` (mavgen output, wire protocol 2.0, which also decodes MAVLink 1
+frames) and its source ``medusa.xml`` into both package directories of the pymavlink this
+interpreter imports, so that afterwards::
 
     mavlogdump.py --dialect medusa logs/follower.tlog
 
@@ -33,6 +35,13 @@ def target_dir() -> Path:
     import pymavlink.dialects.v20 as v20
 
     return Path(v20.__file__).resolve().parent
+
+
+def target_dirs() -> list[Path]:
+    """``pymavlink/dialects/v10`` and ``v20``: where MAVLink 1 and MAVLink 2 readers look."""
+    import pymavlink.dialects.v10 as v10
+
+    return [Path(v10.__file__).resolve().parent, target_dir()]
 
 
 def installed_path(directory: Path | None = None) -> Path:
@@ -65,19 +74,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if the installed dialect is missing or differs")
     args = parser.parse_args(argv)
+    dirs = target_dirs()
     if args.check:
-        if is_installed():
-            print(f"{installed_path()} is up to date")
-            return 0
-        print(f"{installed_path()} is missing or stale; run python -m "
-              "medusa_onboard.dialect.install", file=sys.stderr)
-        return 1
-    try:
-        dst = install()
-    except OSError as e:
-        print(f"cannot install the medusa dialect into {target_dir()}: {e}", file=sys.stderr)
-        return 1
-    print(f"installed {dst}")
+        stale = [installed_path(d) for d in dirs if not is_installed(d)]
+        for d in dirs:
+            if is_installed(d):
+                print(f"{installed_path(d)} is up to date")
+        for p in stale:
+            print(f"{p} is missing or stale; run python -m medusa_onboard.dialect.install",
+                  file=sys.stderr)
+        return 1 if stale else 0
+    for d in dirs:
+        try:
+            dst = install(d)
+        except OSError as e:
+            print(f"cannot install the medusa dialect into {d}: {e}", file=sys.stderr)
+            return 1
+        print(f"installed {dst}")
     return 0
 
 

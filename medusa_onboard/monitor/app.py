@@ -1,0 +1,299 @@
+"""The ``medusa-monitor`` dashboard (textual): vehicles, formation and alerts, log, commands.
+
+Layout, top to bottom: a status line (source, .tlog, command target, keys), a table with a
+row per vehicle (id, type, mode, armed, north / east of the mission origin [m], lat / lon,
+heading [deg], speed [m/s], link: messages/s and the acoustic drop rate, last heard [s
+ago]), the formation panel (eps, delta, range success rate, position sigma, the follower's
+mode as the leaders relay it, its position reconstructed on the leaders' fixes, the
+alerts), the log (STATUSTEXT, COMMAND_ACK and the commands sent).
+
+Keys: the commands of :data:`~medusa_onboard.monitor.commands.COMMANDS` (h hold, c resume,
+x abort, s start, m arm, n disarm, d set d) act on the vehicle selected in the table (arrow
+keys), or on every vehicle after ``t`` (toggle); each asks for a confirmation (y / n; set d
+asks for d first). ``q`` quits. Messages are read every :data:`POLL_PERIOD` s and the view
+redrawn every :data:`VIEW_PERIOD` s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Protocol
+
+from rich.text import Text
+from textual.app import App, ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.screen import ModalScreen
+from textual.widgets import DataTable, Footer, Input, Label, RichLog, Static
+
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.monitor.commands import COMMANDS, CommandSigner, CommandUnavailable
+from medusa_onboard.monitor.fleet import FleetModel, Formation, VehicleState
+
+POLL_PERIOD = 0.05  # s between reads of the source
+VIEW_PERIOD = 0.25  # s between redraws
+
+COLUMNS = {"id": 3, "type": 8, "mode": 12, "armed": 5, "north [m]": 9, "east [m]": 9,
+           "lat": 10, "lon": 10, "hdg [deg]": 9, "speed [m/s]": 11, "link": 16,
+           "heard [s]": 9}
+"""The vehicle table's columns and their widths [characters]."""
+
+
+class Source(Protocol):
+    """What the dashboard reads (:mod:`medusa_onboard.monitor.sources`)."""
+
+    replay: bool
+    description: str
+
+    def poll(self) -> list: ...
+    def now(self) -> float: ...
+    def send(self, frame: bytes) -> bool: ...
+    def flush(self) -> None: ...
+    def close(self) -> None: ...
+
+
+def _num(v: float | None, fmt: str) -> str:
+    return "-" if v is None or not math.isfinite(v) else format(v, fmt)
+
+
+def vehicle_row(v: VehicleState, now: float, window: float) -> tuple[str, ...]:
+    """The table cells of one vehicle at ``now``."""
+    link = f"{v.rate(now, window):.1f}/s"
+    if v.drop_rate is not None:
+        link += f" drop {100 * v.drop_rate:.0f}%"
+    hdg = None if v.heading is None else math.degrees(v.heading) % 360.0
+    return (str(v.sysid), v.role, v.mode, "yes" if v.armed else "no", _num(v.x, ".1f"),
+            _num(v.y, ".1f"), _num(v.lat, ".6f"), _num(v.lon, ".6f"), _num(hdg, ".0f"),
+            _num(v.speed, ".2f"), link, _num(now - v.last_heard, ".1f"))
+
+
+def formation_text(f: Formation, alerts: list, model: FleetModel) -> Text:
+    """The formation panel's text."""
+    t = Text()
+    rs = "-" if f.range_success is None else (
+        f"{100 * f.range_success:.0f}% ({f.ranges_ok} ok, {f.ranges_timeout} timed out)")
+    t.append(f"eps {_num(f.eps, '+.2f')} m   delta {_num(f.delta, '+.2f')} m   "
+             f"ranges {rs}   pos_sd {_num(f.pos_sd, '.2f')} m\n")
+    rec = "-" if f.reconstructed is None else (
+        f"N {f.reconstructed[0]:.1f} E {f.reconstructed[1]:.1f} m")
+    t.append(f"follower on the leaders' fixes: {rec}   "
+             f"follower mode relayed by the leaders: {f.relayed_mode or '-'}\n")
+    if alerts:
+        for a in alerts:
+            t.append(f"ALERT {a.text}\n", style="bold red")
+    else:
+        t.append("no alert", style="green")
+    return t
+
+
+class ConfirmScreen(ModalScreen[bool]):
+    """Asks y / n for ``question``."""
+
+    BINDINGS = [Binding("y", "answer(True)", "yes"), Binding("n", "answer(False)", "no"),
+                Binding("escape", "answer(False)", "no")]
+
+    def __init__(self, question: str) -> None:
+        super().__init__()
+        self.question = question
+
+    def compose(self) -> ComposeResult:
+        yield Vertical(Label(self.question), Label("[y] yes   [n] no"), id="dialog")
+
+    def action_answer(self, yes: bool) -> None:
+        self.dismiss(yes)
+
+
+class ValueScreen(ModalScreen[float | None]):
+    """Asks for a number > 0 (Enter: done, Escape: cancel)."""
+
+    BINDINGS = [Binding("escape", "cancel", "cancel")]
+
+    def __init__(self, question: str) -> None:
+        super().__init__()
+        self.question = question
+
+    def compose(self) -> ComposeResult:
+        yield Vertical(Label(self.question), Input(placeholder="value, then Enter", id="value"),
+                       id="dialog")
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        try:
+            v = float(event.value)
+        except ValueError:
+            v = math.nan
+        if math.isfinite(v) and v > 0:
+            self.dismiss(v)
+        else:
+            self.notify(f"not a number > 0: {event.value!r}", severity="error")
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
+
+
+class MonitorApp(App):
+    """The dashboard on ``source`` (live or replay); ``signer`` signs the commands (None:
+    commands unavailable, e.g. in a replay)."""
+
+    TITLE = "medusa-monitor"
+    CSS = """
+    #status { height: 1; background: $boost; }
+    #vehicles { height: auto; max-height: 8; }
+    #formation { height: auto; border: round $primary; padding: 0 1; }
+    #log { border: round $secondary; }
+    #dialog { width: 70; height: auto; border: thick $warning; padding: 1 2;
+              background: $surface; }
+    ConfirmScreen, ValueScreen { align: center middle; }
+    """
+    BINDINGS = [
+        *(Binding(c.key, f"command('{c.action}')", c.label.lower()) for c in COMMANDS.values()),
+        Binding("t", "toggle_target", "target"),
+        Binding("q", "quit", "quit"),
+    ]
+
+    def __init__(self, source: Source, model: FleetModel | None = None,
+                 signer: CommandSigner | None = None, tlog: Path | None = None) -> None:
+        super().__init__()
+        self.source = source
+        self.model = model or FleetModel()
+        self.signer = signer
+        self.tlog = tlog
+        self.target_all = False
+        self._log_seen = 0
+        self._rows: set[int] = set()
+        self.cpu0 = time.process_time()
+
+    # ------------------------------------------------------------------ layout
+    def compose(self) -> ComposeResult:
+        yield Static(id="status")
+        yield DataTable(id="vehicles", cursor_type="row", zebra_stripes=True)
+        yield Static(id="formation")
+        yield RichLog(id="log", max_lines=1000, wrap=False, markup=False)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        table = self.query_one("#vehicles", DataTable)
+        for c, width in COLUMNS.items():
+            table.add_column(c, key=c, width=width)
+        self.set_interval(POLL_PERIOD, self.poll_source)
+        self.set_interval(VIEW_PERIOD, self.refresh_view)
+        self.refresh_view()
+
+    def on_unmount(self) -> None:
+        self.source.close()
+
+    # ------------------------------------------------------------------ data
+    def poll_source(self) -> None:
+        model = self.model
+        for t, msg in self.source.poll():
+            model.update(msg, t)
+
+    def refresh_view(self) -> None:
+        model = self.model
+        now = self.source.now()
+        table = self.query_one("#vehicles", DataTable)
+        window = model.thresholds.rate_window
+        for sysid in sorted(model.vehicles):
+            cells = vehicle_row(model.vehicles[sysid], now, window)
+            if sysid not in self._rows:
+                table.add_row(*cells, key=str(sysid))
+                self._rows.add(sysid)
+                table.sort("id", key=int)
+            else:
+                for col, val in zip(COLUMNS, cells, strict=True):
+                    table.update_cell(str(sysid), col, val)
+        self.query_one("#formation", Static).update(
+            formation_text(model.formation(), model.alerts(now), model))
+        self._write_log()
+        self.query_one("#status", Static).update(self.status_line())
+
+    def _write_log(self) -> None:
+        log = self.query_one("#log", RichLog)
+        entries = self.model.log
+        new = self.model.log_count - self._log_seen
+        self._log_seen = self.model.log_count
+        for e in list(entries)[-new:] if new > 0 else ():
+            warn = e.severity <= mavlink.MAV_SEVERITY_WARNING
+            stamp = time.strftime("%H:%M:%S", time.gmtime(e.t))
+            log.write(Text(f"{stamp} [{e.sysid}] {e.kind:6} {e.text}",
+                           style="yellow" if warn else ""))
+
+    def status_line(self) -> str:
+        src = self.source.description
+        rec = f"tlog {self.tlog}" if self.tlog is not None else "no tlog"
+        target = "ALL vehicles" if self.target_all else (
+            f"vehicle {self.selected()}" if self.selected() is not None else "no vehicle")
+        if self.source.replay:
+            cmds = "commands unavailable (replay)"
+        elif self.signer is None or self.signer.key_dir is None:
+            cmds = "commands unavailable (no --keys)"
+        else:
+            cmds = f"commands signed ({self.signer.key_dir})"
+        return f" {src} | {rec} | target: {target} | {cmds}"
+
+    # ------------------------------------------------------------------ commands
+    def selected(self) -> int | None:
+        table = self.query_one("#vehicles", DataTable)
+        if table.row_count == 0:
+            return None
+        key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key
+        return int(key.value) if key.value is not None else None
+
+    def targets(self) -> list[int]:
+        if self.target_all:
+            return sorted(self.model.vehicles)
+        sel = self.selected()
+        return [sel] if sel is not None else []
+
+    def action_toggle_target(self) -> None:
+        self.target_all = not self.target_all
+        self.query_one("#status", Static).update(self.status_line())
+
+    def action_command(self, action: str) -> None:
+        cmd = COMMANDS[action]
+        targets = self.targets()
+        if self.source.replay or self.signer is None:
+            self.notify(f"{cmd.label}: commands unavailable "
+                        f"({'replay' if self.source.replay else 'no --keys DIR'})",
+                        severity="error")
+            return
+        if not targets:
+            self.notify(f"{cmd.label}: no vehicle selected", severity="error")
+            return
+        blocked = [(s, why) for s in targets if (why := self.signer.unavailable(s))]
+        if blocked:
+            self.notify("; ".join(f"vehicle {s}: {why}" for s, why in blocked),
+                        severity="error")
+            return
+        who = ", ".join(str(s) for s in targets)
+        if cmd.param1 is None:
+            self.push_screen(ValueScreen(f"{cmd.label} for vehicle(s) {who}: d [m]?"),
+                             lambda v: self._confirm(action, targets, v))
+        else:
+            self._confirm(action, targets, None)
+
+    def _confirm(self, action: str, targets: list[int], value: float | None) -> None:
+        cmd = COMMANDS[action]
+        if cmd.param1 is None and value is None:
+            return  # set d cancelled
+        what = cmd.label + (f" = {value:g} m" if value is not None else "")
+        who = ", ".join(str(s) for s in targets)
+        self.push_screen(ConfirmScreen(f"Send {what} to vehicle(s) {who}?"),
+                         lambda yes: self._send(action, targets, value) if yes else None)
+
+    def _send(self, action: str, targets: list[int], value: float | None) -> None:
+        cmd = COMMANDS[action]
+        log = self.query_one("#log", RichLog)
+        for sysid in targets:
+            try:
+                frame = self.signer.encode(sysid, action, value)
+            except CommandUnavailable as e:
+                self.notify(str(e), severity="error")
+                continue
+            sent = self.source.send(frame)
+            stamp = time.strftime("%H:%M:%S", time.gmtime(self.source.now()))
+            log.write(Text(f"{stamp} [{sysid}] sent   {cmd.label}"
+                           + (f" {value:g}" if value is not None else "")
+                           + ("" if sent else " (send failed)"),
+                           style="cyan" if sent else "red"))

@@ -1,0 +1,214 @@
+"""``medusa-monitor``: the ground station.
+
+    medusa-monitor [CONNECTION] [--keys DIR] [--tlog FILE | --no-tlog] [--stale-after S]
+    medusa-monitor replay FILE.tlog [--speed X]
+    medusa-monitor plot FILE.tlog --out DIR
+    medusa-monitor install-dialect [--check]
+    medusa-monitor keygen --out DIR [--sysids 1,2,3] [--overwrite]
+
+CONNECTION is a pymavlink connection string (default ``udpin:0.0.0.0:14550``, where the
+vehicles send their telemetry). ``--keys DIR`` holds the vehicles' command keys
+(``vehicle-N.key``, written by ``keygen``); without it commands are unavailable. The live
+dashboard records every frame received to ``--tlog`` (default
+``medusa-monitor-YYYYmmdd-HHMMSS.tlog`` in the current folder). ``replay`` and the live
+dashboard also take ``--screenshot FILE.svg --after S``: save the view after S s and quit
+(for the README and the tests).
+
+Exit codes: 0 done, 1 a connection or file that cannot be opened or read, 2 a bad flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
+SUBCOMMANDS = ("replay", "plot", "install-dialect", "keygen")
+EXIT_OK, EXIT_IO, EXIT_FLAG = 0, 1, 2
+
+
+def _positive(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return x
+
+
+def _sysids(text: str) -> list[int]:
+    try:
+        ids = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        ids = []
+    if not ids or any(not 1 <= i <= 254 for i in ids):
+        raise argparse.ArgumentTypeError(
+            f"must be system ids 1..254 separated by commas, got {text!r}")
+    return ids
+
+
+def _screenshot_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--screenshot", type=Path, default=None, metavar="FILE.svg",
+                   help="save an SVG screenshot of the view after --after s, then quit")
+    p.add_argument("--after", type=_positive, default=5.0, metavar="S",
+                   help="seconds before the screenshot (default 5)")
+
+
+def live_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="medusa-monitor", description="MEDUSA ground station: dashboard and commands "
+        f"(subcommands: {', '.join(SUBCOMMANDS)}; medusa-monitor SUBCOMMAND --help)")
+    p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION,
+                   help=f"pymavlink connection string (default {DEFAULT_CONNECTION})")
+    p.add_argument("--keys", type=Path, default=None, metavar="DIR",
+                   help="folder of the vehicles' command keys (vehicle-N.key)")
+    rec = p.add_mutually_exclusive_group()
+    rec.add_argument("--tlog", type=Path, default=None, metavar="FILE",
+                     help="record every frame received here (default: a timestamped "
+                          "file in the current folder)")
+    rec.add_argument("--no-tlog", action="store_true", help="record nothing")
+    p.add_argument("--stale-after", type=_positive, default=5.0, metavar="S",
+                   help="alert when a vehicle is not heard for S s (default 5)")
+    _screenshot_flags(p)
+    return p
+
+
+def sub_parser(name: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"medusa-monitor {name}")
+    if name == "replay":
+        p.description = "play a recorded .tlog into the dashboard"
+        p.add_argument("tlog", type=Path)
+        p.add_argument("--speed", type=_positive, default=1.0,
+                       help="times the recorded pace (default 1)")
+        p.add_argument("--stale-after", type=_positive, default=5.0, metavar="S")
+        _screenshot_flags(p)
+    elif name == "plot":
+        p.description = "the paper's figures from a .tlog"
+        p.add_argument("tlog", type=Path)
+        p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    elif name == "install-dialect":
+        p.description = "install the medusa dialect where pymavlink's tools look (v1 and v2)"
+        p.add_argument("--check", action="store_true",
+                       help="exit 1 if it is missing or differs")
+    elif name == "keygen":
+        p.description = "write fresh signing keys: DIR/fleet.key and DIR/vehicle-N.key"
+        p.add_argument("--out", type=Path, required=True, metavar="DIR")
+        p.add_argument("--sysids", type=_sysids, default=[1, 2, 3],
+                       help="vehicles to make a key for (default 1,2,3)")
+        p.add_argument("--overwrite", action="store_true",
+                       help="replace existing key files (the vehicles need the new ones)")
+    return p
+
+
+def _run_app(app, screenshot: Path | None, after: float) -> None:
+    if screenshot is not None:
+        def shoot() -> None:
+            app.refresh_view()
+            app.save_screenshot(filename=screenshot.name,
+                                path=str(screenshot.parent.resolve()))
+            app.exit()
+
+        app.call_later(lambda: app.set_timer(after, shoot))
+    app.run()
+
+
+def _live(args: argparse.Namespace) -> int:
+    from medusa_onboard.monitor.app import MonitorApp
+    from medusa_onboard.monitor.commands import CommandSigner
+    from medusa_onboard.monitor.fleet import FleetModel, Thresholds
+    from medusa_onboard.monitor.sources import LiveSource
+
+    if args.keys is not None and not args.keys.is_dir():
+        print(f"medusa-monitor: --keys {args.keys}: not a folder", file=sys.stderr)
+        return EXIT_FLAG
+    tlog = None if args.no_tlog else (
+        args.tlog or Path(time.strftime("medusa-monitor-%Y%m%d-%H%M%S.tlog")))
+    try:
+        source = LiveSource(args.connection, tlog)
+    except (OSError, ValueError) as e:
+        print(f"medusa-monitor: cannot open {args.connection} (or --tlog {tlog}): {e}",
+              file=sys.stderr)
+        return EXIT_IO
+    model = FleetModel(Thresholds(stale_after=args.stale_after))
+    app = MonitorApp(source, model, CommandSigner(args.keys), tlog)
+    try:
+        _run_app(app, args.screenshot, args.after)
+    finally:
+        source.close()
+    if tlog is not None:
+        print(f"medusa-monitor: {source.frames_in} frames recorded to {tlog}")
+    return EXIT_OK
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from medusa_onboard.monitor.app import MonitorApp
+    from medusa_onboard.monitor.fleet import FleetModel, Thresholds
+    from medusa_onboard.monitor.sources import ReplaySource
+
+    try:
+        source = ReplaySource(args.tlog, args.speed)
+    except (OSError, ValueError) as e:
+        print(f"medusa-monitor replay: {e}", file=sys.stderr)
+        return EXIT_IO
+    app = MonitorApp(source, FleetModel(Thresholds(stale_after=args.stale_after)))
+    _run_app(app, args.screenshot, args.after)
+    return EXIT_OK
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from medusa_onboard.monitor.plot import write_figures
+
+    try:
+        files = write_figures(args.tlog, args.out)
+    except (OSError, ValueError) as e:
+        print(f"medusa-monitor plot: {e}", file=sys.stderr)
+        return EXIT_IO
+    for f in files:
+        print(f)
+    return EXIT_OK
+
+
+def _keygen(args: argparse.Namespace) -> int:
+    from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
+
+    out: Path = args.out
+    paths = [fleet_key_path(out)] + [vehicle_key_path(out, i) for i in args.sysids]
+    existing = [p for p in paths if p.exists()]
+    if existing and not args.overwrite:
+        print(f"medusa-monitor keygen: {', '.join(map(str, existing))} exist(s); "
+              "--overwrite to replace (the vehicles then need the new keys)", file=sys.stderr)
+        return EXIT_FLAG
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        out.chmod(0o700)
+        for p in paths:
+            write_key_file(p, overwrite=args.overwrite)
+            print(p)
+    except OSError as e:
+        print(f"medusa-monitor keygen: {e}", file=sys.stderr)
+        return EXIT_IO
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] in SUBCOMMANDS:
+            name = argv.pop(0)
+            args = sub_parser(name).parse_args(argv)
+            if name == "install-dialect":
+                from medusa_onboard.dialect import install
+
+                return install.main(["--check"] if args.check else [])
+            return {"replay": _replay, "plot": _plot, "keygen": _keygen}[name](args)
+        return _live(live_parser().parse_args(argv))
+    except SystemExit as e:  # argparse: --help (0) or a bad flag (2)
+        return int(e.code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""The ground station's picture of the fleet, built from MAVLink messages alone (no I/O).
+
+:meth:`FleetModel.update` takes one decoded message and the time it was received [s, any
+clock: the wall clock live, the log's stamps in a replay] and keeps, per vehicle (a system
+id whose component 1 sent a HEARTBEAT that is not a ground station's):
+
+- type and role (MAV_TYPE_SUBMARINE: the follower; MAV_TYPE_SURFACE_BOAT: a leader), mode
+  (HEARTBEAT custom_mode named from the dialect's MEDUSA_FOLLOWER_MODE / MEDUSA_LEADER_MODE,
+  so a mode the dialect gains is named without changing this file), armed, system status;
+- position (GLOBAL_POSITION_INT, as lat/lon and local NED metres around the mission origin
+  by :mod:`medusa_onboard.common.geo`), heading [rad, NED, clockwise from north] (the latest
+  of ATTITUDE.yaw, GLOBAL_POSITION_INT.hdg, VFR_HUD.heading), speed over ground [m/s]
+  (VFR_HUD.groundspeed, else GLOBAL_POSITION_INT's vx, vy);
+- link quality: SYS_STATUS.drop_rate_comm (the acoustic link's failure rate, 0.01 % units)
+  and the rate of messages received over the last :attr:`Thresholds.rate_window` s;
+- every NAMED_VALUE_FLOAT's latest value, MISSION_CURRENT's seq, last heard.
+
+:meth:`FleetModel.formation` derives the formation panel (Contract 3 of issue 10): the
+follower's eps_hat, delta_hat [m], range success rate rng_ok / (rng_ok + rng_tout), pos_sd
+[m], its mode as the leaders relay it (``f_mode``), and its position reconstructed on the
+leaders' GNSS fixes: the midpoint of the two leaders' latest positions + R(psi_f_hat)
+(q_x, q_y), with q in the formation frame (x along psi_f_hat, y to starboard).
+:meth:`FleetModel.alerts` lists what needs the operator's eye at a given time: a vehicle
+not heard for :attr:`Thresholds.stale_after` s, no new range for
+:attr:`Thresholds.ranges_stale_after` s, a vehicle in mode ``lost`` or ``abort``.
+STATUSTEXT and COMMAND_ACK go to :attr:`FleetModel.log`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from medusa_onboard.common.geo import LocalFrame
+from medusa_onboard.dialect import medusa as mavlink
+
+FOLLOWER, LEADER = "follower", "leader"
+ALERT_MODES = frozenset({"lost", "abort"})
+"""Modes that raise an alert (either role)."""
+UNKNOWN_DROP = 0xFFFF
+"""SYS_STATUS.drop_rate_comm when not known (above 10000 = 100 % is not a rate)."""
+
+
+def mode_names(enum: str) -> dict[int, str]:
+    """{code: short lower-case name} of a dialect enum (``MEDUSA_FOLLOWER_MODE_IN_FORMATION``
+    -> ``in_formation``), without the generated ``ENUM_END``."""
+    prefix = enum + "_"
+    return {code: e.name.removeprefix(prefix).lower()
+            for code, e in mavlink.enums[enum].items() if not e.name.endswith("_ENUM_END")}
+
+
+FOLLOWER_MODES = mode_names("MEDUSA_FOLLOWER_MODE")
+LEADER_MODES = mode_names("MEDUSA_LEADER_MODE")
+
+
+def mode_name(role: str, code: int | None) -> str:
+    """The mode's name for a vehicle of ``role`` (``mode N`` when the dialect has none)."""
+    if code is None:
+        return "-"
+    names = FOLLOWER_MODES if role == FOLLOWER else LEADER_MODES
+    return names.get(code, f"mode {code}")
+
+
+def enum_name(enum: str, value: int, prefix: str = "") -> str:
+    """Name of ``value`` in a dialect enum without ``prefix`` (the number if unknown)."""
+    entry = mavlink.enums.get(enum, {}).get(value)
+    return entry.name.removeprefix(prefix) if entry is not None else str(value)
+
+
+def text_field(v: bytes | str) -> str:
+    """A MAVLink char[] field as text, up to its first NUL."""
+    s = v.decode("utf-8", errors="replace") if isinstance(v, bytes | bytearray) else str(v)
+    return s.split("\x00", 1)[0]
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """When the monitor raises an alert, and how it measures message rates [s]."""
+
+    stale_after: float = 5.0  # a vehicle not heard for this long
+    ranges_stale_after: float = 30.0  # the follower's rng_ok not growing for this long
+    rate_window: float = 5.0  # message rate measured over this window
+
+
+@dataclass
+class VehicleState:
+    """What the ground station knows of one vehicle (see the module docstring)."""
+
+    sysid: int
+    mav_type: int
+    first_heard: float
+    last_heard: float
+    custom_mode: int | None = None
+    armed: bool = False
+    system_status: int = 0
+    lat: float | None = None  # [deg]
+    lon: float | None = None  # [deg]
+    x: float | None = None  # [m, north of the origin]
+    y: float | None = None  # [m, east of the origin]
+    heading: float | None = None  # [rad, NED, clockwise from north]
+    speed: float | None = None  # over ground [m/s]
+    speed_from_hud: bool = False  # VFR_HUD heard: its groundspeed is the speed
+    drop_rate: float | None = None  # acoustic failure rate [0..1] (SYS_STATUS)
+    mission_seq: int | None = None
+    values: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT, latest
+    messages: int = 0
+    _stamps: deque[float] = field(default_factory=deque, repr=False)
+
+    @property
+    def role(self) -> str:
+        return FOLLOWER if self.mav_type == mavlink.MAV_TYPE_SUBMARINE else LEADER
+
+    @property
+    def mode(self) -> str:
+        return mode_name(self.role, self.custom_mode)
+
+    def rate(self, now: float, window: float) -> float:
+        """Messages received per second over the last ``window`` s before ``now`` (over the
+        time since first heard while that is shorter)."""
+        st = self._stamps
+        while st and st[0] < now - window:
+            st.popleft()
+        span = min(window, max(now - self.first_heard, 1.0))
+        return len(st) / span
+
+
+@dataclass(frozen=True)
+class LogEntry:
+    """One line of the log panel: a STATUSTEXT or a COMMAND_ACK (``kind``)."""
+
+    t: float
+    sysid: int
+    kind: str  # "status" | "ack"
+    severity: int  # MAV_SEVERITY (acks: INFO when accepted, WARNING otherwise)
+    text: str
+
+
+@dataclass(frozen=True)
+class Ack:
+    """A COMMAND_ACK received: ``command`` (MAV_CMD id) answered ``result`` (MAV_RESULT)."""
+
+    t: float
+    sysid: int
+    command: int
+    result: int
+
+    @property
+    def result_name(self) -> str:
+        return enum_name("MAV_RESULT", self.result, "MAV_RESULT_")
+
+
+@dataclass(frozen=True)
+class Formation:
+    """The formation panel (see the module docstring); None where not known."""
+
+    follower: int | None
+    leaders: tuple[int, ...]
+    eps: float | None  # eps_hat [m]
+    delta: float | None  # delta_hat [m]
+    range_success: float | None  # rng_ok / (rng_ok + rng_tout) [0..1]
+    ranges_ok: int | None
+    ranges_timeout: int | None
+    pos_sd: float | None  # [m]
+    relayed_mode: str | None  # the follower's mode as the leaders last heard it
+    reconstructed: tuple[float, float] | None  # follower (x north, y east) [m]
+
+
+@dataclass(frozen=True)
+class Alert:
+    sysid: int | None
+    kind: str  # "stale" | "ranges" | "mode"
+    text: str
+
+
+class FleetModel:
+    """Vehicles, formation, alerts and log from MAVLink messages (see the module docstring).
+
+    ``frame``: the local frame of positions (default: the mission origin of
+    :class:`~medusa_onboard.common.geo.GeoOrigin`). ``log_size``: lines kept.
+    """
+
+    def __init__(self, thresholds: Thresholds | None = None, frame: LocalFrame | None = None,
+                 log_size: int = 500) -> None:
+        self.thresholds = thresholds or Thresholds()
+        self.frame = frame or LocalFrame()
+        self.vehicles: dict[int, VehicleState] = {}
+        self.log: deque[LogEntry] = deque(maxlen=log_size)
+        self.log_count = 0  # entries ever appended to the log (the view's cursor)
+        self.acks: deque[Ack] = deque(maxlen=log_size)
+        self.ground_stations: set[int] = set()
+        self.messages = 0  # every message given to update
+        self.ignored = 0  # from ground stations, or before the sender's first HEARTBEAT
+        self.now = -math.inf  # latest receive time seen
+        self._ranges_grew: float | None = None  # receive time rng_ok last grew (or appeared)
+        self._rng_ok: float | None = None
+
+    # ------------------------------------------------------------------ input
+    def update(self, msg: mavlink.MAVLink_message, t: float) -> VehicleState | None:
+        """Take one message received at ``t`` [s]; returns the sender's state, or None when
+        the message is not a vehicle's (a ground station's, or before its HEARTBEAT)."""
+        self.messages += 1
+        self.now = max(self.now, t)
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS:
+            self.ground_stations.add(sysid)
+        v = self.vehicles.get(sysid)
+        if v is None:
+            if (mtype != "HEARTBEAT" or compid != 1 or sysid == 0
+                    or sysid in self.ground_stations):
+                self.ignored += 1
+                return None
+            v = self.vehicles[sysid] = VehicleState(sysid, msg.type, t, t)
+        v.last_heard = max(v.last_heard, t)
+        v.messages += 1
+        v._stamps.append(t)
+        handler = _HANDLERS.get(mtype)
+        if handler is not None:
+            handler(self, v, msg, t)
+        return v
+
+    def _heartbeat(self, v: VehicleState, m, t: float) -> None:
+        if m.get_srcComponent() != 1:
+            return
+        v.mav_type = m.type
+        v.system_status = m.system_status
+        v.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        custom = bool(m.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        v.custom_mode = m.custom_mode if custom else None
+
+    def _global_position(self, v: VehicleState, m, t: float) -> None:
+        if m.lat == 0 and m.lon == 0:  # "no position" by MAVLink custom
+            return
+        v.lat, v.lon = m.lat * 1e-7, m.lon * 1e-7
+        v.x, v.y = self.frame.from_latlon_e7(m.lat, m.lon)
+        if m.hdg != 0xFFFF:
+            v.heading = math.radians(m.hdg / 100.0)
+        if not v.speed_from_hud:
+            v.speed = math.hypot(m.vx, m.vy) / 100.0
+
+    def _vfr_hud(self, v: VehicleState, m, t: float) -> None:
+        v.speed_from_hud = True
+        v.speed = float(m.groundspeed)
+        v.heading = math.radians(m.heading % 360)
+
+    def _attitude(self, v: VehicleState, m, t: float) -> None:
+        v.heading = float(m.yaw) % (2.0 * math.pi)
+
+    def _sys_status(self, v: VehicleState, m, t: float) -> None:
+        drop = m.drop_rate_comm
+        v.drop_rate = drop / 10000.0 if 0 <= drop <= 10000 else None
+
+    def _mission_current(self, v: VehicleState, m, t: float) -> None:
+        v.mission_seq = m.seq
+
+    def _named_value(self, v: VehicleState, m, t: float) -> None:
+        name = text_field(m.name)
+        v.values[name] = float(m.value)
+        if name == "rng_ok" and v.role == FOLLOWER:
+            if self._rng_ok is None or m.value > self._rng_ok:
+                self._ranges_grew = t
+            self._rng_ok = float(m.value)
+
+    def _statustext(self, v: VehicleState, m, t: float) -> None:
+        self._append(LogEntry(t, v.sysid, "status", m.severity, text_field(m.text)))
+
+    def _command_ack(self, v: VehicleState, m, t: float) -> None:
+        ack = Ack(t, v.sysid, m.command, m.result)
+        self.acks.append(ack)
+        ok = m.result == mavlink.MAV_RESULT_ACCEPTED
+        self._append(LogEntry(
+            t, v.sysid, "ack", mavlink.MAV_SEVERITY_INFO if ok else mavlink.MAV_SEVERITY_WARNING,
+            f"{enum_name('MAV_CMD', m.command, 'MAV_CMD_')}: {ack.result_name}"))
+
+    def _append(self, entry: LogEntry) -> None:
+        self.log.append(entry)
+        self.log_count += 1
+
+    # ------------------------------------------------------------------ views
+    def follower(self) -> VehicleState | None:
+        """The follower (the lowest system id of type submarine), if heard."""
+        subs = [v for v in self.vehicles.values() if v.role == FOLLOWER]
+        return min(subs, key=lambda v: v.sysid) if subs else None
+
+    def leaders(self) -> list[VehicleState]:
+        """The leaders heard, by system id."""
+        return sorted((v for v in self.vehicles.values() if v.role == LEADER),
+                      key=lambda v: v.sysid)
+
+    def formation(self) -> Formation:
+        f = self.follower()
+        leaders = self.leaders()
+        vals = f.values if f is not None else {}
+        ok, tout = vals.get("rng_ok"), vals.get("rng_tout")
+        success = ok / (ok + tout) if ok is not None and tout is not None and ok + tout > 0 \
+            else None
+        relayed = None
+        heard = [(ld.values.get("f_heard", -math.inf), ld.values["f_mode"]) for ld in leaders
+                 if ld.values.get("f_mode")]
+        if heard:
+            relayed = mode_name(FOLLOWER, int(max(heard)[1]))
+        return Formation(
+            follower=f.sysid if f is not None else None,
+            leaders=tuple(ld.sysid for ld in leaders),
+            eps=vals.get("eps_hat"), delta=vals.get("delta_hat"),
+            range_success=success,
+            ranges_ok=int(ok) if ok is not None else None,
+            ranges_timeout=int(tout) if tout is not None else None,
+            pos_sd=vals.get("pos_sd"), relayed_mode=relayed,
+            reconstructed=self.reconstructed(),
+        )
+
+    def reconstructed(self) -> tuple[float, float] | None:
+        """The follower's (x north, y east) [m] on the leaders' latest fixes: their midpoint
+        + R(psi_f_hat) (q_x, q_y); None until the two leaders' positions and the follower's
+        q_x, q_y and psi_f_hat are all known."""
+        f = self.follower()
+        pos = [(ld.x, ld.y) for ld in self.leaders() if ld.x is not None and ld.y is not None]
+        if f is None or len(pos) < 2:
+            return None
+        try:
+            qx, qy, psi = f.values["q_x"], f.values["q_y"], f.values["psi_f_hat"]
+        except KeyError:
+            return None
+        (x2, y2), (x3, y3) = pos[:2]
+        c, s = math.cos(psi), math.sin(psi)
+        return 0.5 * (x2 + x3) + c * qx - s * qy, 0.5 * (y2 + y3) + s * qx + c * qy
+
+    def alerts(self, now: float | None = None) -> list[Alert]:
+        """What needs the operator's eye at ``now`` (default: the latest receive time)."""
+        now = self.now if now is None else now
+        th = self.thresholds
+        out: list[Alert] = []
+        for v in sorted(self.vehicles.values(), key=lambda v: v.sysid):
+            silent = now - v.last_heard
+            if silent > th.stale_after:
+                out.append(Alert(v.sysid, "stale", f"{v.role} {v.sysid} not heard for "
+                                                   f"{silent:.0f} s"))
+            if v.mode in ALERT_MODES:
+                out.append(Alert(v.sysid, "mode", f"{v.role} {v.sysid} in mode {v.mode}"))
+        f = self.follower()
+        if f is not None and now - f.first_heard > th.ranges_stale_after:
+            since = self._ranges_grew if self._ranges_grew is not None else f.first_heard
+            if now - since > th.ranges_stale_after:
+                what = "no new range" if self._rng_ok else "no range yet"
+                out.append(Alert(f.sysid, "ranges", f"{what} for {now - since:.0f} s"))
+        return out
+
+
+_HANDLERS = {
+    "HEARTBEAT": FleetModel._heartbeat,
+    "GLOBAL_POSITION_INT": FleetModel._global_position,
+    "VFR_HUD": FleetModel._vfr_hud,
+    "ATTITUDE": FleetModel._attitude,
+    "SYS_STATUS": FleetModel._sys_status,
+    "MISSION_CURRENT": FleetModel._mission_current,
+    "NAMED_VALUE_FLOAT": FleetModel._named_value,
+    "STATUSTEXT": FleetModel._statustext,
+    "COMMAND_ACK": FleetModel._command_ack,
+}
+"""Message type -> FleetModel method (the others only mark the sender heard)."""
+
