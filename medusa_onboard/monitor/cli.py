@@ -122,9 +122,9 @@ def _live(args: argparse.Namespace) -> int:
     from medusa_onboard.monitor.fleet import FleetModel, Thresholds
     from medusa_onboard.monitor.sources import LiveSource
 
-    if args.keys is not None and not args.keys.is_dir():
+    if args.keys is not None and args.keys.exists() and not args.keys.is_dir():
         print(f"medusa-monitor: --keys {args.keys}: not a folder", file=sys.stderr)
-        return EXIT_FLAG
+        return EXIT_FLAG  # a folder not made yet is fine: keys are read at the first command
     tlog = None if args.no_tlog else (
         args.tlog or Path(time.strftime("medusa-monitor-%Y%m%d-%H%M%S.tlog")))
     try:
