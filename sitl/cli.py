@@ -2,7 +2,7 @@
 
     medusa-sitl simulate MISSION.toml --out DIR [--seed N] [--no-figures] [--quiet]
     medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X] [--port-base B]
-        [--gcs-port P] [--vehicles DIR] [--no-figures] [--quiet]
+        [--gcs-port P] [--vehicles DIR] [--monitor] [--no-figures] [--quiet]
     medusa-sitl sweep MISSION.toml [MISSION.toml ...] --seeds N [--set KEY=V1,V2,...]...
         --out DIR [--workers K | --scheduler tcp://HOST:PORT] [--figures] [--quiet]
 
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
@@ -205,14 +206,37 @@ def _run(args: argparse.Namespace) -> int:
     lm = _load(args)
     speed = 1.0 if args.realtime else (args.speed or 0.0)
     m = lm.mission
-    with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)", not args.quiet) as bar:
-        report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
-                             args.gcs_port, progress=bar)
-        if report.exit_code is None:
-            bar.finish(report.result.metrics["sim_seconds"])
+    monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
+    try:
+        with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
+                      not (args.quiet or monitor)) as bar:
+            report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
+                                 args.gcs_port, progress=bar)
+            if report.exit_code is None:
+                bar.finish(report.result.metrics["sim_seconds"])
+    except BaseException:
+        if monitor is not None:  # give the terminal back before the error is printed
+            monitor.terminate()
+            monitor.wait(10)
+        raise
+    if monitor is not None:
+        monitor.wait()  # the monitor owns the terminal: the results print once it is closed
     if report.exit_code is None:
         return _finish(report.result, lm, args)
     return _failed_run(report.result, lm, args, report.outcome.failure or "", report.exit_code)
+
+
+MONITOR_TLOG = "monitor.tlog"
+
+
+def start_monitor(out: Path, gcs_port: int) -> subprocess.Popen:
+    """``medusa-monitor`` on the run's GCS port, in this terminal (the progress bar is off
+    meanwhile), recording ``OUT/monitor.tlog``, with the run's keys ``OUT/keys`` (read at
+    the first command). Closing it (q) does not stop the run."""
+    out.mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", "medusa_onboard.monitor.cli",
+                             f"udpin:127.0.0.1:{gcs_port}", "--tlog", str(out / MONITOR_TLOG),
+                             "--keys", str(out / "keys")])
 
 
 def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, failure: str,
@@ -331,6 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--vehicles", default=None,
                    help="folder of vehicle configs (default: ../vehicles beside the mission, "
                    "else configs/vehicles)")
+    r.add_argument("--monitor", action="store_true",
+                   help="open medusa-monitor on the run in this terminal (no progress bar; "
+                   "the run goes on when it is closed, its results print after)")
     r.set_defaults(func=_run)
     w = sub.add_parser(
         "sweep", help="campaign of in-process runs: every mission file and combination of "
