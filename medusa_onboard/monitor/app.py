@@ -26,19 +26,32 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
 from textual.screen import ModalScreen
-from textual.widgets import DataTable, Footer, Input, Label, RichLog, Static
+from textual.widgets import Footer, Input, Label, RichLog, Static
 
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.monitor.commands import COMMANDS, CommandSigner, CommandUnavailable
 from medusa_onboard.monitor.fleet import FleetModel, Formation, VehicleState
 
 POLL_PERIOD = 0.05  # s between reads of the source
-VIEW_PERIOD = 0.25  # s between redraws
+VIEW_PERIOD = 0.5  # s between redraws (benchmarks/monitor_cost.py: the redraw is the cost)
 
 COLUMNS = {"id": 3, "type": 8, "mode": 12, "armed": 5, "north [m]": 9, "east [m]": 9,
            "lat": 10, "lon": 10, "hdg [deg]": 9, "speed [m/s]": 11, "link": 16,
            "heard [s]": 9}
 """The vehicle table's columns and their widths [characters]."""
+
+
+def table_text(rows: list[tuple[str, ...]], selected: int | None) -> Text:
+    """The vehicle table: a header line, then one line per row (``selected``: its index,
+    shown reversed). Plain text in a Static: a DataTable redrew every cell at each update,
+    twice the monitor's whole budget (benchmarks/monitor_cost.py)."""
+    def line(cells: tuple[str, ...]) -> str:
+        return " ".join(c[:w].ljust(w) for c, w in zip(cells, COLUMNS.values(), strict=True))
+
+    t = Text(" " + line(tuple(COLUMNS)) + "\n", style="bold")
+    for i, cells in enumerate(rows):
+        t.append(" " + line(cells) + "\n", style="reverse" if i == selected else "")
+    return t
 
 
 class Source(Protocol):
@@ -139,8 +152,8 @@ class MonitorApp(App):
     TITLE = "medusa-monitor"
     CSS = """
     #status { height: 1; background: $boost; }
-    #vehicles { height: auto; max-height: 8; }
-    #formation { height: auto; border: round $primary; padding: 0 1; }
+    #vehicles { height: 7; overflow: hidden; }
+    #formation { height: 7; border: round $primary; padding: 0 1; }
     #log { border: round $secondary; }
     #dialog { width: 70; height: auto; border: thick $warning; padding: 1 2;
               background: $surface; }
@@ -149,6 +162,8 @@ class MonitorApp(App):
     BINDINGS = [
         *(Binding(c.key, f"command('{c.action}')", c.label.lower()) for c in COMMANDS.values()),
         Binding("t", "toggle_target", "target"),
+        Binding("up", "select(-1)", "select", show=False, priority=True),
+        Binding("down", "select(1)", "select", show=False, priority=True),
         Binding("q", "quit", "quit"),
     ]
 
@@ -161,21 +176,19 @@ class MonitorApp(App):
         self.tlog = tlog
         self.target_all = False
         self._log_seen = 0
-        self._rows: set[int] = set()
+        self._shown: dict[str, object] = {}  # what the panels show
+        self._selected = 0  # index of the selected vehicle, by system id
         self.cpu0 = time.process_time()
 
     # ------------------------------------------------------------------ layout
     def compose(self) -> ComposeResult:
         yield Static(id="status")
-        yield DataTable(id="vehicles", cursor_type="row", zebra_stripes=True)
+        yield Static(id="vehicles")
         yield Static(id="formation")
         yield RichLog(id="log", max_lines=1000, wrap=False, markup=False)
         yield Footer()
 
     def on_mount(self) -> None:
-        table = self.query_one("#vehicles", DataTable)
-        for c, width in COLUMNS.items():
-            table.add_column(c, key=c, width=width)
         self.set_interval(POLL_PERIOD, self.poll_source)
         self.set_interval(VIEW_PERIOD, self.refresh_view)
         self.refresh_view()
@@ -192,21 +205,18 @@ class MonitorApp(App):
     def refresh_view(self) -> None:
         model = self.model
         now = self.source.now()
-        table = self.query_one("#vehicles", DataTable)
         window = model.thresholds.rate_window
-        for sysid in sorted(model.vehicles):
-            cells = vehicle_row(model.vehicles[sysid], now, window)
-            if sysid not in self._rows:
-                table.add_row(*cells, key=str(sysid))
-                self._rows.add(sysid)
-                table.sort("id", key=int)
-            else:
-                for col, val in zip(COLUMNS, cells, strict=True):
-                    table.update_cell(str(sysid), col, val)
-        self.query_one("#formation", Static).update(
-            formation_text(model.formation(), model.alerts(now), model))
+        rows = [vehicle_row(model.vehicles[i], now, window) for i in sorted(model.vehicles)]
+        self._show("#vehicles", table_text(rows, self._selected if rows else None))
+        self._show("#formation", formation_text(model.formation(), model.alerts(now), model))
         self._write_log()
-        self.query_one("#status", Static).update(self.status_line())
+        self._show("#status", self.status_line())
+
+    def _show(self, widget: str, content: object) -> None:
+        """Update a Static only when its content changed."""
+        if self._shown.get(widget) != content:
+            self._shown[widget] = content
+            self.query_one(widget, Static).update(content, layout=False)  # fixed sizes
 
     def _write_log(self) -> None:
         log = self.query_one("#log", RichLog)
@@ -234,11 +244,14 @@ class MonitorApp(App):
 
     # ------------------------------------------------------------------ commands
     def selected(self) -> int | None:
-        table = self.query_one("#vehicles", DataTable)
-        if table.row_count == 0:
-            return None
-        key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key
-        return int(key.value) if key.value is not None else None
+        """The system id of the selected vehicle (None before any is heard)."""
+        ids = sorted(self.model.vehicles)
+        return ids[min(self._selected, len(ids) - 1)] if ids else None
+
+    def action_select(self, step: int) -> None:
+        n = len(self.model.vehicles)
+        self._selected = max(0, min(n - 1, self._selected + step)) if n else 0
+        self.refresh_view()
 
     def targets(self) -> list[int]:
         if self.target_all:
@@ -248,7 +261,7 @@ class MonitorApp(App):
 
     def action_toggle_target(self) -> None:
         self.target_all = not self.target_all
-        self.query_one("#status", Static).update(self.status_line())
+        self._show("#status", self.status_line())
 
     def action_command(self, action: str) -> None:
         cmd = COMMANDS[action]

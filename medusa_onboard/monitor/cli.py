@@ -11,8 +11,8 @@ vehicles send their telemetry). ``--keys DIR`` holds the vehicles' command keys
 (``vehicle-N.key``, written by ``keygen``); without it commands are unavailable. The live
 dashboard records every frame received to ``--tlog`` (default
 ``medusa-monitor-YYYYmmdd-HHMMSS.tlog`` in the current folder). ``replay`` and the live
-dashboard also take ``--screenshot FILE.svg --after S``: save the view after S s and quit
-(for the README and the tests).
+dashboard also take ``--screenshot FILE.svg --after S``: run headless (no terminal), save
+the view after S s and quit (the README's picture).
 
 Exit codes: 0 done, 1 a connection or file that cannot be opened or read, 2 a bad flag.
 """
@@ -104,7 +104,12 @@ def sub_parser(name: str) -> argparse.ArgumentParser:
     return p
 
 
+SCREENSHOT_SIZE = (170, 42)  # columns, lines of the headless terminal a screenshot is taken in
+
+
 def _run_app(app, screenshot: Path | None, after: float) -> None:
+    """Run ``app`` in this terminal; with ``screenshot``, headless (no terminal needed):
+    the SVG is saved after ``after`` s and the app exits."""
     if screenshot is not None:
         def shoot() -> None:
             app.refresh_view()
@@ -113,6 +118,8 @@ def _run_app(app, screenshot: Path | None, after: float) -> None:
             app.exit()
 
         app.call_later(lambda: app.set_timer(after, shoot))
+        app.run(headless=True, size=SCREENSHOT_SIZE)
+        return
     app.run()
 
 
