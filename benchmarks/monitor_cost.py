@@ -29,6 +29,7 @@ from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv  
 from test_monitor_tmux import Tmux, three_vehicles  # noqa: E402  (the tests' tmux driver)
 
 from medusa_onboard.links.tlog import read_tlog  # noqa: E402
+from medusa_onboard.monitor.app import VIEW_PERIOD  # noqa: E402
 
 MISSION = """
 extends = "{base}"
@@ -123,7 +124,8 @@ def main() -> int:
     finally:
         replay.kill()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}; monitor in tmux 200x50, view redrawn every 0.25 s")
+          f"{platform.python_version()}; monitor in tmux 200x50, view redrawn every "
+          f"{VIEW_PERIOD} s")
     print("| source | wall [s] | CPU [s] | CPU / wall | frames/s received | target < 5 % |")
     print("|---|---|---|---|---|---|")
     for name, wall, cpu, fps in rows:
