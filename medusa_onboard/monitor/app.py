@@ -59,6 +59,7 @@ class Source(Protocol):
 
     replay: bool
     description: str
+    malformed: int  # bytes or frames dropped
 
     def poll(self) -> list: ...
     def now(self) -> float: ...
@@ -178,6 +179,7 @@ class MonitorApp(App):
         self._log_seen = 0
         self._shown: dict[str, object] = {}  # what the panels show
         self._selected = 0  # index of the selected vehicle, by system id
+        self.model_errors = 0  # messages the model failed on (shown in the status line)
         self.cpu0 = time.process_time()
 
     # ------------------------------------------------------------------ layout
@@ -200,7 +202,10 @@ class MonitorApp(App):
     def poll_source(self) -> None:
         model = self.model
         for t, msg in self.source.poll():
-            model.update(msg, t)
+            try:
+                model.update(msg, t)
+            except Exception:  # a value the model did not expect: counted, never a crash
+                self.model_errors += 1
 
     def refresh_view(self) -> None:
         model = self.model
@@ -240,7 +245,8 @@ class MonitorApp(App):
             cmds = "commands unavailable (no --keys)"
         else:
             cmds = f"commands signed ({self.signer.key_dir})"
-        return f" {src} | {rec} | target: {target} | {cmds}"
+        bad = self.source.malformed + self.model_errors
+        return f" {src} | {rec} | target: {target} | {cmds} | {bad} malformed"
 
     # ------------------------------------------------------------------ commands
     def selected(self) -> int | None:

@@ -136,9 +136,8 @@ def _live(args: argparse.Namespace) -> int:
         args.tlog or Path(time.strftime("medusa-monitor-%Y%m%d-%H%M%S.tlog")))
     try:
         source = LiveSource(args.connection, tlog)
-    except (OSError, ValueError) as e:
-        print(f"medusa-monitor: cannot open {args.connection} (or --tlog {tlog}): {e}",
-              file=sys.stderr)
+    except OSError as e:
+        print(f"medusa-monitor: {e}", file=sys.stderr)
         return EXIT_IO
     model = FleetModel(Thresholds(stale_after=args.stale_after))
     app = MonitorApp(source, model, CommandSigner(args.keys), tlog)

@@ -35,7 +35,8 @@ MAX_READS = 500  # datagrams read per poll at most (the dashboard stays responsi
 
 class LiveSource:
     """A live connection (see the module docstring). ``tlog``: the file to record to
-    (None: no recording). Raises OSError / ValueError when the connection cannot open."""
+    (None: no recording). Raises OSError naming the connection or the file that cannot
+    open."""
 
     replay = False
 
@@ -45,12 +46,19 @@ class LiveSource:
 
         self.connection = connection
         self._clock = clock
-        self.conn = mavutil.mavlink_connection(connection, source_system=GCS_SYSID,
-                                               source_component=GCS_COMPID)
+        try:
+            self.conn = mavutil.mavlink_connection(connection, source_system=GCS_SYSID,
+                                                   source_component=GCS_COMPID)
+        except (OSError, ValueError) as e:
+            raise OSError(f"cannot open {connection}: {e}") from None
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
         self.parser = MavParser()
         self.tlog_path = tlog
-        self.tlog = TlogWriter(tlog) if tlog is not None else None
+        try:
+            self.tlog = TlogWriter(tlog) if tlog is not None else None
+        except OSError as e:
+            self.conn.close()
+            raise OSError(f"--tlog {tlog}: {e}") from None
         self._mav = mavlink.MAVLink(None, GCS_SYSID, GCS_COMPID)
         self._next_flush = clock() + FLUSH_PERIOD
         self._next_heartbeat = 0.0
