@@ -41,16 +41,20 @@ COLUMNS = {"id": 3, "type": 8, "mode": 12, "armed": 5, "north [m]": 9, "east [m]
 """The vehicle table's columns and their widths [characters]."""
 
 
-def table_text(rows: list[tuple[str, ...]], selected: int | None) -> Text:
+def table_text(rows: list[tuple[str, ...]], selected: int | None,
+               stale: set[int] = frozenset()) -> Text:
     """The vehicle table: a header line, then one line per row (``selected``: its index,
-    shown reversed). Plain text in a Static: a DataTable redrew every cell at each update,
-    twice the monitor's whole budget (benchmarks/monitor_cost.py)."""
+    shown reversed; ``stale``: indices shown red). Plain text in a Static: a DataTable
+    redrew every cell at each update, twice the monitor's whole budget
+    (benchmarks/monitor_cost.py)."""
     def line(cells: tuple[str, ...]) -> str:
         return " ".join(c[:w].ljust(w) for c, w in zip(cells, COLUMNS.values(), strict=True))
 
-    t = Text(" " + line(tuple(COLUMNS)) + "\n", style="bold")
+    t = Text()
+    t.append(" " + line(tuple(COLUMNS)) + "\n", style="bold")
     for i, cells in enumerate(rows):
-        t.append(" " + line(cells) + "\n", style="reverse" if i == selected else "")
+        style = ("reverse " if i == selected else "") + ("red" if i in stale else "")
+        t.append(" " + line(cells) + "\n", style=style.strip())
     return t
 
 
@@ -83,7 +87,7 @@ def vehicle_row(v: VehicleState, now: float, window: float) -> tuple[str, ...]:
             _num(v.speed, ".2f"), link, _num(now - v.last_heard, ".1f"))
 
 
-def formation_text(f: Formation, alerts: list, model: FleetModel) -> Text:
+def formation_text(f: Formation, alerts: list) -> Text:
     """The formation panel's text."""
     t = Text()
     rs = "-" if f.range_success is None else (
@@ -211,9 +215,12 @@ class MonitorApp(App):
         model = self.model
         now = self.source.now()
         window = model.thresholds.rate_window
-        rows = [vehicle_row(model.vehicles[i], now, window) for i in sorted(model.vehicles)]
-        self._show("#vehicles", table_text(rows, self._selected if rows else None))
-        self._show("#formation", formation_text(model.formation(), model.alerts(now), model))
+        vehicles = [model.vehicles[i] for i in sorted(model.vehicles)]
+        rows = [vehicle_row(v, now, window) for v in vehicles]
+        stale = {i for i, v in enumerate(vehicles)
+                 if now - v.last_heard > model.thresholds.stale_after}
+        self._show("#vehicles", table_text(rows, self._selected if rows else None, stale))
+        self._show("#formation", formation_text(model.formation(), model.alerts(now)))
         self._write_log()
         self._show("#status", self.status_line())
 
