@@ -95,7 +95,7 @@ def test_commands_unavailable_without_keys_name_the_reason(tmp_path: Path) -> No
     (keys / "vehicle-2.key").write_text("not a key\n")
     signer = CommandSigner(keys)
     assert "vehicle-2.key" in signer.unavailable(2) and "64 hex" in signer.unavailable(2)
-    assert "no such key file" in signer.unavailable(9)
+    assert "vehicle-9.key" in signer.unavailable(9)  # missing: the file is named
     with pytest.raises(CommandUnavailable, match="vehicle 9: .*vehicle-9.key"):
         signer.encode(9, "hold")
     assert signer.unavailable(1) is None
