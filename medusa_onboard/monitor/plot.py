@@ -73,7 +73,7 @@ def series(path: Path) -> LogSeries:
             name = text_field(m.name)
             if name in FOLLOWER_SERIES:
                 out.values[name].append((ts, m.value))
-            if name in ("q_x", "q_y", "psi_f_hat"):
+            if name == "q_x":  # once per telemetry burst
                 rec = model.reconstructed()
                 if rec is not None:
                     out.reconstructed.append((ts, *rec))
