@@ -89,6 +89,21 @@ def test_commands_are_signed_with_the_vehicle_key(tmp_path: Path) -> None:
         signer.encode(3, "set_d", -1.0)
 
 
+def test_signing_timestamps_follow_the_clock_and_never_go_back(tmp_path: Path) -> None:
+    clock = [time.time()]
+    signer = CommandSigner(_keys(tmp_path), clock=lambda: clock[0])
+
+    def stamp() -> int:
+        return int.from_bytes(signer.encode(2, "hold")[-12:-6], "little")
+
+    first = stamp()
+    clock[0] += 7200.0  # two hours without a command
+    later = stamp()
+    assert later - first == pytest.approx(7200 * 100_000, abs=100)
+    clock[0] -= 3600.0  # the laptop's clock set back: still strictly newer
+    assert stamp() == later + 1
+
+
 def test_commands_unavailable_without_keys_name_the_reason(tmp_path: Path) -> None:
     assert CommandSigner(None).unavailable(1) == "no --keys DIR given"
     keys = _keys(tmp_path)

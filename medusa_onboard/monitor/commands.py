@@ -17,6 +17,8 @@ says why.
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +30,8 @@ GCS_SYSID = 255  # the usual ground station system id
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
 VEHICLE_COMPID = 1
 SIGNING_LINK_ID = 0
+SIGNING_EPOCH = 1420070400.0
+"""2015-01-01 00:00 UTC [Unix s]: MAVLink 2 signing timestamps count 10 us from there."""
 
 MAV_CMD_MEDUSA_SET_FORMATION_SIDE = getattr(mavlink, "MAV_CMD_MEDUSA_SET_FORMATION_SIDE", 43100)
 """The dialect's set-d command (Contract 2: id 43100; the dialect of the h-gcs branch adds
@@ -66,10 +70,15 @@ class CommandSigner:
 
     A key file is read the first time its vehicle is commanded and kept; one missing or
     malformed makes that vehicle's commands unavailable (:meth:`unavailable` tells why).
+    Each frame's signing timestamp is the later of ``clock`` [Unix s] and the previous one
+    + 1: pymavlink only counts up from where signing was set up, so after hours of few
+    commands its stamps would lag the clock, and a vehicle hearing this stream for the first
+    time (restarted without its state) would refuse them as too old.
     """
 
-    def __init__(self, key_dir: Path | None) -> None:
+    def __init__(self, key_dir: Path | None, clock: Callable[[], float] = time.time) -> None:
         self.key_dir = Path(key_dir) if key_dir is not None else None
+        self._clock = clock
         self._mavs: dict[int, mavlink.MAVLink] = {}
         self._why: dict[int, str] = {}
 
@@ -106,6 +115,8 @@ class CommandSigner:
         if why is not None:
             raise CommandUnavailable(f"vehicle {sysid}: {why}")
         mav = self._mavs[sysid]
+        now = int((self._clock() - SIGNING_EPOCH) * 100_000)
+        mav.signing.timestamp = max(mav.signing.timestamp, now)
         return pack(mav, mav.command_long_encode(sysid, VEHICLE_COMPID, cmd.command, 0,
                                                  p1, 0, 0, 0, 0, 0, 0))
 
