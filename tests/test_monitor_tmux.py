@@ -142,10 +142,13 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
                 run.wait(10)
 
 
-def test_monitor_sends_a_confirmed_hold_and_shows_the_ack(live: dict) -> None:
-    tmux: Tmux = live["tmux"]
+def send_hold(tmux: Tmux) -> None:
+    """Select the follower, press h, confirm with y; once per session (a second call finds
+    the command sent on screen)."""
     tmux.wait_for("the three vehicles", three_vehicles, timeout=60)
-    for _ in range(3):  # the cursor on the follower's row (the table is sorted by id)
+    if "[1] sent   HOLD" in tmux.screen():
+        return
+    for _ in range(3):  # the selection on the follower's row (the table is sorted by id)
         if "target: vehicle 1 " in tmux.screen():
             break
         tmux.keys("Up")
@@ -155,6 +158,11 @@ def test_monitor_sends_a_confirmed_hold_and_shows_the_ack(live: dict) -> None:
     tmux.wait_for("the confirmation", lambda s: "Send HOLD to vehicle(s) 1?" in s, timeout=10)
     tmux.keys("y")
     tmux.wait_for("the command sent", lambda s: "[1] sent   HOLD" in s, timeout=10)
+
+
+def test_monitor_sends_a_confirmed_hold_and_shows_the_ack(live: dict) -> None:
+    tmux: Tmux = live["tmux"]
+    send_hold(tmux)
     tmux.wait_for("the COMMAND_ACK", lambda s: "[1] ack    DO_PAUSE_CONTINUE: " in s,
                   timeout=10)
 
@@ -162,6 +170,7 @@ def test_monitor_sends_a_confirmed_hold_and_shows_the_ack(live: dict) -> None:
 @pytest.mark.xfail(strict=True, reason="needs h-gcs")
 def test_after_the_hold_the_follower_shows_mode_hold(live: dict) -> None:
     tmux: Tmux = live["tmux"]
+    send_hold(tmux)
     tmux.wait_for("the ACK accepted", lambda s: "DO_PAUSE_CONTINUE: ACCEPTED" in s,
                   timeout=15)
     tmux.wait_for("the follower in mode hold",
