@@ -25,7 +25,12 @@ from medusa_onboard.links.signing import read_key_file, vehicle_key_path
 from medusa_onboard.links.tlog import TlogWriter
 from medusa_onboard.links.vehicle.base import pack
 from medusa_onboard.monitor import cli
-from medusa_onboard.monitor.commands import COMMANDS, CommandSigner, CommandUnavailable
+from medusa_onboard.monitor.commands import (
+    COMMANDS,
+    SIGNING_EPOCH,
+    CommandSigner,
+    CommandUnavailable,
+)
 from medusa_onboard.monitor.fleet import FleetModel
 from medusa_onboard.monitor.plot import FIGURES, write_figures
 from medusa_onboard.monitor.sources import LiveSource, ReplaySource
@@ -96,10 +101,10 @@ def test_signing_timestamps_follow_the_clock_and_never_go_back(tmp_path: Path) -
     def stamp() -> int:
         return int.from_bytes(signer.encode(2, "hold")[-12:-6], "little")
 
-    first = stamp()
+    stamp()
     clock[0] += 7200.0  # two hours without a command
     later = stamp()
-    assert later - first == pytest.approx(7200 * 100_000, abs=100)
+    assert later == pytest.approx((clock[0] - SIGNING_EPOCH) * 100_000, abs=2)
     clock[0] -= 3600.0  # the laptop's clock set back: still strictly newer
     assert stamp() == later + 1
 
