@@ -93,7 +93,7 @@ def lost_at_90(**cfg: object) -> Scene:
 
 def test_mode_values_are_stable_lowercase_strings() -> None:
     assert [m.value for m in Mode] == ["waiting", "acquiring", "in_formation", "degraded",
-                                       "lost", "recovering", "abort"]
+                                       "lost", "recovering", "abort", "hold"]
 
 
 def test_default_config_is_the_documented_one() -> None:
@@ -362,6 +362,8 @@ def test_mode_codes_are_the_dialects() -> None:
     assert MODE_CODES[Mode.ABORT] == d.MEDUSA_FOLLOWER_MODE_ABORT
     assert LEADER_MODE_CODES[LeaderMode.PAUSED] == d.MEDUSA_LEADER_MODE_PAUSED
     assert mode_code(LeaderMode.DONE) == d.MEDUSA_LEADER_MODE_DONE
+    assert MODE_CODES[Mode.HOLD] == d.MEDUSA_FOLLOWER_MODE_HOLD == 8
+    assert mode_code(LeaderMode.ABORT) == d.MEDUSA_LEADER_MODE_ABORT == 5
 
 
 def test_leader_waits_for_a_fix_then_follows() -> None:

@@ -62,6 +62,22 @@ def validate(model: type[M], data: dict, file: str | Path, prefix: str = "") -> 
         raise ConfigError(file, prefix, str(e)) from None
 
 
+def with_value(cfg: M, key: str, value: object, source: str = "set") -> M:
+    """A copy of the frozen model ``cfg`` with the dotted ``key`` (``"formation.khp"``) set
+    to ``value``, validated as a whole (field bounds and the model's own validators);
+    raises :class:`ConfigError` (file ``source``, the key, the reason) and KeyError for a
+    key the model does not have."""
+    data = cfg.model_dump()
+    node = data
+    *parents, name = key.split(".")
+    for p in parents:
+        node = node[p]
+    if name not in node:
+        raise KeyError(key)
+    node[name] = value
+    return validate(type(cfg), data, source)
+
+
 def load(model: type[M], path: str | Path) -> M:
     """Read and validate one TOML file."""
     return validate(model, read_toml(path), path)

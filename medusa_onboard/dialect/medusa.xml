@@ -18,6 +18,7 @@
       <entry value="5" name="MEDUSA_FOLLOWER_MODE_LOST"><description>Both leaders stale or the estimate inconsistent: stopped, or holding heading at a safe speed.</description></entry>
       <entry value="6" name="MEDUSA_FOLLOWER_MODE_RECOVERING"><description>Ranges back after lost or degraded, not yet in formation.</description></entry>
       <entry value="7" name="MEDUSA_FOLLOWER_MODE_ABORT"><description>Stopped for good (surface).</description></entry>
+      <entry value="8" name="MEDUSA_FOLLOWER_MODE_HOLD"><description>Hold commanded by the ground station: thrusters off, ranging goes on, until resumed (MAV_CMD_DO_PAUSE_CONTINUE p1 = 1) or aborted.</description></entry>
     </enum>
     <enum name="MEDUSA_LEADER_MODE">
       <description>Mode of a leader: its HEARTBEAT custom_mode.</description>
@@ -26,6 +27,19 @@
       <entry value="2" name="MEDUSA_LEADER_MODE_FOLLOWING"><description>Coordinated path following.</description></entry>
       <entry value="3" name="MEDUSA_LEADER_MODE_PAUSED"><description>Holding on the path while the follower is lost.</description></entry>
       <entry value="4" name="MEDUSA_LEADER_MODE_DONE"><description>End of the path reached; thrusters off.</description></entry>
+      <entry value="5" name="MEDUSA_LEADER_MODE_ABORT"><description>Abort commanded by the ground station: thrusters off for good.</description></entry>
+    </enum>
+    <enum name="MAV_CMD">
+      <entry value="43100" name="MAV_CMD_MEDUSA_SET_FORMATION_SIDE" hasLocation="false" isDestination="false">
+        <description>Set the side d of the formation's triangle, at once: the follower's formation law and estimator, the leaders' offsets (+-d/2) from the centre path. Answered by COMMAND_ACK; refused (DENIED) out of the bounds of the FORM_D parameter or unsigned.</description>
+        <param index="1" label="d" units="m" minValue="0">Side of the triangle.</param>
+        <param index="2" reserved="true" default="0"/>
+        <param index="3" reserved="true" default="0"/>
+        <param index="4" reserved="true" default="0"/>
+        <param index="5" reserved="true" default="0"/>
+        <param index="6" reserved="true" default="0"/>
+        <param index="7" reserved="true" default="0"/>
+      </entry>
     </enum>
   </enums>
   <messages>

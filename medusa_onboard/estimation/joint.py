@@ -269,6 +269,15 @@ class JointRangeFilter:
         self.stats = JointStats()
         self.last_decision: RangeDecision | None = None
 
+    def set_side(self, d: float) -> None:
+        """A new formation side ``d`` [m] (a ground station's command): the leaders' anchors
+        at (0, -+d/2) and the goal move; the state, relative to their midpoint, is kept."""
+        if d <= 0:
+            raise ValueError("formation side d must be positive")
+        self.d = d
+        for leader, y in zip(self.leaders, (-0.5 * d, 0.5 * d), strict=True):
+            self._leader[leader].anchor = (0.0, y)
+
     # -- life cycle -----------------------------------------------------------------------
     @property
     def started(self) -> bool:

@@ -143,6 +143,19 @@ class PathFollower:
         """ILOS integral state [m]."""
         return self._e_int
 
+    def switch_path(self, path: Path) -> None:
+        """Follow ``path`` from now on (the same base path at another offset: a new
+        formation side), the parameter carried over through the base path's arc length so
+        the next step searches near the same point, not the whole path; the integral is
+        reset (the cross-track error jumps)."""
+        g = self._gamma
+        old = self.path
+        self.path = path
+        self._end = path.length - self.gains.done_distance
+        self._e_int = 0.0
+        if g is not None:
+            self._gamma = min(path.length, max(0.0, path.from_base(old.to_base(g))))
+
     def reset(self) -> None:
         """Forget the path parameter and the integral (next step projects globally)."""
         self._gamma = None

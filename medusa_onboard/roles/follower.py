@@ -35,6 +35,12 @@ drained by the shell (:meth:`Follower.drain_transitions`). Every ping carries th
 leaders pause while the follower is lost) the path progress holds still while the follower
 has been lost longer than that; lost for ``reacquire_after`` the joint estimator starts
 afresh from the next range.
+
+Commands (:mod:`medusa_onboard.roles.commands`, :meth:`Follower.command`): arm / disarm
+(disarmed: thrusters at zero whatever the mode), hold / resume (mode ``hold``), abort,
+start (``start_on_command``), set d (the formation law's and the estimator's side).
+:meth:`Follower.position_estimate` is the follower's position in the formation frame and
+its 1-sigma, which the ground station places on the leaders' GNSS fixes.
 """
 
 from __future__ import annotations
@@ -48,7 +54,7 @@ from pydantic import Field, field_validator, model_validator
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingConfig, RangingMaster
-from medusa_onboard.common.config import Model
+from medusa_onboard.common.config import ConfigError, Model, with_value
 from medusa_onboard.control.formation import (
     FormationController,
     FormationGains,
@@ -62,6 +68,7 @@ from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlie
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
 from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
 from medusa_onboard.guidance.paths import Path
+from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 from medusa_onboard.roles.modes import (
     MODE_CODES,
@@ -155,6 +162,10 @@ class FollowerConfig(Model):
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
     modes: FollowerModeConfig = FollowerModeConfig()
+    start_on_command: bool = Field(
+        False, description="stay in waiting until the ground station's start command "
+        "(false: leave it at the first range)",
+    )
     leaders_pause_after: float | None = Field(
         None, ge=0, description="the leaders pause on their path once the follower has "
         "been lost this long [s]; None = they never pause (set by the plan from "
@@ -228,7 +239,8 @@ class Follower:
         self.leader_crabs: dict[int, tuple[float, float]] = {}  # leader: (t_rx [s], crab [rad])
         self.out_of_order = 0
         self._events: list[RangeEvent] = []
-        self.modes = FollowerModes(cfg.modes)
+        self.modes = FollowerModes(cfg.modes, started=not cfg.start_on_command)
+        self.armed = True  # disarmed: thrusters at zero whatever the mode
         self._transitions: list[Transition] = []
         self._initial_mode_logged = False
         self._lost_heading = math.nan  # hold_heading's heading [rad]
@@ -321,7 +333,14 @@ class Follower:
 
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t``: ranging schedule, estimates, mode, formation law, inner
-        loops (or what the mode asks for instead)."""
+        loops (or what the mode asks for instead); thrusters at zero while disarmed."""
+        out = self._tick(t)
+        if not self.armed:
+            self.inner.reset()
+            out.cmd_port = out.cmd_stbd = 0.0
+        return out
+
+    def _tick(self, t: float) -> TickOutput:
         self._log_initial_mode(t)
         dt = 0.0 if self._t_tick is None else t - self._t_tick
         self._t_tick = t
@@ -339,11 +358,11 @@ class Follower:
         self.psi_f_hat = psi_f
         mode = self._update_mode(t, z, nav)
         self._ref = None
-        if mode is Mode.LOST:
+        if mode in (Mode.LOST, Mode.HOLD):
             self._while_lost(t, dt)
         coast = (mode is Mode.LOST and self.cfg.modes.lost_action == "coast"
                  and self.modes.time_in_mode(t) <= self.cfg.modes.lost_hold_max)
-        if mode is Mode.ABORT or (mode is Mode.LOST and not coast):
+        if mode in (Mode.ABORT, Mode.HOLD) or (mode is Mode.LOST and not coast):
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
@@ -402,7 +421,7 @@ class Follower:
             self._lost_heading = nav.heading if math.isnan(psi) and nav is not None else psi
 
     def _without_law(self, t: float, dt: float, nav: NavSample, mode: Mode) -> tuple[float, float]:
-        """Thruster commands [%] in lost and abort: off (inner loops reset), or with
+        """Thruster commands [%] in lost, hold and abort: off (inner loops reset), or with
         ``lost_action = "hold_heading"`` in lost the inner loops to ``lost_speed`` on the
         heading held since entering lost. The formation law is not run; its clock is
         kept (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
@@ -424,9 +443,10 @@ class Follower:
         return 0.0, 0.0
 
     def _while_lost(self, t: float, dt: float) -> None:
-        """Lost: the formation's planned progress stands still when the leaders pause;
-        lost for ``reacquire_after``, the joint estimator is dropped, to start again at
-        the goal from the next range (its old state says nothing any more)."""
+        """Lost or hold: the formation's planned progress stands still when the leaders
+        pause (they pause on either report); lost or held for ``reacquire_after``, the
+        joint estimator is dropped, to start again at the goal from the next range (its
+        old state says nothing any more)."""
         pause = self.cfg.leaders_pause_after
         if (pause is not None and self.progress is not None
                 and self.modes.time_in_mode(t) > pause):
@@ -442,6 +462,83 @@ class Follower:
         tr = self.modes.abort(t, reason)
         if tr is not None:
             self._record(tr, self.nav)
+
+    def command(self, t: float, cmd: Command, value: float = math.nan) -> CommandResult:
+        """Carry out an operator's command at ``t`` [s] (table of
+        :mod:`medusa_onboard.roles.commands`); ``value`` is SET_D's d [m]."""
+        self._log_initial_mode(t)
+        mode = self.modes.mode
+        if cmd is Command.ARM:
+            if mode is Mode.ABORT:
+                return ABORTED
+            was, self.armed = self.armed, True
+            return CommandResult.ok("already armed" if was else "armed")
+        if cmd is Command.DISARM:
+            was, self.armed = self.armed, False
+            return CommandResult.ok("disarmed: thrusters at zero" if was else "already disarmed")
+        if cmd is Command.ABORT:
+            self.abort(t, "abort commanded")
+            return CommandResult.ok("abort: thrusters off for good")
+        if mode is Mode.ABORT:
+            return ABORTED
+        if cmd is Command.HOLD:
+            tr = self.modes.hold(t, "hold commanded")
+            if tr is not None:
+                self._record(tr, self.nav)
+            return CommandResult.ok("hold: thrusters at zero" if tr else "already in hold")
+        if cmd is Command.RESUME:
+            tr = self.modes.resume(t, "resume commanded")
+            if tr is None:
+                return CommandResult.refused(f"not in hold (mode {mode.value})")
+            self._record(tr, self.nav)
+            return CommandResult.ok(f"resumed: {tr.new.value}")
+        if cmd is Command.START:
+            if not self.modes.start():
+                return CommandResult.refused("already started", retry=True)
+            return CommandResult.ok("started: waiting ends at the next range")
+        if cmd is Command.SET_D:
+            return self.set_d(value)
+        return CommandResult.refused(f"{cmd.value} is not a follower command")
+
+    def set_d(self, d: float) -> CommandResult:
+        """The formation side ``d`` [m] for the law and the estimator, at once (bounds of
+        ``FollowerConfig.d``); refused, nothing changed, when out of them."""
+        try:
+            cfg = with_value(self.cfg, "d", d)
+        except ConfigError as e:
+            return CommandResult.refused(f"d = {d}: {e.reason}")
+        self.cfg = cfg
+        self.formation.d = cfg.d
+        if self.joint is not None:
+            self.joint.set_side(cfg.d)
+        return CommandResult.ok(f"d = {cfg.d:g} m")
+
+    def position_estimate(self, t: float) -> tuple[float, float, float] | None:
+        """The follower's position in the formation frame at ``t`` [s] (origin at the
+        leaders' midpoint, x along the formation heading, y to starboard) [m] and its
+        1-sigma [m]: the joint estimator's (worst-axis sigma), or the range filters' two
+        ranges solved for the point behind the leaders (sigma nan); None before it has one."""
+        if self.joint is not None:
+            if not self.joint.ready:
+                return None
+            qx, qy = (float(v) for v in self.joint.state(t)[:2])
+            return qx, qy, self.joint.position_sigma()
+        (z2, _), (z3, _) = self._range_estimates(t)
+        d = self.cfg.d
+        if not (math.isfinite(z2) and math.isfinite(z3)):
+            return None
+        qy = (z2 * z2 - z3 * z3) / (2.0 * d)
+        qx = -math.sqrt(max(0.0, z2 * z2 - (qy + 0.5 * d) ** 2))
+        return qx, qy, math.nan
+
+    def formation_midpoint(self, t: float) -> tuple[float, float] | None:
+        """Where the follower's model of the formation puts the leaders' midpoint at ``t``
+        [s]: the centre path at its modelled progress (local NED [m]); None without the
+        path progress or before it is synced."""
+        if self.progress is None or not self.progress.synced:
+            return None
+        p = self.progress.path.point(self.progress.s(t))
+        return p[0], p[1]
 
     def _crab(self, dt: float, t: float, psi_f: float) -> float:
         """Heading offset [rad] that cancels the water current across the formation

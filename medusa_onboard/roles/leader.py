@@ -36,10 +36,17 @@ common clock the leaders share, ``t + nav.common_offset`` (the same in SITL; GNS
 hardware, see :class:`~medusa_onboard.roles.core_io.NavSample`): its broadcasts are stamped
 and its neighbours' predicted in it. While ``common_offset`` is ``None`` (no GNSS time yet)
 the leader follows its path at ``v_d``, sends nothing and uses no neighbour's stamp.
+
+Commands (:mod:`medusa_onboard.roles.commands`, :meth:`Leader.command`): arm / disarm
+(disarmed: thrusters at zero whatever the mode), hold (``paused``, reason "hold
+commanded", released only by resume), abort (terminal, thrusters off, no more
+broadcasts), start (``start_on_command``), set d (its path's offset from the centre path,
++-d/2, at once).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Literal
 
@@ -54,6 +61,7 @@ from medusa_onboard.estimation.current import CurrentEstimator, crab_angle, surg
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
+from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
 
@@ -94,6 +102,10 @@ class LeaderCoreConfig(Model):
         30.0, gt=0, description="no ping of the follower heard for this long counts as "
         "lost [s] (seven ping periods: a ping is a single frame, heard by both leaders)",
     )
+    start_on_command: bool = Field(
+        False, description="stay in waiting until the ground station's start command "
+        "(false: leave it at the first position fix)",
+    )
     ranging: RangingConfig = RangingConfig()
     path_following: PathFollowingGains = PathFollowingGains()
     coordination: CoordinationGains = CoordinationGains(k=0.1, c0=0.25)
@@ -116,6 +128,8 @@ class Leader:
         self.cfg = cfg
         self.sysid = sysid
         self.v_d = v_d
+        self.centre = centre
+        self.side = (lateral > 0) - (lateral < 0)  # -1 port, +1 starboard, 0 on the centre
         self.path = centre.offset(lateral) if lateral else centre
         self.follower_pf = PathFollower(self.path, cfg.path_following)
         self.coordinator = Coordinator(sysid, neighbours, cfg.coordination, v_d)
@@ -132,7 +146,8 @@ class Leader:
         self.u_ref = v_d  # last surge reference [m/s]
         self._t_tick: float | None = None
         self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.pause_after_lost,
-                                 cfg.follower_silent_after)
+                                 cfg.follower_silent_after, started=not cfg.start_on_command)
+        self.armed = True  # disarmed: thrusters at zero whatever the mode
         self._transitions: list[Transition] = []
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]
@@ -192,14 +207,80 @@ class Leader:
         tr, self._transitions = self._transitions, []
         return tr
 
+    def command(self, t: float, cmd: Command, value: float = math.nan) -> CommandResult:
+        """Carry out an operator's command at ``t`` [s] (table of
+        :mod:`medusa_onboard.roles.commands`); ``value`` is SET_D's d [m]."""
+        modes = self.modes
+        aborted = modes.mode is LeaderMode.ABORT
+        if cmd is Command.DISARM:
+            was, self.armed = self.armed, False
+            return CommandResult.ok("disarmed: thrusters at zero" if was else "already disarmed")
+        if cmd is Command.ABORT:
+            self._keep(modes.abort(t, "abort commanded"))
+            return CommandResult.ok("abort: thrusters off for good")
+        if aborted:
+            return ABORTED
+        if cmd is Command.ARM:
+            was, self.armed = self.armed, True
+            return CommandResult.ok("already armed" if was else "armed")
+        if cmd is Command.HOLD:
+            if modes.mode is LeaderMode.DONE:
+                return CommandResult.refused("done: at the end of the path")
+            self._keep(modes.hold(t))
+            return CommandResult.ok(f"hold: {modes.mode.value} until resume")
+        if cmd is Command.RESUME:
+            if not modes.held:
+                return CommandResult.refused(f"no hold commanded (mode {modes.mode.value})")
+            self._keep(modes.resume(t, "resume commanded"))
+            return CommandResult.ok(f"resumed: {modes.mode.value}")
+        if cmd is Command.START:
+            if modes.started:
+                return CommandResult.refused("already started", retry=True)
+            modes.started = True
+            return CommandResult.ok("started: following from the next fix")
+        if cmd is Command.SET_D:
+            return self.set_d(value)
+        return CommandResult.refused(f"{cmd.value} is not a leader command")
+
+    def _keep(self, tr: Transition | None) -> None:
+        if tr is not None:
+            self._transitions.append(tr)
+
+    def set_d(self, d: float) -> CommandResult:
+        """The formation side ``d`` [m]: this leader's path is the centre path offset by
+        +-d/2 from now on, its along-path point carried over (:meth:`PathFollower.
+        switch_path`); refused, nothing changed, unless 0 < d < inf (the bound of
+        ``FollowerConfig.d``) and the centre path can be offset that far (no turn tighter
+        than d/2)."""
+        if not 0.0 < d < math.inf:
+            return CommandResult.refused(f"d = {d}: must be a finite number > 0 m")
+        if self.side == 0:
+            return CommandResult.ok("on the centre path: d changes nothing here")
+        try:
+            path = self.centre.offset(self.side * 0.5 * d)
+        except ValueError as e:
+            return CommandResult.refused(f"d = {d:g} m: {e}")
+        self.path = path
+        self.follower_pf.switch_path(path)
+        return CommandResult.ok(f"d = {d:g} m")
+
     def tick(self, t: float) -> TickOutput:
+        """Control step at ``t`` [s]; thrusters at zero while disarmed."""
+        out = self._tick(t)
+        if not self.armed:
+            self.inner.reset()
+            out.cmd_port = out.cmd_stbd = 0.0
+        return out
+
+    def _tick(self, t: float) -> TickOutput:
         dt = 0.0 if self._t_tick is None else t - self._t_tick
         self._t_tick = t
         out = TickOutput(0.0, 0.0)
         nav = self.nav
         has_fix = nav is not None and nav.x is not None and nav.y is not None
         mode = self._update_mode(t, has_fix)
-        if not has_fix or self.done or dt <= 0.0:
+        if (not has_fix or self.done or dt <= 0.0
+                or mode in (LeaderMode.WAITING, LeaderMode.ABORT)):
             self.inner.reset()
             return out
         assert nav is not None and nav.x is not None and nav.y is not None

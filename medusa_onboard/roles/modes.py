@@ -23,11 +23,17 @@ Modes (:class:`Mode`, stable lowercase values as logged in ``modes.csv``):
   formation law runs.
 - ``abort``: terminal, thrusters off for good; by :meth:`FollowerModes.abort` (an external
   command) or after ``abort_after_lost`` in ``lost``.
+- ``hold``: commanded (:meth:`FollowerModes.hold`): thrusters off, ranging goes on, no
+  automatic transition; :meth:`FollowerModes.resume` leaves it for ``recovering``
+  (``waiting`` when no range was used before the hold); ``abort`` still works.
+
+With ``started = False`` (``start_on_command``) the follower stays in ``waiting``, whatever
+the ranges, until :meth:`FollowerModes.start`.
 
 Transitions, checked in this order at each :meth:`FollowerModes.update` (at most one per
 update; every one has a human reason):
 
-- waiting -> acquiring: a first range of either leader.
+- waiting -> acquiring: a first range of either leader (once started).
 - lost -> abort: lost for more than ``abort_after_lost``.
 - lost -> recovering: the lost condition no longer holds (a range came back, and the sigma
   is within ``lost_sigma``).
@@ -92,10 +98,11 @@ class Mode(enum.Enum):
     LOST = "lost"
     RECOVERING = "recovering"
     ABORT = "abort"
+    HOLD = "hold"  # commanded by the ground station
 
 
 MODE_CODES: dict[Mode, int] = {m: i for i, m in enumerate(Mode, start=1)}
-"""Mode -> MEDUSA_FOLLOWER_MODE (1 waiting .. 7 abort; 0 = not reported)."""
+"""Mode -> MEDUSA_FOLLOWER_MODE (1 waiting .. 7 abort, 8 hold; 0 = not reported)."""
 MODE_OF_CODE: dict[int, Mode] = {c: m for m, c in MODE_CODES.items()}
 
 
@@ -187,10 +194,13 @@ class Transition:
 
 
 class FollowerModes:
-    """The state machine of the module docstring. Starts in ``waiting``."""
+    """The state machine of the module docstring. Starts in ``waiting``; ``started`` False
+    keeps it there until :meth:`start`."""
 
-    def __init__(self, cfg: FollowerModeConfig) -> None:
+    def __init__(self, cfg: FollowerModeConfig, started: bool = True) -> None:
         self.cfg = cfg
+        self.started = started
+        self._ranged = False  # left waiting once (a range was used)
         self._mode = Mode.WAITING
         self._t_mode = math.nan  # when the current mode was entered [s]
         self._t_epoch = math.nan  # start of ranging or of recovering [s]
@@ -207,7 +217,7 @@ class FollowerModes:
 
     def update(self, t: float, inputs: ModeInputs) -> Transition | None:
         """One step at ``t`` [s]; the transition it made, if any."""
-        if self._mode is Mode.ABORT:
+        if self._mode in (Mode.ABORT, Mode.HOLD):  # terminal; commanded (left by resume)
             return None
         self._track_errors(t, inputs)
         nxt = self._next(t, inputs)
@@ -219,12 +229,35 @@ class FollowerModes:
             return None
         return self._enter(t, Mode.ABORT, reason)
 
+    def hold(self, t: float, reason: str) -> Transition | None:
+        """Commanded hold at ``t`` [s]; None when already holding or aborted."""
+        if self._mode in (Mode.ABORT, Mode.HOLD):
+            return None
+        return self._enter(t, Mode.HOLD, reason)
+
+    def resume(self, t: float, reason: str) -> Transition | None:
+        """Leave a commanded hold at ``t`` [s]: ``recovering`` (range ages counted from
+        now, as after ``lost``), or ``waiting`` if no range was used before; None when not
+        holding."""
+        if self._mode is not Mode.HOLD:
+            return None
+        return self._enter(t, Mode.RECOVERING if self._ranged else Mode.WAITING, reason)
+
+    def start(self) -> bool:
+        """Let ``waiting`` end at the next range; False when already started."""
+        if self.started:
+            return False
+        self.started = True
+        return True
+
     # -- transitions ----------------------------------------------------------------------
     def _enter(self, t: float, new: Mode, reason: str) -> Transition:
         old = self._mode
-        if old in (Mode.WAITING, Mode.LOST):
+        if old in (Mode.WAITING, Mode.LOST, Mode.HOLD):
             self._t_epoch = t
-        if new is Mode.LOST:
+        if old is Mode.WAITING and new is not Mode.HOLD:
+            self._ranged = True
+        if new in (Mode.LOST, Mode.HOLD):
             self._t_small = None
         self._mode, self._t_mode = new, t
         return Transition(t, old, new, reason)
@@ -248,6 +281,8 @@ class FollowerModes:
         return self._settled(t, x)
 
     def _from_waiting(self, x: ModeInputs) -> tuple[Mode, str] | None:
+        if not self.started:
+            return None
         heard = [str(i) for i, a in x.range_age.items() if a is not None]
         if not heard:
             return None
@@ -319,7 +354,7 @@ class FollowerModes:
         """Restart the hold timer when an error is above in_formation_tol or unknown."""
         tol = self.cfg.in_formation_tol
         small = abs(x.eps_hat) <= tol and abs(x.delta_hat) <= tol  # False for nan
-        if not small or self._mode in (Mode.WAITING, Mode.LOST):
+        if not small or self._mode in (Mode.WAITING, Mode.LOST, Mode.HOLD):
             self._t_small = None
         elif self._t_small is None:
             self._t_small = t
@@ -348,12 +383,17 @@ class LeaderMode(enum.Enum):
     FOLLOWING = "following"  # coordinated path following
     PAUSED = "paused"  # holding on the path while the follower is lost
     DONE = "done"  # end of the path: thrusters off
+    ABORT = "abort"  # commanded: thrusters off for good
 
 
 LEADER_MODE_CODES: dict[LeaderMode, int] = {m: i for i, m in enumerate(LeaderMode, start=1)}
-"""LeaderMode -> MEDUSA_LEADER_MODE (1 waiting .. 4 done; 0 = not reported)."""
+"""LeaderMode -> MEDUSA_LEADER_MODE (1 waiting .. 4 done, 5 abort; 0 = not reported)."""
 
-_PAUSE_FOR = frozenset({MODE_CODES[Mode.LOST], MODE_CODES[Mode.ABORT]})
+HOLD_COMMANDED = "hold commanded"
+"""The reason of a leader's commanded pause (released only by :meth:`LeaderModes.resume`)."""
+
+_PAUSE_FOR = frozenset({MODE_CODES[Mode.LOST], MODE_CODES[Mode.ABORT], MODE_CODES[Mode.HOLD]})
+"""Follower modes in which it stands still: reported for pause_after, the leaders pause."""
 
 
 @dataclass(frozen=True)
@@ -372,19 +412,26 @@ class LeaderModes:
     """A leader's state machine, pure (time is an argument). Starts in ``waiting``.
 
     - waiting -> following: a position fix.
-    - following -> paused (only with ``pause``): the follower has reported lost or abort on
+    - following -> paused (only with ``pause``): the follower has reported lost, abort or hold on
       every ping heard for ``pause_after`` s (it holds its heading that long before it
       stops: a short loss of the channel does not stop the formation), or no ping of it
       heard for ``silent_after`` s (a channel that died: its own report cannot arrive) once
       it was heard at all.
     - paused -> following: a ping heard from the follower again with another mode.
     - following, paused -> done: the end of the path (terminal).
+
+    Commands: :meth:`hold` pauses (reason :data:`HOLD_COMMANDED`) until :meth:`resume`,
+    whatever the follower reports; :meth:`abort` is terminal (``abort``); with ``started``
+    False (``start_on_command``) waiting ends only after :meth:`start`.
     """
 
-    def __init__(self, pause: bool, pause_after: float, silent_after: float) -> None:
+    def __init__(self, pause: bool, pause_after: float, silent_after: float,
+                 started: bool = True) -> None:
         self.pause = pause
         self.pause_after = pause_after
         self.silent_after = silent_after
+        self.started = started
+        self.held = False  # a commanded hold is on
         self._mode = LeaderMode.WAITING
         self._lost_since: float | None = None  # first ping reporting lost, this episode [s]
 
@@ -400,15 +447,49 @@ class LeaderModes:
         nxt = self._next(t, x)
         if nxt is None:
             return None
-        old, self._mode = self._mode, nxt[0]
-        return Transition(t, old, nxt[0], nxt[1])
+        return self._enter(t, *nxt)
+
+    def _enter(self, t: float, new: LeaderMode, reason: str) -> Transition:
+        old, self._mode = self._mode, new
+        return Transition(t, old, new, reason)
+
+    def hold(self, t: float) -> Transition | None:
+        """Commanded hold at ``t`` [s]: ``paused`` until :meth:`resume` (None when it
+        changes no mode: already paused, or waiting, done, abort, where the thrusters are
+        off anyway; the hold is kept for when waiting ends)."""
+        if self._mode in (LeaderMode.DONE, LeaderMode.ABORT):
+            return None
+        self.held = True
+        if self._mode is not LeaderMode.FOLLOWING:
+            return None
+        return self._enter(t, LeaderMode.PAUSED, HOLD_COMMANDED)
+
+    def resume(self, t: float, reason: str) -> Transition | None:
+        """Release the commanded hold at ``t`` [s]; paused -> following (the next update
+        pauses again if the follower is lost)."""
+        self.held = False
+        if self._mode is not LeaderMode.PAUSED:
+            return None
+        return self._enter(t, LeaderMode.FOLLOWING, reason)
+
+    def abort(self, t: float, reason: str) -> Transition | None:
+        """Commanded abort at ``t`` [s] (terminal); None when already aborted."""
+        if self._mode is LeaderMode.ABORT:
+            return None
+        return self._enter(t, LeaderMode.ABORT, reason)
 
     def _next(self, t: float, x: LeaderModeInputs) -> tuple[LeaderMode, str] | None:
         mode = self._mode
-        if mode is LeaderMode.DONE:
+        if mode in (LeaderMode.DONE, LeaderMode.ABORT):
             return None
         if mode is LeaderMode.WAITING:
+            if not self.started:  # start_on_command: waiting for the start command
+                return None
             return (LeaderMode.FOLLOWING, "position fix") if x.has_fix else None
+        if self.held:  # commanded hold: paused until resume, whatever the follower says
+            if x.done:
+                return LeaderMode.DONE, "end of the path"
+            return None if mode is LeaderMode.PAUSED else (LeaderMode.PAUSED, HOLD_COMMANDED)
         if x.done:
             return LeaderMode.DONE, "end of the path"
         lost = self._follower_lost(t, x)
@@ -439,10 +520,11 @@ def mode_code(mode: enum.Enum) -> int:
     return LEADER_MODE_CODES[mode]
 
 
-_SEVERITY = {Mode.LOST: 2, Mode.ABORT: 1, Mode.DEGRADED: 4, LeaderMode.PAUSED: 4}
+_SEVERITY = {Mode.LOST: 2, Mode.ABORT: 1, Mode.DEGRADED: 4, Mode.HOLD: 4,
+             LeaderMode.PAUSED: 4, LeaderMode.ABORT: 1}
 
 
 def severity_of(mode: enum.Enum) -> int:
     """MAV_SEVERITY of a change into ``mode``: ALERT (1) abort, CRITICAL (2) lost, WARNING
-    (4) degraded or paused, NOTICE (5) otherwise."""
+    (4) degraded, hold or paused, NOTICE (5) otherwise."""
     return _SEVERITY.get(mode, 5)
