@@ -269,6 +269,11 @@ class JointRangeFilter:
         self.stats = JointStats()
         self.last_decision: RangeDecision | None = None
 
+    def set_config(self, cfg: JointConfig) -> None:
+        """Tuning from now on (a parameter set): noises, gate; the state is kept."""
+        self.cfg = cfg
+        self._R = np.array([[cfg.range_sigma**2]])
+
     def set_side(self, d: float) -> None:
         """A new formation side ``d`` [m] (a ground station's command): the leaders' anchors
         at (0, -+d/2) and the goal move; the state, relative to their midpoint, is kept."""

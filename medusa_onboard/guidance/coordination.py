@@ -88,14 +88,8 @@ class Coordinator:
             raise ValueError("a vehicle cannot be its own neighbour")
         self.own_id = own_id
         self.neighbours = frozenset(neighbours)
-        self.gains = gains
         self.v_d = v_d
-        self._k = gains.k
-        self._c0 = gains.c0
-        self._c1 = gains.c1
-        self._alpha = gains.alpha
-        self._refresh = gains.refresh_period
-        self._reorder = gains.reorder_window
+        self.set_gains(gains)
         self._heard: dict[int, tuple[float, float]] = {}  # src -> (gamma_j, t_j)
         self._t_start: float | None = None
         self._b_gamma = 0.0
@@ -110,6 +104,16 @@ class Coordinator:
         self.restarts = 0
         """Neighbours' messages taken although older than the held one by more than the
         reorder window (the neighbour's clock went back: a restart)."""
+
+    def set_gains(self, gains: CoordinationGains) -> None:
+        """Tuning from now on (a parameter set); the neighbours' state is kept."""
+        self.gains = gains
+        self._k = gains.k
+        self._c0 = gains.c0
+        self._c1 = gains.c1
+        self._alpha = gains.alpha
+        self._refresh = gains.refresh_period
+        self._reorder = gains.reorder_window
 
     def on_broadcast(self, t: float, src: int, gamma: float) -> None:
         """Neighbour ``src``'s ``gamma`` [m] stamped ``t`` [s, common clock]; other sources

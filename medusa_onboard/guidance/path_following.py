@@ -122,16 +122,20 @@ class PathFollower:
 
     def __init__(self, path: Path, gains: PathFollowingGains) -> None:
         self.path = path
+        self._gamma: float | None = None
+        self._t = 0.0
+        self._e_int = 0.0
+        self.set_gains(gains)
+
+    def set_gains(self, gains: PathFollowingGains) -> None:
+        """Tuning from now on (a parameter set); the path parameter and integral are kept."""
         self.gains = gains
         self._delta = gains.lookahead
         self._sigma = gains.integral_gain
         self._zone = gains.integral_zone
         self._window = gains.search_window
         self._max_dt = gains.max_dt
-        self._end = path.length - gains.done_distance
-        self._gamma: float | None = None
-        self._t = 0.0
-        self._e_int = 0.0
+        self._end = self.path.length - gains.done_distance
 
     @property
     def gamma(self) -> float | None:

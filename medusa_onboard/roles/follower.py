@@ -500,6 +500,21 @@ class Follower:
             return self.set_d(value)
         return CommandResult.refused(f"{cmd.value} is not a follower command")
 
+    def set_config(self, cfg: FollowerConfig) -> None:
+        """Tuning from now on (a parameter set; ``cfg`` validated): the formation law's
+        gains and side, the modes' timeouts and the joint estimator's noises in place
+        (their state kept); the inner loops rebuilt when their gains changed (their
+        reference model restarts at the measured speed and heading, the integrals at 0)."""
+        old, self.cfg = self.cfg, cfg
+        self.formation.g = cfg.formation
+        self.formation.d = cfg.d
+        self.modes.cfg = cfg.modes
+        if self.joint is not None:
+            self.joint.set_config(cfg.joint)
+            self.joint.set_side(cfg.d)
+        if cfg.inner_loops != old.inner_loops:
+            self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
+
     def set_d(self, d: float) -> CommandResult:
         """The formation side ``d`` [m] for the law and the estimator, at once (bounds of
         ``FollowerConfig.d``); refused, nothing changed, when out of them."""
@@ -507,10 +522,7 @@ class Follower:
             cfg = with_value(self.cfg, "d", d)
         except ConfigError as e:
             return CommandResult.refused(f"d = {d}: {e.reason}")
-        self.cfg = cfg
-        self.formation.d = cfg.d
-        if self.joint is not None:
-            self.joint.set_side(cfg.d)
+        self.set_config(cfg)
         return CommandResult.ok(f"d = {cfg.d:g} m")
 
     def position_estimate(self, t: float) -> tuple[float, float, float] | None:

@@ -264,6 +264,25 @@ class Leader:
         self.follower_pf.switch_path(path)
         return CommandResult.ok(f"d = {d:g} m")
 
+    @property
+    def d(self) -> float:
+        """The formation side [m]: twice this leader's offset from the centre path."""
+        return 2.0 * abs(self.path.lateral)
+
+    def set_config(self, cfg: LeaderCoreConfig) -> None:
+        """Tuning from now on (a parameter set; ``cfg`` validated): path following,
+        coordination and the modes' timeouts in place (their state kept); the inner loops
+        rebuilt when their gains changed (reference model restarted at the measured speed
+        and heading, integrals at 0)."""
+        old, self.cfg = self.cfg, cfg
+        self.follower_pf.set_gains(cfg.path_following)
+        self.coordinator.set_gains(cfg.coordination)
+        self.modes.pause = cfg.pause_when_follower_lost
+        self.modes.pause_after = cfg.pause_after_lost
+        self.modes.silent_after = cfg.follower_silent_after
+        if cfg.inner_loops != old.inner_loops:
+            self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
+
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t`` [s]; thrusters at zero while disarmed."""
         out = self._tick(t)
