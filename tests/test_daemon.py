@@ -35,6 +35,7 @@ from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.dialect.install import install
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.links.vehicle.base import MavParser, pack
+from medusa_onboard.roles.params import PARAMS
 from sitl.multiprocess.acoustic_link import AcousticLinkServer
 from sitl.multiprocess.hil_world import HilWorldLink
 from sitl.physics.channel import AcousticChannel, ChannelConfig
@@ -390,11 +391,15 @@ def test_gcs_traffic_does_not_disturb_the_daemon_and_gets_telemetry(
     assert {m.type for m in hb} == {want}
     assert {m.autopilot for m in hb} == {mavlink.MAV_AUTOPILOT_GENERIC}
     assert hb[-1].system_status == mavlink.MAV_STATE_POWEROFF
-    acks = by_type["COMMAND_ACK"]
+    acks = by_type["COMMAND_ACK"]  # REQUEST_AUTOPILOT_CAPABILITIES: answered
     assert {(a.command, a.result, a.target_system) for a in acks} == {
-        (520, mavlink.MAV_RESULT_UNSUPPORTED, 255)}
+        (520, mavlink.MAV_RESULT_ACCEPTED, 255)}
+    assert by_type["AUTOPILOT_VERSION"][0].uid == sysid
+    naks = by_type["FILE_TRANSFER_PROTOCOL"]  # MAVFTP: a NAK at once
+    assert naks and all(n.payload[3] == 129 and n.target_system == 255 for n in naks)
     params = by_type["PARAM_VALUE"]
-    assert {p.param_count for p in params} == {3}
+    n_params = len([p for p in PARAMS if ("follower" if sysid == 1 else "leader") in p.roles])
+    assert {p.param_count for p in params} == {n_params}
     assert {p.param_id for p in params} >= {"SYSID_THISMAV", "FORM_D", "FORM_SPEED"}
     att = by_type["ATTITUDE"]
     assert att[-1].yaw == pytest.approx(POSES[sysid][2], abs=1e-5)
@@ -412,8 +417,8 @@ def test_gcs_traffic_does_not_disturb_the_daemon_and_gets_telemetry(
         assert (x, y) == pytest.approx(POSES[sysid][:2], abs=0.02)
         assert pos.lat != 0 and pos.lon != 0
     rep = d.events()[-1]["reports"]["gcs"]
-    assert rep["commands_nacked"] >= 2 and rep["gcs_heartbeats"] >= 2
-    assert rep["malformed"] >= 2 and rep["ignored"] >= 1
+    assert rep["requests_answered"] >= 2 and rep["gcs_heartbeats"] >= 2
+    assert rep["malformed"] >= 2 and rep["ftp_naks"] >= 2
 
 
 def test_world_going_silent_zeroes_thrust_and_exits_4(

@@ -37,7 +37,7 @@ HEAVY = {"numpy", "pydantic", "filterpy", "scipy", "matplotlib", "serial",
 RUN_ONLY = {"medusa_onboard.daemon.app", "medusa_onboard.daemon.link_set",
             "medusa_onboard.daemon.loop", "medusa_onboard.daemon.frame",
             "medusa_onboard.daemon.gcs_feed", "medusa_onboard.links.radio",
-            "medusa_onboard.links.telemetry", "medusa_onboard.links.modem.simulated",
+            "medusa_onboard.links.gcs.link", "medusa_onboard.links.modem.simulated",
             "medusa_onboard.links.modem.serial", "medusa_onboard.links.modem.can",
             "matplotlib", "can", "isotp", "tqdm", "sitl"}
 

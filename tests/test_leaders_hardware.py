@@ -231,7 +231,7 @@ class Pair:
                            "peers": [f"127.0.0.1:{ports[5 - i]}",
                                      f"127.0.0.1:{self.radio_sink.port}"]}
             hw["gcs"] = {"host": "127.0.0.1", "port": self.gcs_sink.port,
-                         "bind_host": "127.0.0.1", "stream_rate": 5.0}
+                         "bind_host": "127.0.0.1", "rates": {"named_values": 5.0}}
             hw["open_timeout"] = 30.0
             self.config[i] = folder / f"leader{i}.toml"
             self.config[i].write_text(to_toml(data))

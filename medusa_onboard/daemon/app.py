@@ -36,13 +36,15 @@ from dataclasses import asdict
 from typing import Any
 
 from medusa_onboard.common.clock import Clock, LockstepClock, MonotonicClock
-from medusa_onboard.daemon.cli import EXIT_INTERNAL, EXIT_LINK_START, EXIT_OK
+from medusa_onboard.daemon.cli import EXIT_CONFIG, EXIT_INTERNAL, EXIT_LINK_START, EXIT_OK
 from medusa_onboard.daemon.frame import FrameRunner
+from medusa_onboard.daemon.gcs_control import GcsControl
 from medusa_onboard.daemon.gcs_feed import GcsFeed
 from medusa_onboard.daemon.link_set import LinkError, Links
 from medusa_onboard.daemon.logs import DAEMON_LOGGER, RunLogs
 from medusa_onboard.daemon.loop import ControlLoop, StopRequest
 from medusa_onboard.daemon.role_core import RunSetup, plan_summary, role_report
+from medusa_onboard.links.signing import FrameVerifier, read_key_file
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.modes import Transition, mode_code, severity_of
@@ -67,9 +69,27 @@ class Daemon:
         self.stop = StopRequest()
         self.loop = ControlLoop(self.runner, self.stop, self.after_frame)
         self.feed: GcsFeed | None = None
-        if self.links.gcs is not None and s.gcs is not None:
-            self.feed = GcsFeed(self.links.gcs, self.runner, s.gcs.heartbeat_period)
+        gcs = self.links.gcs
+        if gcs is not None and s.gcs is not None:
+            self.feed = GcsFeed(gcs, self.runner, s.gcs.heartbeat_period, gcs.mission)
+            gcs.handler = GcsControl(run.core, self.clock, run.plan.formation.speed,
+                                     on_change=self._drain_modes)
         self._tasks: list[asyncio.Task] = []
+
+    def _open_verifier(self) -> None:
+        """The command key's signature check, with its replay state in ``signing_state``
+        (default: the log folder), ``NAME.gcs-signing.json``; none without a key (every
+        command and parameter set is then refused, and a warning logged)."""
+        s, gcs = self.s, self.links.gcs
+        if gcs is None:
+            return
+        if s.command_key is None:
+            log.warning("no [security] command_key: every command and parameter set will be "
+                        "refused", extra={"event": "security", "command_key": None})
+            return
+        folder = s.signing_state if s.signing_state is not None else self.logs.dir
+        gcs.verifier = FrameVerifier(read_key_file(s.command_key),
+                                     folder / f"{s.name}.gcs-signing.json")
 
     async def main(self) -> int:
         """Open, run, shut down; returns the exit code."""
@@ -78,6 +98,13 @@ class Daemon:
             loop.add_signal_handler(sig, self.stop.on_signal, sig)
         self._log_start()
         code = EXIT_OK
+        try:
+            self._open_verifier()
+        except (OSError, ValueError) as e:
+            log.error("%s", e, extra={"event": "error", "what": "command key"})
+            self.stop.reason = str(e)
+            await self.shutdown(EXIT_CONFIG)
+            return EXIT_CONFIG
         try:
             await self.links.open(lambda: self.stop.signal is not None)
             if self.feed is not None:
@@ -105,11 +132,14 @@ class Daemon:
         log.info("config", extra={"event": "config", "settings": s.summary(),
                                   "plan": plan_summary(self.run_setup.plan)})
 
+    def _drain_modes(self) -> None:
+        self._log_modes(self.core.drain_transitions())
+
     def after_frame(self, nav: NavSample, out: TickOutput) -> None:
         """Logs and telemetry of the frame just run at ``nav.t`` (never affects control)."""
         t = nav.t
         core = self.core
-        self._log_modes(core.drain_transitions())
+        self._drain_modes()
         est: dict[str, float] | None = None
         if isinstance(core, Follower):
             est = core.estimates(t)
@@ -122,7 +152,7 @@ class Daemon:
                     logs.ranges.write([ev.t, mm.t_mid, mm.leader, mm.range, ev.accepted,
                                        mm.heading])
         if self.feed is not None:
-            self.feed.publish(nav, est)
+            self.feed.publish(nav, out, est)
 
     def _log_modes(self, transitions: list[Transition]) -> None:
         """Each mode change: a row of ``NAME.modes.csv``, a ``mode`` event, a STATUSTEXT

@@ -1,19 +1,32 @@
-"""What the daemon tells the ground station (GCS link: :mod:`medusa_onboard.links.telemetry`).
+"""What the daemon tells the ground station (GCS link: :mod:`medusa_onboard.links.gcs`).
 
 :meth:`GcsFeed.heartbeat_loop` sends a HEARTBEAT every ``heartbeat_period`` s of wall time:
 STANDBY before the first control frame, ACTIVE while the vehicle link is up, CRITICAL when
-it is down, armed while the thrusters are commanded; :meth:`GcsFeed.power_off` sends the
-last one (POWEROFF, disarmed) at stop. :meth:`GcsFeed.publish` is called after every frame
-and, at the link's ``stream_rate`` [Hz of vehicle time], sends ATTITUDE, GLOBAL_POSITION_INT
-(leaders) and NAMED_VALUE_FLOAT values (names of at most 10 characters):
+it is down, armed while the core is armed and the thrusters are commanded;
+:meth:`GcsFeed.power_off` sends the last one (POWEROFF, disarmed) at stop.
+:meth:`GcsFeed.publish` is called after every frame and hands the link a
+:class:`~medusa_onboard.links.gcs.VehicleStatus` when a periodic message is due (rates of
+the vehicle config's ``gcs.rates``, Hz of vehicle time):
 
-- follower: ``z2_hat``, ``z3_hat`` [m], ``eps_hat``, ``delta_hat`` [m], ``psi_f_hat`` [rad],
-  ``v_ref`` [m/s], ``xi``, and the counts ``rng_ok``, ``rng_tout``, ``rng_rej``;
-- leaders: ``gamma`` [m], ``v_c`` [m/s], ``xtrack`` [m], ``pings_ans``, ``radio_rx``,
-  ``radio_tx``, and the follower's mode as its pings report it, ``f_mode``
-  (MEDUSA_FOLLOWER_MODE, 0 = not heard) and ``f_heard`` (vehicle time of its last ping
-  heard [s]): how the submerged vehicle's mode reaches the shore;
-- both: the acoustic counts ``ac_rx``, ``ac_tx``, ``ac_err`` and ``late_tx``.
+- the position: the leaders' GNSS; the follower's estimate, the midpoint of its model of
+  the formation (the plan's centre path at its modelled progress) + R(psi_f_hat) q, with
+  q its position in the formation frame (x along the formation heading, y to starboard)
+  and the estimate's 1-sigma (``Follower.position_estimate``); none until both are known;
+- the acoustic failure rate (SYS_STATUS drop_rate_comm): the follower's failed ranging
+  exchanges (1 - ok / requested), a leader's modem errors per packet;
+- the progress along the path mission (MISSION_CURRENT): a leader's gamma, the follower's
+  modelled progress;
+- NAMED_VALUE_FLOAT values (names of at most 10 characters):
+
+  - follower: ``z2_hat``, ``z3_hat`` [m], ``eps_hat``, ``delta_hat`` [m], ``psi_f_hat``
+    [rad], ``v_ref`` [m/s], ``xi``, the counts ``rng_ok``, ``rng_tout``, ``rng_rej``, and
+    ``q_x``, ``q_y`` [m] (its estimated position in the formation frame) and ``pos_sd``
+    [m] (its 1-sigma, joint estimator only);
+  - leaders: ``gamma`` [m], ``v_c`` [m/s], ``xtrack`` [m], ``pings_ans``, ``radio_rx``,
+    ``radio_tx``, and the follower's mode as its pings report it, ``f_mode``
+    (MEDUSA_FOLLOWER_MODE, 0 = not heard) and ``f_heard`` (vehicle time of its last ping
+    heard [s]): how the submerged vehicle's mode reaches the shore;
+  - both: the acoustic counts ``ac_rx``, ``ac_tx``, ``ac_err`` and ``late_tx``.
 """
 
 from __future__ import annotations
@@ -21,27 +34,42 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 
 from medusa_onboard.daemon.frame import FrameRunner
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.daemon.role_core import rejected_ranges
-from medusa_onboard.links.telemetry import ACTIVE, CRITICAL, POWEROFF, STANDBY, GcsLink
-from medusa_onboard.roles.core_io import NavSample
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.gcs import (
+    ACTIVE,
+    CRITICAL,
+    POWEROFF,
+    STANDBY,
+    GcsLink,
+    PathMission,
+    VehicleStatus,
+)
+from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.modes import LeaderMode, Mode
 
 log = logging.getLogger(DAEMON_LOGGER)
 
 FOLLOWER_VALUES = ("z2_hat", "z3_hat", "eps_hat", "delta_hat", "psi_f_hat", "v_ref", "xi")
 """The follower's estimates sent as NAMED_VALUE_FLOAT (keys of ``Follower.estimates``)."""
 
+_PAUSED = {Mode.HOLD, Mode.ABORT, LeaderMode.PAUSED, LeaderMode.ABORT}
+
 
 class GcsFeed:
     """Heartbeats and telemetry of ``runner``'s vehicle on ``gcs`` (see the module doc)."""
 
-    def __init__(self, gcs: GcsLink, runner: FrameRunner, heartbeat_period: float) -> None:
+    def __init__(self, gcs: GcsLink, runner: FrameRunner, heartbeat_period: float,
+                 mission: PathMission | None = None) -> None:
         self.gcs = gcs
         self.runner = runner
         self.period = heartbeat_period  # s of wall time
+        self.mission = mission
 
     def state(self) -> int:
         """MAV_STATE of the HEARTBEAT (see the module docstring)."""
@@ -49,12 +77,15 @@ class GcsFeed:
             return STANDBY
         return ACTIVE if self.runner.links.states.get("vehicle", False) else CRITICAL
 
+    def armed(self) -> bool:
+        return self.runner.armed and self.runner.core.armed
+
     async def heartbeat_loop(self) -> None:
         """Send a HEARTBEAT every period until cancelled (a failure is logged, not raised)."""
         gcs = self.gcs
         while True:
             try:
-                gcs.armed = self.runner.armed
+                gcs.armed = self.armed()
                 gcs.heartbeat(self.state())
             except Exception:
                 log.exception("gcs heartbeat failed", extra={"event": "error"})
@@ -66,13 +97,71 @@ class GcsFeed:
             self.gcs.armed = False
             self.gcs.heartbeat(POWEROFF)
 
-    def publish(self, nav: NavSample, est: dict[str, float] | None) -> None:
-        """After the frame at ``nav.t``: the telemetry, if a burst is due at that time;
-        ``est`` is the follower's ``estimates(nav.t)`` (None for a leader)."""
+    def publish(self, nav: NavSample, out: TickOutput, est: dict[str, float] | None) -> None:
+        """After the frame at ``nav.t``: the telemetry, if some is due at that time; ``out``
+        the frame's output, ``est`` the follower's ``estimates(nav.t)`` (None: a leader)."""
         gcs = self.gcs
         if gcs.due(nav.t):
-            gcs.armed = self.runner.armed
-            gcs.publish(nav.t, nav, self.values(est))
+            gcs.armed = self.armed()
+            gcs.publish(self.status(nav, out, est))
+
+    def status(self, nav: NavSample, out: TickOutput,
+               est: dict[str, float] | None) -> VehicleStatus:
+        """The snapshot of this frame (see the module docstring)."""
+        runner = self.runner
+        core = runner.core
+        rep = runner.links.modem.report()
+        values = self.values(est)
+        if isinstance(core, Follower):
+            position, sd, s = self._follower_position(nav.t, values)
+            rs = core.ranging.stats
+            fail = 1.0 - rs.ok / rs.requested if rs.requested else None
+            gnss = False
+            mode: object = core.modes.mode
+            waiting = mode is Mode.WAITING
+        else:
+            has_fix = nav.x is not None and nav.y is not None
+            position = (nav.x, nav.y) if has_fix else None  # type: ignore[assignment]
+            sd, s, gnss = None, core.gamma, True
+            n = rep.packets_in + rep.errors
+            fail = rep.errors / n if n else None
+            mode = core.modes.mode
+            waiting = mode is LeaderMode.WAITING
+        seq = total = 0
+        state = mavlink.MISSION_STATE_NO_MISSION
+        if self.mission is not None:
+            total = len(self.mission)
+            seq = self.mission.seq_at(s) if s is not None else 0
+            state = (mavlink.MISSION_STATE_NOT_STARTED if waiting
+                     else mavlink.MISSION_STATE_COMPLETE if mode is LeaderMode.DONE
+                     else mavlink.MISSION_STATE_PAUSED if mode in _PAUSED
+                     else mavlink.MISSION_STATE_ACTIVE)
+        return VehicleStatus(
+            t=nav.t, heading=nav.heading, yaw_rate=nav.yaw_rate, surge=nav.surge,
+            position=position, position_sd=sd, gnss=gnss,
+            throttle=0.5 * (abs(out.cmd_port) + abs(out.cmd_stbd)),
+            link_ok=runner.links.states.get("vehicle", False),
+            comm_fail_rate=fail, comm_errors=rep.errors,
+            mission_seq=seq, mission_total=total, mission_state=state, values=values)
+
+    def _follower_position(self, t: float, values: dict[str, float]
+                           ) -> tuple[tuple[float, float] | None, float | None, float | None]:
+        """(local NED position [m] or None, its 1-sigma [m], the modelled progress [m]);
+        adds q_x, q_y, pos_sd to ``values``."""
+        core = self.runner.core
+        assert isinstance(core, Follower)
+        q = core.position_estimate(t)
+        mid = core.formation_midpoint(t)
+        s = core.progress.s(t) if core.progress is not None else None
+        if q is None:
+            return None, None, s
+        qx, qy, sd = q
+        values.update(q_x=qx, q_y=qy, pos_sd=sd)
+        psi = core.psi_f_hat
+        if mid is None or not math.isfinite(psi):
+            return None, sd, s
+        c, sn = math.cos(psi), math.sin(psi)
+        return (mid[0] + c * qx - sn * qy, mid[1] + sn * qx + c * qy), sd, s
 
     def values(self, est: dict[str, float] | None) -> dict[str, float]:
         """The NAMED_VALUE_FLOAT values of this frame (see the module docstring)."""

@@ -22,12 +22,13 @@ from dataclasses import asdict
 from typing import Any
 
 from medusa_onboard.common.clock import Clock
+from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.daemon.vehicle_config import DaemonSettings
+from medusa_onboard.links.gcs import GcsLink, PathMission, StreamRates
 from medusa_onboard.links.modem import make_driver
 from medusa_onboard.links.modem.simulated import SimulatedModem
 from medusa_onboard.links.radio import RadioLink
-from medusa_onboard.links.telemetry import GcsLink
 from medusa_onboard.links.vehicle import HardwareVehicle, make_vehicle
 from medusa_onboard.roles.plan import LEADERS, Plan
 
@@ -64,14 +65,19 @@ class Links:
         self.gcs: GcsLink | None = None
         if s.gcs is not None:
             g = s.gcs
+            # the commands' and parameters' handler and the signature check are the
+            # daemon's (Daemon.__init__), which owns the core and the log folder
             self.gcs = GcsLink(
-                s.sysid, g.local, g.targets, stream_rate=g.stream_rate, origin=s.origin,
-                max_peers=g.max_peers, hil=s.lockstep, tap=tap,
-                params={"SYSID_THISMAV": float(s.sysid),
-                        "FORM_D": plan.formation.d, "FORM_SPEED": plan.formation.speed},
+                s.sysid, g.local, g.targets, rates=StreamRates(**g.rates.model_dump()),
+                origin=s.origin, mission=self.mission(plan), allow_others=g.allow_others,
+                max_peers=g.max_peers, peer_timeout=g.peer_timeout, hil=s.lockstep, tap=tap,
             )
         self.states: dict[str, bool] = {}  # link name -> up, once known
         self.radio_rx_wall: float | None = None  # monotonic time of the last radio message
+
+    def mission(self, plan: Plan) -> PathMission:
+        """The plan's centre path as the GCS link's read-only mission."""
+        return PathMission(plan.centre_path(), LocalFrame(self.s.origin))
 
     @property
     def simulated_modem(self) -> SimulatedModem | None:

@@ -49,6 +49,7 @@ from medusa_onboard.links.modem import (
     SimulatedModemConfig,
     parse_modem_config,
 )
+from medusa_onboard.links.signing import read_key_file
 from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
 from medusa_onboard.links.vehicle.config import PORT_STRIDE, HardwareConfig, HilConfig
 from medusa_onboard.roles.plan import FOLLOWER, LEADERS
@@ -102,8 +103,21 @@ class UdpRadioConfig(Model):
 RadioConfig = Annotated[RelayRadioConfig | UdpRadioConfig, Field(discriminator="kind")]
 
 
+class GcsRates(Model):
+    """Rates of the periodic GCS messages [Hz of vehicle time]; 0 switches one off
+    (:class:`medusa_onboard.links.gcs.StreamRates`)."""
+
+    attitude: float = Field(2.0, ge=0, le=50, description="ATTITUDE [Hz]")
+    position: float = Field(2.0, ge=0, le=50, description="GLOBAL_POSITION_INT [Hz]")
+    gps_raw: float = Field(1.0, ge=0, le=50, description="GPS_RAW_INT [Hz]")
+    vfr_hud: float = Field(2.0, ge=0, le=50, description="VFR_HUD [Hz]")
+    sys_status: float = Field(1.0, ge=0, le=50, description="SYS_STATUS [Hz]")
+    mission_current: float = Field(1.0, ge=0, le=50, description="MISSION_CURRENT [Hz]")
+    named_values: float = Field(2.0, ge=0, le=50, description="NAMED_VALUE_FLOAT [Hz]")
+
+
 class GcsConfig(Model):
-    """MAVLink telemetry to ground stations over UDP (see :mod:`medusa_onboard.links.telemetry`)."""
+    """MAVLink link to ground stations over UDP (see :mod:`medusa_onboard.links.gcs`)."""
 
     enabled: bool = True
     host: str = Field("127.0.0.1", min_length=1, description="GCS address")
@@ -115,12 +129,33 @@ class GcsConfig(Model):
         "instead of host/port/local_port (so parallel runs do not share a ground station)"
     )
     heartbeat_period: float = Field(1.0, gt=0, le=10, description="HEARTBEAT period [s, wall]")
-    stream_rate: float = Field(
-        2.0, gt=0, le=50, description="ATTITUDE / position / NAMED_VALUE_FLOAT rate "
-        "[Hz of vehicle time]"
+    rates: GcsRates = GcsRates()
+    allow_others: bool = Field(
+        False, description="also send the telemetry to ground stations that sent us a valid "
+        "frame (learnt), besides host:port; off: only the configured one"
     )
     max_peers: int = Field(
-        4, ge=0, le=32, description="ground stations learnt from their traffic, besides host:port"
+        4, ge=0, le=32, description="learnt ground stations at most (allow_others)"
+    )
+    peer_timeout: float = Field(
+        10.0, gt=0, le=3600, description="a learnt ground station silent this long [s, wall] "
+        "is dropped"
+    )
+
+
+class SecurityConfig(Model):
+    """Keys (paths relative to the vehicle config file; Contract 1 of issue 10).
+
+    MINIMAL on branch h-gcs (only what the GCS link needs): h-sec owns this table."""
+
+    command_key: str | None = Field(
+        None, min_length=1, description="this vehicle's key: commands and parameter sets "
+        "must be signed with it; none = every one refused"
+    )
+    fleet_key: str | None = Field(None, min_length=1, description="the leaders' radio key")
+    signing_state: str | None = Field(
+        None, min_length=1, description="folder of the replay-protection files; default: "
+        "the log folder"
     )
 
 
@@ -180,6 +215,7 @@ class VehicleFile(Model):
     flush_period: float = Field(
         1.0, gt=0, le=1.0, description="log files are flushed this often [s, wall]"
     )
+    security: SecurityConfig = SecurityConfig()
     profile: Profiles
 
     @field_validator("role")
@@ -257,8 +293,10 @@ class GcsEndpoints:
     local: Endpoint
     targets: tuple[Endpoint, ...]
     heartbeat_period: float
-    stream_rate: float
+    rates: GcsRates
+    allow_others: bool
     max_peers: int
+    peer_timeout: float
 
 
 @dataclass(frozen=True)
@@ -282,6 +320,8 @@ class DaemonSettings:
     control_rate: float | None  # None: a tick per sample (lockstep)
     open_timeout: float
     ports: SimPorts | None
+    command_key: Path | None = None  # [security] command_key, resolved
+    signing_state: Path | None = None  # [security] signing_state, resolved (None: log dir)
 
     @property
     def lockstep(self) -> bool:
@@ -304,6 +344,7 @@ class DaemonSettings:
                 "local": list(self.radio.local), "peers": [list(p) for p in self.radio.peers]},
             "gcs": None if self.gcs is None else {
                 "local": list(self.gcs.local), "targets": [list(p) for p in self.gcs.targets]},
+            "command_key": None if self.command_key is None else str(self.command_key),
             "link_timeout": self.link_timeout,
             "start_timeout": self.start_timeout,
             "control_rate": self.control_rate,
@@ -343,7 +384,8 @@ def _gcs(cfg: GcsConfig, ports: SimPorts | None, file: Path, key: str,
         target = (cfg.host, cfg.port)
     if gcs_port is not None:
         target = (target[0], gcs_port)
-    return GcsEndpoints(local, (target,), cfg.heartbeat_period, cfg.stream_rate, cfg.max_peers)
+    return GcsEndpoints(local, (target,), cfg.heartbeat_period, cfg.rates, cfg.allow_others,
+                        cfg.max_peers, cfg.peer_timeout)
 
 
 class _Links(NamedTuple):
@@ -455,4 +497,23 @@ def load_vehicle_config(
         control_rate=hw.control_rate if hw is not None else None,
         open_timeout=hw.open_timeout if hw is not None else math.inf,
         ports=links.ports,
+        command_key=_key_file(file, vf.security.command_key, "security.command_key"),
+        signing_state=_relative(file, vf.security.signing_state),
     )
+
+
+def _key_file(file: Path, path: str | None, key: str) -> Path | None:
+    """A key file named in the config, checked readable and well formed now (ConfigError
+    naming the file and the key otherwise)."""
+    resolved = _relative(file, path)
+    if resolved is not None:
+        try:
+            read_key_file(resolved)
+        except ValueError as e:
+            raise ConfigError(file, key, str(e)) from None
+    return resolved
+
+
+def _relative(file: Path, path: str | None) -> Path | None:
+    """``path`` relative to the config ``file``'s folder (None stays None)."""
+    return None if path is None else file.parent / path
