@@ -111,8 +111,9 @@ def params_for(core: Core) -> list[ParamSpec]:
 
 
 def field_info(role: str, key: str) -> FieldInfo:
-    """The pydantic field of the dotted ``key`` in the role's core config."""
-    model: Any = config_model(role)
+    """The pydantic field of the dotted ``key`` in the role's core config (``d``: the
+    follower's, whose bounds the leaders' set_d keeps too)."""
+    model: Any = config_model(F if key == "d" else role)
     *parents, name = key.split(".")
     for p in parents:
         ann = model.model_fields[p].annotation
