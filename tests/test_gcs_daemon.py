@@ -172,7 +172,8 @@ def test_every_command_path_and_a_parameter_round_trip_through_the_daemon(
     commands = [e for e in events if e.get("event") == "command"]
     assert [(e.get("command"), e["accepted"]) for e in commands if "command" in e] == [
         ("disarm", True), ("arm", True), ("hold", True)]
-    assert sum(not e["accepted"] for e in commands if "command" not in e) == 4  # refused
+    # the refusals by the link (unsigned, bad key, replay): logged at most once a second
+    assert 1 <= sum(not e["accepted"] for e in commands if "command" not in e) <= 4
     params = [(e["id"], e["accepted"]) for e in events if e.get("event") == "param"]
     assert params == [("CO_K", True), ("CO_K", False)]
     rep = events[-1]["reports"]["gcs"]

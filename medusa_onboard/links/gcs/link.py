@@ -76,6 +76,7 @@ GCS_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1: a ground station creates a vehicle for
 PARAM_ID_LEN = 16
 FTP_NAK = 129  # MAVFTP opcode
 FTP_FILE_NOT_FOUND = 10  # MAVFTP error code
+REFUSAL_REPORT_PERIOD = 1.0  # s of wall time: refused frames logged and told at most this often
 
 STANDBY = mavlink.MAV_STATE_STANDBY
 ACTIVE = mavlink.MAV_STATE_ACTIVE
@@ -189,6 +190,8 @@ class GcsLink:
         self._mav = mavlink.MAVLink(None, sysid, GCS_COMPID)
         self._parser = MavParser()
         self._udp = DatagramEndpoint(self.local, name="gcs", broadcast=True)
+        self._last_refusal = -math.inf  # wall time of the last refusal reported
+        self._unreported = 0  # refusals since then, not reported one by one
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
@@ -416,6 +419,16 @@ class GcsLink:
         self.statustext(f"{cmd.value}: {res.reason}", sev, also=addr)
 
     def _refused(self, text: str, addr: Address) -> None:
+        """Log and tell a refusal (the COMMAND_ACK went already), at most once per
+        :data:`REFUSAL_REPORT_PERIOD`: a flood of forged frames must not flood the log
+        and the ground station; the next report counts the ones in between."""
+        now = self._wall()
+        if now - self._last_refusal < REFUSAL_REPORT_PERIOD:
+            self._unreported += 1
+            return
+        if self._unreported:
+            text += f" (and {self._unreported} more refused)"
+        self._last_refusal, self._unreported = now, 0
         log.warning("gcs: %s (from %s:%d)", text, *addr,
                     extra={"event": "command", "accepted": False, "reason": text,
                            "peer": list(addr)})
@@ -471,10 +484,13 @@ class GcsLink:
         why = self._signed(m)
         if why is None and m.param_type not in (mavlink.MAV_PARAM_TYPE_REAL32, 0):
             why = f"type {m.param_type}: {pid} is a REAL32"
-        if why is not None:
-            res: ParamResult | None = ParamResult(False, h.param_value(pid), f"{pid}: {why}")
-        else:
-            res = h.param_set(pid, float(m.param_value))
+        if why is not None:  # the value in force back, the refusal reported (rate-limited)
+            st.param_sets_refused += 1
+            self._send([self._param_msg(pid, h.param_value(pid), ids.index(pid), len(ids))],
+                       to=addr)
+            self._refused(f"PARAM_SET {pid} refused: {why}", addr)
+            return
+        res = h.param_set(pid, float(m.param_value))
         assert res is not None
         if res.accepted:
             st.param_sets_accepted += 1
