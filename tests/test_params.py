@@ -93,3 +93,11 @@ def test_a_refused_set_keeps_the_value_and_says_why(pid: str, value: float, why:
 def test_a_parameter_of_the_other_role_is_refused() -> None:
     res = set_param(leader(), find("FORM_KSP"), 0.2, SPEED)
     assert not res.accepted and "not a leader parameter" in res.reason
+
+
+def test_the_readme_lists_every_parameter() -> None:
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for p in PARAMS:
+        assert f"| `{p.id}` |" in readme, p.id
