@@ -280,3 +280,14 @@ def test_leader_set_d_refused_when_a_turn_is_too_tight_for_the_offset() -> None:
     res = leader.command(0.0, Command.SET_D, 25.0)  # +12.5 m on a 10 m turn to starboard
     assert not res.accepted and "d = 25" in res.reason
     assert leader.path.lateral == D / 2
+
+
+def test_position_ned_is_the_midpoint_plus_the_rotated_formation_frame_position() -> None:
+    """formation_midpoint + R(psi_f_hat) q, x along the heading, y to starboard (NED)."""
+    sh, t = ranging(D)
+    f = sh.follower
+    f.formation_midpoint = lambda t: (100.0, 50.0)  # type: ignore[method-assign]
+    f.psi_f_hat = math.pi / 2  # heading east: x -> east, y (starboard) -> south
+    qx, qy, _ = f.position_estimate(t)
+    x, y, _ = f.position_ned(t)
+    assert (x, y) == pytest.approx((100.0 - qy, 50.0 + qx))

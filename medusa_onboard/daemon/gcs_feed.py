@@ -34,7 +34,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 
 from medusa_onboard.daemon.frame import FrameRunner
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
@@ -150,18 +149,13 @@ class GcsFeed:
         adds q_x, q_y, pos_sd to ``values``."""
         core = self.runner.core
         assert isinstance(core, Follower)
-        q = core.position_estimate(t)
-        mid = core.formation_midpoint(t)
         s = core.progress.s(t) if core.progress is not None else None
+        q = core.position_estimate(t)
         if q is None:
             return None, None, s
-        qx, qy, sd = q
-        values.update(q_x=qx, q_y=qy, pos_sd=sd)
-        psi = core.psi_f_hat
-        if mid is None or not math.isfinite(psi):
-            return None, sd, s
-        c, sn = math.cos(psi), math.sin(psi)
-        return (mid[0] + c * qx - sn * qy, mid[1] + sn * qx + c * qy), sd, s
+        values.update(q_x=q[0], q_y=q[1], pos_sd=q[2])
+        ned = core.position_ned(t)
+        return (None if ned is None else (ned[0], ned[1])), q[2], s
 
     def values(self, est: dict[str, float] | None) -> dict[str, float]:
         """The NAMED_VALUE_FLOAT values of this frame (see the module docstring)."""

@@ -543,6 +543,20 @@ class Follower:
         qx = -math.sqrt(max(0.0, z2 * z2 - (qy + 0.5 * d) ** 2))
         return qx, qy, math.nan
 
+    def position_ned(self, t: float) -> tuple[float, float, float] | None:
+        """The follower's estimated position in the local NED frame at ``t`` [s] and its
+        1-sigma [m]: :meth:`formation_midpoint` + R(psi_f_hat) q, q from
+        :meth:`position_estimate` (x along the formation heading, y to starboard); None
+        while either is unknown (no path progress, or not synced; no estimate yet)."""
+        q = self.position_estimate(t)
+        mid = self.formation_midpoint(t)
+        psi = self.psi_f_hat
+        if q is None or mid is None or not math.isfinite(psi):
+            return None
+        qx, qy, sd = q
+        c, s = math.cos(psi), math.sin(psi)
+        return mid[0] + c * qx - s * qy, mid[1] + s * qx + c * qy, sd
+
     def formation_midpoint(self, t: float) -> tuple[float, float] | None:
         """Where the follower's model of the formation puts the leaders' midpoint at ``t``
         [s]: the centre path at its modelled progress (local NED [m]); None without the
