@@ -14,6 +14,7 @@ writes the logs. Modules, from the command line down:
 - ``loop``: the control loop (lockstep or real time, timeouts, error budget, signals);
 - ``frame``: one control frame in the simulator's order;
 - ``gcs_feed``: heartbeats and telemetry for the ground station;
+- ``gcs_control``: the ground station's commands and parameters, run on the role core;
 - ``logs``: ``.tlog``, JSON lines, CSV writers and one run's log files.
 
 The top floor: it may import every floor below; nothing of this project imports it.

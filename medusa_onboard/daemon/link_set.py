@@ -6,7 +6,7 @@ only) and the GCS telemetry link. :meth:`Links.open` opens them in that order an
 :class:`LinkError` naming the first one that fails (exit 3); :meth:`Links.close` closes
 them (each close bounded to 5 s of wall time). :meth:`Links.mark` records a link's state
 and logs a ``link`` event (``link``, ``state`` up/down, ``t`` [s, vehicle clock]) when it
-changes; :meth:`Links.check` is called every flush period: serial vehicle heartbeat, modem
+changes, with a STATUSTEXT to the ground station (a fault); :meth:`Links.check` is called every flush period: serial vehicle heartbeat, modem
 report, radio silent for more than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than
 :data:`GCS_QUIET` s (all wall time).
 """
@@ -25,6 +25,7 @@ from medusa_onboard.common.clock import Clock
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.daemon.vehicle_config import DaemonSettings
+from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.gcs import GcsLink, PathMission, StreamRates
 from medusa_onboard.links.modem import make_driver
 from medusa_onboard.links.modem.simulated import SimulatedModem
@@ -160,6 +161,9 @@ class Links:
         t = self.clock.now()
         log.log(logging.INFO if up else logging.WARNING, "link %s %s at t=%.3f", name, state, t,
                 extra={"event": "link", "link": name, "state": state, "t": t})
+        if self.gcs is not None and name != "gcs_heartbeat":  # a fault: tell the shore
+            self.gcs.statustext(f"link {name} {state} at t={t:.1f} s",
+                                mavlink.MAV_SEVERITY_INFO if up else mavlink.MAV_SEVERITY_ERROR)
 
     def check(self) -> None:
         """Update the states that are polled rather than events (see the module doc)."""

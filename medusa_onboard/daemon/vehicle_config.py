@@ -152,7 +152,6 @@ class SecurityConfig(Model):
         None, min_length=1, description="this vehicle's key: commands and parameter sets "
         "must be signed with it; none = every one refused"
     )
-    fleet_key: str | None = Field(None, min_length=1, description="the leaders' radio key")
     signing_state: str | None = Field(
         None, min_length=1, description="folder of the replay-protection files; default: "
         "the log folder"
