@@ -7,8 +7,9 @@ only) and the GCS telemetry link. :meth:`Links.open` opens them in that order an
 them (each close bounded to 5 s of wall time). :meth:`Links.mark` records a link's state
 and logs a ``link`` event (``link``, ``state`` up/down, ``t`` [s, vehicle clock]) when it
 changes, with a STATUSTEXT to the ground station (a fault); :meth:`Links.check` is
-called every flush period: serial vehicle heartbeat, modem report, radio silent for more than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than
-:data:`GCS_QUIET` s (all wall time).
+called every flush period: serial vehicle heartbeat, modem report, radio silent for more
+than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than :data:`GCS_QUIET` s (all
+wall time).
 """
 
 from __future__ import annotations
