@@ -359,7 +359,7 @@ class Follower:
         mode = self._update_mode(t, z, nav)
         self._ref = None
         if mode in (Mode.LOST, Mode.HOLD):
-            self._while_lost(t, dt)
+            self._while_stopped(t, dt, mode)
         coast = (mode is Mode.LOST and self.cfg.modes.lost_action == "coast"
                  and self.modes.time_in_mode(t) <= self.cfg.modes.lost_hold_max)
         if mode in (Mode.ABORT, Mode.HOLD) or (mode is Mode.LOST and not coast):
@@ -442,17 +442,18 @@ class Follower:
         self.inner.reset()
         return 0.0, 0.0
 
-    def _while_lost(self, t: float, dt: float) -> None:
-        """Lost or hold: the formation's planned progress stands still when the leaders
-        pause (they pause on either report); lost or held for ``reacquire_after``, the
-        joint estimator is dropped, to start again at the goal from the next range (its
-        old state says nothing any more)."""
+    def _while_stopped(self, t: float, dt: float, mode: Mode) -> None:
+        """Lost or hold: the formation's planned progress stands still once the leaders
+        pause (they pause on either report, after ``leaders_pause_after``); lost for
+        ``reacquire_after``, the joint estimator is dropped, to start again at the goal
+        from the next range (its old state says nothing any more; in hold the ranges go
+        on, and so does the estimate)."""
         pause = self.cfg.leaders_pause_after
         if (pause is not None and self.progress is not None
                 and self.modes.time_in_mode(t) > pause):
             self.progress.hold(dt)
         joint = self.joint
-        if (joint is not None and joint.started
+        if (mode is Mode.LOST and joint is not None and joint.started
                 and self.modes.time_in_mode(t) > self.cfg.modes.reacquire_after):
             self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
 

@@ -36,7 +36,11 @@ What a ground station sends is answered at once:
   ``PARAM_REQUEST_READ``: one, by index or id (an unknown one is ignored, as the protocol
   says); ``PARAM_SET``: signed, to the handler, which checks and applies it; the answer is a
   PARAM_VALUE with the value in force (the old one when refused) to every destination and
-  the asker, and a STATUSTEXT with the reason. An unsigned set is refused the same way.
+  the asker, and a STATUSTEXT with the reason. An unsigned set gets the value in force
+  back (to the asker) and a refusal STATUSTEXT; a set of an unknown id is ignored.
+- Refusals by the link (unsigned, bad signature, replay, no key) are logged and told in a
+  STATUSTEXT at most once per :data:`REFUSAL_REPORT_PERIOD` (counted in between): a
+  flood of forged frames floods neither the log nor the ground station.
 - ``FILE_TRANSFER_PROTOCOL``: a NAK (error FileNotFound) at once, so MAVProxy's ``param
   fetch`` falls back to PARAM_REQUEST_LIST without waiting for its FTP timeout.
 - ``MISSION_REQUEST_LIST`` / ``MISSION_REQUEST_INT`` / ``MISSION_REQUEST``: the path as a
