@@ -17,6 +17,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from test_daemon import MISSION, REPO, VEHICLES, write_config
 
+from medusa_onboard.common.config import ConfigError
 from medusa_onboard.daemon import cli
 from medusa_onboard.daemon.role_core import ESTIMATE_COLUMNS, RANGE_COLUMNS
 from medusa_onboard.daemon.vehicle_config import (
@@ -182,6 +183,15 @@ def test_gcs_port_replaces_only_the_targets_port(tmp_path: Path) -> None:
     fb = load_vehicle_config(cfg, "sim", port_base=31000, gcs_port=23456)
     assert fb.gcs.targets == (("127.0.0.1", 23456),)  # instead of B + 4
     assert fb.gcs.local == ("127.0.0.1", sim_ports(31000, 3).gcs_local)
+
+
+def test_more_ground_stations_get_the_telemetry_and_a_bad_one_is_named(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path, "leader3", gcs={"also": ["10.0.0.7:14551"]})
+    s = load_vehicle_config(cfg, "sim", gcs_port=23456)
+    assert s.gcs.targets == (("127.0.0.1", 23456), ("10.0.0.7", 14551))
+    bad = write_config(tmp_path, "leader2", gcs={"also": ["10.0.0.7"]})
+    with pytest.raises(ConfigError, match=r"profile\.sim\.gcs\.also.*not 'host:port'"):
+        load_vehicle_config(bad, "sim")
 
 
 def test_gcs_port_with_the_gcs_link_disabled_is_refused(

@@ -130,6 +130,9 @@ class GcsConfig(Model):
     )
     heartbeat_period: float = Field(1.0, gt=0, le=10, description="HEARTBEAT period [s, wall]")
     rates: GcsRates = GcsRates()
+    also: tuple[str, ...] = Field(
+        (), description="more ground stations ('host:port') that always get the telemetry"
+    )
     allow_others: bool = Field(
         False, description="also send the telemetry to ground stations that sent us a valid "
         "frame (learnt), besides host:port; off: only the configured one"
@@ -141,6 +144,13 @@ class GcsConfig(Model):
         10.0, gt=0, le=3600, description="a learnt ground station silent this long [s, wall] "
         "is dropped"
     )
+
+    @field_validator("also")
+    @classmethod
+    def _also(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        for p in v:
+            parse_endpoint(p)
+        return v
 
 
 class SecurityConfig(Model):
@@ -383,7 +393,8 @@ def _gcs(cfg: GcsConfig, ports: SimPorts | None, file: Path, key: str,
         target = (cfg.host, cfg.port)
     if gcs_port is not None:
         target = (target[0], gcs_port)
-    return GcsEndpoints(local, (target,), cfg.heartbeat_period, cfg.rates, cfg.allow_others,
+    targets = (target, *(parse_endpoint(a) for a in cfg.also))
+    return GcsEndpoints(local, targets, cfg.heartbeat_period, cfg.rates, cfg.allow_others,
                         cfg.max_peers, cfg.peer_timeout)
 
 
