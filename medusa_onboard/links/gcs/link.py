@@ -510,10 +510,8 @@ class GcsLink:
 
     # -- file transfer and mission ----------------------------------------------------------
     def _on_ftp(self, m: mavlink.MAVLink_message, addr: Address) -> None:
-        """NAK every MAVFTP request at once (FileNotFound): no file system here."""
-        if m.target_system != self.sysid:
-            self.stats.ignored += 1
-            return
+        """NAK every MAVFTP request at once (FileNotFound): no file system here; to a
+        broadcast one too (MAVProxy's first request, before it picked a vehicle)."""
         req = bytes(m.payload)
         seq = (req[0] | req[1] << 8) if len(req) >= 2 else 0
         session = req[2] if len(req) > 2 else 0
