@@ -12,6 +12,7 @@ import math
 
 import pytest
 from test_follower import Shell, both_ranges
+from test_modes import SCENES
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
 from medusa_onboard.guidance.paths import Arc, Line, Path
@@ -169,6 +170,33 @@ def test_the_follower_in_hold_makes_the_leaders_pause() -> None:
         t = step(t + 2.0)
     assert leader.modes.mode is LeaderMode.PAUSED
     assert "follower reports hold" in leader.drain_transitions()[-1].reason
+
+
+@pytest.mark.parametrize("mode", list(SCENES), ids=lambda m: m.value)
+def test_hold_from_every_mode_and_resume_to_recovering(mode: Mode) -> None:
+    """Every mode but abort holds; resume goes to recovering (waiting when no range was
+    used yet); ranges and errors then take their course from recovering."""
+    sc = SCENES[mode]()
+    assert sc.mode is mode
+    tr = sc.modes.hold(130.0, "hold commanded")
+    assert tr is not None and (tr.old, tr.new) == (mode, Mode.HOLD)
+    assert sc.run(150.0, 2, 3) == [] and sc.mode is Mode.HOLD  # ranges: still held
+    tr = sc.modes.resume(150.0, "resume commanded")
+    assert tr is not None and tr.new is (Mode.WAITING if mode is Mode.WAITING
+                                         else Mode.RECOVERING)
+    sc.eps = sc.delta = 0.0
+    if mode is not Mode.WAITING:  # both heard, errors 0: in formation after in_formation_hold
+        trs = sc.run(175.0, 2, 3)
+        assert [(tr.old, tr.new) for tr in trs] == [(Mode.RECOVERING, Mode.IN_FORMATION)]
+        assert trs[0].t == pytest.approx(170.1)
+
+
+def test_abort_from_hold_and_no_hold_after_abort() -> None:
+    modes = FollowerModes(FollowerModeConfig())
+    modes.hold(1.0, "hold commanded")
+    assert modes.abort(2.0, "abort commanded").old is Mode.HOLD
+    assert modes.hold(3.0, "hold commanded") is None and modes.resume(3.0, "r") is None
+    assert modes.mode is Mode.ABORT
 
 
 def test_follower_modes_hold_is_left_only_by_resume() -> None:

@@ -288,6 +288,8 @@ def test_mavproxy_lists_the_three_vehicles_and_fetches_their_parameters(
                 m = out.wait(r"Received (\d+) parameters", 20.0)
                 assert m is not None, "".join(out.all)
                 received.append((int(m.group(1)), time.monotonic() - t0))
+            # MAVFTP was refused at once: no FTP retry runs into a timeout afterwards
+            assert out.wait(r"FTP: request timed out", 3.0) is None, "".join(out.all)
             mp.stdin.write("exit\n")
             mp.stdin.flush()
         finally:

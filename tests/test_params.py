@@ -4,6 +4,7 @@ models, and a set checked like a mission file and in force on the core."""
 from __future__ import annotations
 
 import math
+import pathlib
 
 import pytest
 
@@ -96,8 +97,6 @@ def test_a_parameter_of_the_other_role_is_refused() -> None:
 
 
 def test_the_readme_lists_every_parameter() -> None:
-    from pathlib import Path
-
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
     for p in PARAMS:
         assert f"| `{p.id}` |" in readme, p.id
