@@ -35,14 +35,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT))
-from conftest import free_port_base  # noqa: E402
+from conftest import free_port_base, signing_now  # noqa: E402
 from test_daemon import DaemonProcess, World, gcs_socket, write_config  # noqa: E402
 
 from medusa_onboard.dialect import medusa as mavlink  # noqa: E402
 from medusa_onboard.links.gcs.commands import ACTIONS  # noqa: E402
 from medusa_onboard.links.signing import (  # noqa: E402
     generate_key,
-    mavlink_time,
     setup_signing,
     write_key_file,
 )
@@ -92,7 +91,7 @@ class Fuzzer:
         return action(encoder(None), self.rng)
 
     def _forger(self) -> mavlink.MAVLink:
-        ts = mavlink_time(time.time()) + self.rng.choice([0, 10**5, 10**9, 10**12, 2**47])
+        ts = signing_now() + self.rng.choice([0, 10**5, 10**9, 10**12, 2**47])
         return encoder(generate_key(), ts)
 
     def wrong_key(self) -> bytes:

@@ -13,6 +13,7 @@ import random
 import socket
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -20,6 +21,12 @@ import pytest
 
 SIM_BLOCK = 40  # ports a SITL run uses: B .. B + 39 (medusa_onboard.links.sim_ports)
 _rng = random.SystemRandom()  # never the seeded `random` of a test
+
+
+def signing_now(ahead: float = 0.0) -> int:
+    """A MAVLink 2 signing timestamp ``ahead`` [s] from now (10 us units since
+    2015-01-01 00:00 UTC), for forged frames in the signing tests."""
+    return int((time.time() + ahead - 1420070400.0) * 100_000)
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:

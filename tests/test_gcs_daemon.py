@@ -17,10 +17,11 @@ from pathlib import Path
 
 import pytest
 import test_daemon
+from conftest import signing_now
 from test_daemon import DaemonProcess, World, gcs_socket, write_config
 
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.links.signing import generate_key, mavlink_time, setup_signing, write_key_file
+from medusa_onboard.links.signing import generate_key, setup_signing, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.links.vehicle.base import MavParser, pack
 
@@ -137,7 +138,7 @@ def test_every_command_path_and_a_parameter_round_trip_through_the_daemon(
         assert gcs.command(good, disarm, frame=disarm_frame)[0] == mavlink.MAV_RESULT_DENIED
 
         # a forged frame far in the future, then a good one: the good one is accepted
-        forged = gcs.mav(generate_key(), ts=mavlink_time(time.time()) + 10**12)
+        forged = gcs.mav(generate_key(), ts=signing_now(10**7))
         assert gcs.command(forged, disarm, 1.0)[0] == mavlink.MAV_RESULT_DENIED
         assert gcs.command(good, disarm, 1.0)[0] == mavlink.MAV_RESULT_ACCEPTED
         world.step()

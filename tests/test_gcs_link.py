@@ -18,6 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from conftest import signing_now
 
 from medusa_onboard.common.clock import LockstepClock
 from medusa_onboard.common.geo import LocalFrame
@@ -26,7 +27,7 @@ from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.guidance.paths import Arc, Line
 from medusa_onboard.guidance.paths import Path as CentrePath
 from medusa_onboard.links.gcs import GcsLink, PathMission, StreamRates, VehicleStatus
-from medusa_onboard.links.signing import FrameVerifier, generate_key, mavlink_time, setup_signing
+from medusa_onboard.links.signing import FrameVerifier, generate_key, setup_signing
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.roles.commands import Command
 from medusa_onboard.roles.follower import Follower, FollowerConfig
@@ -178,7 +179,7 @@ def test_a_command_replayed_after_a_restart_is_denied(vehicle) -> None:
 def test_a_forged_far_future_frame_does_not_block_the_next_good_command(vehicle) -> None:
     link = vehicle()
     forger = Station(link, generate_key(), link_id=0)  # same stream ids, wrong key
-    forger.mav.signing.timestamp = mavlink_time(time.time()) + 10**12  # ~3 years ahead
+    forger.mav.signing.timestamp = signing_now(10**7)  # 116 days ahead
     assert forger.command(*HOLD) == mavlink.MAV_RESULT_DENIED
     gcs = Station(link, KEY, link_id=0)
     assert gcs.command(*HOLD) == mavlink.MAV_RESULT_ACCEPTED

@@ -20,13 +20,19 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv, short_mission
+from conftest import (
+    VEHICLES,
+    free_port_base,
+    free_udp_port,
+    medusa_sitl_argv,
+    short_mission,
+    signing_now,
+)
 
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect.install import install
 from medusa_onboard.links.signing import (
     generate_key,
-    mavlink_time,
     setup_signing,
     vehicle_key_path,
     write_key_file,
@@ -207,7 +213,7 @@ def test_a_pymavlink_client_sees_the_vehicles_sets_parameters_and_commands_them(
         client.collect(5.0, lambda: mode() == ml.MEDUSA_FOLLOWER_MODE_HOLD)
         assert mode() == ml.MEDUSA_FOLLOWER_MODE_HOLD
         assert client.command(None, 1, pause, frame=hold)[0] == ml.MAV_RESULT_DENIED
-        forged = client._encoder(generate_key(), ts=mavlink_time(time.time()) + 10**12)
+        forged = client._encoder(generate_key(), ts=signing_now(10**7))
         assert client.command(forged, 1, pause, 1.0)[0] == ml.MAV_RESULT_DENIED
         mark = len(client.msgs)
         assert client.command(client.signed[1], 1, pause, 1.0)[0] == ml.MAV_RESULT_ACCEPTED
