@@ -369,3 +369,21 @@ def test_the_follower_reports_its_estimate_as_position_and_no_gnss(vehicle) -> N
     assert gps.fix_type == mavlink.GPS_FIX_TYPE_NO_GPS and gps.h_acc == 1500
     assert msgs["VFR_HUD"].airspeed == pytest.approx(0.4)
     assert msgs["NAMED_VALUE_FLOAT"].name == "q_x"
+
+
+def test_command_int_and_set_mode_work_like_command_long(vehicle) -> None:
+    link = vehicle()
+    gcs = Station(link, KEY)
+    gcs.send(gcs.mav.command_int_encode(1, 1, 0, mavlink.MAV_CMD_DO_PAUSE_CONTINUE, 0, 0,
+                                        0, 0, 0, 0, 0, 0, 0))
+    (ack,) = gcs.answer("COMMAND_ACK")
+    assert (ack.command, ack.result) == (mavlink.MAV_CMD_DO_PAUSE_CONTINUE,
+                                         mavlink.MAV_RESULT_ACCEPTED)
+    assert core_of(link).modes.mode is Mode.HOLD
+    gcs.send(gcs.mav.set_mode_encode(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                     mavlink.MEDUSA_FOLLOWER_MODE_RECOVERING))
+    (ack,) = gcs.answer("COMMAND_ACK")  # SET_MODE has no ack of its own: COMMAND_ACK 11
+    assert (ack.command, ack.result) == (11, mavlink.MAV_RESULT_ACCEPTED)
+    assert core_of(link).modes.mode is Mode.WAITING  # held before any range: back to waiting
+    gcs.send(gcs.mav.set_mode_encode(1, 1, mavlink.MEDUSA_FOLLOWER_MODE_IN_FORMATION))
+    assert gcs.answer("COMMAND_ACK")[0].result == mavlink.MAV_RESULT_DENIED
