@@ -319,3 +319,15 @@ def test_position_ned_is_the_midpoint_plus_the_rotated_formation_frame_position(
     qx, qy, _ = f.position_estimate(t)
     x, y, _ = f.position_ned(t)
     assert (x, y) == pytest.approx((100.0 - qy, 50.0 + qx))
+
+
+def test_disarmed_the_speed_integrator_is_frozen() -> None:
+    sh, t = ranging()  # eps = 7 m: xi grows while the law runs
+    f = sh.follower
+    f.command(t, Command.DISARM)
+    xi = f.formation.xi
+    sh.run_until(t + 10.0)
+    assert f.formation.xi == xi
+    f.command(t + 10.0, Command.ARM)
+    sh.run_until(t + 11.0)
+    assert f.formation.xi > xi

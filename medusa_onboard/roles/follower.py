@@ -333,9 +333,12 @@ class Follower:
 
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t``: ranging schedule, estimates, mode, formation law, inner
-        loops (or what the mode asks for instead); thrusters at zero while disarmed."""
+        loops (or what the mode asks for instead); thrusters at zero while disarmed, the
+        speed integrator xi frozen then (the vehicle does not move as the law asks)."""
+        xi = self.formation.xi
         out = self._tick(t)
         if not self.armed:
+            self.formation.xi = xi
             self.inner.reset()
             out.cmd_port = out.cmd_stbd = 0.0
         return out
