@@ -109,8 +109,7 @@ def test_sitl_run_monitor_shows_the_vehicles_and_the_run_goes_on_when_closed(
 @pytest.fixture(scope="module")
 def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     """A ``medusa-sitl run`` of the short mission at 2x real time and the monitor on its
-    GCS port in tmux, with the run's keys (``RUN/keys``, when the run makes them) or fresh
-    ones (vehicles without signing do not check them)."""
+    GCS port in tmux, with the run's keys (``RUN/keys``, written before any daemon starts)."""
     folder = tmp_path_factory.mktemp("live")
     port = free_udp_port()
     out = folder / "run"
@@ -123,10 +122,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     deadline = time.monotonic() + 15
     while not vehicle_key_path(keys, 1).exists() and time.monotonic() < deadline:
         time.sleep(0.2)
-    if not vehicle_key_path(keys, 1).exists():
-        keys = folder / "keys"
-        subprocess.run([*MONITOR, "keygen", "--out", str(keys)], check=True, timeout=30,
-                       capture_output=True)
+    assert vehicle_key_path(keys, 1).exists(), "medusa-sitl run wrote no RUN/keys"
     tmux = Tmux([*MONITOR, f"udpin:127.0.0.1:{port}", "--keys", str(keys), "--tlog",
                  str(folder / "monitor.tlog")], folder)
     try:
@@ -167,7 +163,6 @@ def test_monitor_sends_a_confirmed_hold_and_shows_the_ack(live: dict) -> None:
                   timeout=10)
 
 
-@pytest.mark.xfail(strict=True, reason="needs h-gcs")
 def test_after_the_hold_the_follower_shows_mode_hold(live: dict) -> None:
     tmux: Tmux = live["tmux"]
     send_hold(tmux)

@@ -6,9 +6,10 @@ only) and the GCS telemetry link. :meth:`Links.open` opens them in that order an
 :class:`LinkError` naming the first one that fails (exit 3); :meth:`Links.close` closes
 them (each close bounded to 5 s of wall time). :meth:`Links.mark` records a link's state
 and logs a ``link`` event (``link``, ``state`` up/down, ``t`` [s, vehicle clock]) when it
-changes; :meth:`Links.check` is called every flush period: serial vehicle heartbeat, modem
-report, radio silent for more than :data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than
-:data:`GCS_QUIET` s (all wall time); it also saves the radio's outgoing signing timestamp.
+changes, with a STATUSTEXT to the ground station (a fault); :meth:`Links.check` is called
+every flush period: serial vehicle heartbeat, modem report, radio silent for more than
+:data:`RADIO_QUIET` s, GCS HEARTBEAT silent for more than :data:`GCS_QUIET` s (all wall
+time); it also saves the radio's outgoing signing timestamp.
 
 The surface radio is signed with the fleet key when the settings have one
 (``DaemonSettings.fleet_key``), its replay-protection files in ``signing_state``
@@ -28,13 +29,15 @@ from dataclasses import asdict
 from typing import Any
 
 from medusa_onboard.common.clock import Clock
+from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.daemon.vehicle_config import DaemonSettings
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.gcs import GcsLink, PathMission, StreamRates
 from medusa_onboard.links.modem import make_driver
 from medusa_onboard.links.modem.simulated import SimulatedModem
 from medusa_onboard.links.radio import RadioLink
 from medusa_onboard.links.signing import rx_state_path, tx_state_path
-from medusa_onboard.links.telemetry import GcsLink
 from medusa_onboard.links.vehicle import HardwareVehicle, make_vehicle
 from medusa_onboard.roles.plan import LEADERS, Plan
 
@@ -75,15 +78,20 @@ class Links:
         self.gcs: GcsLink | None = None
         if s.gcs is not None:
             g = s.gcs
+            # the commands' and parameters' handler and the signature check are the
+            # daemon's (Daemon.__init__), which owns the core and the log folder
             self.gcs = GcsLink(
-                s.sysid, g.local, g.targets, stream_rate=g.stream_rate, origin=s.origin,
-                max_peers=g.max_peers, hil=s.lockstep, tap=tap,
-                params={"SYSID_THISMAV": float(s.sysid),
-                        "FORM_D": plan.formation.d, "FORM_SPEED": plan.formation.speed},
+                s.sysid, g.local, g.targets, rates=StreamRates(**g.rates.model_dump()),
+                origin=s.origin, mission=self.mission(plan), allow_others=g.allow_others,
+                max_peers=g.max_peers, peer_timeout=g.peer_timeout, hil=s.lockstep, tap=tap,
             )
         self.states: dict[str, bool] = {}  # link name -> up, once known
         self.radio_rx_wall: float | None = None  # monotonic time of the last radio message
         self._tx_saved = True  # the last save of the radio's signing timestamp worked
+
+    def mission(self, plan: Plan) -> PathMission:
+        """The plan's centre path as the GCS link's read-only mission."""
+        return PathMission(plan.centre_path(), LocalFrame(self.s.origin))
 
     @property
     def simulated_modem(self) -> SimulatedModem | None:
@@ -191,6 +199,9 @@ class Links:
         t = self.clock.now()
         log.log(logging.INFO if up else logging.WARNING, "link %s %s at t=%.3f", name, state, t,
                 extra={"event": "link", "link": name, "state": state, "t": t})
+        if self.gcs is not None and name != "gcs_heartbeat":  # a fault: tell the shore
+            self.gcs.statustext(f"link {name} {state} at t={t:.1f} s",
+                                mavlink.MAV_SEVERITY_INFO if up else mavlink.MAV_SEVERITY_ERROR)
 
     def check(self) -> None:
         """Update the states that are polled rather than events (see the module doc)."""

@@ -116,8 +116,21 @@ class UdpRadioConfig(Model):
 RadioConfig = Annotated[RelayRadioConfig | UdpRadioConfig, Field(discriminator="kind")]
 
 
+class GcsRates(Model):
+    """Rates of the periodic GCS messages [Hz of vehicle time]; 0 switches one off
+    (:class:`medusa_onboard.links.gcs.StreamRates`)."""
+
+    attitude: float = Field(2.0, ge=0, le=50, description="ATTITUDE [Hz]")
+    position: float = Field(2.0, ge=0, le=50, description="GLOBAL_POSITION_INT [Hz]")
+    gps_raw: float = Field(1.0, ge=0, le=50, description="GPS_RAW_INT [Hz]")
+    vfr_hud: float = Field(2.0, ge=0, le=50, description="VFR_HUD [Hz]")
+    sys_status: float = Field(1.0, ge=0, le=50, description="SYS_STATUS [Hz]")
+    mission_current: float = Field(1.0, ge=0, le=50, description="MISSION_CURRENT [Hz]")
+    named_values: float = Field(2.0, ge=0, le=50, description="NAMED_VALUE_FLOAT [Hz]")
+
+
 class GcsConfig(Model):
-    """MAVLink telemetry to ground stations over UDP (see :mod:`medusa_onboard.links.telemetry`)."""
+    """MAVLink link to ground stations over UDP (see :mod:`medusa_onboard.links.gcs`)."""
 
     enabled: bool = True
     host: str = Field("127.0.0.1", min_length=1, description="GCS address")
@@ -129,13 +142,28 @@ class GcsConfig(Model):
         "instead of host/port/local_port (so parallel runs do not share a ground station)"
     )
     heartbeat_period: float = Field(1.0, gt=0, le=10, description="HEARTBEAT period [s, wall]")
-    stream_rate: float = Field(
-        2.0, gt=0, le=50, description="ATTITUDE / position / NAMED_VALUE_FLOAT rate "
-        "[Hz of vehicle time]"
+    rates: GcsRates = GcsRates()
+    also: tuple[str, ...] = Field(
+        (), description="more ground stations ('host:port') that always get the telemetry"
+    )
+    allow_others: bool = Field(
+        False, description="also send the telemetry to ground stations that sent us a valid "
+        "frame (learnt), besides host:port; off: only the configured one"
     )
     max_peers: int = Field(
-        4, ge=0, le=32, description="ground stations learnt from their traffic, besides host:port"
+        4, ge=0, le=32, description="learnt ground stations at most (allow_others)"
     )
+    peer_timeout: float = Field(
+        10.0, gt=0, le=3600, description="a learnt ground station silent this long [s, wall] "
+        "is dropped"
+    )
+
+    @field_validator("also")
+    @classmethod
+    def _also(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        for p in v:
+            parse_endpoint(p)
+        return v
 
 
 class SimProfile(Model):
@@ -287,8 +315,10 @@ class GcsEndpoints:
     local: Endpoint
     targets: tuple[Endpoint, ...]
     heartbeat_period: float
-    stream_rate: float
+    rates: GcsRates
+    allow_others: bool
     max_peers: int
+    peer_timeout: float
 
 
 @dataclass(frozen=True)
@@ -343,6 +373,7 @@ class DaemonSettings:
                 "local": list(self.radio.local), "peers": [list(p) for p in self.radio.peers]},
             "gcs": None if self.gcs is None else {
                 "local": list(self.gcs.local), "targets": [list(p) for p in self.gcs.targets]},
+            "command_key": None if self.command_key is None else str(self.command_key),
             "link_timeout": self.link_timeout,
             "start_timeout": self.start_timeout,
             "control_rate": self.control_rate,
@@ -430,7 +461,9 @@ def _gcs(cfg: GcsConfig, ports: SimPorts | None, file: Path, key: str,
         target = (cfg.host, cfg.port)
     if gcs_port is not None:
         target = (target[0], gcs_port)
-    return GcsEndpoints(local, (target,), cfg.heartbeat_period, cfg.stream_rate, cfg.max_peers)
+    targets = (target, *(parse_endpoint(a) for a in cfg.also))
+    return GcsEndpoints(local, targets, cfg.heartbeat_period, cfg.rates, cfg.allow_others,
+                        cfg.max_peers, cfg.peer_timeout)
 
 
 class _Links(NamedTuple):
@@ -552,3 +585,4 @@ def load_vehicle_config(
         fleet_key_file=ks.fleet_file,
         signing_state=None if state is None else file.parent / state,
     )
+

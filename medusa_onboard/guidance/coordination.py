@@ -121,16 +121,8 @@ class Coordinator:
             raise ValueError("a vehicle cannot be its own neighbour")
         self.own_id = own_id
         self.neighbours = frozenset(neighbours)
-        self.gains = gains
         self.v_d = v_d
-        self._k = gains.k
-        self._c0 = gains.c0
-        self._c1 = gains.c1
-        self._alpha = gains.alpha
-        self._refresh = gains.refresh_period
-        self._reorder = gains.reorder_window
-        self._ahead = gains.future_window
-        self._behind = gains.max_age
+        self.set_gains(gains)
         self._t_now: float | None = None  # our own time at the last step [s, common]
         self._heard: dict[int, tuple[float, float]] = {}  # src -> (gamma_j, t_j)
         self._t_start: float | None = None
@@ -150,6 +142,18 @@ class Coordinator:
         """Neighbours' messages refused: stamped more than ``future_window`` after our time."""
         self.stale = 0
         """Neighbours' messages refused: stamped more than ``max_age`` before our time."""
+
+    def set_gains(self, gains: CoordinationGains) -> None:
+        """Tuning from now on (a parameter set); the neighbours' state is kept."""
+        self.gains = gains
+        self._k = gains.k
+        self._c0 = gains.c0
+        self._c1 = gains.c1
+        self._alpha = gains.alpha
+        self._refresh = gains.refresh_period
+        self._reorder = gains.reorder_window
+        self._ahead = gains.future_window
+        self._behind = gains.max_age
 
     def _off_our_clock(self, t: float, now: float) -> bool:
         """True (and counted) if stamp ``t`` is outside ``[now - max_age, now +

@@ -122,16 +122,20 @@ class PathFollower:
 
     def __init__(self, path: Path, gains: PathFollowingGains) -> None:
         self.path = path
+        self._gamma: float | None = None
+        self._t = 0.0
+        self._e_int = 0.0
+        self.set_gains(gains)
+
+    def set_gains(self, gains: PathFollowingGains) -> None:
+        """Tuning from now on (a parameter set); the path parameter and integral are kept."""
         self.gains = gains
         self._delta = gains.lookahead
         self._sigma = gains.integral_gain
         self._zone = gains.integral_zone
         self._window = gains.search_window
         self._max_dt = gains.max_dt
-        self._end = path.length - gains.done_distance
-        self._gamma: float | None = None
-        self._t = 0.0
-        self._e_int = 0.0
+        self._end = self.path.length - gains.done_distance
 
     @property
     def gamma(self) -> float | None:
@@ -142,6 +146,19 @@ class PathFollower:
     def integral(self) -> float:
         """ILOS integral state [m]."""
         return self._e_int
+
+    def switch_path(self, path: Path) -> None:
+        """Follow ``path`` from now on (the same base path at another offset: a new
+        formation side), the parameter carried over through the base path's arc length so
+        the next step searches near the same point, not the whole path; the integral is
+        reset (the cross-track error jumps)."""
+        g = self._gamma
+        old = self.path
+        self.path = path
+        self._end = path.length - self.gains.done_distance
+        self._e_int = 0.0
+        if g is not None:
+            self._gamma = min(path.length, max(0.0, path.from_base(old.to_base(g))))
 
     def reset(self) -> None:
         """Forget the path parameter and the integral (next step projects globally)."""
