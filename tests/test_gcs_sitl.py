@@ -2,8 +2,9 @@
 processes, paced at 4x real time so that the tools have time to talk): a pymavlink client
 (``mavutil`` udpin on the run's GCS port) and a MAVProxy process.
 
-The vehicle configs are the shipped ones with a ``[security] command_key`` each (keys made
-by ``write_key_file``), passed with ``--vehicles``.
+The vehicle configs are the shipped ones, passed with ``--vehicles``; the run writes fresh
+keys to ``RUN/keys`` and gives them to the daemons (``--keys``), and the client signs with
+them.
 """
 
 from __future__ import annotations
@@ -33,9 +34,9 @@ from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect.install import install
 from medusa_onboard.links.signing import (
     generate_key,
+    read_key_file,
     setup_signing,
     vehicle_key_path,
-    write_key_file,
 )
 from medusa_onboard.roles.params import PARAMS
 
@@ -45,19 +46,26 @@ L = math.sqrt(3.0) / 2.0 * 13.0  # the follower's goal behind the leaders' midpo
 
 
 @pytest.fixture(scope="module")
-def keyed_vehicles(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[int, bytes]]:
-    """The shipped vehicle configs, each naming its key file in ``[security]``."""
+def vehicles(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The shipped vehicle configs (their mission path made absolute); ``medusa-sitl run``
+    gives each daemon its key with ``--keys RUN/keys``."""
     folder = tmp_path_factory.mktemp("vehicles")
-    (folder / "keys").mkdir()
-    keys = {}
-    for sysid, name in NAMES.items():
+    for name in NAMES.values():
         text = (VEHICLES / f"{name}.toml").read_text()
         text = re.sub(r'^mission = "\.\./', f'mission = "{VEHICLES.parent.as_posix()}/',
                       text, flags=re.M)
-        keys[sysid] = write_key_file(vehicle_key_path(folder / "keys", sysid))
-        text += f'\n[security]\ncommand_key = "keys/vehicle-{sysid}.key"\n'
         (folder / f"{name}.toml").write_text(text)
-    return folder, keys
+    return folder
+
+
+def run_keys(out: Path, timeout: float = 30.0) -> dict[int, bytes]:
+    """The vehicle keys a ``medusa-sitl run`` wrote to ``out/keys`` (waits for them)."""
+    deadline = time.monotonic() + timeout
+    paths = {s: vehicle_key_path(out / "keys", s) for s in NAMES}
+    while not all(p.exists() for p in paths.values()):
+        assert time.monotonic() < deadline, "medusa-sitl run wrote no RUN/keys"
+        time.sleep(0.1)
+    return {s: read_key_file(p) for s, p in paths.items()}
 
 
 @pytest.fixture(scope="module")
@@ -88,14 +96,14 @@ class Client:
     """A pymavlink ground station on the run's GCS port, with one signing encoder per
     vehicle key."""
 
-    def __init__(self, port: int, keys: dict[int, bytes]) -> None:
+    def __init__(self, port: int) -> None:
         install()  # the MEDUSA dialect where pymavlink looks for it
         from pymavlink import mavutil
 
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="medusa",
                                                source_system=255, source_component=190)
         self.mavlink = mavutil.mavlink
-        self.signed = {s: self._encoder(k) for s, k in keys.items()}
+        self.signed: dict = {}  # sysid -> signing encoder, once the run's keys exist
         self.unsigned = self._encoder(None)
         self.msgs: list = []
 
@@ -158,13 +166,14 @@ class Client:
 
 
 def test_a_pymavlink_client_sees_the_vehicles_sets_parameters_and_commands_them(
-        mission: Path, keyed_vehicles, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    vehicles, keys = keyed_vehicles
+        mission: Path, vehicles: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MAVLINK20", "1")  # mavutil's dialects/v20 (MAVLink 2, signing)
     port = free_udp_port()
-    client = Client(port, keys)
+    client = Client(port)
     run = start_run(mission, vehicles, tmp_path / "run", port)
     try:
+        keys = run_keys(tmp_path / "run")
+        client.signed = {s: client._encoder(k) for s, k in keys.items()}
         ml = client.mavlink
         client.collect(60.0, lambda: len(client.of("GLOBAL_POSITION_INT", 1)) >= 5)
         client.collect(4.0)  # 16 s of the mission more: every vehicle under way
@@ -265,11 +274,10 @@ class Lines:
 
 
 def test_mavproxy_lists_the_three_vehicles_and_fetches_their_parameters(
-        mission: Path, keyed_vehicles, tmp_path: Path) -> None:
+        mission: Path, vehicles: Path, tmp_path: Path) -> None:
     """MAVProxy driven through its stdin: the three vehicles are detected, then ``vehicle
     N`` and ``param fetch`` for each; MAVFTP's NAK makes it fall back to the parameter list
     at once."""
-    vehicles, _ = keyed_vehicles
     port = free_udp_port()
     run = start_run(mission, vehicles, tmp_path / "run", port)
     received = []
