@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from medusa_onboard.links.tlog import (  # noqa: F401  (re-exported: the daemon's log API)
+    AppendFile,
     TlogStats,
     TlogWriter,
     frame_length,
@@ -52,22 +53,6 @@ MODE_COLUMNS = ("t", "sysid", "mode", "reason")
 
 
 # ---------------------------------------------------------------------- files
-class _AppendFile:
-    """An append-only log file (``self._f``): flushed on demand, closed once; a write after
-    :meth:`close` is a no-op in the subclasses."""
-
-    _f: IO | None
-
-    def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
-
-    def close(self) -> None:
-        f, self._f = self._f, None
-        if f is not None:
-            f.close()
-
-
 # ---------------------------------------------------------------------- JSON lines
 _RECORD_KEYS = frozenset(vars(logging.LogRecord("", 0, "", 0, "", (), None))) | {
     "message", "asctime", "taskName",
@@ -138,7 +123,7 @@ def _jsonable(v: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- CSV
-class CsvLog(_AppendFile):
+class CsvLog(AppendFile):
     """Append-only CSV table with a fixed header (written when the file is empty).
 
     Floats are written with ``repr`` (shortest string that reads back to the same

@@ -50,7 +50,24 @@ def frame_length(buf: bytes | bytearray, i: int = 0) -> int | None:
     return None
 
 
-class TlogWriter:
+class AppendFile:
+    """An append-only log file (``self._f``): flushed on demand, closed once; a write after
+    :meth:`close` is a no-op in the subclasses (this writer, the daemon's CSV logs)."""
+
+    _f: IO | None
+
+    def flush(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+
+    def close(self) -> None:
+        """Flush and close (once; later writes are ignored)."""
+        f, self._f = self._f, None
+        if f is not None:
+            f.close()
+
+
+class TlogWriter(AppendFile):
     """Appends (timestamp, frame) records to a ``.tlog`` file (buffered; see module doc).
 
     ``clock`` gives the timestamp [us, Unix]; a record's own ``t_us`` overrides it.
@@ -73,15 +90,6 @@ class TlogWriter:
         self.frames += 1
         self.bytes += 8 + len(frame)
 
-    def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
-
-    def close(self) -> None:
-        """Flush and close (once; later writes are ignored)."""
-        f, self._f = self._f, None
-        if f is not None:
-            f.close()
 
 
 
