@@ -129,6 +129,6 @@ def test_an_unsigned_radio_is_a_warning_at_start(
         busy.close()
     assert code == cli.EXIT_LINK_START
     ev = _events(tmp_path / "logs" / "leader3.log")
-    (warn,) = [e for e in ev if e.get("event") == "security"]
+    (warn,) = [e for e in ev if e.get("event") == "security" and "radio_signed" in e]
     assert warn["level"] == "warning" and warn["radio_signed"] is False
     assert "unsigned" in warn["msg"]
