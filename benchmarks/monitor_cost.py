@@ -26,33 +26,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv  # noqa: E402
+from sitl_realtime import MISSION, cpu_seconds  # noqa: E402  (its one-leg run, /proc CPU)
 from test_monitor_tmux import Tmux, three_vehicles  # noqa: E402  (the tests' tmux driver)
 
 from medusa_onboard.links.tlog import read_tlog  # noqa: E402
 from medusa_onboard.monitor.app import VIEW_PERIOD  # noqa: E402
 
-MISSION = """
-extends = "{base}"
-name = "monitor_bench"
-duration = {duration}
-settle_time = 30.0
-[path.lawnmower]
-start = [0.0, 0.0]
-heading_deg = 90.0
-leg_length = {length}
-spacing = 40.0
-legs = 1
-[criteria]
-require_converged = false
-"""
-TICK = os.sysconf("SC_CLK_TCK")
 MONITOR = [sys.executable, "-m", "medusa_onboard.monitor.cli"]
 TARGET = 0.05  # of one core
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
 
 
 def monitor_pid(tmux: Tmux, timeout: float = 20.0) -> int:
