@@ -113,6 +113,7 @@ def test_commands_unavailable_without_keys_name_the_reason(tmp_path: Path) -> No
     assert CommandSigner(None).unavailable(1) == "no --keys DIR given"
     keys = _keys(tmp_path)
     (keys / "vehicle-2.key").write_text("not a key\n")
+    (keys / "vehicle-2.key").chmod(0o600)
     signer = CommandSigner(keys)
     assert "vehicle-2.key" in signer.unavailable(2) and "64 hex" in signer.unavailable(2)
     assert "vehicle-9.key" in signer.unavailable(9)  # missing: the file is named

@@ -100,3 +100,52 @@ def test_the_readme_lists_every_parameter() -> None:
     readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
     for p in PARAMS:
         assert f"| `{p.id}` |" in readme, p.id
+
+
+def _turning_path() -> Path:
+    from medusa_onboard.guidance.paths import Arc
+
+    return Path([Line((0.0, 0.0), (0.0, 100.0)),
+                 Arc((-20.0, 100.0), 20.0, 0.0, math.pi)])
+
+
+@pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan, 1e30, 1e300, 600.0])
+def test_form_d_refuses_what_no_formation_can_be_and_keeps_the_side(value: float) -> None:
+    """FORM_D = inf, nan, 1e30 (item 10: the follower stopped): refused, d unchanged.
+    1e30 and 600 m are beyond the ranging's max_range (500 m): every range would be
+    invalid."""
+    f = follower()
+    res = set_param(f, find("FORM_D"), value, SPEED)
+    assert not res.accepted and res.value == 13.0 and f.cfg.d == 13.0
+    assert "finite" in res.reason or "max_range" in res.reason or "number" in res.reason
+
+
+def test_form_d_is_refused_when_the_path_cannot_be_offset_by_half_of_it() -> None:
+    """The follower checks the leaders' rule too (a turn tighter than d/2), so one
+    vehicle never takes a side the other two refuse."""
+    f = follower()
+    res = set_param(f, find("FORM_D"), 50.0, SPEED, _turning_path())
+    assert not res.accepted and "tighter" in res.reason and f.cfg.d == 13.0
+    assert set_param(f, find("FORM_D"), 30.0, SPEED, _turning_path()).accepted
+
+
+@pytest.mark.parametrize("core", [follower(), leader()])
+def test_no_parameter_takes_an_infinity_unless_inf_is_its_default(core) -> None:
+    from medusa_onboard.roles.params import role_of
+
+    for spec in params_for(core):
+        if spec.read_only:
+            continue
+        before = param_value(core, spec, SPEED)
+        res = set_param(core, spec, math.inf, SPEED)
+        default = math.isinf(float(describe_default(role_of(core), spec.key)))
+        assert res.accepted == default, spec.id
+        if not res.accepted:
+            assert res.value == before and "finite" in res.reason
+    assert set_param(follower(), find("MODE_ABORT_AFT"), math.inf, SPEED).accepted
+
+
+def describe_default(role: str, key: str) -> float:
+    from medusa_onboard.roles.params import field_info
+
+    return field_info(role, key).default

@@ -65,6 +65,8 @@ def test_bad_key_files_are_config_errors_naming_file_key_and_reason(
         tmp_path: Path, security: dict, key: str, reason: str) -> None:
     (tmp_path / "bad.key").write_text("not hex at all\n")
     (tmp_path / "short.key").write_text("abcdef\n")
+    for name in ("bad.key", "short.key"):
+        (tmp_path / name).chmod(0o600)
     cfg = write_config(tmp_path, "leader2", security=security)
     with pytest.raises(ConfigError) as e:
         load_vehicle_config(cfg, "sim")
@@ -99,20 +101,31 @@ def _events(log: Path) -> list[dict]:
     return [json.loads(s) for s in log.read_text().splitlines()]
 
 
-def test_a_broken_radio_state_file_stops_the_daemon_at_start_naming_it(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], port_base: int, udp_port) -> None:
+def test_a_broken_radio_state_file_is_set_aside_and_the_daemon_goes_on(
+        tmp_path: Path, port_base: int, udp_port) -> None:
+    import socket
+
     keys = tmp_path / "keys"
     _keys(keys)
     logs = tmp_path / "logs"
     logs.mkdir()
-    (logs / "leader2.radio.rx-signing.json").write_text("{torn")
-    cfg = write_config(tmp_path, "leader2")
-    code = cli.main(["--config", str(cfg), "--port-base", str(port_base), "--gcs-port",
-                     str(udp_port()), "--log-dir", str(logs), "--keys", str(keys)])
-    assert code == cli.EXIT_LINK_START
-    assert "leader2.radio.rx-signing.json: not a signing state file" in capsys.readouterr().err
+    state = logs / "leader2.radio.rx-signing.json"
+    state.write_text("{torn")
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))  # the GCS port is taken: the daemon stops after the radio
+    try:
+        cfg = write_config(tmp_path, "leader2", gcs={"local_port": busy.getsockname()[1]})
+        code = cli.main(["--config", str(cfg), "--port-base", str(port_base), "--gcs-port",
+                         str(udp_port()), "--log-dir", str(logs), "--keys", str(keys)])
+    finally:
+        busy.close()
+    assert code == cli.EXIT_LINK_START  # the GCS port, not the state file
+    (aside,) = logs.glob("leader2.radio.rx-signing.json.corrupt-*")
+    assert aside.read_text() == "{torn"  # kept for a post-mortem
     ev = _events(logs / "leader2.log")
-    assert any(e.get("event") == "security" and e["radio_signed"] for e in ev)
+    (warn,) = [e for e in ev if e.get("event") == "security" and e.get("set_aside")]
+    assert warn["level"] == "warning" and warn["set_aside"] == str(aside)
+    assert "not a signing state file" in warn["msg"]
 
 
 def test_an_unsigned_radio_is_a_warning_at_start(

@@ -217,6 +217,7 @@ def test_bad_key_files_name_the_file_and_the_problem(tmp_path: Path, text: str,
                                                      reason: str) -> None:
     path = tmp_path / "vehicle-1.key"
     path.write_text(text)
+    path.chmod(0o600)
     with pytest.raises(ValueError, match=reason) as e:
         read_key_file(path)
     assert str(path) in str(e.value)
@@ -228,11 +229,69 @@ def test_a_missing_key_file_names_the_file(tmp_path: Path) -> None:
     assert "nope.key" in str(e.value)
 
 
-def test_a_broken_state_file_names_the_file(tmp_path: Path) -> None:
+def test_a_broken_state_file_is_set_aside_and_the_clock_window_rules(tmp_path: Path) -> None:
+    """A torn state file: renamed *.corrupt-TIMESTAMP (kept, never read again), the
+    verifier starts empty; a frame older than the window is refused all the same, a new
+    one is taken and stored in a fresh file."""
     state = tmp_path / "radio.rx-signing.json"
     state.write_text("{not json")
-    with pytest.raises(ValueError, match="radio.rx-signing.json"):
-        FrameVerifier(KEY, state)
+    v = FrameVerifier(KEY, state, clock=_clock)
+    assert v.set_aside_as is not None and v.set_aside_as.read_text() == "{not json"
+    assert v.set_aside_as.name.startswith("radio.rx-signing.json.corrupt-20")
+    assert v.streams == {}
+    old = _sign(_unsigned(), KEY, _now_ts() - 61 * UNITS_PER_S)
+    assert v.check(old) is Verdict.REPLAY
+    assert v.check(_sign(_unsigned(), KEY, _now_ts())) is Verdict.OK
+    assert json.loads(state.read_text())["streams"] == [[0, 2, 1, _now_ts()]]
+
+
+def test_a_stamp_beyond_the_future_window_is_refused_and_never_stored(tmp_path: Path) -> None:
+    """A sender whose clock is 61 s ahead (or a forger with the key) is refused FUTURE;
+    nothing is stored, so the stream's next frame on the right clock is taken: no lockout,
+    not even across a restart."""
+    state = tmp_path / "gcs.rx-signing.json"
+    v = FrameVerifier(KEY, state, clock=_clock)
+    ahead = _sign(_unsigned(), KEY, _now_ts() + 61 * UNITS_PER_S)
+    assert v.check(ahead) is Verdict.FUTURE and v.stats.future == 1
+    assert v.streams == {} and not state.exists()
+    within = _sign(_unsigned(), KEY, _now_ts() + 59 * UNITS_PER_S)
+    assert v.check(within) is Verdict.OK
+    good = _sign(_unsigned(), KEY, _now_ts() + 59 * UNITS_PER_S + 1)
+    assert FrameVerifier(KEY, state, clock=_clock).check(good) is Verdict.OK
+
+
+def test_stored_stamps_beyond_the_future_window_are_dropped_at_load(tmp_path: Path) -> None:
+    """A state file written before the window existed (or a clock gone back by more than
+    the window): those streams are forgotten at start, with a warning, the others kept."""
+    state = tmp_path / "gcs.rx-signing.json"
+    far = _now_ts() + 86400 * UNITS_PER_S
+    state.write_text(json.dumps({"streams": [[0, 255, 190, far], [0, 2, 1, _now_ts()]]}))
+    v = FrameVerifier(KEY, state, clock=_clock)
+    assert v.streams == {(0, 2, 1): _now_ts()}
+    assert v.check(_sign(_unsigned(sysid=255), KEY, _now_ts())) is Verdict.OK
+
+
+def test_a_key_file_others_may_read_is_refused_naming_it(tmp_path: Path) -> None:
+    path = tmp_path / "vehicle-1.key"
+    write_key_file(path)
+    for mode in (0o644, 0o640, 0o604):
+        path.chmod(mode)
+        with pytest.raises(ValueError, match=f"mode {mode:04o}.*chmod 600") as e:
+            read_key_file(path)
+        assert str(path) in str(e.value)
+    path.chmod(0o400)
+    assert len(read_key_file(path)) == KEY_LEN
+
+
+def test_a_corrupt_tx_state_file_is_set_aside_and_signing_starts_at_the_clock(
+        tmp_path: Path) -> None:
+    tx_state = tmp_path / "radio.tx-signing.json"
+    tx_state.write_text("[]")
+    mav = mavlink.MAVLink(None, 2, 1)
+    setup_signing(mav, KEY, link_id=2, state_file=tx_state, clock=_clock)
+    assert mav.signing.timestamp == _now_ts()
+    assert len(list(tmp_path.glob("radio.tx-signing.json.corrupt-*"))) == 1
+    assert json.loads(tx_state.read_text())["timestamp"] == _now_ts() + TX_SAVE_MARGIN
 
 
 def test_pymavlink_signer_and_our_verifier_interoperate(tmp_path: Path) -> None:

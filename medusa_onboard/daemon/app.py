@@ -73,7 +73,8 @@ class Daemon:
         if gcs is not None and s.gcs is not None:
             self.feed = GcsFeed(gcs, self.runner, s.gcs.heartbeat_period, gcs.mission)
             gcs.handler = GcsControl(run.core, self.clock, run.plan.formation.speed,
-                                     on_change=self._drain_modes)
+                                     on_change=self._drain_modes,
+                                     centre=run.plan.centre_path())
         self._tasks: list[asyncio.Task] = []
 
     def _open_verifier(self) -> None:

@@ -8,7 +8,10 @@ then the core's new config, in force at the next control frame: an accepted hold
 disarm puts the thrusters at zero in the next frame's command). Every command is logged
 as a ``command`` event (t, command, value, accepted, reason); the link logs the ``param``
 events and sends the STATUSTEXTs. ``on_change`` is called after every command so that
-the mode changes it made are logged and shown at once, not at the next frame.
+the mode changes it made are logged and shown at once, not at the next frame. ``set d``
+is checked as the parameter ``FORM_D`` is (:func:`~medusa_onboard.roles.params.d_problem`:
+finite, within the ranging's reach, the centre path offset by +-d/2), so the command and
+the parameter refuse the same values.
 """
 
 from __future__ import annotations
@@ -20,27 +23,37 @@ from collections.abc import Callable
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.daemon.role_core import Core
+from medusa_onboard.guidance.paths import Path as CentrePath
 from medusa_onboard.roles.commands import Command, CommandResult
-from medusa_onboard.roles.params import ParamResult, param_value, params_for, set_param
+from medusa_onboard.roles.params import (
+    ParamResult,
+    d_problem,
+    param_value,
+    params_for,
+    set_param,
+)
 
 log = logging.getLogger(DAEMON_LOGGER)
 
 
 class GcsControl:
     """Commands and parameters of ``core`` (see the module docstring); ``plan_speed``
-    [m/s] is the read-only FORM_SPEED."""
+    [m/s] is the read-only FORM_SPEED, ``centre`` the plan's centre path (d's check)."""
 
     def __init__(self, core: Core, clock: Clock, plan_speed: float,
-                 on_change: Callable[[], None] | None = None) -> None:
+                 on_change: Callable[[], None] | None = None,
+                 centre: CentrePath | None = None) -> None:
         self.core = core
         self.clock = clock
         self.plan_speed = plan_speed
+        self.centre = centre
         self.on_change = on_change
         self._specs = {p.id: p for p in params_for(core)}
 
     def command(self, cmd: Command, value: float) -> CommandResult:
         t = self.clock.now()
-        res = self.core.command(t, cmd, value)
+        why = d_problem(self.core, value, self.centre) if cmd is Command.SET_D else None
+        res = self.core.command(t, cmd, value) if why is None else CommandResult.refused(why)
         log.log(logging.INFO if res.accepted else logging.WARNING, "command %s: %s",
                 cmd.value, res.reason,
                 extra={"event": "command", "t": t, "command": cmd.value,
@@ -60,4 +73,4 @@ class GcsControl:
         spec = self._specs.get(pid)
         if spec is None:
             return None
-        return set_param(self.core, spec, value, self.plan_speed)
+        return set_param(self.core, spec, value, self.plan_speed, self.centre)

@@ -373,7 +373,6 @@ class DaemonSettings:
                 "local": list(self.radio.local), "peers": [list(p) for p in self.radio.peers]},
             "gcs": None if self.gcs is None else {
                 "local": list(self.gcs.local), "targets": [list(p) for p in self.gcs.targets]},
-            "command_key": None if self.command_key is None else str(self.command_key),
             "link_timeout": self.link_timeout,
             "start_timeout": self.start_timeout,
             "control_rate": self.control_rate,

@@ -112,6 +112,7 @@ class RadioStats:
     unsigned: int = 0  # coordination frames refused: no signature (link with a key)
     bad_signature: int = 0  # ... refused: not signed with the fleet key (or altered)
     replay: int = 0  # ... refused: timestamp not newer than its stream's last one
+    future: int = 0  # ... refused: timestamp more than 60 s ahead of our clock
     invalid: int = 0  # coordination frames with a non-finite gamma
 
 

@@ -17,7 +17,14 @@ bytes: link id (1), timestamp (6, little-endian, 10 us units since 2015-01-01 00
 signature (6) = the first 6 bytes of ``sha256(key + every byte of the frame before them)``.
 A stream is ``(link id, sysid, compid)``; its timestamps must strictly increase.
 
-Key files: 64 hex characters (the 32-byte key) and a newline, mode 0600, written by
+A signed frame stamped more than ``future_window`` (60 s, the MAVLink 2 signing guidance)
+ahead of the receiver's clock is refused (:attr:`Verdict.FUTURE`) and never stored: one
+frame from a sender whose clock is wrong cannot lock its stream out. A state file that
+cannot be read is set aside (renamed ``*.corrupt-YYYYmmddTHHMMSS``, a warning) and the
+receiver starts with the clock window alone (README, Security, why that is safe).
+
+Key files: 64 hex characters (the 32-byte key) and a newline, mode 0600 (a key file that
+group or others may read is refused, as ssh refuses such a private key), written by
 :func:`write_key_file` (``medusa-monitor keygen``, ``medusa-sitl run``). One per vehicle
 (``vehicle-N.key``: commands and parameter sets to it) and one for the fleet (``fleet.key``:
 the leaders' radio).
@@ -30,6 +37,7 @@ import enum
 import hashlib
 import hmac
 import json
+import logging
 import os
 import secrets
 import struct
@@ -42,6 +50,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the vehicle config reads keys without importing pymavlink
     from medusa_onboard.dialect import medusa as mavlink
 
+log = logging.getLogger(__name__)
+
 KEY_LEN = 32
 """Bytes of a MAVLink 2 signing key."""
 EPOCH_2015 = 1420070400.0
@@ -50,6 +60,9 @@ UNITS_PER_S = 100_000
 """Signing timestamp units per second (10 us)."""
 TIMESTAMP_MAX = 2**48 - 1
 """Largest signing timestamp (6 bytes)."""
+FUTURE_WINDOW = 60.0
+"""How far ahead of the receiver's clock a signed timestamp may be [s] (the MAVLink 2
+signing guidance's one minute)."""
 TX_SAVE_MARGIN = UNITS_PER_S
 """What :func:`save_tx_timestamp` saves beyond the next outgoing timestamp [10 us units]:
 pymavlink adds 1 per frame, so up to this many frames may be signed between two saves
@@ -92,9 +105,14 @@ def write_key_file(path: Path, key: bytes | None = None, *, overwrite: bool = Fa
 
 def read_key_file(path: Path) -> bytes:
     """The key in ``path``; ValueError naming the file and what is wrong with it (missing,
-    unreadable, not hex, not 32 bytes). Surrounding whitespace is ignored."""
+    unreadable, readable by group or others, not hex, not 32 bytes). Surrounding whitespace
+    is ignored."""
     path = Path(path)
     try:
+        mode = path.stat().st_mode & 0o777
+        if mode & 0o077:
+            raise ValueError(f"{path}: key file mode {mode:04o} lets other users read it: "
+                             f"refused (chmod 600 {path})")
         text = path.read_text(encoding="ascii").strip()
     except FileNotFoundError:
         raise ValueError(f"{path}: key file not found") from None
@@ -151,6 +169,7 @@ class Verdict(enum.Enum):
     UNSIGNED = "unsigned"  # a whole MAVLink 2 frame without a signature
     BAD_SIGNATURE = "bad_signature"  # signed, not with our key (or altered)
     REPLAY = "replay"  # good signature, timestamp not newer (or a new stream too old)
+    FUTURE = "future"  # good signature, timestamp more than the future window ahead
     MALFORMED = "malformed"  # not one whole MAVLink 2 frame
 
 
@@ -162,6 +181,7 @@ class SigningStats:
     unsigned: int = 0
     bad_signature: int = 0
     replay: int = 0
+    future: int = 0
     malformed: int = 0
 
 
@@ -173,21 +193,26 @@ class FrameVerifier:
     a restart (see the module docstring).
 
     ``state_file``: where the streams' last timestamps are kept (loaded now if it exists;
-    ValueError naming it if it is not a state file; None: in memory only).
+    one that is not a state file is set aside with a warning, :func:`set_aside`; stamps in
+    it beyond the future window are dropped; None: in memory only).
     ``new_stream_window`` [s]: how far behind the clock, or behind the newest timestamp
-    accepted, a stream not seen before may start. ``clock``: Unix time [s].
+    accepted, a stream not seen before may start. ``future_window`` [s]: how far ahead of
+    the clock a timestamp may be. ``clock``: Unix time [s].
     """
 
     def __init__(self, key: bytes, state_file: Path | None = None, *,
-                 new_stream_window: float = 60.0,
+                 new_stream_window: float = 60.0, future_window: float = FUTURE_WINDOW,
                  clock: Callable[[], float] = time.time) -> None:
         if len(key) != KEY_LEN:
             raise ValueError(f"a signing key is {KEY_LEN} bytes, got {len(key)}")
         if not new_stream_window >= 0:
             raise ValueError(f"new_stream_window must be >= 0 s, got {new_stream_window}")
+        if not future_window >= 0:
+            raise ValueError(f"future_window must be >= 0 s, got {future_window}")
         self._key = bytes(key)
         self.state_file = None if state_file is None else Path(state_file)
         self._window = int(new_stream_window * UNITS_PER_S)
+        self._future = int(future_window * UNITS_PER_S)
         self._clock = clock
         self.stats = SigningStats()
         self.streams: dict[Stream, int] = {}
@@ -196,8 +221,13 @@ class FrameVerifier:
         """Newest timestamp accepted on any stream."""
         self.save_errors = 0
         """State file rewrites that failed (the frame was accepted all the same)."""
+        self.set_aside_as: Path | None = None
+        """Where a corrupt state file was moved at start (None: none was)."""
         if self.state_file is not None and self.state_file.exists():
-            self._load(self.state_file)
+            try:
+                self._load(self.state_file)
+            except ValueError as e:
+                self.set_aside_as = set_aside(self.state_file, str(e))
 
     # ------------------------------------------------------------------ checking
     def check(self, frame: bytes) -> Verdict:
@@ -228,6 +258,9 @@ class FrameVerifier:
             return Verdict.BAD_SIGNATURE
         # only now, with the signature good, does the timestamp count
         stamp = int.from_bytes(frame[-12:-6], "little")
+        now = unix_to_timestamp(self._clock())
+        if stamp > now + self._future:  # a wrong clock or a forgery: never stored
+            return Verdict.FUTURE
         stream = (frame[-13], frame[5], frame[6])
         last = self.streams.get(stream)
         if last is not None:
@@ -236,7 +269,6 @@ class FrameVerifier:
         else:
             # a "new" stream older than anything current: behind the clock and behind
             # the newest stamp accepted (when there is one) by more than the window
-            now = unix_to_timestamp(self._clock())
             if stamp + self._window < now and (
                     not self.streams or stamp + self._window < self.newest):
                 return Verdict.REPLAY
@@ -258,8 +290,15 @@ class FrameVerifier:
                 streams[(link_id, sysid, compid)] = stamp
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise ValueError(f"{path}: not a signing state file: {e}") from None
-        self.streams = streams
-        self.newest = max(streams.values(), default=0)
+        limit = unix_to_timestamp(self._clock()) + self._future
+        ahead = {k: v for k, v in streams.items() if v > limit}
+        if ahead:  # stored before the future window existed, or the clock went back
+            log.warning("%s: %d stream(s) stamped beyond the future window dropped: %s",
+                        path, len(ahead), sorted(ahead),
+                        extra={"event": "security", "what": "signing state",
+                               "file": str(path), "dropped": [list(k) for k in ahead]})
+        self.streams = {k: v for k, v in streams.items() if k not in ahead}
+        self.newest = max(self.streams.values(), default=0)
 
     def _save(self) -> None:
         if self.state_file is None:
@@ -269,6 +308,19 @@ class FrameVerifier:
             _write_atomic(self.state_file, json.dumps({"streams": rows}) + "\n")
         except OSError:
             self.save_errors += 1
+
+
+def set_aside(path: Path, why: str, *, clock: Callable[[], float] = time.time) -> Path:
+    """Rename an unreadable state file to ``NAME.corrupt-YYYYmmddTHHMMSS`` beside it (kept
+    for a post-mortem, never read again) and log a warning naming both; returns the new
+    path. The caller starts as without a file. Raises OSError if it cannot be renamed."""
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(clock()))
+    dest = path.with_name(f"{path.name}.corrupt-{stamp}")
+    os.replace(path, dest)
+    log.warning("%s; set aside as %s, starting with the clock window", why, dest.name,
+                extra={"event": "security", "what": "signing state", "file": str(path),
+                       "set_aside": str(dest), "reason": why})
+    return dest
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -318,7 +370,12 @@ def setup_signing(mav: mavlink.MAVLink, key: bytes, link_id: int,
         raise ValueError(f"link_id must be in 0..255, got {link_id}")
     start = unix_to_timestamp(clock())
     if state_file is not None:
-        start = max(start, _saved_tx_timestamp(Path(state_file)) + 1)
+        try:
+            saved = _saved_tx_timestamp(Path(state_file))
+        except ValueError as e:
+            set_aside(Path(state_file), str(e), clock=clock)
+            saved = 0
+        start = max(start, saved + 1)
     mav.signing.secret_key = bytes(key)
     mav.signing.link_id = link_id
     mav.signing.timestamp = start

@@ -10,9 +10,14 @@ validators, e.g. ``ki < sqrt(3)/8 ksp``), hands the new frozen config to the cor
 one when refused) and the reason. Every value is a MAVLink REAL32; it is stored rounded to
 float32, so what a ground station reads back is exactly what the core uses.
 
-``FORM_D`` is the formation side d [m], the same as the command
-MAV_CMD_MEDUSA_SET_FORMATION_SIDE (``Follower.set_d`` / ``Leader.set_d``). ``SYSID_THISMAV``
-and ``FORM_SPEED`` (the plan's formation speed [m/s]) are read-only.
+Before any of that, :func:`value_problem` refuses what a mission file could never mean:
+NaN, an infinite value (except +inf where the Field's default is inf: "never", e.g.
+``MODE_ABORT_AFT``); the Field's bounds are then the model's validation. ``FORM_D`` is the
+formation side d [m], the same as the command MAV_CMD_MEDUSA_SET_FORMATION_SIDE
+(``Follower.set_d`` / ``Leader.set_d``); both go through :func:`d_problem`: finite, > 0,
+below the follower's ``ranging.max_range`` (a longer side makes every range invalid), and
+the centre path must be offset by +-d/2 (no turn tighter than d/2; the leaders' own rule).
+``SYSID_THISMAV`` and ``FORM_SPEED`` (the plan's formation speed [m/s]) are read-only.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
 from medusa_onboard.common.config import ConfigError, with_value
+from medusa_onboard.guidance.paths import Path as CentrePath
 from medusa_onboard.roles.follower import Follower, FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
 
@@ -139,6 +145,41 @@ def bounds(role: str, key: str) -> tuple[float, float, bool, bool]:
     return lo, hi, lo_in, hi_in
 
 
+def _interval(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+    return f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def value_problem(role: str, spec: ParamSpec, value: float) -> str | None:
+    """Why ``value`` cannot be ``spec``'s on ``role`` before its Field sees it (None: it may
+    go on to the model's validation): NaN, infinite (only +inf where the Field's default is
+    inf, "never"). pydantic takes inf within ``gt=0``: a mission file's ``inf`` is chosen,
+    a set's may be a slip or an attack."""
+    if math.isnan(value):
+        return f"{spec.id}: not a number"
+    if math.isinf(value):
+        default = field_info(role, spec.key).default
+        if not (value > 0 and isinstance(default, float) and math.isinf(default)):
+            return f"{spec.id} = {value:g} refused: not a finite number"
+    return None
+
+
+def d_problem(core: Core, d: float, centre: CentrePath | None = None) -> str | None:
+    """Why ``d`` [m] cannot be the formation side (None: it may; the Field's bounds are
+    checked after this): see the module docstring.
+    ``centre``: the plan's centre path (None: not checked here)."""
+    if not (math.isfinite(d) and d > 0.0):
+        return f"d = {d:g}: must be a finite number > 0 m"
+    if isinstance(core, Follower) and d >= core.cfg.ranging.max_range:
+        return f"d = {d:g} m: not below ranging.max_range {core.cfg.ranging.max_range:g} m"
+    if centre is not None:
+        try:
+            for side in (-0.5, 0.5):
+                centre.offset(side * d)
+        except ValueError:
+            return f"d = {d:g} m: a turn of the path is tighter than d/2"
+    return None
+
+
 def describe(spec: ParamSpec, role: str) -> str:
     """The Field's description (units in brackets), for the README's table."""
     if spec.read_only:
@@ -148,8 +189,12 @@ def describe(spec: ParamSpec, role: str) -> str:
 
 
 def float32(v: float) -> float:
-    """``v`` rounded to the nearest float32 (what a REAL32 parameter carries)."""
-    return struct.unpack("<f", struct.pack("<f", v))[0]
+    """``v`` rounded to the nearest float32 (what a REAL32 parameter carries); beyond the
+    float32 range, an infinity of its sign."""
+    try:
+        return struct.unpack("<f", struct.pack("<f", v))[0]
+    except OverflowError:
+        return math.copysign(math.inf, v)
 
 
 def _get(cfg: BaseModel, key: str) -> float:
@@ -183,17 +228,22 @@ def find(pid: str) -> ParamSpec | None:
     return _BY_ID.get(pid)
 
 
-def set_param(core: Core, spec: ParamSpec, value: float, plan_speed: float) -> ParamResult:
-    """Set ``spec`` on ``core`` to ``value`` (see the module docstring); never raises."""
+def set_param(core: Core, spec: ParamSpec, value: float, plan_speed: float,
+              centre: CentrePath | None = None) -> ParamResult:
+    """Set ``spec`` on ``core`` to ``value`` (see the module docstring; ``centre``: the
+    plan's centre path, for FORM_D); never raises."""
     role = role_of(core)
     if role not in spec.roles:
         return ParamResult(False, math.nan, f"{spec.id}: not a {role} parameter")
     old = param_value(core, spec, plan_speed)
     if spec.read_only:
         return ParamResult(False, old, f"{spec.id} is read-only")
-    if math.isnan(value):
-        return ParamResult(False, old, f"{spec.id}: not a number")
     v = float32(value)
+    why = value_problem(role, spec, v)
+    if why is None and spec.id == "FORM_D":
+        why = d_problem(core, v, centre)
+    if why is not None:
+        return ParamResult(False, old, why)
     if spec.id == "FORM_D":
         res = core.set_d(v)
         now = param_value(core, spec, plan_speed)
@@ -202,8 +252,7 @@ def set_param(core: Core, spec: ParamSpec, value: float, plan_speed: float) -> P
     try:
         cfg = with_value(core.cfg, spec.key, v, source=spec.id)
     except ConfigError as e:
-        lo, hi, lo_in, hi_in = bounds(role, spec.key)
-        rng = f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+        rng = _interval(*bounds(role, spec.key))
         return ParamResult(False, old, f"{spec.id} = {v:g} refused: {e.reason} "
                            f"(bounds {rng})")
     core.set_config(cfg)  # type: ignore[arg-type]  # the role's own config model

@@ -132,6 +132,7 @@ class GcsStats:
     unsigned: int = 0  # actions and parameter sets refused: not signed
     bad_signature: int = 0  # ... wrong key or altered frame
     replay: int = 0  # ... a timestamp not newer than the stream's last one
+    future: int = 0  # ... a timestamp more than 60 s ahead of the vehicle's clock
     no_key: int = 0  # ... the vehicle has no command key
     param_requests: int = 0  # PARAM_REQUEST_LIST / _READ answered
     param_sets_accepted: int = 0
@@ -360,6 +361,9 @@ class GcsLink:
         if verdict is Verdict.REPLAY:
             st.replay += 1
             return "replayed"
+        if verdict is Verdict.FUTURE:
+            st.future += 1
+            return "stamp >60 s ahead of vehicle clock"
         st.bad_signature += 1
         return "bad signature" if verdict is Verdict.BAD_SIGNATURE else "malformed signature"
 
