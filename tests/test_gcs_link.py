@@ -101,6 +101,9 @@ def vehicle(tmp_path: Path):
     made: list[GcsLink] = []
 
     def make(key: bytes | None = KEY, **kw: object) -> GcsLink:
+        # the stations here are on ephemeral ports: admitted as learnt ground stations
+        # (a stranger's datagrams without allow_others: test_gcs_strangers.py)
+        kw.setdefault("allow_others", True)
         core = Follower(FollowerConfig())
         verifier = None if key is None else FrameVerifier(key, tmp_path / "state.json")
         link = GcsLink(1, ("127.0.0.1", 0), [], verifier=verifier, **kw)

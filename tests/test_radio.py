@@ -317,8 +317,13 @@ def test_a_link_without_the_key_takes_nothing_from_a_signed_one(tmp_path) -> Non
     assert got == [] and b.stats.bad_signature == 1
 
 
-def test_a_broken_radio_state_file_fails_open_naming_it(tmp_path) -> None:
+def test_a_broken_radio_state_file_is_set_aside_and_the_link_opens(tmp_path) -> None:
+    """Issue 16 item 7: a corrupt state file used to keep a restarted leader down."""
     (tmp_path / "3.rx.json").write_text("garbage")
     link = RadioLink(3, ("127.0.0.1", 0), [], key=FLEET, rx_state=tmp_path / "3.rx.json")
-    with pytest.raises(ValueError, match="3.rx.json"):
-        link.open()
+    link.open()
+    try:
+        assert link.verifier is not None and link.verifier.set_aside_as is not None
+        assert link.verifier.set_aside_as.read_text() == "garbage"
+    finally:
+        link.close()

@@ -44,7 +44,7 @@ from medusa_onboard.daemon.link_set import LinkError, Links
 from medusa_onboard.daemon.logs import DAEMON_LOGGER, RunLogs
 from medusa_onboard.daemon.loop import ControlLoop, StopRequest
 from medusa_onboard.daemon.role_core import RunSetup, plan_summary, role_report
-from medusa_onboard.links.signing import FrameVerifier, rx_state_path
+from medusa_onboard.links.signing import FrameVerifier, rx_state_path, tx_state_path
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.modes import Transition, mode_code, severity_of
@@ -79,8 +79,9 @@ class Daemon:
 
     def _open_verifier(self) -> None:
         """The command key's signature check, with its replay state in ``signing_state``
-        (default: the log folder), ``NAME.gcs.rx-signing.json``; none without a key (every
-        command and parameter set is then refused, and a warning logged)."""
+        (default: the log folder), ``NAME.gcs.rx-signing.json``, and the signing of the
+        telemetry with it (``NAME.gcs.tx-signing.json``); none without a key (every command
+        and parameter set is then refused, and a warning logged)."""
         s, gcs = self.s, self.links.gcs
         if gcs is None:
             return
@@ -90,6 +91,7 @@ class Daemon:
             return
         folder = s.signing_state if s.signing_state is not None else self.logs.dir
         gcs.verifier = FrameVerifier(s.command_key, rx_state_path(folder, f"{s.name}.gcs"))
+        gcs.sign(s.command_key, tx_state_path(folder, f"{s.name}.gcs"))
 
     async def main(self) -> int:
         """Open, run, shut down; returns the exit code."""

@@ -2,7 +2,9 @@
 
 :meth:`GcsFeed.heartbeat_loop` sends a HEARTBEAT every ``heartbeat_period`` s of wall time:
 STANDBY before the first control frame, ACTIVE while the vehicle link is up, CRITICAL when
-it is down, armed while the core is armed and the thrusters are commanded;
+it is down, FLIGHT_TERMINATION once the vehicle aborted (terminal: thrusters off for good,
+never armed again), armed while the core is armed, not aborted, and the thrusters are
+commanded;
 :meth:`GcsFeed.power_off` sends the last one (POWEROFF, disarmed) at stop.
 :meth:`GcsFeed.publish` is called after every frame and hands the link a
 :class:`~medusa_onboard.links.gcs.VehicleStatus` when a periodic message is due (rates of
@@ -58,6 +60,7 @@ FOLLOWER_VALUES = ("z2_hat", "z3_hat", "eps_hat", "delta_hat", "psi_f_hat", "v_r
 """The follower's estimates sent as NAMED_VALUE_FLOAT (keys of ``Follower.estimates``)."""
 
 _PAUSED = {Mode.HOLD, Mode.ABORT, LeaderMode.PAUSED, LeaderMode.ABORT}
+_ABORT = {Mode.ABORT, LeaderMode.ABORT}
 
 
 class GcsFeed:
@@ -70,14 +73,20 @@ class GcsFeed:
         self.period = heartbeat_period  # s of wall time
         self.mission = mission
 
+    def aborted(self) -> bool:
+        """The role core is in its terminal abort mode."""
+        return self.runner.core.modes.mode in _ABORT
+
     def state(self) -> int:
         """MAV_STATE of the HEARTBEAT (see the module docstring)."""
+        if self.aborted():
+            return mavlink.MAV_STATE_FLIGHT_TERMINATION
         if self.runner.stats.frames == 0:
             return STANDBY
         return ACTIVE if self.runner.links.states.get("vehicle", False) else CRITICAL
 
     def armed(self) -> bool:
-        return self.runner.armed and self.runner.core.armed
+        return self.runner.armed and self.runner.core.armed and not self.aborted()
 
     async def heartbeat_loop(self) -> None:
         """Send a HEARTBEAT every period until cancelled (a failure is logged, not raised)."""

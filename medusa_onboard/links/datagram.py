@@ -149,3 +149,14 @@ class DatagramEndpoint:
                 continue
             failures = 0
             yield data, addr[:2]
+
+
+def resolve(host: str, port: int, what: str = "peer") -> set[Address]:
+    """The (IP address, port) pairs ``host:port`` names (IPv4 and IPv6), as ``recvfrom``
+    reports a sender. Raises ValueError (naming it as ``what``) for a host that cannot be
+    resolved."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    except OSError as e:
+        raise ValueError(f"{what} {host}:{port}: cannot be resolved: {e}") from None
+    return {(str(info[4][0]), int(info[4][1])) for info in infos}

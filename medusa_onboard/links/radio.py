@@ -45,13 +45,12 @@ of another message), ``wrong_sysid`` (coordination frames from a system id not a
 from __future__ import annotations
 
 import math
-import socket
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.links.datagram import DatagramEndpoint
+from medusa_onboard.links.datagram import DatagramEndpoint, resolve
 from medusa_onboard.links.signing import (
     FrameVerifier,
     Verdict,
@@ -167,7 +166,7 @@ class RadioLink:
         """Resolve the peers, load the signing state, bind the socket (non-blocking).
         Raises OSError (address in use, bad local host), ValueError (a peer that cannot be
         resolved, a broken state file)."""
-        self._peer_addrs = frozenset(a for h, p in self.peers for a in _resolve(h, p))
+        self._peer_addrs = frozenset(a for h, p in self.peers for a in resolve(h, p))
         if self.key is not None:
             self.verifier = FrameVerifier(self.key, self.rx_state)
             setup_signing(self._mav, self.key, self.sysid, self.tx_state)
@@ -264,13 +263,3 @@ class RadioLink:
         if self.verifier is not None:
             rep["state_save_errors"] = self.verifier.save_errors
         return rep
-
-
-def _resolve(host: str, port: int) -> set[tuple[str, int]]:
-    """The (IP address, port) pairs ``host:port`` names (IPv4 and IPv6), as ``recvfrom``
-    reports a sender. Raises ValueError for a host that cannot be resolved."""
-    try:
-        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
-    except OSError as e:
-        raise ValueError(f"peer {host}:{port}: cannot be resolved: {e}") from None
-    return {(str(info[4][0]), int(info[4][1])) for info in infos}

@@ -217,11 +217,13 @@ def param_value(core: Core, spec: ParamSpec, plan_speed: float) -> float:
 
 @dataclass(frozen=True)
 class ParamResult:
-    """The answer to a set: accepted or not, the value in force afterwards, why."""
+    """The answer to a set: accepted or not, the value in force afterwards, why
+    (``read_only``: refused because the parameter cannot be set at all)."""
 
     accepted: bool
     value: float
     reason: str
+    read_only: bool = False
 
 
 def find(pid: str) -> ParamSpec | None:
@@ -237,7 +239,7 @@ def set_param(core: Core, spec: ParamSpec, value: float, plan_speed: float,
         return ParamResult(False, math.nan, f"{spec.id}: not a {role} parameter")
     old = param_value(core, spec, plan_speed)
     if spec.read_only:
-        return ParamResult(False, old, f"{spec.id} is read-only")
+        return ParamResult(False, old, f"{spec.id} is read-only", read_only=True)
     v = float32(value)
     why = value_problem(role, spec, v)
     if why is None and spec.id == "FORM_D":

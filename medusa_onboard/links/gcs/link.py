@@ -19,7 +19,18 @@ Sent as system ``sysid``, component 1 (MAV_COMP_ID_AUTOPILOT1), to the destinati
 Several frames due together go out as one datagram (ground stations parse a UDP link as a
 byte stream).
 
-Received (:meth:`GcsLink.poll`, when the socket is readable): each datagram is split into
+With the vehicle's command key (:meth:`GcsLink.sign`), every frame sent is MAVLink 2
+signed with it (link id :data:`TELEMETRY_LINK_ID`, the next timestamp saved with each
+HEARTBEAT): a ground station holding the key can tell the vehicle's telemetry from a
+forgery, and knows which address the vehicle speaks from (``medusa-monitor`` sends its
+commands there only). A ground station without the key reads the frames as usual.
+
+Received (:meth:`GcsLink.poll`, when the socket is readable): at most
+:data:`MAX_DATAGRAMS_PER_POLL` datagrams per call (a flood cannot hold the control loop);
+a datagram from an address that is not an admitted ground station
+(:meth:`~.peers.Peers.admits`) is dropped unread and unanswered, counted
+(``not_ground_station``) and logged at most once per :data:`REFUSAL_REPORT_PERIOD`. Each
+admitted datagram is split into
 frames by the resynchronising :class:`~medusa_onboard.links.vehicle.base.MavParser`;
 garbage is counted, never raised. Messages addressed to another system are ignored.
 What a ground station sends is answered at once:
@@ -36,8 +47,10 @@ What a ground station sends is answered at once:
   ``PARAM_REQUEST_READ``: one, by index or id (an unknown one is ignored, as the protocol
   says); ``PARAM_SET``: signed, to the handler, which checks and applies it; the answer is a
   PARAM_VALUE with the value in force (the old one when refused) to every destination and
-  the asker, and a STATUSTEXT with the reason. An unsigned set gets the value in force
-  back (to the asker) and a refusal STATUSTEXT; a set of an unknown id is ignored.
+  the asker, and a STATUSTEXT with the reason; a refused one also a PARAM_ERROR to the
+  asker (VALUE_OUT_OF_RANGE, READ_ONLY). An unsigned set gets the value in force back (to
+  the asker), a PARAM_ERROR PERMISSION_DENIED and a refusal STATUSTEXT; a set of an unknown
+  id is ignored.
 - Refusals by the link (unsigned, bad signature, replay, no key) are logged and told in a
   STATUSTEXT at most once per :data:`REFUSAL_REPORT_PERIOD` (counted in between): a
   flood of forged frames floods neither the log nor the ground station.
@@ -55,6 +68,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Protocol
 
 from medusa_onboard.common.geo import GeoOrigin, LocalFrame
@@ -62,14 +76,19 @@ from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.datagram import DatagramEndpoint
 from medusa_onboard.links.gcs.commands import ACTIONS, SET_MODE, mav_result, to_command
 from medusa_onboard.links.gcs.mission import PathMission
-from medusa_onboard.links.gcs.peers import Peers
+from medusa_onboard.links.gcs.peers import Peers, Throttle
 from medusa_onboard.links.gcs.stream import (
     StreamRates,
     StreamScheduler,
     VehicleStatus,
     stream_messages,
 )
-from medusa_onboard.links.signing import FrameVerifier, Verdict
+from medusa_onboard.links.signing import (
+    FrameVerifier,
+    Verdict,
+    save_tx_timestamp,
+    setup_signing,
+)
 from medusa_onboard.links.vehicle.base import MavParser, mav_type, pack
 from medusa_onboard.roles.commands import Command, CommandResult
 from medusa_onboard.roles.params import ParamResult
@@ -81,6 +100,8 @@ PARAM_ID_LEN = 16
 FTP_NAK = 129  # MAVFTP opcode
 FTP_FILE_NOT_FOUND = 10  # MAVFTP error code
 REFUSAL_REPORT_PERIOD = 1.0  # s of wall time: refused frames logged and told at most this often
+MAX_DATAGRAMS_PER_POLL = 256  # datagrams read per poll at most; the rest wait in the socket
+TELEMETRY_LINK_ID = 1  # signing link id of the vehicle's own frames (its stream: 1, sysid, 1)
 
 STANDBY = mavlink.MAV_STATE_STANDBY
 ACTIVE = mavlink.MAV_STATE_ACTIVE
@@ -140,6 +161,7 @@ class GcsStats:
     ftp_naks: int = 0
     mission_requests: int = 0
     ignored: int = 0  # valid frames we do not act on (or not addressed to us)
+    not_ground_station: int = 0  # datagrams from an address not admitted: dropped unread
     peers_learnt: int = 0
     peers_dropped: int = 0
 
@@ -195,13 +217,28 @@ class GcsLink:
         self._mav = mavlink.MAVLink(None, sysid, GCS_COMPID)
         self._parser = MavParser()
         self._udp = DatagramEndpoint(self.local, name="gcs", broadcast=True)
-        self._last_refusal = -math.inf  # wall time of the last refusal reported
-        self._unreported = 0  # refusals since then, not reported one by one
+        self._refusals = Throttle(REFUSAL_REPORT_PERIOD)  # refused commands and sets
+        self._strangers = Throttle(REFUSAL_REPORT_PERIOD)  # datagrams not admitted
+        self._tx_state: Path | None = None  # where the signing timestamp is saved
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
-        """Bind the socket (non-blocking, broadcast allowed). Raises OSError."""
+        """Resolve the configured ground stations and bind the socket (non-blocking,
+        broadcast allowed). Raises OSError, ValueError (a host that cannot be resolved)."""
+        self.peers.resolve()
         self._udp.open()
+
+    def sign(self, key: bytes, tx_state: Path | None) -> None:
+        """Sign every frame sent from now on with ``key`` (the vehicle's command key) on
+        :data:`TELEMETRY_LINK_ID`; the next timestamp saved in ``tx_state`` (each
+        HEARTBEAT) so a restart never goes back. Raises ValueError (a bad key)."""
+        setup_signing(self._mav, key, TELEMETRY_LINK_ID, tx_state)
+        self._tx_state = tx_state
+
+    @property
+    def signed(self) -> bool:
+        """True when the frames sent are signed (:meth:`sign`)."""
+        return bool(self._mav.signing.sign_outgoing)
 
     def close(self) -> None:
         self._udp.close()
@@ -271,6 +308,8 @@ class GcsLink:
             mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, self.custom_mode,
             self.state)])
         self.stats.heartbeats_out += 1
+        if self._tx_state is not None:
+            save_tx_timestamp(self._mav, self._tx_state)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE,
                    also: Address | None = None) -> None:
@@ -294,17 +333,37 @@ class GcsLink:
 
     # ------------------------------------------------------------------ receiving
     def poll(self) -> int:
-        """Read and handle every datagram waiting (non-blocking); returns how many.
-        Never raises."""
+        """Read and handle the datagrams waiting (non-blocking, at most
+        :data:`MAX_DATAGRAMS_PER_POLL`); returns how many. Never raises."""
         n = 0
         for data, addr in self._udp.datagrams():
             n += 1
-            try:
-                self._on_datagram(data, addr)
-            except Exception:  # defensive: a GCS must never take the vehicle down
-                self.stats.malformed += 1
-                log.exception("gcs: datagram from %s handling failed", addr)
+            if not self.peers.admits(addr):
+                self._stranger(addr)
+            else:
+                self._handle(data, addr)
+            if n >= MAX_DATAGRAMS_PER_POLL:
+                break
         return n
+
+    def _stranger(self, addr: Address) -> None:
+        """A datagram from an address that is not an admitted ground station: dropped
+        unread, never answered; counted, logged at most once a period."""
+        self.stats.not_ground_station += 1
+        held = self._strangers.due(self._wall())
+        if held is not None:
+            log.warning("gcs: datagram from %s:%d refused: not a configured ground station "
+                        "(allow_others off or full)%s", *addr,
+                        f" (and {held} more refused)" if held else "",
+                        extra={"event": "security", "what": "not a ground station",
+                               "peer": list(addr), "refused": self.stats.not_ground_station})
+
+    def _handle(self, data: bytes, addr: Address) -> None:
+        try:
+            self._on_datagram(data, addr)
+        except Exception:  # defensive: a GCS must never take the vehicle down
+            self.stats.malformed += 1
+            log.exception("gcs: datagram from %s handling failed", addr)
 
     def _on_datagram(self, data: bytes, addr: Address) -> None:
         st = self.stats
@@ -430,13 +489,11 @@ class GcsLink:
         """Log and tell a refusal (the COMMAND_ACK went already), at most once per
         :data:`REFUSAL_REPORT_PERIOD`: a flood of forged frames must not flood the log
         and the ground station; the next report counts the ones in between."""
-        now = self._wall()
-        if now - self._last_refusal < REFUSAL_REPORT_PERIOD:
-            self._unreported += 1
+        held = self._refusals.due(self._wall())
+        if held is None:
             return
-        if self._unreported:
-            text += f" (and {self._unreported} more refused)"
-        self._last_refusal, self._unreported = now, 0
+        if held:
+            text += f" (and {held} more refused)"
         log.warning("gcs: %s (from %s:%d)", text, *addr,
                     extra={"event": "command", "accepted": False, "reason": text,
                            "peer": list(addr)})
@@ -455,6 +512,11 @@ class GcsLink:
                    count: int) -> mavlink.MAVLink_message:
         return self._mav.param_value_encode(pid.encode(), float(value),
                                             mavlink.MAV_PARAM_TYPE_REAL32, count, index)
+
+    def _param_error(self, m: mavlink.MAVLink_message, pid: str, index: int,
+                     error: int) -> mavlink.MAVLink_message:
+        return self._mav.param_error_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                            pid.encode(), index, error)
 
     def _on_param_list(self, m: mavlink.MAVLink_message, addr: Address) -> None:
         h = self.handler
@@ -494,8 +556,9 @@ class GcsLink:
             why = f"type {m.param_type}: {pid} is a REAL32"
         if why is not None:  # the value in force back, the refusal reported (rate-limited)
             st.param_sets_refused += 1
-            self._send([self._param_msg(pid, h.param_value(pid), ids.index(pid), len(ids))],
-                       to=addr)
+            self._send([self._param_msg(pid, h.param_value(pid), ids.index(pid), len(ids)),
+                        self._param_error(m, pid, ids.index(pid),
+                                          mavlink.MAV_PARAM_ERROR_PERMISSION_DENIED)], to=addr)
             self._refused(f"PARAM_SET {pid} refused: {why}", addr)
             return
         res = h.param_set(pid, float(m.param_value))
@@ -504,6 +567,9 @@ class GcsLink:
             st.param_sets_accepted += 1
         else:
             st.param_sets_refused += 1
+            self._send([self._param_error(
+                m, pid, ids.index(pid), mavlink.MAV_PARAM_ERROR_READ_ONLY if res.read_only
+                else mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)], to=addr)
         log.log(logging.INFO if res.accepted else logging.WARNING, "param %s", res.reason,
                 extra={"event": "param", "id": pid, "requested": float(m.param_value),
                        "value": res.value, "accepted": res.accepted, "reason": res.reason,
