@@ -45,6 +45,13 @@ class FakeSource:
         self.sent.append(frame)
         return True
 
+    def send_command(self, sysid: int, frame: bytes) -> str | None:
+        self.sent.append(frame)
+        return None
+
+    def trust(self, sysid: int) -> str:
+        return "signed"
+
     def flush(self) -> None:
         pass
 

@@ -37,7 +37,7 @@ VIEW_PERIOD = 0.5  # s between redraws (benchmarks/monitor_cost.py: the redraw i
 
 COLUMNS = {"id": 3, "type": 8, "mode": 12, "armed": 5, "north [m]": 9, "east [m]": 9,
            "lat": 10, "lon": 10, "hdg [deg]": 9, "speed [m/s]": 11, "link": 16,
-           "heard [s]": 9}
+           "heard [s]": 9, "trust": 14}
 """The vehicle table's columns and their widths [characters]."""
 
 
@@ -68,6 +68,8 @@ class Source(Protocol):
     def poll(self) -> list: ...
     def now(self) -> float: ...
     def send(self, frame: bytes) -> bool: ...
+    def send_command(self, sysid: int, frame: bytes) -> str | None: ...
+    def trust(self, sysid: int) -> str: ...
     def flush(self) -> None: ...
     def close(self) -> None: ...
 
@@ -84,7 +86,7 @@ def vehicle_row(v: VehicleState, now: float, window: float) -> tuple[str, ...]:
     hdg = None if v.heading is None else math.degrees(v.heading) % 360.0
     return (str(v.sysid), v.role, v.mode, "yes" if v.armed else "no", _num(v.x, ".1f"),
             _num(v.y, ".1f"), _num(v.lat, ".6f"), _num(v.lon, ".6f"), _num(hdg, ".0f"),
-            _num(v.speed, ".2f"), link, _num(now - v.last_heard, ".1f"))
+            _num(v.speed, ".2f"), link, _num(now - v.last_heard, ".1f"), v.trust)
 
 
 def formation_text(f: Formation, alerts: list) -> Text:
@@ -207,7 +209,7 @@ class MonitorApp(App):
         model = self.model
         for t, msg in self.source.poll():
             try:
-                model.update(msg, t)
+                model.update(msg, t, trust=self.source.trust(msg.get_srcSystem()))
             except Exception:  # a value the model did not expect: counted, never a crash
                 self.model_errors += 1
 
@@ -317,9 +319,9 @@ class MonitorApp(App):
             except CommandUnavailable as e:
                 self.notify(str(e), severity="error")
                 continue
-            sent = self.source.send(frame)
+            why = self.source.send_command(sysid, frame)
             stamp = time.strftime("%H:%M:%S", time.gmtime(self.source.now()))
             log.write(Text(f"{stamp} [{sysid}] sent   {cmd.label}"
                            + (f" {value:g}" if value is not None else "")
-                           + ("" if sent else " (send failed)"),
-                           style="cyan" if sent else "red"))
+                           + ("" if why is None else f" (not sent: {why})"),
+                           style="cyan" if why is None else "red"))

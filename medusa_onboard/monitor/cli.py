@@ -30,6 +30,16 @@ SUBCOMMANDS = ("replay", "plot", "install-dialect", "keygen")
 EXIT_OK, EXIT_IO, EXIT_FLAG = 0, 1, 2
 
 
+def _link_id(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= v <= 255:
+        raise argparse.ArgumentTypeError(f"a link id is 0..255, got {v}")
+    return v
+
+
 def _positive(text: str) -> float:
     try:
         x = float(text)
@@ -65,7 +75,14 @@ def live_parser() -> argparse.ArgumentParser:
     p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION,
                    help=f"pymavlink connection string (default {DEFAULT_CONNECTION})")
     p.add_argument("--keys", type=Path, default=None, metavar="DIR",
-                   help="folder of the vehicles' command keys (vehicle-N.key)")
+                   help="folder of the vehicles' command keys (vehicle-N.key): commands "
+                        "signed with them, telemetry verified with them")
+    p.add_argument("--link-id", type=_link_id, default=None, metavar="N",
+                   help="signing link id 0..255 of this monitor (default: random 1..255; "
+                        "two monitors must not share one)")
+    p.add_argument("--state-dir", type=Path, default=None, metavar="DIR",
+                   help="keep the last signing timestamp per vehicle here (for a fixed "
+                        "--link-id on a clock that may go back)")
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--tlog", type=Path, default=None, metavar="FILE",
                      help="record every frame received here (default: a timestamped "
@@ -128,6 +145,7 @@ def _live(args: argparse.Namespace) -> int:
     from medusa_onboard.monitor.commands import CommandSigner
     from medusa_onboard.monitor.fleet import FleetModel, Thresholds
     from medusa_onboard.monitor.sources import LiveSource
+    from medusa_onboard.monitor.trust import TelemetryGate
 
     if args.keys is not None and args.keys.exists() and not args.keys.is_dir():
         print(f"medusa-monitor: --keys {args.keys}: not a folder", file=sys.stderr)
@@ -135,12 +153,13 @@ def _live(args: argparse.Namespace) -> int:
     tlog = None if args.no_tlog else (
         args.tlog or Path(time.strftime("medusa-monitor-%Y%m%d-%H%M%S.tlog")))
     try:
-        source = LiveSource(args.connection, tlog)
+        source = LiveSource(args.connection, tlog, gate=TelemetryGate(args.keys))
     except OSError as e:
         print(f"medusa-monitor: {e}", file=sys.stderr)
         return EXIT_IO
     model = FleetModel(Thresholds(stale_after=args.stale_after))
-    app = MonitorApp(source, model, CommandSigner(args.keys), tlog)
+    signer = CommandSigner(args.keys, link_id=args.link_id, state_dir=args.state_dir)
+    app = MonitorApp(source, model, signer, tlog)
     try:
         _run_app(app, args.screenshot, args.after)
     finally:

@@ -4,7 +4,12 @@ Every command is a COMMAND_LONG to component 1 of one vehicle, MAVLink 2 signed 
 vehicle's key (``DIR/vehicle-N.key``, :func:`~medusa_onboard.links.signing.vehicle_key_path`);
 the vehicle answers one COMMAND_ACK (shown by :class:`~medusa_onboard.monitor.fleet.FleetModel`).
 Without a key for a vehicle its commands are unavailable, and :meth:`CommandSigner.encode`
-says why.
+says why. Each monitor signs on its own link id (``--link-id``, default a random one in
+1..255 at each start), so two monitors on the same key are two streams to the vehicle,
+each with its own last timestamp: one whose clock is wrong cannot make the vehicle refuse
+the other's commands. With ``--state-dir`` the last timestamp of each (link id, vehicle)
+is kept there (``monitor-linkL.vehicle-N.tx-signing.json``) for a fixed link id on a clock
+that may go back.
 
 | action | MAV_CMD | param1 |
 | arm / disarm | COMPONENT_ARM_DISARM (400) | 1 / 0 |
@@ -17,19 +22,24 @@ says why.
 from __future__ import annotations
 
 import math
+import secrets
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.links.signing import read_key_file, setup_signing, vehicle_key_path
+from medusa_onboard.links.signing import (
+    read_key_file,
+    save_tx_timestamp,
+    setup_signing,
+    vehicle_key_path,
+)
 from medusa_onboard.links.vehicle.base import pack
 
 GCS_SYSID = 255  # the usual ground station system id
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
 VEHICLE_COMPID = 1
-SIGNING_LINK_ID = 0
 SIGNING_EPOCH = 1420070400.0
 """2015-01-01 00:00 UTC [Unix s]: MAVLink 2 signing timestamps count 10 us from there."""
 
@@ -76,11 +86,22 @@ class CommandSigner:
     time (restarted without its state) would refuse them as too old.
     """
 
-    def __init__(self, key_dir: Path | None, clock: Callable[[], float] = time.time) -> None:
+    def __init__(self, key_dir: Path | None, clock: Callable[[], float] = time.time, *,
+                 link_id: int | None = None, state_dir: Path | None = None) -> None:
         self.key_dir = Path(key_dir) if key_dir is not None else None
         self._clock = clock
+        self.link_id = secrets.randbelow(255) + 1 if link_id is None else int(link_id)
+        if not 0 <= self.link_id <= 255:
+            raise ValueError(f"link id must be in 0..255, got {self.link_id}")
+        self.state_dir = None if state_dir is None else Path(state_dir)
         self._mavs: dict[int, mavlink.MAVLink] = {}
         self._why: dict[int, str] = {}
+
+    def state_file(self, sysid: int) -> Path | None:
+        """Where the last timestamp of this link id to vehicle ``sysid`` is kept."""
+        if self.state_dir is None:
+            return None
+        return self.state_dir / f"monitor-link{self.link_id}.vehicle-{sysid}.tx-signing.json"
 
     def unavailable(self, sysid: int) -> str | None:
         """None if vehicle ``sysid`` can be commanded, else the reason."""
@@ -95,7 +116,8 @@ class CommandSigner:
                 self._why[sysid] = str(e)
             else:
                 mav = mavlink.MAVLink(None, GCS_SYSID, GCS_COMPID)
-                setup_signing(mav, key, SIGNING_LINK_ID)
+                setup_signing(mav, key, self.link_id, self.state_file(sysid),
+                              clock=self._clock)
                 self._mavs[sysid] = mav
                 return None
         return self._why[sysid]
@@ -115,8 +137,12 @@ class CommandSigner:
         if why is not None:
             raise CommandUnavailable(f"vehicle {sysid}: {why}")
         mav = self._mavs[sysid]
-        now = int((self._clock() - SIGNING_EPOCH) * 100_000)
-        mav.signing.timestamp = max(mav.signing.timestamp, now)
+        state = self.state_file(sysid)
+        if state is not None:  # moves the stamp up to the clock and keeps it
+            save_tx_timestamp(mav, state, clock=self._clock)
+        else:
+            now = int((self._clock() - SIGNING_EPOCH) * 100_000)
+            mav.signing.timestamp = max(mav.signing.timestamp, now)
         return pack(mav, mav.command_long_encode(sysid, VEHICLE_COMPID, cmd.command, 0,
                                                  p1, 0, 0, 0, 0, 0, 0))
 

@@ -105,6 +105,7 @@ class VehicleState:
     mission_seq: int | None = None
     values: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT, latest
     messages: int = 0
+    trust: str = "-"  # the telemetry gate's mark: signed, unsigned, +addr (monitor.trust)
     _stamps: deque[float] = field(default_factory=deque, repr=False)
 
     @property
@@ -196,9 +197,11 @@ class FleetModel:
         self._rng_ok: float | None = None
 
     # ------------------------------------------------------------------ input
-    def update(self, msg: mavlink.MAVLink_message, t: float) -> VehicleState | None:
-        """Take one message received at ``t`` [s]; returns the sender's state, or None when
-        the message is not a vehicle's (a ground station's, or before its HEARTBEAT)."""
+    def update(self, msg: mavlink.MAVLink_message, t: float,
+               trust: str | None = None) -> VehicleState | None:
+        """Take one message received at ``t`` [s] (``trust``: the telemetry gate's mark of
+        its sender, kept on the vehicle); returns the sender's state, or None when the
+        message is not a vehicle's (a ground station's, or before its HEARTBEAT)."""
         self.messages += 1
         self.now = max(self.now, t)
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
@@ -214,6 +217,8 @@ class FleetModel:
             v = self.vehicles[sysid] = VehicleState(sysid, msg.type, t, t)
         v.last_heard = max(v.last_heard, t)
         v.messages += 1
+        if trust is not None:
+            v.trust = trust
         v._stamps.append(t)
         handler = _HANDLERS.get(mtype)
         if handler is not None:

@@ -9,9 +9,13 @@ frames are split by the resynchronising
 :class:`~medusa_onboard.links.vehicle.base.MavParser` (each UDP datagram on its own) and
 decoded with the ``medusa`` dialect, so nothing needs installing into pymavlink; malformed
 bytes are counted and dropped. Every frame received is appended to the ``.tlog`` with its
-receive time, the file flushed at least once a second. A HEARTBEAT of the ground station
-(MAV_TYPE_GCS) goes out every second. Writes to a ``udpin`` connection go to every address
-heard from (each vehicle's GCS socket); a vehicle ignores commands addressed to another.
+receive time, the file flushed at least once a second. Every frame first passes the
+:class:`~medusa_onboard.monitor.trust.TelemetryGate` (verified with the vehicle's key when
+``--keys`` has it; refused frames are neither shown nor recorded). A HEARTBEAT of the ground
+station (MAV_TYPE_GCS) goes out every second. On a ``udpin`` connection nothing goes to
+"every address heard from": a command goes only to the address of its vehicle's latest
+verified frame (:meth:`LiveSource.send_command`), the HEARTBEAT to the vehicles' addresses;
+on any other connection (``udpout``, ``tcp``, serial) to the configured peer.
 
 :class:`ReplaySource` plays a ``.tlog`` at ``speed`` times the pace it was recorded at.
 """
@@ -26,6 +30,7 @@ from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.tlog import TlogStats, TlogWriter, read_tlog
 from medusa_onboard.links.vehicle.base import MavParser
 from medusa_onboard.monitor.commands import GCS_COMPID, GCS_SYSID, gcs_heartbeat
+from medusa_onboard.monitor.trust import TelemetryGate
 
 Message = mavlink.MAVLink_message
 FLUSH_PERIOD = 1.0  # s of wall time between .tlog flushes
@@ -41,17 +46,20 @@ class LiveSource:
     replay = False
 
     def __init__(self, connection: str, tlog: Path | None, *,
+                 gate: TelemetryGate | None = None,
                  clock: Callable[[], float] = time.time) -> None:
         from pymavlink import mavutil
 
         self.connection = connection
         self._clock = clock
+        self.gate = gate or TelemetryGate(None, clock)
         try:
             self.conn = mavutil.mavlink_connection(connection, source_system=GCS_SYSID,
                                                    source_component=GCS_COMPID)
         except (OSError, ValueError) as e:
             raise OSError(f"cannot open {connection}: {e}") from None
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
+        self._server = self._datagrams and bool(self.conn.udp_server)  # udpin: many peers
         self.parser = MavParser()
         self.tlog_path = tlog
         try:
@@ -65,6 +73,8 @@ class LiveSource:
         self.frames_in = 0
         self.frames_out = 0
         self.send_errors = 0
+        self.refused = 0  # frames the gate refused (not shown, not recorded)
+        self._greeted: set[tuple[str, int]] = set()  # vehicle addresses sent a HEARTBEAT
 
     @property
     def description(self) -> str:
@@ -84,8 +94,12 @@ class LiveSource:
         out: list[tuple[float, Message]] = []
         for _ in range(MAX_READS):
             try:
-                data = self.conn.recv(4096)
-            except OSError:
+                if self._server:  # our own recvfrom: the sender's address is the point
+                    data, addr = self.conn.port.recvfrom(65535)
+                    addr = (str(addr[0]), int(addr[1]))
+                else:
+                    data, addr = self.conn.recv(4096), None
+            except OSError:  # BlockingIOError: nothing more waiting
                 break
             if not data:
                 break
@@ -95,19 +109,43 @@ class LiveSource:
                     else self.parser.feed(data))
             for m in msgs:
                 self.frames_in += 1
+                if not self.gate.admit(bytes(m.get_msgbuf()), m.get_srcSystem(), addr):
+                    self.refused += 1
+                    continue
                 if self.tlog is not None:
                     self.tlog.write(m.get_msgbuf(), int(t * 1e6))
                 out.append((t, m))
         now = self._clock()
-        if now >= self._next_heartbeat:
-            self._next_heartbeat = now + HEARTBEAT_PERIOD
-            self.send(gcs_heartbeat(self._mav))
+        self._heartbeat(now)
         if now >= self._next_flush:
             self.flush()
         return out
 
+    def _heartbeat(self, now: float) -> None:
+        """The ground station's HEARTBEAT when due; on ``udpin`` to each vehicle's address,
+        at once to one heard for the first time."""
+        due = now >= self._next_heartbeat
+        if not self._server:
+            if due:
+                self._next_heartbeat = now + HEARTBEAT_PERIOD
+                self.send(gcs_heartbeat(self._mav))
+            return
+        known = self._addresses()
+        to = known if due else known - self._greeted
+        if due:
+            self._next_heartbeat = now + HEARTBEAT_PERIOD
+        if to:
+            hb = gcs_heartbeat(self._mav)
+            for a in to:
+                self._sendto(hb, a)
+            self._greeted |= to
+
     def send(self, frame: bytes) -> bool:
-        """Write one frame to the connection; False (counted) if it could not go."""
+        """Write one frame to the connection (on ``udpin``: to each vehicle's address;
+        commands use :meth:`send_command`); False (counted) if it could not go."""
+        if self._server:
+            to = self._addresses()
+            return bool(to) and all([self._sendto(frame, a) for a in to])
         try:
             self.conn.write(frame)
         except OSError:
@@ -115,6 +153,32 @@ class LiveSource:
             return False
         self.frames_out += 1
         return True
+
+    def _addresses(self) -> set[tuple[str, int]]:
+        return {t.address for t in self.gate.vehicles.values() if t.address is not None}
+
+    def _sendto(self, frame: bytes, addr: tuple[str, int]) -> bool:
+        try:
+            self.conn.port.sendto(frame, addr)
+        except OSError:
+            self.send_errors += 1
+            return False
+        self.frames_out += 1
+        return True
+
+    def send_command(self, sysid: int, frame: bytes) -> str | None:
+        """Send vehicle ``sysid``'s command ``frame`` to that vehicle only (see the module
+        docstring); None when it went, else why not."""
+        if not self._server:
+            return None if self.send(frame) else "send failed"
+        addr = self.gate.address(sysid)
+        if addr is None:
+            return "no verified telemetry from it yet: its address is unknown"
+        return None if self._sendto(frame, addr) else "send failed"
+
+    def trust(self, sysid: int) -> str:
+        """The trust mark of vehicle ``sysid``'s telemetry (:class:`~.trust.Trust`)."""
+        return self.gate.label(sysid)
 
     def flush(self) -> None:
         self._next_flush = self._clock() + FLUSH_PERIOD
@@ -183,6 +247,12 @@ class ReplaySource:
 
     def send(self, frame: bytes) -> bool:  # a log cannot be commanded
         return False
+
+    def send_command(self, sysid: int, frame: bytes) -> str | None:
+        return "a replay cannot be commanded"
+
+    def trust(self, sysid: int) -> str:
+        return "recorded"  # the gate's verdict when it was recorded: refused ones were not
 
     def flush(self) -> None:
         pass
