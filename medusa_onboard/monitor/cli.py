@@ -158,7 +158,12 @@ def _live(args: argparse.Namespace) -> int:
         print(f"medusa-monitor: {e}", file=sys.stderr)
         return EXIT_IO
     model = FleetModel(Thresholds(stale_after=args.stale_after))
-    signer = CommandSigner(args.keys, link_id=args.link_id, state_dir=args.state_dir)
+    try:
+        signer = CommandSigner(args.keys, link_id=args.link_id, state_dir=args.state_dir)
+    except OSError as e:
+        source.close()
+        print(f"medusa-monitor: --state-dir {args.state_dir}: {e}", file=sys.stderr)
+        return EXIT_IO
     app = MonitorApp(source, model, signer, tlog)
     try:
         _run_app(app, args.screenshot, args.after)

@@ -94,6 +94,8 @@ class CommandSigner:
         if not 0 <= self.link_id <= 255:
             raise ValueError(f"link id must be in 0..255, got {self.link_id}")
         self.state_dir = None if state_dir is None else Path(state_dir)
+        if self.state_dir is not None:  # OSError: the caller names the flag
+            self.state_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
         self._mavs: dict[int, mavlink.MAVLink] = {}
         self._why: dict[int, str] = {}
 
