@@ -299,23 +299,23 @@ def test_garbage_and_foreign_datagrams_are_counted_and_dropped() -> None:
         w = world._mav
         bad = w.hil_sensor_encode(6, 0, 0, 0, 0, 0, 0, 0.2, 0, 0, 0, 0, 0, 0, 0)
         world._udp.send_to(pack(w, bad), vaddr)
-        # valid frames from a stranger's socket
+        # valid frames from a stranger's socket: the connected socket never queues them
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
             other.sendto(world.gps_frame(7, 0.0, 0.0, 0.0, 0.0), vaddr)
         stamp = world.send_sensors(2.0, 1.0, 0.0, 0.3)
         s = await next_sample(it)  # the link still works, and only this frame got through
         assert s.t == 2.0 and s.heading == pytest.approx(1.0, abs=F32)
         rep = veh.report()
-        assert rep["malformed"] == 3 and rep["foreign"] == 2
+        assert rep["malformed"] == 3 and rep["foreign"] == 1  # the rogue sysid only
         await veh.command(s.t, 1.0, 1.0)
         await answer_for(world, stamp)
         # and the world end survives garbage too
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
             other.sendto(b"\x00" * 10, ("127.0.0.1", world._udp.local_address[1]))
-        veh._transport.sendto(b"\xfd\xfd\xfd", world._udp.local_address)
+        veh._transport.sendto(b"\xfd\xfd\xfd")
         await asyncio.sleep(0.05)
         assert world.poll_actuators() is None
-        assert world.foreign == 1 and world.malformed == 1
+        assert world.foreign == 0 and world.malformed == 1  # the stranger never queued
 
     with_link(2, body)
 

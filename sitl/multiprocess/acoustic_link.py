@@ -10,13 +10,20 @@ from the world's lockstep loop, so the world decides exactly when datagrams are 
     for d in channel.poll(t):
         link.deliver(d)
 
-(:meth:`AcousticLinkServer.pump` does exactly that.) A vehicle's address is learnt from
-its hello or from any of its transmissions; malformed datagrams (wrong size, unknown
-sysid, non-finite time) are counted and dropped, never raised.
+(:meth:`AcousticLinkServer.pump` does exactly that.) Without a run token a vehicle's
+address is learnt from its hello or from any of its transmissions. With one (``token``,
+``medusa-sitl run`` gives every daemon it starts the same fresh one), only a hello holding
+the token binds a sysid to an address (``bad_hello`` otherwise), and a transmission is
+taken only from the address its sysid is bound to (``not_bound`` otherwise): another local
+process can no longer claim a vehicle and receive its deliveries. At most
+:data:`MAX_DATAGRAMS_PER_CALL` datagrams are read per :meth:`AcousticLinkServer.submissions`
+(a flood waits in the socket, and the kernel drops what does not fit); malformed datagrams
+(wrong size, unknown sysid, non-finite time) are counted and dropped, never raised.
 """
 
 from __future__ import annotations
 
+import hmac
 import logging
 import math
 import struct
@@ -24,6 +31,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 from medusa_onboard.links.datagram import DatagramEndpoint
+from medusa_onboard.links.modem.simulated import TOKEN_HELLO
 from sitl.physics.channel import AcousticChannel, Delivery
 
 log = logging.getLogger(__name__)
@@ -32,6 +40,7 @@ HELLO = struct.Struct("<B")  # sysid
 TX_HEADER = struct.Struct("<Bd")  # sysid, t_send [s]
 RX_HEADER = struct.Struct("<dd")  # t_rx_start [s], t_deliver [s]
 _WELCOME = RX_HEADER.pack(0.0, 0.0)
+MAX_DATAGRAMS_PER_CALL = 1024
 
 
 @dataclass(slots=True)
@@ -42,6 +51,8 @@ class LinkServerStats:
     submissions: int = 0
     deliveries: int = 0
     malformed: int = 0  # dropped: wrong size, unknown sysid, non-finite time
+    bad_hello: int = 0  # hellos without the run's token (a token is set): ignored
+    not_bound: int = 0  # transmissions from an address no good hello bound: dropped
     rejected: int = 0  # submissions the channel refused (pump only)
     undeliverable: int = 0  # deliveries to a vehicle whose address is unknown
     send_errors: int = 0
@@ -52,11 +63,14 @@ class LinkServerStats:
 
 class AcousticLinkServer:
     """UDP endpoint of the world's acoustic channel on ``127.0.0.1:port`` (0: ephemeral,
-    see :attr:`port`). Only sysids that are nodes of ``channel`` are accepted."""
+    see :attr:`port`). Only sysids that are nodes of ``channel`` are accepted; ``token``:
+    the run's token (None: any hello is taken, see the module docstring)."""
 
-    def __init__(self, channel: AcousticChannel, port: int, host: str = "127.0.0.1") -> None:
+    def __init__(self, channel: AcousticChannel, port: int, host: str = "127.0.0.1",
+                 token: bytes | None = None) -> None:
         if host != "127.0.0.1":
             raise ValueError("the SITL acoustic link listens on 127.0.0.1 only")
+        self.token = token
         self.channel = channel
         self.stats = LinkServerStats()
         self._nodes = frozenset(channel.nodes)
@@ -85,16 +99,12 @@ class AcousticLinkServer:
         sorted by (t_send, sysid) so the channel sees the same order whatever order the
         vehicles' datagrams arrived in. Hellos are answered with a welcome here."""
         out: list[tuple[int, int, float, bytes]] = []  # (sysid, arrival, t_send, frame)
-        for data, addr in self._udp.datagrams():
+        for k, (data, addr) in enumerate(self._udp.datagrams()):
+            if k >= MAX_DATAGRAMS_PER_CALL:
+                break
             n = len(data)
-            if n == HELLO.size:
-                sysid = data[0]
-                if sysid not in self._nodes:
-                    self.stats.malformed += 1
-                    continue
-                self._learn(sysid, addr)
-                self.stats.hellos += 1
-                self._send(_WELCOME, addr)
+            if n == HELLO.size or (n == TOKEN_HELLO.size and data[0] == 0):
+                self._hello(data, addr)
                 continue
             if n <= TX_HEADER.size:
                 self.stats.malformed += 1
@@ -103,11 +113,34 @@ class AcousticLinkServer:
             if sysid not in self._nodes or not math.isfinite(t_send):
                 self.stats.malformed += 1
                 continue
-            self._learn(sysid, addr)
+            if self.token is not None:
+                if self._addr.get(sysid) != addr:
+                    self.stats.not_bound += 1
+                    continue
+            else:
+                self._learn(sysid, addr)
             self.stats.submissions += 1
             out.append((sysid, len(out), t_send, data[TX_HEADER.size :]))
         out.sort(key=lambda s: (s[2], s[0], s[1]))
         return [(sysid, t_send, frame) for sysid, _, t_send, frame in out]
+
+    def _hello(self, data: bytes, addr: tuple[str, int]) -> None:
+        """A hello (``'<B'``, or ``TOKEN_HELLO``): bind its sysid to ``addr`` and welcome it,
+        if its sysid is a node and (with a run token) it holds the token."""
+        if len(data) == HELLO.size:
+            sysid, token = data[0], None
+        else:
+            _, sysid, token = TOKEN_HELLO.unpack(data)
+        if sysid not in self._nodes:
+            self.stats.malformed += 1
+            return
+        if self.token is not None and (token is None
+                                       or not hmac.compare_digest(token, self.token)):
+            self.stats.bad_hello += 1
+            return
+        self._learn(sysid, addr)
+        self.stats.hellos += 1
+        self._send(_WELCOME, addr)
 
     def _learn(self, sysid: int, addr: tuple[str, int]) -> None:
         if self._addr.get(sysid) != addr:

@@ -34,6 +34,8 @@ from medusa_onboard.links.vehicle.hil import (
 )
 
 _INT16_MAX = 32767
+MAX_DATAGRAMS_PER_DRAIN = 256
+"""Datagrams read per drain at most (the lockstep loop then goes on; the rest wait)."""
 
 
 class ActuatorAnswer(NamedTuple):
@@ -75,7 +77,11 @@ class HilWorldLink:
         self.satellites = satellites
         self._mav = mavlink.MAVLink(None, WORLD_SYSID, WORLD_COMPID)
         self._parser = MavParser()
-        self._udp = DatagramEndpoint((check_loopback(host), local_port), name="hil world").open()
+        # connected: the kernel queues only the vehicle's datagrams, a flood from any other
+        # socket never fills our buffer (and what still comes is read at most
+        # MAX_DATAGRAMS_PER_DRAIN per call)
+        self._udp = DatagramEndpoint((check_loopback(host), local_port), name="hil world",
+                                     peer=self.vehicle_addr).open()
         self.latest: ActuatorAnswer | None = None
         self.latest_mode: int | None = None
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
@@ -171,8 +177,10 @@ class HilWorldLink:
     def _drain(self) -> list[ActuatorAnswer]:
         out: list[ActuatorAnswer] = []
         errors0 = self._udp.receive_errors
-        for data, addr in self._udp.datagrams():
+        for k, (data, addr) in enumerate(self._udp.datagrams()):
             self._on_datagram(data, addr, out)
+            if k + 1 >= MAX_DATAGRAMS_PER_DRAIN:  # a flood: the rest wait, the loop goes on
+                break
         self.socket_errors += self._udp.receive_errors - errors0
         return out
 

@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import secrets
 import shutil
 import sys
 import time
@@ -40,6 +42,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from medusa_onboard.links.modem.simulated import RUN_TOKEN_ENV, TOKEN_LEN
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
@@ -211,6 +214,8 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
         (out / stale).unlink(missing_ok=True)
     link_timeout = daemon_link_timeout(lm.mission.sitl)
     keys = write_run_keys(out / KEYS_DIR)
+    # the world and every daemon (restarts too) inherit it: the acoustic relay takes only them
+    os.environ[RUN_TOKEN_ENV] = secrets.token_hex(TOKEN_LEN)
     specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
                                                      link_timeout, keys),
                         logs / f"{cfg.stem}.stderr.log")

@@ -2,7 +2,9 @@
 
 Wire format, one datagram each, little-endian:
 
-* vehicle -> world, hello: ``struct '<B'`` (sysid). Sent on open and every
+* vehicle -> world, hello: ``struct '<B'`` (sysid), or in a run with a token
+  (:data:`RUN_TOKEN_ENV`) ``'<BB16s'`` (0, sysid, token): the world then takes a hello only
+  with the run's token, and transmissions only from the address of one. Sent on open and every
   ``hello_interval`` (real seconds) until the world answers; it tells the world where we
   are before we ever transmit.
 * vehicle -> world, timed transmission: ``struct '<Bd'`` (sysid, t_send) + frame bytes.
@@ -30,6 +32,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import os
 import struct
 
 from medusa_onboard.common.clock import Clock
@@ -39,6 +42,33 @@ from medusa_onboard.links.modem.base import BuildFn, ModemDriver, SimulatedModem
 log = logging.getLogger(__name__)
 
 HELLO = struct.Struct("<B")  # sysid
+RUN_TOKEN_ENV = "MEDUSA_SITL_TOKEN"
+"""Environment variable holding the SITL run's token (hex): ``medusa-sitl run`` sets a fresh
+random one for the world and every daemon it starts (a process's environment is readable
+by its own user only, like a 0600 file)."""
+TOKEN_LEN = 16
+TOKEN_HELLO = struct.Struct(f"<BB{TOKEN_LEN}s")  # 0, sysid, token
+
+
+def run_token() -> bytes | None:
+    """The run's token from :data:`RUN_TOKEN_ENV` (None: not set, e.g. outside a run);
+    ValueError if it is not :data:`TOKEN_LEN` bytes of hex."""
+    text = os.environ.get(RUN_TOKEN_ENV)
+    if not text:
+        return None
+    try:
+        token = bytes.fromhex(text)
+    except ValueError:
+        raise ValueError(f"{RUN_TOKEN_ENV}: not hex") from None
+    if len(token) != TOKEN_LEN:
+        raise ValueError(f"{RUN_TOKEN_ENV}: {len(token)} bytes, expected {TOKEN_LEN}")
+    return token
+
+
+def hello_datagram(sysid: int, token: bytes | None) -> bytes:
+    """The hello of vehicle ``sysid``: ``'<B'`` sysid without a token, else a 0 byte (no
+    transmission has sysid 0), the sysid and the token."""
+    return HELLO.pack(sysid) if token is None else TOKEN_HELLO.pack(0, sysid, token)
 TX_HEADER = struct.Struct("<Bd")  # sysid, t_send [s]
 RX_HEADER = struct.Struct("<dd")  # t_rx_start [s], t_deliver [s]
 _SLACK = 1e-9  # s: lockstep step times are sums of floats
@@ -97,7 +127,11 @@ class SimulatedModem(ModemDriver):
         self._end_stream()
 
     async def _hello_loop(self) -> None:
-        hello = HELLO.pack(self.sysid)
+        try:
+            hello = hello_datagram(self.sysid, run_token())
+        except ValueError as e:
+            self._error(str(e))
+            return
         while not self._welcomed and self._udp is not None:
             self._sendto(hello, count=False)
             await asyncio.sleep(self.cfg.hello_interval)

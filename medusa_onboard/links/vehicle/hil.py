@@ -43,8 +43,10 @@ time_usec / 1e6 exactly when it hands the sample over, so the consumer sees the 
 before any task sleeping on the clock wakes for that time. The daemon must answer every
 sample with :meth:`HilVehicle.command` (or :meth:`HilVehicle.zero`). A HIL_SENSOR repeated
 with the stamp already answered (the world retrying) gets the same answer again; an older
-stamp is dropped as stale. Datagrams from any other address, frames from another system,
-and malformed frames are counted and dropped; nothing a datagram holds can raise.
+stamp is dropped as stale. Both ends' sockets are connected to each other: the kernel
+drops datagrams from any other address before they are queued (a flood from another local
+process cannot end the run, issue 16); frames from another system and malformed frames
+are counted and dropped; nothing a datagram holds can raise.
 """
 
 from __future__ import annotations
@@ -194,8 +196,11 @@ class HilVehicle(VehicleInterface):
         if self._transport is not None:
             return
         loop = asyncio.get_running_loop()
+        # connected to the world: the kernel queues only the world's datagrams, so a flood
+        # from another local socket can neither fill our buffer nor crowd out HIL_SENSOR
         transport, _ = await loop.create_datagram_endpoint(
-            lambda: _Protocol(self), local_addr=("127.0.0.1", self.local_port)
+            lambda: _Protocol(self), local_addr=("127.0.0.1", self.local_port),
+            remote_addr=self.world_addr,
         )
         self._transport = transport
         self._closed = False
@@ -258,7 +263,7 @@ class HilVehicle(VehicleInterface):
         if self._transport is None or self._transport.is_closing():
             self.counters.dropped += 1
             return False
-        self._transport.sendto(frame, self.world_addr)
+        self._transport.sendto(frame)  # connected: to the world
         return True
 
     def _heartbeat_due(self, t: float) -> None:
