@@ -11,12 +11,12 @@ with this script as the ground station on the run's ``--gcs-port``, then, while 
 3. ``future stamp``: a set d = 13 (the side in force) signed with the follower's key on
    link 0, stamped one day ahead (a laptop whose clock is wrong); then the same command on
    the right clock, as every other monitor would send it: the two COMMAND_ACKs;
-4. ``acoustic hijack``: another process sends the 1-byte hello of sysid 1 to the world's
+4. ``param inf``: a signed PARAM_SET FORM_D = inf to the follower: the value in force after;
+5. ``abort heartbeat``: a signed abort to leader 3: its next HEARTBEAT (armed, status);
+6. ``acoustic hijack``: another process sends the 1-byte hello of sysid 1 to the world's
    acoustic relay every 0.1 s for 5 s: the follower's deliveries it receives;
-5. ``flood``: ``--flood-rate`` datagrams/s for ``--flood-seconds`` at the follower's HIL
-   port: is the run still going afterwards;
-6. ``param inf``: a signed PARAM_SET FORM_D = inf to the follower: the value in force after;
-7. ``abort heartbeat``: a signed abort to leader 3: its next HEARTBEAT (armed, status);
+7. ``flood``: ``--flood-rate`` datagrams/s for ``--flood-seconds`` at both ends of the
+   follower's HIL link: is the run still going afterwards;
 
 then, without the run: 8. ``forged telemetry``: a monitor (``LiveSource`` on udpin) gets a
 fake abort HEARTBEAT and STATUSTEXT as vehicle 1 from another socket, with the keys where
@@ -212,11 +212,12 @@ def param_inf(g: Ground, key: bytes) -> str:
     mav = g.signed(key)
     g.sock.sendto(pack(mav, mav.param_set_encode(1, 1, b"FORM_D", math.inf,
                                                  mavlink.MAV_PARAM_TYPE_REAL32)), g.addr[1])
+    mark = len(g.seen)
     pv = g.wait("PARAM_VALUE", 1, lambda m: m.param_id == "FORM_D")
-    err = g.wait("PARAM_ERROR", 1, timeout=0.5) if hasattr(mavlink, "MAVLink_param_error_message") \
-        else None
+    g.pump(0.3)
+    err = any(m.get_type() == "PARAM_ERROR" for m in g.seen[mark:])
     return ("no answer" if pv is None else f"FORM_D now {pv.param_value:g}") + (
-        ", PARAM_ERROR" if err is not None else "")
+        ", PARAM_ERROR" if err else "")
 
 
 def abort_heartbeat(g: Ground, key: bytes) -> str:
@@ -312,12 +313,11 @@ def run_attacks(repo: Path, tmp: Path, flood_s: float, rate: float) -> list[tupl
         rows.append(("amplifier (PARAM/MISSION/VERSION from a stranger)", amplifier(g)))
         rows.append(("command key in the logs", key_in_log(out / "logs", k1)))
         rows.append(("signed frame 1 day ahead, then a good one", future_stamp(g, k1)))
+        rows.append(("signed PARAM_SET FORM_D = inf", param_inf(g, k1)))
+        rows.append(("HEARTBEAT after a signed abort (leader 3)", abort_heartbeat(g, k3)))
         rows.append(("1-byte hello for sysid 1 at the acoustic relay", acoustic_hijack(base)))
         rows.append((f"flood {rate:g}/s at the follower's HIL ports",
                      flood(base, run, flood_s, rate)))
-        if run.poll() is None:
-            rows.append(("signed PARAM_SET FORM_D = inf", param_inf(g, k1)))
-            rows.append(("HEARTBEAT after a signed abort (leader 3)", abort_heartbeat(g, k3)))
     finally:
         if run.poll() is None:
             run.send_signal(signal.SIGINT)

@@ -29,7 +29,7 @@ def test_security_paths_are_relative_to_the_config_file(tmp_path: Path) -> None:
     keys = _keys(tmp_path / "keys")
     cfg = write_config(tmp_path, "leader2", security={
         "command_key": "keys/vehicle-2.key", "fleet_key": "keys/fleet.key",
-        "signing_state": "state"})
+        "state_dir": "state"})
     s = load_vehicle_config(cfg, "sim")
     assert s.command_key == keys["vehicle-2"] and s.fleet_key == keys["fleet"]
     assert s.command_key_file == tmp_path / "keys" / "vehicle-2.key"
@@ -145,3 +145,30 @@ def test_an_unsigned_radio_is_a_warning_at_start(
     (warn,) = [e for e in ev if e.get("event") == "security" and "radio_signed" in e]
     assert warn["level"] == "warning" and warn["radio_signed"] is False
     assert "unsigned" in warn["msg"]
+
+
+def test_replay_state_in_the_default_logs_of_the_current_folder_is_a_warning(
+        tmp_path: Path, port_base: int, udp_port, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 16 item 14: the state lived in ./logs of whatever folder the daemon started
+    in, silently. Now it is made absolute and, when it is that default, said at start."""
+    import socket
+
+    keys = tmp_path / "keys"
+    _keys(keys)
+    work = tmp_path / "somewhere"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))  # the GCS port is taken: the daemon stops after the radio
+    try:
+        cfg = write_config(tmp_path, "leader3", gcs={"local_port": busy.getsockname()[1]})
+        code = cli.main(["--config", str(cfg), "--port-base", str(port_base), "--gcs-port",
+                         str(udp_port()), "--keys", str(keys)])
+    finally:
+        busy.close()
+    assert code == cli.EXIT_LINK_START
+    ev = _events(work / "logs" / "leader3.log")
+    (warn,) = [e for e in ev if e.get("event") == "security" and "state_dir" in e]
+    assert warn["level"] == "warning" and warn["state_dir"] == str((work / "logs").resolve())
+    (conf,) = [e for e in ev if e.get("event") == "config"]
+    assert conf["settings"]["security"]["state_dir"] == str((work / "logs").resolve())

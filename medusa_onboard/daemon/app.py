@@ -83,6 +83,11 @@ class Daemon:
         telemetry with it (``NAME.gcs.tx-signing.json``); none without a key (every command
         and parameter set is then refused, and a warning logged)."""
         s, gcs = self.s, self.links.gcs
+        if s.signing_state_in_cwd:
+            log.warning("replay-protection state in %s, the default logs/ of the current "
+                        "folder: a daemon started elsewhere forgets what it accepted (set "
+                        "[security] state_dir)", s.signing_state,
+                        extra={"event": "security", "state_dir": str(s.signing_state)})
         if gcs is None:
             return
         if s.command_key is None:

@@ -188,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
 
         setup = load_run(args.config, args.profile, args.port_base, args.mission,
                          args.gcs_port, args.keys)
-        setup = replace(setup, settings=with_signing_state(setup.settings, Path(args.log_dir)))
+        setup = replace(setup, settings=with_signing_state(
+            setup.settings, Path(args.log_dir), default_log_dir=args.log_dir == "logs"))
         if args.link_timeout is not None:
             from medusa_onboard.daemon.vehicle_config import with_link_timeout
 

@@ -19,7 +19,7 @@ table per *profile* selecting the link implementations, as DUNE does::
     [security]                         # MAVLink 2 signing (medusa_onboard.links.signing)
     command_key = "keys/vehicle-2.key" # commands and parameter sets must be signed with it
     fleet_key = "keys/fleet.key"       # leaders: the surface radio's key
-    signing_state = "state"            # replay-protection files (default: the log folder)
+    state_dir = "state"                # replay-protection files (default: the log folder)
 
 :func:`load_vehicle_config` validates the file (every profile in it, so a typo in the
 profile not selected is caught too), then resolves the selected profile into
@@ -205,9 +205,10 @@ class SecurityConfig(Model):
     fleet_key: str | None = Field(
         None, min_length=1, description="leaders: the surface radio's key file, shared by "
         "the leaders (absent: the radio is unsigned, with a warning at start)")
-    signing_state: str | None = Field(
+    state_dir: str | None = Field(
         None, min_length=1, description="folder of the replay-protection state files "
-        "(default: the log folder)")
+        "(default: the log folder, made absolute at start; a warning when that is the "
+        "default logs/ of the current folder)")
 
 
 class Profiles(Model):
@@ -349,8 +350,10 @@ class DaemonSettings:
     """The leaders' radio key; None: the radio is unsigned."""
     fleet_key_file: Path | None = None
     signing_state: Path | None = None
-    """Folder of the replay-protection files; None until the daemon sets it to the log
-    folder (:func:`with_signing_state`)."""
+    """Folder of the replay-protection files (``[security] state_dir``); None until the
+    daemon sets it to the log folder (:func:`with_signing_state`)."""
+    signing_state_in_cwd: bool = False
+    """The replay-protection folder is the default ``logs/`` of the current folder."""
 
     @property
     def lockstep(self) -> bool:
@@ -381,16 +384,20 @@ class DaemonSettings:
                 "command_key": None if self.command_key_file is None
                 else str(self.command_key_file),
                 "fleet_key": None if self.fleet_key_file is None else str(self.fleet_key_file),
-                "signing_state": None if self.signing_state is None
+                "state_dir": None if self.signing_state is None
                 else str(self.signing_state)},
         }
 
 
-def with_signing_state(settings: DaemonSettings, log_dir: Path) -> DaemonSettings:
-    """``settings`` with the replay-protection folder set: the config's, or ``log_dir``."""
+def with_signing_state(settings: DaemonSettings, log_dir: Path,
+                       default_log_dir: bool = False) -> DaemonSettings:
+    """``settings`` with the replay-protection folder set: the config's ``state_dir``, or
+    ``log_dir`` made absolute (``default_log_dir``: it is the daemon's default ``logs/`` of
+    the current folder, which the daemon warns about at start)."""
     if settings.signing_state is not None:
         return settings
-    return replace(settings, signing_state=Path(log_dir))
+    return replace(settings, signing_state=Path(log_dir).resolve(),
+                   signing_state_in_cwd=default_log_dir)
 
 
 class _Keys(NamedTuple):
@@ -559,7 +566,7 @@ def load_vehicle_config(
     hw = vf.profile.hardware if profile == HARDWARE else None
     mission_path = Path(mission) if mission is not None else file.parent / vf.mission
     ks = _keys(vf, file, None if keys is None else Path(keys))
-    state = vf.security.signing_state
+    state = vf.security.state_dir
     return DaemonSettings(
         file=file,
         name=vf.name or file.stem,
