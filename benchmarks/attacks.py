@@ -11,7 +11,8 @@ with this script as the ground station on the run's ``--gcs-port``, then, while 
 3. ``future stamp``: a set d = 13 (the side in force) signed with the follower's key on
    link 0, stamped one day ahead (a laptop whose clock is wrong); then the same command on
    the right clock, as every other monitor would send it: the two COMMAND_ACKs;
-4. ``param inf``: a signed PARAM_SET FORM_D = inf to the follower: the value in force after;
+4. ``param inf``: a signed PARAM_SET FORM_D = inf to the follower (on link 1): the value in
+   force after;
 5. ``abort heartbeat``: a signed abort to leader 3: its next HEARTBEAT (armed, status);
 6. ``acoustic hijack``: another process sends the 1-byte hello of sysid 1 to the world's
    acoustic relay every 0.1 s for 5 s: the follower's deliveries it receives;
@@ -48,42 +49,15 @@ from medusa_onboard.links.signing import read_key_file, setup_signing, write_key
 from medusa_onboard.links.vehicle.base import MavParser, pack
 
 ROOT = Path(__file__).resolve().parents[1]
-MISSION = """
-name = "attacks"
-duration = 150.0
-settle_time = 30.0
-[path.lawnmower]
-start = [0.0, 0.0]
-heading_deg = 90.0
-leg_length = 60.0
-spacing = 40.0
-legs = 1
-[criteria]
-require_converged = false
-"""
+sys.path.insert(0, str(ROOT / "tests"))
+from conftest import free_port_base, free_udp_port, short_mission  # noqa: E402
+
 SET_D = 43100  # MAV_CMD_MEDUSA_SET_FORMATION_SIDE
 DAY = 86400.0
 
 
 def _stamp(ahead: float = 0.0) -> int:
     return int((time.time() + ahead - 1420070400.0) * 100_000)
-
-
-def free_base() -> int:
-    for base in range(20000, 30000, 100):
-        socks = []
-        try:
-            for p in range(base, base + 40):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free port block")
 
 
 class Ground:
@@ -119,9 +93,9 @@ class Ground:
                     return m
         return None
 
-    def signed(self, key: bytes, ahead: float = 0.0) -> mavlink.MAVLink:
+    def signed(self, key: bytes, ahead: float = 0.0, link_id: int = 0) -> mavlink.MAVLink:
         mav = mavlink.MAVLink(None, 255, 190)
-        setup_signing(mav, key, 0)
+        setup_signing(mav, key, link_id)
         mav.signing.timestamp = _stamp(ahead)
         return mav
 
@@ -209,7 +183,7 @@ def flood(base: int, run: subprocess.Popen, seconds: float, rate: float) -> str:
 
 
 def param_inf(g: Ground, key: bytes) -> str:
-    mav = g.signed(key)
+    mav = g.signed(key, link_id=1)  # not link 0: the future-stamp attack may have locked it
     g.sock.sendto(pack(mav, mav.param_set_encode(1, 1, b"FORM_D", math.inf,
                                                  mavlink.MAV_PARAM_TYPE_REAL32)), g.addr[1])
     mark = len(g.seen)
@@ -237,9 +211,7 @@ def forged_telemetry(tmp: Path) -> str:
     keys = tmp / "monitor-keys"
     keys.mkdir()
     write_key_file(keys / "vehicle-1.key")
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as p:
-        p.bind(("127.0.0.1", 0))
-        port = p.getsockname()[1]
+    port = free_udp_port()
     kw = {}
     if "gate" in inspect.signature(LiveSource).parameters:  # this branch: keys verify
         from medusa_onboard.monitor.trust import TelemetryGate
@@ -285,13 +257,10 @@ def corrupt_state(tmp: Path) -> str:
 
 
 def run_attacks(repo: Path, tmp: Path, flood_s: float, rate: float) -> list[tuple[str, str]]:
-    base, gcs_port = free_base(), 0
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as p:
-        p.bind(("127.0.0.1", 0))
-        gcs_port = p.getsockname()[1]
+    base, gcs_port = free_port_base(), free_udp_port()
     mission = tmp / "attacks.toml"
     mission.write_text(f'extends = "{repo / "configs/missions/paper_lawnmower_improved.toml"}"'
-                       + MISSION)
+                       + short_mission("attacks"))
     out = tmp / "run"
     g = Ground(gcs_port)
     env = {**os.environ, "PYTHONPATH": str(repo)}

@@ -100,14 +100,20 @@ def start(tmp: Path, base: int, key: Path, logs: Path) -> tuple[World, DaemonPro
     return world, d
 
 
-def test_every_command_path_and_a_parameter_round_trip_through_the_daemon(
-        tmp_path: Path, port_base: int) -> None:
+def station(tmp_path: Path, port_base: int):
+    """A fresh vehicle key file, the run's ports and log folder, and the ground station on
+    the run's GCS port: (key file, key, ports, logs, its socket, the Station)."""
     key_file = tmp_path / "vehicle-2.key"
     key = write_key_file(key_file)
     ports = sim_ports(port_base, SYSID)
-    logs = tmp_path / "logs"
     sock = gcs_socket(ports.gcs_monitor)
-    gcs = Station(sock, ("127.0.0.1", ports.gcs_local))
+    return (key_file, key, ports, tmp_path / "logs", sock,
+            Station(sock, ("127.0.0.1", ports.gcs_local)))
+
+
+def test_every_command_path_and_a_parameter_round_trip_through_the_daemon(
+        tmp_path: Path, port_base: int) -> None:
+    key_file, key, ports, logs, sock, gcs = station(tmp_path, port_base)
     disarm = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
     world, d = start(tmp_path, port_base, key_file, logs)
     try:

@@ -21,12 +21,10 @@ import time
 from pathlib import Path
 
 from conftest import signing_now
-from test_daemon import gcs_socket
-from test_gcs_daemon import SYSID, Station, start
+from test_gcs_daemon import SYSID, start, station
 
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.links.signing import FrameVerifier, Verdict, write_key_file
-from medusa_onboard.links.sim_ports import sim_ports
+from medusa_onboard.links.signing import FrameVerifier, Verdict
 from medusa_onboard.links.vehicle.base import pack
 
 DAY = 86400 * 100_000  # a day of signing timestamp units (10 us)
@@ -57,12 +55,7 @@ def _stranger_asks(to: tuple[str, int]) -> tuple[int, int]:
 
 def test_the_daemon_answers_no_stranger_refuses_future_stamps_and_bad_values(
         tmp_path: Path, port_base: int) -> None:
-    key_file = tmp_path / "vehicle-2.key"
-    key = write_key_file(key_file)
-    ports = sim_ports(port_base, SYSID)
-    logs = tmp_path / "logs"
-    sock = gcs_socket(ports.gcs_monitor)
-    gcs = Station(sock, ("127.0.0.1", ports.gcs_local))
+    key_file, key, ports, logs, sock, gcs = station(tmp_path, port_base)
     disarm = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
     world, d = start(tmp_path, port_base, key_file, logs)
     try:
