@@ -327,3 +327,34 @@ def test_a_broken_radio_state_file_is_set_aside_and_the_link_opens(tmp_path) -> 
         assert link.verifier.set_aside_as.read_text() == "garbage"
     finally:
         link.close()
+
+
+def test_a_signed_frame_a_day_ahead_is_refused_and_locks_nothing_out(tmp_path) -> None:
+    """Issue 16 item 9 on the radio: a frame signed with the fleet key (a leader whose
+    clock jumped, or a forger holding the key) stamped a day ahead: refused ``future`` and
+    never stored, so leader 2's next frames on the right clock are taken (before: this one
+    passed and 195 good frames were refused after it)."""
+    from conftest import signing_now
+
+    a, b = _signed_pair(tmp_path)
+    try:
+        a.send(RadioMessage(2, 1.0, 1.0))
+        got = _ready(b, 1)
+        forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        a.close()
+        forger.bind(a.local)
+        forger.sendto(_forged(2, FLEET, signing_now(86400.0), 50.0, 2.0), b.local_address)
+        got += _drain(b)
+        forger.close()
+        a2 = RadioLink(2, a.local, a.peers, accept=(3,), key=FLEET,
+                       rx_state=tmp_path / "2.rx.json", tx_state=tmp_path / "2.tx.json")
+        a2.open()
+        for k in range(3):
+            a2.send(RadioMessage(2, 2.0 + k, 2.0 + k))
+        got += _ready(b, 3)
+        a2.close()
+    finally:
+        a.close()
+        b.close()
+    assert [m.gamma for m in got] == [1.0, 2.0, 3.0, 4.0]
+    assert b.stats.future == 1 and b.stats.signed_ok == 4 and b.stats.replay == 0
