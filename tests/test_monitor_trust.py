@@ -126,3 +126,27 @@ def test_two_monitors_sign_on_their_own_link_ids_and_keep_their_stamps(tmp_path:
     later = behind.encode(1, "hold")
     assert int.from_bytes(later[-12:-6], "little") > int.from_bytes(fa[-12:-6], "little")
     assert len({CommandSigner(tmp_path).link_id for _ in range(20)}) > 1  # random
+
+
+def test_a_vehicle_whose_clock_is_an_hour_off_is_still_verified_and_shown(
+        tmp_path: Path, udp_port) -> None:
+    """The monitor's windows are a day: a vehicle an hour behind (no time sync yet) is
+    shown, its frames verified; the same frame again (a replay) is dropped."""
+    port = udp_port()
+    key = write_key_file(vehicle_key_path(tmp_path, 1))
+    gate = TelemetryGate(tmp_path, clock=lambda: time.time() + 3600.0)
+    source = LiveSource(f"udpin:127.0.0.1:{port}", None, gate=gate)
+    model = FleetModel()
+    vehicle = _vehicle(("127.0.0.1", port), key)
+    frames: list[bytes] = []
+    vehicle.tap = frames.append
+    try:
+        vehicle.heartbeat()
+        assert [m.get_type() for m in _poll(source, model, 0.3)] == ["HEARTBEAT"]
+        assert model.vehicles[1].trust == "signed"
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(frames[0], ("127.0.0.1", port))
+        assert _poll(source, model, 0.3) == [] and source.refused == 1
+    finally:
+        vehicle.close()
+        source.close()

@@ -2,11 +2,15 @@
 
 A vehicle signs every frame it sends with its own key (``GcsLink.sign``, link id 1). With
 that key (``--keys DIR``: ``DIR/vehicle-N.key``) the gate checks every frame claiming
-system N (:class:`~medusa_onboard.links.signing.FrameVerifier`, in memory: signature, the
-60 s clock windows, replay): a frame that fails is dropped and counted (``refused``), so a
-forged STATUSTEXT "abort" or a fake abort HEARTBEAT from another socket never reaches the
-dashboard. The address of the latest verified frame is the vehicle's address: the only
-one its commands go to (:meth:`TelemetryGate.address`).
+system N (:class:`~medusa_onboard.links.signing.FrameVerifier`, in memory: signature, then
+replay): a frame that fails is dropped and counted (``refused``), so a forged STATUSTEXT
+"abort" or a fake abort HEARTBEAT from another socket never reaches the dashboard. The
+clock windows are :data:`CLOCK_WINDOW` (a day) here, not the vehicles' 60 s: a vehicle
+whose clock is wrong must still be seen (with 60 s it would vanish from the dashboard);
+what that lets through is a replay of the vehicle's own frames of the last day, and only
+before its first live frame (each stream's stamps must then grow). The address of the
+latest verified frame is the vehicle's address: the only one its commands go to
+(:meth:`TelemetryGate.address`).
 
 Without the vehicle's key nothing can be verified: the frames are shown, marked
 ``unsigned``, and the first address heard is the vehicle's; frames for it from another
@@ -25,6 +29,8 @@ from pathlib import Path
 from medusa_onboard.links.signing import FrameVerifier, Verdict, read_key_file, vehicle_key_path
 
 Address = tuple[str, int]
+CLOCK_WINDOW = 86400.0
+"""How far a vehicle's signing clock may be from ours, either way, for its first frame [s]."""
 GROUND_STATIONS = frozenset({0, 255})
 """System ids never taken for a vehicle (broadcast, ground stations)."""
 
@@ -67,7 +73,9 @@ class TelemetryGate:
                 except ValueError:
                     key = None  # the signer tells why when a command is tried
             if key is not None:
-                self._verifiers[sysid] = FrameVerifier(key, clock=self._clock)
+                self._verifiers[sysid] = FrameVerifier(
+                    key, new_stream_window=CLOCK_WINDOW, future_window=CLOCK_WINDOW,
+                    clock=self._clock)
             t = self.vehicles[sysid] = Trust(keyed=key is not None)
         return t
 
