@@ -256,22 +256,34 @@ def test_signed_links_round_trip_and_refuse_unsigned_wrong_key_and_replays(tmp_p
     assert b.report()["signed"] is True
 
 
+def _forged_between_restarts(a: RadioLink, b: RadioLink, frame: bytes) -> list[RadioMessage]:
+    """Leader 2 (``a``) sends one message to ``b``, stops, and a forger on its address
+    sends ``frame``: what ``b`` took."""
+    a.send(RadioMessage(2, 1.0, 1.0))
+    got = _ready(b, 1)
+    a.close()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
+        forger.bind(a.local)
+        forger.sendto(frame, b.local_address)
+        got += _drain(b)
+    return got
+
+
+def _restarted(a: RadioLink, tmp_path) -> RadioLink:
+    """Leader 2's daemon restarted on the same address and signing state."""
+    a2 = RadioLink(2, a.local, a.peers, accept=(3,), key=FLEET,
+                   rx_state=tmp_path / "2.rx.json", tx_state=tmp_path / "2.tx.json")
+    a2.open()
+    return a2
+
+
 def test_a_forged_far_future_frame_from_the_peer_address_blocks_nothing(tmp_path) -> None:
     """Wrong key, the largest timestamp, the other leader's sysid, from the peer's own
     address: refused, and the next good frame is taken."""
     a, b = _signed_pair(tmp_path)
     try:
-        a.send(RadioMessage(2, 1.0, 1.0))
-        got = _ready(b, 1)
-        forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        a.close()
-        forger.bind(a.local)
-        forger.sendto(_forged(2, WRONG, 2**48 - 1, 1e6, 1e9), b.local_address)
-        got += _drain(b)
-        forger.close()
-        a2 = RadioLink(2, a.local, a.peers, accept=(3,), key=FLEET,
-                       rx_state=tmp_path / "2.rx.json", tx_state=tmp_path / "2.tx.json")
-        a2.open()  # leader 2's daemon restarted: its timestamps go on from the saved one
+        got = _forged_between_restarts(a, b, _forged(2, WRONG, 2**48 - 1, 1e6, 1e9))
+        a2 = _restarted(a, tmp_path)  # its timestamps go on from the saved one
         a2.send(RadioMessage(2, 2.0, 2.0))
         got += _ready(b, 1)
         a2.close()
@@ -338,17 +350,8 @@ def test_a_signed_frame_a_day_ahead_is_refused_and_locks_nothing_out(tmp_path) -
 
     a, b = _signed_pair(tmp_path)
     try:
-        a.send(RadioMessage(2, 1.0, 1.0))
-        got = _ready(b, 1)
-        forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        a.close()
-        forger.bind(a.local)
-        forger.sendto(_forged(2, FLEET, signing_now(86400.0), 50.0, 2.0), b.local_address)
-        got += _drain(b)
-        forger.close()
-        a2 = RadioLink(2, a.local, a.peers, accept=(3,), key=FLEET,
-                       rx_state=tmp_path / "2.rx.json", tx_state=tmp_path / "2.tx.json")
-        a2.open()
+        got = _forged_between_restarts(a, b, _forged(2, FLEET, signing_now(86400.0), 50.0, 2.0))
+        a2 = _restarted(a, tmp_path)
         for k in range(3):
             a2.send(RadioMessage(2, 2.0 + k, 2.0 + k))
         got += _ready(b, 3)

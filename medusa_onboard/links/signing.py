@@ -32,7 +32,6 @@ the leaders' radio).
 
 from __future__ import annotations
 
-import contextlib
 import enum
 import hashlib
 import hmac
@@ -46,6 +45,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from medusa_onboard.links.state_file import set_aside, write_atomic
 
 if TYPE_CHECKING:  # the vehicle config reads keys without importing pymavlink
     from medusa_onboard.dialect import medusa as mavlink
@@ -305,40 +306,9 @@ class FrameVerifier:
             return
         rows = [[*k, v] for k, v in sorted(self.streams.items())]
         try:
-            _write_atomic(self.state_file, json.dumps({"streams": rows}) + "\n")
+            write_atomic(self.state_file, json.dumps({"streams": rows}) + "\n")
         except OSError:
             self.save_errors += 1
-
-
-def set_aside(path: Path, why: str, *, clock: Callable[[], float] = time.time) -> Path:
-    """Rename an unreadable state file to ``NAME.corrupt-YYYYmmddTHHMMSS`` beside it (kept
-    for a post-mortem, never read again) and log a warning naming both; returns the new
-    path. The caller starts as without a file. Raises OSError if it cannot be renamed."""
-    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(clock()))
-    dest = path.with_name(f"{path.name}.corrupt-{stamp}")
-    os.replace(path, dest)
-    log.warning("%s; set aside as %s, starting with the clock window", why, dest.name,
-                extra={"event": "security", "what": "signing state", "file": str(path),
-                       "set_aside": str(dest), "reason": why})
-    return dest
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """``text`` into ``path``: a temporary file beside it, fsync, os.replace (a reader, or
-    the next start after a crash, sees the old file or the new one, never a torn one)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    try:
-        os.write(fd, text.encode("ascii"))
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    try:
-        os.replace(tmp, path)
-    except OSError:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 # ---------------------------------------------------------------------- sending
@@ -393,7 +363,7 @@ def save_tx_timestamp(mav: mavlink.MAVLink, state_file: Path, *,
     mav.signing.timestamp = max(mav.signing.timestamp, unix_to_timestamp(clock()))
     promise = min(TIMESTAMP_MAX, mav.signing.timestamp + TX_SAVE_MARGIN)
     try:
-        _write_atomic(Path(state_file), json.dumps({"timestamp": promise}) + "\n")
+        write_atomic(Path(state_file), json.dumps({"timestamp": promise}) + "\n")
     except OSError:
         return False
     return True
