@@ -16,13 +16,8 @@ import pytest
 
 from medusa_onboard.common.clock import LockstepClock
 from medusa_onboard.links.modem import SimulatedModemConfig
-from medusa_onboard.links.modem.simulated import (
-    RUN_TOKEN_ENV,
-    TOKEN_HELLO,
-    SimulatedModem,
-    hello_datagram,
-    run_token,
-)
+from medusa_onboard.links.modem.simulated import TOKEN_HELLO, SimulatedModem, hello_datagram
+from medusa_onboard.links.run_token import RUN_TOKEN_ENV, run_token
 from sitl.multiprocess.acoustic_link import AcousticLinkServer
 from sitl.physics.channel import AcousticChannel, ChannelConfig
 
@@ -98,3 +93,60 @@ def test_a_malformed_token_is_an_error_naming_the_variable(
     monkeypatch.setenv(RUN_TOKEN_ENV, "ab" * 8)
     with pytest.raises(ValueError, match="8 bytes"):
         run_token()
+
+
+# ---------------------------------------------------------------------- the HIL link
+def test_the_hil_link_of_a_run_is_signed_both_ways_and_an_impostor_is_refused(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A process holding the vehicle's HIL port (the daemon down, or raced) answers the
+    world with good-looking unsigned and wrongly keyed thruster commands: refused, the
+    world waits; the run's real daemon end (the token from the environment) is taken, and
+    its answer to a repeated sensor frame is signed afresh (not a replay)."""
+    from conftest import free_udp_port
+    from test_vehicle_hil import answer_for, next_sample
+
+    from medusa_onboard.dialect import medusa as mavlink
+    from medusa_onboard.links.run_token import HilAuth
+    from medusa_onboard.links.vehicle.base import pack
+    from medusa_onboard.links.vehicle.hil import HilVehicle
+    from sitl.multiprocess.hil_world import HilWorldLink
+
+    token = secrets.token_bytes(16)
+    wport, vport = free_udp_port(), free_udp_port()
+    world = HilWorldLink(1, ("127.0.0.1", vport), wport, token=token)
+    impostor = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    impostor.bind(("127.0.0.1", vport))
+    mav = mavlink.MAVLink(None, 1, 1)
+    wrong = mavlink.MAVLink(None, 1, 1)
+    HilAuth(secrets.token_bytes(16), wrong, 1)  # another run's key
+    stamp = world.send_sensors(0.1, 0.0, 0.0, 0.0)
+    for m in (mav, wrong):
+        impostor.sendto(pack(m, m.hil_actuator_controls_encode(
+            stamp, [1.0] * 16, 0, mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)),
+            ("127.0.0.1", wport))
+    assert world.wait_actuators(stamp, 0.3) is None and world.refused == 2
+    impostor.close()
+
+    monkeypatch.setenv(RUN_TOKEN_ENV, token.hex())
+
+    async def body() -> None:
+        veh = HilVehicle(LockstepClock(), 1, ("127.0.0.1", wport), vport)
+        await veh.open()
+        it = veh.samples()
+        try:
+            stamp = world.send_sensors(0.2, 0.0, 0.0, 0.1)
+            s = await next_sample(it)
+            await veh.command(s.t, 50.0, 50.0)
+            assert (await answer_for(world, stamp)).port == 50.0
+            again = world.send_sensors(0.2, 0.0, 0.0, 0.1)  # the world retrying a step
+            assert again == stamp
+            await asyncio.sleep(0.05)
+            assert veh.hil.repeats == 1 and veh.hil.refused == 0
+            assert world.poll_actuators() is not None and world.refused == 2
+        finally:
+            await veh.close()
+
+    try:
+        asyncio.run(asyncio.wait_for(body(), 10.0))
+    finally:
+        world.close()

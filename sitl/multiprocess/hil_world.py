@@ -22,6 +22,7 @@ from typing import NamedTuple
 from medusa_onboard.common.geo import GeoOrigin, LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.datagram import DatagramEndpoint
+from medusa_onboard.links.run_token import HilAuth
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.links.vehicle.hil import (
     SENSOR_FIELDS,
@@ -69,6 +70,7 @@ class HilWorldLink:
         host: str = "127.0.0.1",
         eph: int = 100,
         satellites: int = 10,
+        token: bytes | None = None,
     ) -> None:
         self.sysid = sysid
         self.vehicle_addr = (check_loopback(vehicle_addr[0]), int(vehicle_addr[1]))
@@ -92,13 +94,17 @@ class HilWorldLink:
         self.malformed = 0
         self.foreign = 0
         self.socket_errors = 0
+        self.refused = 0  # frames not signed by the daemon of this run (with a token)
+        # the run's token: every frame signed both ways (medusa_onboard.links.run_token)
+        self._auth = None if token is None else HilAuth(token, self._mav, 0)
 
     @classmethod
     def for_vehicle(
-        cls, sysid: int, base_port: int, origin: GeoOrigin | None = None
+        cls, sysid: int, base_port: int, origin: GeoOrigin | None = None,
+        token: bytes | None = None,
     ) -> HilWorldLink:
         world_port, vehicle_port = hil_ports(base_port, sysid)
-        return cls(sysid, ("127.0.0.1", vehicle_port), world_port, origin)
+        return cls(sysid, ("127.0.0.1", vehicle_port), world_port, origin, token=token)
 
     def close(self) -> None:
         self._udp.close()
@@ -128,6 +134,8 @@ class HilWorldLink:
         [m/s]. The stamp is round(t * 1e6) us: wait for the answer with that value.
         """
         stamp = round(t * 1e6)
+        if self._auth is not None:
+            self._auth.fresh()
         if x is not None and y is not None:
             self._send(self.gps_frame(stamp, x, y, vn, ve))
             self.gps_frames += 1
@@ -195,6 +203,9 @@ class HilWorldLink:
             if m.get_srcSystem() != self.sysid:
                 self.foreign += 1
                 continue
+            if self._auth is not None and not self._auth.ok(m):
+                self.refused += 1
+                continue
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
                 port, stbd = m.controls[0], m.controls[1]
@@ -225,6 +236,7 @@ class HilWorldLink:
             "heartbeats": self.heartbeats,
             "malformed": self.malformed,
             "foreign": self.foreign,
+            "refused": self.refused,
             "socket_errors": self.socket_errors,
             "latest": self.latest._asdict() if self.latest is not None else None,
             "armed": bool(self.latest_mode is not None

@@ -42,7 +42,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from medusa_onboard.links.modem.simulated import RUN_TOKEN_ENV, TOKEN_LEN
+from medusa_onboard.links.run_token import RUN_TOKEN_ENV, TOKEN_LEN
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS

@@ -63,7 +63,7 @@ import numpy as np
 
 from medusa_onboard.common.config import ConfigError
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.links.modem.simulated import run_token
+from medusa_onboard.links.run_token import run_token
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.links.vehicle.base import MavParser
 from medusa_onboard.roles.core_io import NavSample
@@ -140,10 +140,11 @@ class WorldRun:
         centre = lm.plan.centre_path()
         self.world = World(m, start_poses(lm, centre), centre)
         base = args.port_base
-        self.hil = {i: HilWorldLink.for_vehicle(i, base) for i in VEHICLES}
+        token = run_token()  # medusa-sitl run's: only its daemons are taken
+        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in VEHICLES}
         self.acoustic = AcousticLinkServer(self.world.channel,
                                            sim_ports(base, FOLLOWER).acoustic_world,
-                                           token=run_token())
+                                           token=token)
         self.radio = RadioRelay(base)
         self.ctl = OrchestratorLink()
         self.plan = FaultPlan(m.faults)

@@ -3,9 +3,10 @@
 Wire format, one datagram each, little-endian:
 
 * vehicle -> world, hello: ``struct '<B'`` (sysid), or in a run with a token
-  (:data:`RUN_TOKEN_ENV`) ``'<BB16s'`` (0, sysid, token): the world then takes a hello only
-  with the run's token, and transmissions only from the address of one. Sent on open and every
-  ``hello_interval`` (real seconds) until the world answers; it tells the world where we
+  (:mod:`medusa_onboard.links.run_token`) ``'<BB16s'`` (0, sysid, token): the world then
+  takes a hello only with the run's token, and transmissions only from the address of
+  one. Sent on open and every ``hello_interval`` (real seconds) until the world answers;
+  it tells the world where we
   are before we ever transmit.
 * vehicle -> world, timed transmission: ``struct '<Bd'`` (sysid, t_send) + frame bytes.
 * world -> vehicle, delivery: ``struct '<dd'`` (t_rx_start, t_deliver) + frame bytes.
@@ -32,37 +33,17 @@ import asyncio
 import contextlib
 import logging
 import math
-import os
 import struct
 
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.links.datagram import DatagramEndpoint
 from medusa_onboard.links.modem.base import BuildFn, ModemDriver, SimulatedModemConfig
+from medusa_onboard.links.run_token import TOKEN_LEN, run_token
 
 log = logging.getLogger(__name__)
 
 HELLO = struct.Struct("<B")  # sysid
-RUN_TOKEN_ENV = "MEDUSA_SITL_TOKEN"
-"""Environment variable holding the SITL run's token (hex): ``medusa-sitl run`` sets a fresh
-random one for the world and every daemon it starts (a process's environment is readable
-by its own user only, like a 0600 file)."""
-TOKEN_LEN = 16
 TOKEN_HELLO = struct.Struct(f"<BB{TOKEN_LEN}s")  # 0, sysid, token
-
-
-def run_token() -> bytes | None:
-    """The run's token from :data:`RUN_TOKEN_ENV` (None: not set, e.g. outside a run);
-    ValueError if it is not :data:`TOKEN_LEN` bytes of hex."""
-    text = os.environ.get(RUN_TOKEN_ENV)
-    if not text:
-        return None
-    try:
-        token = bytes.fromhex(text)
-    except ValueError:
-        raise ValueError(f"{RUN_TOKEN_ENV}: not hex") from None
-    if len(token) != TOKEN_LEN:
-        raise ValueError(f"{RUN_TOKEN_ENV}: {len(token)} bytes, expected {TOKEN_LEN}")
-    return token
 
 
 def hello_datagram(sysid: int, token: bytes | None) -> bytes:

@@ -43,7 +43,10 @@ time_usec / 1e6 exactly when it hands the sample over, so the consumer sees the 
 before any task sleeping on the clock wakes for that time. The daemon must answer every
 sample with :meth:`HilVehicle.command` (or :meth:`HilVehicle.zero`). A HIL_SENSOR repeated
 with the stamp already answered (the world retrying) gets the same answer again; an older
-stamp is dropped as stale. Both ends' sockets are connected to each other: the kernel
+stamp is dropped as stale. In a SITL run (:mod:`medusa_onboard.links.run_token`) every
+frame is signed both ways with the run's key and one that is not is refused (``refused``):
+a process that took the other end's port cannot drive or feed the vehicle. Both ends'
+sockets are connected to each other: the kernel
 drops datagrams from any other address before they are queued (a flood from another local
 process cannot end the run, issue 16); frames from another system and malformed frames
 are counted and dropped; nothing a datagram holds can raise.
@@ -61,6 +64,7 @@ from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.common.clock import LockstepClock
 from medusa_onboard.common.geo import GeoOrigin
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.run_token import hil_auth
 from medusa_onboard.links.vehicle.base import MavParser, VehicleInterface, mav_type, pack
 from medusa_onboard.links.vehicle.config import (  # noqa: F401 (the HIL protocol's ports)
     HIL_VEHICLE_OFFSET,
@@ -135,6 +139,7 @@ class HilCounters:
     stale: int = 0  # sensor frames older than the last one, dropped
     heartbeats: int = 0  # HEARTBEATs sent
     send_errors: int = 0  # socket errors reported by the OS
+    refused: int = 0  # frames not signed by this run's world (a SITL run's token)
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -177,12 +182,13 @@ class HilVehicle(VehicleInterface):
         self._queue: asyncio.Queue[NavSample | None] = asyncio.Queue()
         self._last_stamp: int | None = None  # time_usec of the latest sensor frame
         self._pending = False  # the latest sensor frame is not answered yet
-        self._last_answer: bytes | None = None
+        self._last_answer: mavlink.MAVLink_message | None = None  # re-packed on a repeat
         self._last_answer_stamp: int | None = None
         self._armed = False
         self._next_heartbeat: float | None = None
         self._last_command_t: float | None = None
         self._closed = False
+        self._auth = hil_auth(self._mav, sysid)  # in a SITL run: signed both ways
 
     @classmethod
     def from_config(
@@ -254,7 +260,7 @@ class HilVehicle(VehicleInterface):
         if not self._send(frame):
             return
         self.counters.commands += 1
-        self._last_answer, self._last_answer_stamp = frame, stamp
+        self._last_answer, self._last_answer_stamp = msg, stamp
         if self._pending:
             self._pending = False
             self.hil.answered += 1
@@ -296,6 +302,11 @@ class HilVehicle(VehicleInterface):
             if m.get_srcSystem() != WORLD_SYSID:
                 self.counters.foreign += 1
                 continue
+            if self._auth is not None:
+                if not self._auth.ok(m):
+                    self.hil.refused += 1
+                    continue
+                self._auth.fresh()
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
                 self._on_sensor(m)
@@ -317,8 +328,8 @@ class HilVehicle(VehicleInterface):
         if self._last_stamp is not None and stamp <= self._last_stamp:
             if stamp == self._last_stamp and stamp == self._last_answer_stamp:
                 self.hil.repeats += 1
-                if self._last_answer is not None:
-                    self._send(self._last_answer)
+                if self._last_answer is not None:  # packed again: a new signature
+                    self._send(pack(self._mav, self._last_answer))
             else:
                 self.hil.stale += 1
             return
