@@ -187,7 +187,13 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sitl.multiprocess.run import check_gcs_port, check_port_base, run_mission, vehicle_configs
+    from sitl.multiprocess.run import (
+        check_gcs_port,
+        check_port_base,
+        check_ports_free,
+        run_mission,
+        vehicle_configs,
+    )
 
     try:
         check_port_base(args.port_base)
@@ -197,6 +203,10 @@ def _run(args: argparse.Namespace) -> int:
         check_gcs_port(args.gcs_port, args.port_base)
     except ValueError as e:
         raise FlagError(f"--gcs-port {args.gcs_port}: {e}") from None
+    try:
+        check_ports_free(args.port_base)
+    except ValueError as e:
+        raise FlagError(f"--port-base {args.port_base}: {e}") from None
     beside = Path(args.mission).parent.parent / "vehicles"
     vehicles = Path(args.vehicles or (beside if beside.is_dir() else "configs/vehicles"))
     try:

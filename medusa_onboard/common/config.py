@@ -3,15 +3,25 @@
 A bad value stops the program before it starts with :class:`ConfigError`, which names the
 file, the key (dotted path) and the reason. pydantic is used instead of hand-written
 checks because it gives typed models, range constraints and error locations for free.
+
+Non-finite numbers: every float of every :class:`Model` refuses ``nan``, ``inf`` and
+``-inf`` ("Input should be a finite number"), in mission files, vehicle configs and
+``--set`` values alike, since each of them is validated through a :class:`Model`. The one
+exception is explicit: a float field whose *default* is ``inf`` (``abort_after_lost``,
+``stale_after``, ``rate_horizon``: "inf = never" in their descriptions, the paper
+variant's values) accepts ``inf`` (:meth:`Model.__pydantic_init_subclass__`);
+:func:`inf_fields` lists them.
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic.fields import FieldInfo
 
 
 class ConfigError(Exception):
@@ -25,9 +35,38 @@ class ConfigError(Exception):
 
 
 class Model(BaseModel):
-    """Base for every config section: immutable, unknown keys rejected (catches typos)."""
+    """Base for every config section: immutable, unknown keys rejected (catches typos),
+    non-finite floats refused except in a field whose default is ``inf`` (see the module
+    docstring)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @classmethod
+    def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:
+        """A ``float`` field whose default is ``inf`` accepts ``inf`` (its documented
+        "never"); ``nan`` stays refused by its bound (each such field has ``gt=0``)."""
+        super().__pydantic_init_subclass__(**kwargs)
+        never = [n for n, f in cls.model_fields.items() if _default_is_inf(f)]
+        for name in never:
+            cls.model_fields[name] = FieldInfo.merge_field_infos(
+                cls.model_fields[name], Field(allow_inf_nan=True))
+        if never:
+            cls.model_rebuild(force=True)
+
+
+def _default_is_inf(f: FieldInfo) -> bool:
+    return f.annotation is float and isinstance(f.default, float) and math.isinf(f.default)
+
+
+def inf_fields(model: type[BaseModel]) -> list[str]:
+    """The dotted keys of ``model`` (and of its nested models) that accept ``inf``."""
+    out = []
+    for name, f in model.model_fields.items():
+        if _default_is_inf(f):
+            out.append(name)
+        elif isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel):
+            out += [f"{name}.{k}" for k in inf_fields(f.annotation)]
+    return out
 
 
 M = TypeVar("M", bound=BaseModel)

@@ -20,7 +20,7 @@ seconds) in the sim profile, the monotonic clock since start on hardware. The le
 coordination runs on their common clock instead: the world's time in SITL, GNSS time on
 hardware, whose offset from this clock the vehicle link measures and hands to the core in
 each sample (``NavSample.common_offset``, ``time_source`` of the hardware vehicle link).
-Exit codes are :mod:`~medusa_onboard.daemon.cli`'s.
+Exit codes: :mod:`~medusa_onboard.daemon.exit_codes`.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from dataclasses import asdict
 from typing import Any
 
 from medusa_onboard.common.clock import Clock, LockstepClock, MonotonicClock
-from medusa_onboard.daemon.cli import EXIT_CONFIG, EXIT_INTERNAL, EXIT_LINK_START, EXIT_OK
+from medusa_onboard.daemon.exit_codes import EXIT_CONFIG, EXIT_INTERNAL, EXIT_LINK_START, EXIT_OK
 from medusa_onboard.daemon.frame import FrameRunner
 from medusa_onboard.daemon.gcs_control import GcsControl
 from medusa_onboard.daemon.gcs_feed import GcsFeed

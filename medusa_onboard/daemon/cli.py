@@ -52,12 +52,18 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from medusa_onboard.daemon.exit_codes import (  # noqa: F401  (re-exported: the table above)
+    EXIT_CONFIG,
+    EXIT_DISK,
+    EXIT_INTERNAL,
+    EXIT_LINK_LOST,
+    EXIT_LINK_START,
+    EXIT_OK,
+)
 from medusa_onboard.daemon.profiles import HARDWARE, PROFILES, SIM
 
 if TYPE_CHECKING:
     from medusa_onboard.daemon.role_core import RunSetup
-
-EXIT_OK, EXIT_INTERNAL, EXIT_CONFIG, EXIT_LINK_START, EXIT_LINK_LOST = 0, 1, 2, 3, 4
 
 PROG = "medusa-onboard"
 

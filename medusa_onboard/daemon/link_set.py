@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import logging
 import time
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from typing import Any
 
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.common.geo import LocalFrame
+from medusa_onboard.common.udp_ports import holder
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.daemon.vehicle_config import DaemonSettings
 from medusa_onboard.dialect import medusa as mavlink
@@ -46,6 +48,14 @@ log = logging.getLogger(DAEMON_LOGGER)
 RADIO_QUIET = 30.0  # s of wall time without a radio message: the radio link is "down"
 GCS_QUIET = 5.0  # s of wall time without a GCS HEARTBEAT: no ground station
 CLOSE_TIMEOUT = 5.0  # s of wall time a vehicle or modem close may take
+
+
+def _holder_note(e: OSError, port: int | None) -> str:
+    """`` (held by pid N (...))`` for a port in use when /proc tells who holds it."""
+    if port is None or e.errno != errno.EADDRINUSE:
+        return ""
+    who = holder(port)
+    return f" (held by {who})" if who else ""
 
 
 class LinkError(Exception):
@@ -105,7 +115,8 @@ class Links:
         try:
             await self.vehicle.open()
         except OSError as e:
-            raise LinkError(f"vehicle link: cannot bind {self._vehicle_where()}: {e}") from None
+            raise LinkError(f"vehicle link: cannot bind {self._vehicle_where()}: {e}"
+                            f"{_holder_note(e, self._vehicle_port())}") from None
         if isinstance(self.vehicle, HardwareVehicle):
             await self._wait_vehicle_port(self.vehicle, stopping)
         await self._open_modem()
@@ -117,7 +128,7 @@ class Links:
                 udp.open()
             except OSError as e:
                 raise LinkError(f"{what}: cannot bind {udp.local[0]}:{udp.local[1]}: "
-                                f"{e}") from None
+                                f"{e}{_holder_note(e, udp.local[1])}") from None
             except ValueError as e:  # a broken signing state file, named
                 raise LinkError(f"{what}: {e}") from None
         if self.gcs is not None:
@@ -155,6 +166,11 @@ class Links:
             raise LinkError(f"acoustic modem ({self.s.modem.kind}): {rep.last_error}")
         else:
             self.mark("modem", True)
+
+    def _vehicle_port(self) -> int | None:
+        """The UDP port the sim vehicle link binds (None on hardware: a serial port)."""
+        v = self.s.vehicle
+        return self.s.ports.hil_vehicle if hasattr(v, "base_port") and self.s.ports else None
 
     def _vehicle_where(self) -> str:
         v = self.s.vehicle

@@ -24,7 +24,7 @@ import signal
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
 
-from medusa_onboard.daemon.cli import EXIT_INTERNAL, EXIT_LINK_LOST, EXIT_OK
+from medusa_onboard.daemon.exit_codes import EXIT_INTERNAL, EXIT_LINK_LOST, EXIT_OK
 from medusa_onboard.daemon.frame import DaemonStats, FrameRunner
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
 from medusa_onboard.roles.core_io import NavSample, TickOutput

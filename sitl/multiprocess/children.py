@@ -4,22 +4,50 @@ A :class:`Child` is one process of a run (the world, or one vehicle's daemon) un
 (``world``, ``follower``, ``leader2``, ``leader3``) and, for a daemon, a system id. Its
 process group is its own (``start_new_session``), so a signal to it reaches everything it
 started and nothing else, and a Ctrl-C in the orchestrator's terminal reaches only the
-orchestrator, which stops the children itself. :func:`stop_all` stops several at once
-within one grace period. :func:`process_state` tells a stopped process from a running one
-(``/proc/PID/stat``) to name what became of a silent process.
+orchestrator, which stops the children itself. On Linux each child also gets SIGTERM
+when the orchestrator dies, even by SIGKILL (``prctl(PR_SET_PDEATHSIG)``, set between fork
+and exec: :func:`_die_with_parent`), so no world or daemon outlives it; the daemons also
+get ``--parent-pid`` and check it themselves (the fallback where prctl is missing).
+:func:`stop_all` stops several at once within one grace period. :func:`process_state`
+tells a stopped process from a running one (``/proc/PID/stat``) to name what became of a
+silent process.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import os
 import signal
 import subprocess
+import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 GRACE = 3.0  # [s, wall] SIGTERM to SIGKILL: a daemon zeroes thrust and flushes in < 1 s
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _pdeathsig_setter() -> Callable[[], None] | None:
+    """A function for ``preexec_fn`` that makes the child get SIGTERM when its parent
+    dies (Linux), resolved here, before any fork; None elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    term = int(signal.SIGTERM)
+
+    def die_with_parent() -> None:
+        prctl(PR_SET_PDEATHSIG, term, 0, 0, 0)
+
+    return die_with_parent
+
+
+_die_with_parent = _pdeathsig_setter()
 
 
 class Child:
@@ -37,7 +65,7 @@ class Child:
         self.proc = subprocess.Popen(
             argv, stdin=subprocess.PIPE if pipes else subprocess.DEVNULL,
             stdout=subprocess.PIPE if pipes else self.log, stderr=self.log,
-            start_new_session=True,
+            start_new_session=True, preexec_fn=_die_with_parent,
         )
         self.started = time.monotonic()
         self.stopped = False  # SIGSTOPped by a stall fault (and not continued since)

@@ -40,6 +40,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from medusa_onboard.common.udp_ports import in_use_message, port_in_use
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
@@ -92,14 +93,30 @@ def check_port_base(port_base: int) -> None:
         sim_ports(port_base, i)
 
 
-def check_gcs_port(gcs_port: int, port_base: int) -> None:
-    """Raise ValueError if ``gcs_port`` is one of the ports the run with ``port_base`` binds
-    (the telemetry would land in a HIL or radio socket)."""
+def run_ports(port_base: int) -> set[int]:
+    """Every UDP port of the block of ``port_base`` the world and the daemons may bind."""
     bound: set[int] = set()
     for i in VEHICLES:
         p = sim_ports(port_base, i)
         bound |= {p.hil_world, p.hil_vehicle, p.acoustic_world, p.radio_relay, p.radio,
                   p.gcs_local}
+    return bound
+
+
+def check_ports_free(port_base: int) -> None:
+    """Raise ValueError naming the first port of the run (:func:`run_ports`) that is already
+    bound on 127.0.0.1, and the process holding it when /proc tells; before any child is
+    started (otherwise the world would name it in its log only, seconds later)."""
+    for port in sorted(run_ports(port_base)):
+        if port_in_use(port):
+            raise ValueError(f"{in_use_message(port)}; choose another --port-base "
+                             f"(the run uses {port_base}..{port_base + 39})")
+
+
+def check_gcs_port(gcs_port: int, port_base: int) -> None:
+    """Raise ValueError if ``gcs_port`` is one of the ports the run with ``port_base`` binds
+    (the telemetry would land in a HIL or radio socket)."""
+    bound = run_ports(port_base)
     if gcs_port in bound:
         raise ValueError(f"is one of the run's own ports ({min(bound)}..{max(bound)}, "
                          f"from --port-base {port_base})")
