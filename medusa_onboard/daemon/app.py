@@ -7,7 +7,8 @@ the open :class:`~medusa_onboard.daemon.logs.RunLogs`, :meth:`Daemon.main`:
 2. opens the links (:mod:`~medusa_onboard.daemon.link_set`: vehicle interface, acoustic
    modem, surface radio for the leaders, GCS telemetry) and starts two tasks: the GCS
    heartbeat (:mod:`~medusa_onboard.daemon.gcs_feed`) and the monitor, which checks the
-   links' states and flushes the logs every ``flush_period`` (<= 1 s of wall time);
+   links' states and flushes the logs every ``flush_period`` (<= 1 s of wall time) and,
+   with ``--parent-pid``, stops the daemon (exit 0) once that process is gone;
 3. runs the control loop (:mod:`~medusa_onboard.daemon.loop`, one frame of
    :mod:`~medusa_onboard.daemon.frame` per sensor sample), after each frame the follower's
    ``estimates.csv`` row, its new ``ranges.csv`` rows and the GCS telemetry;
@@ -57,8 +58,9 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class Daemon:
     """One vehicle's shell around its role core (see the module docstring)."""
 
-    def __init__(self, run: RunSetup, logs: RunLogs) -> None:
+    def __init__(self, run: RunSetup, logs: RunLogs, parent_pid: int | None = None) -> None:
         s = run.settings
+        self.parent_pid = parent_pid  # --parent-pid: stop when this process is gone
         self.s = s
         self.run_setup = run
         self.core = run.core
@@ -159,6 +161,7 @@ class Daemon:
         for tr in transitions:
             sysid = self.s.sysid
             self.logs.modes.write([tr.t, sysid, tr.new.value, tr.reason])
+            self.logs.modes.flush()  # a few rows a run: a killed daemon keeps its last mode
             log.info("mode %s: %s", tr.new.value, tr.reason,
                      extra={"event": "mode", "t": tr.t, "mode": tr.new.value,
                             "old": None if tr.old is None else tr.old.value,
@@ -171,6 +174,9 @@ class Daemon:
     async def _monitor_loop(self) -> None:
         while True:
             await asyncio.sleep(self.s.flush_period)
+            if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                self.stop.request("PARENT", f"the process that started it (pid "
+                                  f"{self.parent_pid}, --parent-pid) is gone")
             try:
                 self.links.check()
                 self.logs.flush()

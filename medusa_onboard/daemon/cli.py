@@ -2,7 +2,7 @@
 
     medusa-onboard --config configs/vehicles/NAME.toml [--profile sim|hardware]
                    [--mission M.toml] [--port-base B] [--gcs-port PORT] [--log-dir DIR]
-                   [--link-timeout S] [--keys DIR]
+                   [--link-timeout S] [--keys DIR] [--parent-pid PID]
 
 Flags are checked before anything is read, opened or created, and each error names its
 flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
@@ -19,7 +19,11 @@ flag (``medusa-onboard: error: --FLAG: ...``, exit 2):
   own timeouts, so the world names a silent process before a daemon gives up);
 - ``--keys DIR``: a folder of signing keys (``medusa-monitor keygen --out DIR``) replacing
   the config's ``[security]`` key files by ``DIR/vehicle-<sysid>.key`` and, for a leader,
-  ``DIR/fleet.key`` (a missing or bad one: configuration error naming it).
+  ``DIR/fleet.key`` (a missing or bad one: configuration error naming it);
+- ``--parent-pid PID``: stop (exit 0, as on SIGTERM) within ``flush_period`` once the
+  daemon's parent is no longer process PID (the SITL orchestrator passes its own pid, so
+  a killed orchestrator leaves no daemon behind, also where ``PR_SET_PDEATHSIG`` is not
+  available); must be the daemon's parent at start.
 
 Then the vehicle config, the mission's plan and the role core are validated
 (:mod:`medusa_onboard.daemon.role_core`): a bad value is reported as
@@ -34,13 +38,16 @@ models for its bounds); the rest is imported when needed.
 Exit codes:
 
 ==  ======================================================================================
-0   stopped by SIGINT or SIGTERM (thrust zeroed, logs flushed); ``--help``
+0   stopped by SIGINT or SIGTERM, or its ``--parent-pid`` is gone (thrust zeroed, logs
+    flushed); ``--help``
 1   internal error (10 failed control frames in a row; see NAME.log)
 2   bad arguments or configuration (vehicle config, mission): the message names the flag,
-    or the file, the key and the reason
-3   a link (or a log file) could not be opened at start
+    or the file, the key and the reason; no arguments at all: the usage
+3   a link could not be opened at start (a port in use: the port and its holder named)
 4   link lost: in SITL no sensor frame from the world for ``link_timeout`` s of wall time
-    (``start_timeout`` before the first one); thrust is zeroed first
+    (``start_timeout`` before the first one; until then a line every 5 s says what it
+    waits for); thrust is zeroed first
+5   a log file could not be opened in ``--log-dir`` (disk full, read-only): named
 ==  ======================================================================================
 """
 
@@ -89,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keys", default=None, metavar="DIR",
                    help="signing keys: DIR/vehicle-<sysid>.key (commands) and DIR/fleet.key "
                    "(leaders' radio) instead of the config's [security] files")
+    p.add_argument("--parent-pid", type=int, default=None, metavar="PID",
+                   help="stop (exit 0) once the parent process PID is gone (the SITL "
+                   "orchestrator passes its own)")
     return p
 
 
@@ -138,6 +148,8 @@ def check_args(args: argparse.Namespace) -> str | None:
     nothing (the port ranges come from the config models, imported only when a port flag
     is given)."""
     problem = _file_problem("--config", args.config)
+    if problem is None and args.parent_pid is not None and args.parent_pid != os.getppid():
+        problem = f"--parent-pid: {args.parent_pid} is not this process's parent"
     if problem is None and args.keys is not None and not Path(args.keys).is_dir():
         problem = f"--keys: {args.keys}: not a folder"
     if problem is None and args.mission is not None:
@@ -168,6 +180,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace | int:
     """The checked flags, or the exit code when there is nothing to run (``--help``: 0, a
     bad flag: 2, after argparse's usage message on stderr)."""
     parser = build_parser()
+    if not (sys.argv[1:] if argv is None else argv):  # alone: say how, do not wait
+        parser.print_usage(sys.stderr)
+        print(f"{PROG}: give at least --config (a vehicle config, configs/vehicles/NAME.toml)"
+              f"; {PROG} --help for every flag", file=sys.stderr)
+        return EXIT_CONFIG
     try:
         args = parser.parse_args(argv)
         problem = check_args(args)
@@ -202,12 +219,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"{PROG}: configuration error: {e}", file=sys.stderr)
         return EXIT_CONFIG
-    return run(setup, Path(args.log_dir))
+    return run(setup, Path(args.log_dir), args.parent_pid)
 
 
-def run(setup: RunSetup, log_dir: Path) -> int:
-    """Open the logs in ``log_dir`` and run the daemon for ``setup``; returns the exit
-    code."""
+def run(setup: RunSetup, log_dir: Path, parent_pid: int | None = None) -> int:
+    """Open the logs in ``log_dir`` and run the daemon for ``setup`` (stopping once
+    ``parent_pid`` is no longer the parent); returns the exit code."""
     import asyncio
 
     from medusa_onboard.daemon.app import Daemon
@@ -221,10 +238,10 @@ def run(setup: RunSetup, log_dir: Path) -> int:
                        RANGE_COLUMNS if follower else None)
     except OSError as e:
         print(f"{PROG}: cannot open the logs in {log_dir}: {e}", file=sys.stderr)
-        return EXIT_LINK_START
+        return EXIT_DISK
     logs.attach()
     try:
-        return asyncio.run(Daemon(setup, logs).main())
+        return asyncio.run(Daemon(setup, logs, parent_pid).main())
     finally:
         logs.close()
 

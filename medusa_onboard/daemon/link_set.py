@@ -172,6 +172,13 @@ class Links:
         v = self.s.vehicle
         return self.s.ports.hil_vehicle if hasattr(v, "base_port") and self.s.ports else None
 
+    def vehicle_where(self) -> str:
+        """Where the vehicle link listens: ``UDP 127.0.0.1:PORT (from the world)`` in SITL,
+        the serial port on hardware."""
+        port = self._vehicle_port()
+        return (f"UDP 127.0.0.1:{port} (from the world process)" if port is not None
+                else f"{self._vehicle_where()} (the low-level controller)")
+
     def _vehicle_where(self) -> str:
         v = self.s.vehicle
         if hasattr(v, "base_port") and self.s.ports is not None:

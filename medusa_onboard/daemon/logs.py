@@ -177,13 +177,13 @@ def _cell(v: Any) -> str:
 
 # ---------------------------------------------------------------------- one run's files
 class _StderrFilter(logging.Filter):
-    """Start, stop and link events and everybody's warnings on stderr; the JSON log has
-    everything."""
+    """Start, stop, link, mode and waiting events and everybody's warnings on stderr; the
+    JSON log has everything."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         return record.levelno >= logging.WARNING or (
             record.name == DAEMON_LOGGER
-            and getattr(record, "event", "") in ("start", "stop", "link", "mode")
+            and getattr(record, "event", "") in ("start", "stop", "link", "mode", "waiting")
         )
 
 

@@ -4,9 +4,11 @@ SITL (``sim`` profile, lockstep): every sample the world sends is a frame; no sa
 ``link_timeout`` s of wall time (``start_timeout`` before the first one) means the world is
 gone: exit 4. Hardware: at most ``control_rate`` frames per second of vehicle time (a sample
 is taken when at least 0.9 / control_rate s have passed since the last frame; the others
-are counted as ``skipped``). After each frame, ``after_frame(nav, out)`` writes the logs and
-the telemetry; a failure there is logged (at most once per 10 s of wall time) and never
-touches control. An exception inside a frame is logged and answered with zero thrust;
+are counted as ``skipped``). Until the first sample a line every :data:`WAIT_REPORT` s
+says what the daemon waits for (also on stderr: a daemon started alone is not silent).
+After each frame, ``after_frame(nav, out)`` writes the logs and the telemetry; a failure
+there is logged (at most once per 10 s of wall time) and never touches control. An
+exception inside a frame is logged and answered with zero thrust;
 :data:`MAX_ERRORS_IN_ROW` in a row stop the daemon (exit 1).
 
 :class:`StopRequest` is how SIGINT / SIGTERM reach the loop: it is set by the signal
@@ -33,6 +35,7 @@ log = logging.getLogger(DAEMON_LOGGER)
 
 MAX_ERRORS_IN_ROW = 10
 LOG_ERROR_PERIOD = 10.0  # s of wall time between two reports of failing logs / telemetry
+WAIT_REPORT = 5.0  # [s, wall] between two "waiting for the first sensor frame" lines
 
 
 class StopRequest:
@@ -46,9 +49,14 @@ class StopRequest:
 
     def on_signal(self, sig: signal.Signals) -> None:
         """Signal handler: the first signal sets the reason; cancel a wait for a sample."""
+        self.request(sig.name, f"{sig.name} received")
+
+    def request(self, name: str, reason: str) -> None:
+        """Stop as after a signal (``name`` in place of its name), e.g. when the process
+        that started the daemon is gone."""
         if self.signal is None:
-            self.signal = sig.name
-            self.reason = f"{sig.name} received"
+            self.signal = name
+            self.reason = reason
         if self._waiter is not None:
             self._waiter.cancel()
 
@@ -122,6 +130,7 @@ class ControlLoop:
         """The next sample, or the exit code: 0 after a signal, 4 when the link is lost."""
         s = self.s
         timeout = (s.start_timeout if first else s.link_timeout) if s.lockstep else None
+        waiting = asyncio.create_task(self._say_waiting(timeout)) if first else None
         try:
             with self.stop.waiting():
                 async with asyncio.timeout(timeout):
@@ -140,6 +149,20 @@ class ControlLoop:
                 raise
             asyncio.current_task().uncancel()  # type: ignore[union-attr]
             return EXIT_OK
+        finally:
+            if waiting is not None:
+                waiting.cancel()
+
+    async def _say_waiting(self, timeout: float | None) -> None:
+        """Every :data:`WAIT_REPORT` s of wall time until the first sensor frame: what the
+        daemon waits for, so that a daemon started alone does not wait in silence."""
+        t0 = time.monotonic()
+        where = self.links.vehicle_where()
+        while True:
+            await asyncio.sleep(WAIT_REPORT)
+            left = "" if timeout is None else f" (gives up after {timeout:g} s: exit 4)"
+            log.info("waiting for the first sensor frame on %s: %.0f s so far%s", where,
+                     time.monotonic() - t0, left, extra={"event": "waiting"})
 
     async def _control(self, nav: NavSample) -> TickOutput | None:
         """One frame; on an exception: log it, zero the thrust, return None."""

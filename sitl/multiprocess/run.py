@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import sys
 import time
@@ -48,7 +49,7 @@ from sitl.mission import LoadedMission, daemon_link_timeout
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
 from sitl.multiprocess.tables import read_modes, read_table
 from sitl.physics.channel import OutlierLeg
-from sitl.results.outputs import write_mission
+from sitl.results.outputs import MODES_FILE, write_mission, write_modes
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
@@ -164,6 +165,15 @@ def merged_modes(logs: Path) -> list[tuple[float, int, str, str]]:
     return sorted(rows, key=lambda r: (r[0], r[1]))
 
 
+def write_merged_modes(out: Path) -> None:
+    """``OUT/modes.csv`` from the daemons' ``NAME.modes.csv`` so far, replaced in one
+    rename (a reader never sees half a file): the orchestrator calls it every second of
+    the run, so the folder of a killed orchestrator still has it, at most 1 s behind."""
+    tmp = out / f".{MODES_FILE}.tmp"
+    write_modes(tmp, merged_modes(out / "logs"))
+    os.replace(tmp, out / MODES_FILE)
+
+
 def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     """Read what the processes wrote and score it like ``simulate`` does. Works on the
     folder of a run that died: missing files are empty tables, a missing ``world.json``
@@ -205,7 +215,7 @@ def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: P
     argv = [sys.executable, "-m", "medusa_onboard.daemon", "--config", str(cfg),
             "--profile", "sim", "--mission", str(mission), "--port-base", str(port_base),
             "--gcs-port", str(gcs_port), "--log-dir", str(logs),
-            "--link-timeout", f"{link_timeout:g}"]
+            "--link-timeout", f"{link_timeout:g}", "--parent-pid", str(os.getpid())]
     return argv if keys is None else [*argv, "--keys", str(keys)]
 
 
@@ -224,7 +234,7 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     if logs.exists():  # the daemons append to their logs: start this run's from empty
         shutil.rmtree(logs)
     logs.mkdir()
-    for stale in ("truth.csv", "world.json", FAULTS_FILE):
+    for stale in ("truth.csv", "world.json", FAULTS_FILE, MODES_FILE, "metrics.json"):
         (out / stale).unlink(missing_ok=True)
     link_timeout = daemon_link_timeout(lm.mission.sitl)
     keys = write_run_keys(out / KEYS_DIR)
@@ -236,7 +246,7 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                   "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
     wall0 = time.perf_counter()
     outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
-                         progress).run()
+                         progress, tick=lambda: write_merged_modes(out)).run()
     res = collect(lm, out, time.perf_counter() - wall0)
     (out / FAULTS_FILE).write_text(json.dumps(outcome.as_dict(), indent=2, default=str) + "\n")
     return RunReport(res, outcome)

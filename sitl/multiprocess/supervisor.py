@@ -12,7 +12,8 @@ logs appended), ``stall`` (SIGSTOP now, SIGCONT after the stall's wall seconds) 
   times per vehicle); otherwise the run ends, naming it and its exit code;
 - the watchdog: no line from the world for ``watchdog_timeout`` s of wall time (the world
   prints at least every 0.25 s, also while it waits): the run ends, naming the world;
-- SIGINT / SIGTERM to the orchestrator: the run ends.
+- SIGINT / SIGTERM to the orchestrator: the run ends;
+- every :data:`TICK` s, ``tick()`` (the run's ``modes.csv``, merged as it goes).
 
 However the run ends, the daemons are stopped first (SIGTERM, and SIGCONT to a stopped
 one, so that each zeroes its thrust and flushes its logs; SIGKILL after a grace of
@@ -42,6 +43,7 @@ from sitl.multiprocess.protocol import Line
 
 MAX_RESTARTS = 5  # restart_on_death: per vehicle, then a death ends the run
 POLL = 0.1  # [s, wall] the longest the orchestrator sleeps between checks
+TICK = 1.0  # [s, wall] between two calls of the run's tick (modes.csv merged so far)
 WORLD_EXIT_WAIT = 3.0  # [s, wall] for the world to exit by itself once it said why
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -86,12 +88,14 @@ class Supervisor:
     """One run's processes, watched (see the module docstring)."""
 
     def __init__(self, world_argv: list[str], world_log: Path, daemons: list[DaemonSpec],
-                 cfg: SitlSection, progress: Callable[[float], None] | None = None) -> None:
+                 cfg: SitlSection, progress: Callable[[float], None] | None = None,
+                 tick: Callable[[], None] | None = None) -> None:
         self.world_argv = world_argv
         self.world_log = world_log
         self.specs = {d.sysid: d for d in daemons}
         self.cfg = cfg
         self.progress = progress
+        self.tick = tick
         self.out = Outcome()
         self.world: Child | None = None
         self.daemons: dict[int, Child] = {}
@@ -169,7 +173,7 @@ class Supervisor:
         return child
 
     def _watch(self) -> None:
-        last = time.monotonic()
+        last = next_tick = time.monotonic()
         while True:
             try:
                 line = self._lines.get(timeout=POLL)
@@ -187,6 +191,9 @@ class Supervisor:
             if self.out.failure is not None or self._interrupted():
                 return
             self._continue_stalled(now)
+            if self.tick is not None and now >= next_tick:
+                next_tick = now + TICK
+                self.tick()
             self._check_daemons()
             if self.out.failure is not None:
                 return
