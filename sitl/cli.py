@@ -11,7 +11,8 @@ Exit codes: 0 the mission's pass criteria hold (``sweep``: in every run), 1 they
 configuration or flags (checked before any work or run: the message names the flag or the
 file); ``run`` also: 4 a process of the run failed (stalled, froze, died, did not start;
 named on stderr, what was collected is written), 130 / 143 stopped by SIGINT / SIGTERM
-(every child stopped, what was collected written).
+(every child stopped, what was collected written); 5 a file of the output folder could not
+be written (disk full, read-only): one line naming the process and the file.
 
 Only the standard library is imported until the flags are checked, so ``--help`` and flag
 errors answer at once; the simulator (numpy, pydantic, the dialect, filterpy and scipy,
@@ -254,14 +255,18 @@ def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, fai
     """A run a process failure or a signal ended: name it, write what was collected (no
     figures), return ``code``."""
     from sitl.results.metrics import record_verdict
-    from sitl.results.outputs import write_run
+    from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_run
 
     print(f"medusa-sitl: {failure}", file=sys.stderr)
     mt = res.metrics
     if "eps_rms" in mt:
         record_verdict(mt, lm.mission)
     mt.update(passed=False, failure=failure, seed=lm.mission.seed, mission=lm.mission.name)
-    write_run(res, lm, Path(args.out), figures=False)
+    try:
+        write_run(res, lm, Path(args.out), figures=False)
+    except OutputError:
+        if code != EXIT_OUTPUT:  # else the line above already named the first file
+            raise
     print(f"stopped at t = {mt['sim_seconds']:.1f} s; what was collected is in {args.out} "
           "(faults.json: what happened)")
     return code
@@ -430,7 +435,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except Exception as e:
         from medusa_onboard.common.config import ConfigError  # pydantic: not at start-up
+        from sitl.results.outputs import EXIT_OUTPUT, OutputError
 
+        if isinstance(e, OutputError):
+            print(e, file=sys.stderr)
+            return EXIT_OUTPUT
         if not isinstance(e, ConfigError):
             raise
         print(f"medusa-sitl: configuration error: {e}", file=sys.stderr)

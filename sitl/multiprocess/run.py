@@ -49,7 +49,14 @@ from sitl.mission import LoadedMission, daemon_link_timeout
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
 from sitl.multiprocess.tables import read_modes, read_table
 from sitl.physics.channel import OutlierLeg
-from sitl.results.outputs import MODES_FILE, write_mission, write_modes
+from sitl.results.outputs import (
+    EXIT_OUTPUT,
+    MODES_FILE,
+    OutputError,
+    write_mission,
+    write_modes,
+    write_text,
+)
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
@@ -142,10 +149,13 @@ class RunReport:
     @property
     def exit_code(self) -> int | None:
         """None when the mission ran to its end (the criteria decide), else
-        :data:`EXIT_PROCESS` or 128 + the signal."""
+        :data:`EXIT_PROCESS`, :data:`~sitl.results.outputs.EXIT_OUTPUT` (a process could
+        not write its files) or 128 + the signal."""
         if self.outcome.signal is not None:
             return 128 + self.outcome.signal
-        return None if self.outcome.failure is None else EXIT_PROCESS
+        if self.outcome.failure is None:
+            return None
+        return EXIT_OUTPUT if self.outcome.disk else EXIT_PROCESS
 
 
 def _world_info(out: Path) -> dict:
@@ -168,10 +178,15 @@ def merged_modes(logs: Path) -> list[tuple[float, int, str, str]]:
 def write_merged_modes(out: Path) -> None:
     """``OUT/modes.csv`` from the daemons' ``NAME.modes.csv`` so far, replaced in one
     rename (a reader never sees half a file): the orchestrator calls it every second of
-    the run, so the folder of a killed orchestrator still has it, at most 1 s behind."""
+    the run, so the folder of a killed orchestrator still has it, at most 1 s behind. A
+    write that fails (disk full) is skipped: the run goes on, and the write at its end
+    names the file."""
     tmp = out / f".{MODES_FILE}.tmp"
-    write_modes(tmp, merged_modes(out / "logs"))
-    os.replace(tmp, out / MODES_FILE)
+    try:
+        write_modes(tmp, merged_modes(out / "logs"))
+        os.replace(tmp, out / MODES_FILE)
+    except (OutputError, OSError):
+        tmp.unlink(missing_ok=True)
 
 
 def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
@@ -231,13 +246,16 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     """
     mission = write_mission(lm, out)  # what every process runs: the folder keeps it
     logs = out / "logs"
-    if logs.exists():  # the daemons append to their logs: start this run's from empty
-        shutil.rmtree(logs)
-    logs.mkdir()
-    for stale in ("truth.csv", "world.json", FAULTS_FILE, MODES_FILE, "metrics.json"):
-        (out / stale).unlink(missing_ok=True)
+    try:
+        if logs.exists():  # the daemons append to their logs: start this run's from empty
+            shutil.rmtree(logs)
+        logs.mkdir()
+        for stale in ("truth.csv", "world.json", FAULTS_FILE, MODES_FILE, "metrics.json"):
+            (out / stale).unlink(missing_ok=True)
+        keys = write_run_keys(out / KEYS_DIR)
+    except OSError as e:
+        raise OutputError(e.filename or out, e.strerror or str(e)) from None
     link_timeout = daemon_link_timeout(lm.mission.sitl)
-    keys = write_run_keys(out / KEYS_DIR)
     specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
                                                      link_timeout, keys),
                         logs / f"{cfg.stem}.stderr.log")
@@ -248,5 +266,10 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
                          progress, tick=lambda: write_merged_modes(out)).run()
     res = collect(lm, out, time.perf_counter() - wall0)
-    (out / FAULTS_FILE).write_text(json.dumps(outcome.as_dict(), indent=2, default=str) + "\n")
+    try:
+        write_text(out / FAULTS_FILE, json.dumps(outcome.as_dict(), indent=2, default=str)
+                   + "\n")
+    except OutputError:
+        if not outcome.disk:  # else the failure already names the first file not written
+            raise
     return RunReport(res, outcome)

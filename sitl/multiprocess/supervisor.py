@@ -40,9 +40,11 @@ from sitl.mission import SitlSection
 from sitl.multiprocess import protocol
 from sitl.multiprocess.children import Child, describe_exit, stop_all
 from sitl.multiprocess.protocol import Line
+from sitl.results.outputs import EXIT_OUTPUT
 
 MAX_RESTARTS = 5  # restart_on_death: per vehicle, then a death ends the run
 POLL = 0.1  # [s, wall] the longest the orchestrator sleeps between checks
+WORLD_ERROR = "error "  # the world's line before it exits 5: what it could not write
 TICK = 1.0  # [s, wall] between two calls of the run's tick (modes.csv merged so far)
 WORLD_EXIT_WAIT = 3.0  # [s, wall] for the world to exit by itself once it said why
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -70,12 +72,22 @@ class Outcome:
     exit_codes: dict[str, int] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     stop_wall: float = math.nan  # [s, wall] from the decision to stop to every child gone
+    disk: bool = False  # the failure: a process could not write its files (exit 5)
 
     def as_dict(self) -> dict[str, Any]:
         return {"failure": self.failure,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name,
                 "t": self.t, "stop_seconds": self.stop_wall, "exit_codes": self.exit_codes,
                 "events": self.events}
+
+
+def last_line(log: Path) -> str:
+    """The last line of a child's log (its one-line reason), or the log's name."""
+    try:
+        lines = log.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        lines = []
+    return lines[-1] if lines else f"see {log}"
 
 
 def _reader(stream: IO[bytes], into: queue.Queue) -> None:
@@ -105,6 +117,7 @@ class Supervisor:
         self._timers: list[tuple[float, Child]] = []  # (wall deadline, child to SIGCONT)
         self._signal: int | None = None
         self._said_why = False  # the world named the culprit and is exiting by itself
+        self._world_error = ""  # what the world could not write (its ``error`` line)
         self._wall0 = time.monotonic()
 
     # ------------------------------------------------------------------ the run
@@ -183,6 +196,8 @@ class Supervisor:
             if line is None:
                 self._world_ended()
                 return
+            if line.startswith(WORLD_ERROR):  # the world's last word before its exit 5
+                self._world_error = line[len(WORLD_ERROR):].strip()
             if line:
                 last = now
                 msg = protocol.parse(line)
@@ -284,7 +299,11 @@ class Supervisor:
         assert self.world is not None
         code = self.world.proc.wait()
         self.out.exit_codes["world"] = code
-        if self.out.failure is None and code != 0:
+        if self.out.failure is None and code == EXIT_OUTPUT:
+            self.out.disk = True
+            why = self._world_error or last_line(self.world_log)
+            self._fail(f"world: {why} (at t = {self.out.t:.1f} s)", process="world")
+        elif self.out.failure is None and code != 0:
             self._fail(f"world exited with code {describe_exit(code)} at t = {self.out.t:.1f} s "
                        f"(see {self.world_log})", process="world")
 

@@ -58,8 +58,11 @@ class CsvAppender:
         data = "".join(self._pending).encode("ascii")
         self._pending = []
         view = memoryview(data)
-        while view:
-            view = view[os.write(self._fd, view):]
+        try:
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as e:  # name the file: os.write's error does not
+            raise OSError(e.errno, e.strerror, str(self.path)) from None
 
     def close(self) -> None:
         if self._fd is not None:

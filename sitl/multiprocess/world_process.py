@@ -41,13 +41,15 @@ least twice a second: a reader accepts the file of a killed world); ``world.json
 the channel's record of multipath outliers for scoring, the faults applied with their
 simulated and wall times, the exit status) when the world stops, also on SIGTERM.
 ``[sitl]`` of the mission gives the answer and startup timeouts (the flags override it).
-Exit codes: 0 finished, 2 bad config, 4 a vehicle stopped answering or did not start again
+Exit codes: 0 finished, 2 bad config, 5 a file of the run folder could not be written
+(disk full: the one line names it), 4 a vehicle stopped answering or did not start again
 (named on stdout: ``stalled`` / ``nostart``), 130 SIGINT, 143 SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import math
@@ -74,6 +76,7 @@ from sitl.multiprocess.hil_world import ActuatorAnswer, HilWorldLink
 from sitl.multiprocess.orchestrator_link import OrchestratorLink
 from sitl.multiprocess.protocol import ALIVE_PERIOD
 from sitl.multiprocess.tables import CsvAppender
+from sitl.results.outputs import EXIT_OUTPUT
 from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World, start_poses
 
 EXIT_OK, EXIT_CONFIG, EXIT_VEHICLE = 0, 2, 4
@@ -419,6 +422,13 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:  # the orchestrator is gone: nobody reads us any more
         return 1
+    except OSError as e:  # a full disk, a read-only folder: one line naming the file,
+        why = f"cannot write {e.filename or args.out}: {e.strerror or e}"
+        for say in (lambda: print(f"error {why}", flush=True),  # to the orchestrator's pipe
+                    lambda: print(f"world: {why}", file=sys.stderr)):  # world.log: may fail
+            with contextlib.suppress(OSError):
+                say()
+        return EXIT_OUTPUT
 
 
 if __name__ == "__main__":

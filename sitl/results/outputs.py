@@ -23,6 +23,9 @@ from sitl.mission import LoadedMission
 if TYPE_CHECKING:
     from sitl.results.scoring import RunResult
 
+EXIT_OUTPUT = 5
+"""Exit code of ``medusa-sitl`` when a file of the run folder could not be written (disk
+full, read-only): the one line on stderr names the process and the file."""
 MISSION_FILE = "mission.toml"
 MODES_FILE = "modes.csv"
 MODE_COLUMNS = ("t", "sysid", "mode", "reason")
@@ -31,13 +34,31 @@ the new mode (``medusa_onboard.roles.modes.Mode`` value) and why; the first row 
 vehicle is its initial mode."""
 
 
+class OutputError(Exception):
+    """A file of the run folder that could not be written: ``who`` (the process), the
+    ``path`` and the reason (``No space left on device``)."""
+
+    def __init__(self, path: Path | str, reason: str, who: str = "medusa-sitl") -> None:
+        self.path, self.reason, self.who = Path(path), reason, who
+        super().__init__(f"{who}: cannot write {path}: {reason}")
+
+
+def write_text(path: Path, text: str, encoding: str = "utf-8") -> None:
+    """``path.write_text(text)``; an OSError (also one raised by the final write of a
+    full disk, which names no file) becomes :class:`OutputError` naming ``path``."""
+    try:
+        path.write_text(text, encoding=encoding)
+    except OSError as e:
+        raise OutputError(path, e.strerror or str(e)) from None
+
+
 def write_csv(path: Path, table: np.ndarray) -> None:
     """A structured array as CSV: header of field names, ``%.9g`` values (what
     ``np.savetxt(..., fmt="%.9g")`` writes, byte for byte, formatted in one pass)."""
     names = table.dtype.names
     row = ",".join(["%.9g"] * len(names)) + "\n"
-    path.write_text(",".join(names) + "\n" + "".join(row % r for r in table.tolist()),
-                    encoding="ascii")
+    write_text(path, ",".join(names) + "\n" + "".join(row % r for r in table.tolist()),
+               encoding="ascii")
 
 
 def write_modes(path: Path, rows: Sequence[tuple[float, int, str, str]]) -> None:
@@ -47,14 +68,17 @@ def write_modes(path: Path, rows: Sequence[tuple[float, int, str, str]]) -> None
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(MODE_COLUMNS)
     w.writerows((f"{t:.9g}", sysid, mode, reason) for t, sysid, mode, reason in rows)
-    path.write_text(buf.getvalue(), encoding="utf-8")
+    write_text(path, buf.getvalue())
 
 
 def write_mission(lm: LoadedMission, out: Path) -> Path:
     """Write the resolved mission into ``out`` (created if needed); return its path."""
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(out, e.strerror or str(e)) from None
     path = out / MISSION_FILE
-    path.write_text(lm.resolved_toml(), encoding="utf-8")
+    write_text(path, lm.resolved_toml())
     return path
 
 
@@ -62,7 +86,7 @@ def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True
     """Write every output of a run into ``out`` (created if needed)."""
     write_mission(lm, out)
     m = lm.mission
-    (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2, sort_keys=True) + "\n")
+    write_text(out / "metrics.json", json.dumps(res.metrics, indent=2, sort_keys=True) + "\n")
     write_csv(out / "truth.csv", res.truth)
     write_csv(out / "estimates.csv", res.estimates)
     write_csv(out / "ranges.csv", res.ranges)
@@ -70,4 +94,7 @@ def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True
     if figures:
         from sitl.results.figures import write_figures  # matplotlib only where figures are drawn
 
-        write_figures(res, m.formation.d, m.settle_time, out, m.name)
+        try:
+            write_figures(res, m.formation.d, m.settle_time, out, m.name)
+        except OSError as e:
+            raise OutputError(e.filename or out, e.strerror or str(e)) from None
