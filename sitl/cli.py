@@ -194,6 +194,7 @@ def _run(args: argparse.Namespace) -> int:
         check_ports_free,
         run_mission,
         vehicle_configs,
+        write_run_keys,
     )
 
     try:
@@ -217,12 +218,13 @@ def _run(args: argparse.Namespace) -> int:
     lm = _load(args)
     speed = 1.0 if args.realtime else (args.speed or 0.0)
     m = lm.mission
+    keys = write_run_keys(Path(args.out) / "keys") if args.monitor else None  # for both
     monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
     try:
         with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
                       not (args.quiet or monitor)) as bar:
             report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
-                                 args.gcs_port, progress=bar)
+                                 args.gcs_port, progress=bar, keys=keys)
             if report.exit_code is None:
                 bar.finish(report.result.metrics["sim_seconds"])
     except BaseException:

@@ -14,7 +14,11 @@ dashboard records every frame received to ``--tlog`` (default
 dashboard also take ``--screenshot FILE.svg --after S``: run headless (no terminal), save
 the view after S s and quit (the README's picture).
 
-Exit codes: 0 done, 1 a connection or file that cannot be opened or read, 2 a bad flag.
+Exit codes: 0 done, 1 a connection or file that cannot be opened or read, 2 a bad flag
+(checked before anything is opened, one line naming it): a connection string that is not
+``udpin:HOST:PORT`` / ``udpout:`` / ``udp:`` / ``tcp:`` / ``tcpin:`` with a port 1..65535
+or an existing serial device, ``--keys`` that is not an existing folder, ``--screenshot``
+in a folder that cannot be written.
 """
 
 from __future__ import annotations
@@ -40,6 +44,49 @@ def _positive(text: str) -> float:
     return x
 
 
+NET_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
+
+
+def _connection(text: str) -> str:
+    """A pymavlink connection string: ``SCHEME:HOST:PORT`` (a port 1..65535) or a serial
+    device that exists (``/dev/ttyUSB0`` or ``/dev/ttyUSB0,57600``)."""
+    scheme, _, rest = text.partition(":")
+    if scheme in NET_SCHEMES:
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise argparse.ArgumentTypeError(
+                f"must be {scheme}:HOST:PORT with a port 1..65535, got {text!r}")
+        return text
+    device, _, baud = text.partition(",")
+    if not Path(device).exists() or (baud and not baud.isdigit()):
+        raise argparse.ArgumentTypeError(
+            f"must be udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device "
+            f"that exists (DEVICE[,BAUD]), got {text!r}")
+    return text
+
+
+def _keys_dir(text: str) -> Path:
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{text}: no such folder (medusa-monitor keygen --out {text} writes one)")
+    return path
+
+
+def _screenshot(text: str) -> Path:
+    """An SVG file to write: its folder must exist and be writable (tried at once)."""
+    import tempfile
+
+    path = Path(text)
+    try:
+        with tempfile.TemporaryFile(dir=path.parent.resolve()):
+            pass
+    except OSError as e:
+        raise argparse.ArgumentTypeError(
+            f"{text}: cannot write in {path.parent} ({e.strerror})") from None
+    return path
+
+
 def _sysids(text: str) -> list[int]:
     try:
         ids = [int(s) for s in text.split(",") if s.strip()]
@@ -52,7 +99,7 @@ def _sysids(text: str) -> list[int]:
 
 
 def _screenshot_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--screenshot", type=Path, default=None, metavar="FILE.svg",
+    p.add_argument("--screenshot", type=_screenshot, default=None, metavar="FILE.svg",
                    help="save an SVG screenshot of the view after --after s, then quit")
     p.add_argument("--after", type=_positive, default=5.0, metavar="S",
                    help="seconds before the screenshot (default 5)")
@@ -62,9 +109,9 @@ def live_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="medusa-monitor", description="MEDUSA ground station: dashboard and commands "
         f"(subcommands: {', '.join(SUBCOMMANDS)}; medusa-monitor SUBCOMMAND --help)")
-    p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION,
+    p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION, type=_connection,
                    help=f"pymavlink connection string (default {DEFAULT_CONNECTION})")
-    p.add_argument("--keys", type=Path, default=None, metavar="DIR",
+    p.add_argument("--keys", type=_keys_dir, default=None, metavar="DIR",
                    help="folder of the vehicles' command keys (vehicle-N.key)")
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--tlog", type=Path, default=None, metavar="FILE",
@@ -119,6 +166,8 @@ def _run_app(app, screenshot: Path | None, after: float) -> None:
 
         app.call_later(lambda: app.set_timer(after, shoot))
         app.run(headless=True, size=SCREENSHOT_SIZE)
+        if not screenshot.is_file():
+            raise OSError(f"--screenshot {screenshot}: not written")
         return
     app.run()
 
@@ -129,20 +178,20 @@ def _live(args: argparse.Namespace) -> int:
     from medusa_onboard.monitor.fleet import FleetModel, Thresholds
     from medusa_onboard.monitor.sources import LiveSource
 
-    if args.keys is not None and args.keys.exists() and not args.keys.is_dir():
-        print(f"medusa-monitor: --keys {args.keys}: not a folder", file=sys.stderr)
-        return EXIT_FLAG  # a folder not made yet is fine: keys are read at the first command
     tlog = None if args.no_tlog else (
         args.tlog or Path(time.strftime("medusa-monitor-%Y%m%d-%H%M%S.tlog")))
     try:
         source = LiveSource(args.connection, tlog)
-    except OSError as e:
-        print(f"medusa-monitor: {e}", file=sys.stderr)
+    except (OSError, ValueError) as e:  # in use, refused, a device that will not open
+        print(f"medusa-monitor: {args.connection}: {e}", file=sys.stderr)
         return EXIT_IO
     model = FleetModel(Thresholds(stale_after=args.stale_after))
     app = MonitorApp(source, model, CommandSigner(args.keys), tlog)
     try:
         _run_app(app, args.screenshot, args.after)
+    except OSError as e:
+        print(f"medusa-monitor: {e}", file=sys.stderr)
+        return EXIT_IO
     finally:
         source.close()
     if tlog is not None:

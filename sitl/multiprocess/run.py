@@ -236,13 +236,16 @@ def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: P
 
 def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                 vehicles_dir: Path, gcs_port: int,
-                progress: Callable[[float], None] | None = None) -> RunReport:
+                progress: Callable[[float], None] | None = None,
+                keys: Path | None = None) -> RunReport:
     """Start the world and the daemons, watch them to the end, stop everything, collect
     and score what was written (also after a failure or a signal), write ``faults.json``.
 
     ``speed``: 0 = lockstep, else X times real time. ``gcs_port``: the daemons' GCS
     telemetry target on 127.0.0.1. ``progress`` is called with the simulated time [s] the
-    world reports (every 10 s and at the end).
+    world reports (every 10 s and at the end). ``keys``: the run's signing keys when the
+    caller wrote them already (:func:`write_run_keys`: ``medusa-sitl run --monitor`` gives
+    them to the monitor first), else fresh ones in ``OUT/keys``.
     """
     mission = write_mission(lm, out)  # what every process runs: the folder keeps it
     logs = out / "logs"
@@ -252,7 +255,7 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
         logs.mkdir()
         for stale in ("truth.csv", "world.json", FAULTS_FILE, MODES_FILE, "metrics.json"):
             (out / stale).unlink(missing_ok=True)
-        keys = write_run_keys(out / KEYS_DIR)
+        keys = keys or write_run_keys(out / KEYS_DIR)
     except OSError as e:
         raise OutputError(e.filename or out, e.strerror or str(e)) from None
     link_timeout = daemon_link_timeout(lm.mission.sitl)
