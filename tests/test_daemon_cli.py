@@ -74,6 +74,7 @@ def test_help_and_a_bad_flag_import_only_the_standard_library(
     assert not top_level(mods) & HEAVY, sorted(top_level(mods) & HEAVY)
     ours = {m for m in mods if m.startswith("medusa_onboard")}
     assert ours <= {"medusa_onboard", "medusa_onboard.daemon", "medusa_onboard.daemon.cli",
+                    "medusa_onboard.daemon.exit_codes",
                     "medusa_onboard.daemon.profiles"}, sorted(ours)
 
 

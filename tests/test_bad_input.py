@@ -1,0 +1,132 @@
+"""Bad input is refused before any work, in one line naming what is wrong: non-finite
+numbers in configs and flags, a UDP port already bound, the ground station's flags, the
+daemon started with no arguments. Real processes and real sockets on 127.0.0.1."""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import MISSIONS, VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv
+
+from medusa_onboard.common.config import ConfigError, Model, inf_fields, validate
+from medusa_onboard.roles.follower import FollowerConfig
+from sitl.mission import load_mission
+from sitl.multiprocess.run import run_ports
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def _run(argv: list[str], timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(argv, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+# ------------------------------------------------------------------ non-finite numbers
+@pytest.mark.parametrize(("text", "key"), [
+    ("duration = inf", "duration"),
+    ("[ranging]\nslot = inf", "ranging.slot"),
+    ("[follower.start]\nalong = nan", "follower.start.along"),
+    ("[current]\nnorth = -inf", "current.north"),
+])
+def test_a_non_finite_number_in_a_mission_names_file_and_key(tmp_path: Path, text: str,
+                                                              key: str) -> None:
+    f = tmp_path / "m.toml"
+    f.write_text(f'extends = "{MISSIONS / "paper_lawnmower.toml"}"\n{text}\n')
+    with pytest.raises(ConfigError) as e:
+        load_mission(f)
+    assert e.value.key == key and "finite" in e.value.reason
+    assert e.value.file == str(f)
+
+
+def test_medusa_sitl_refuses_duration_inf_before_any_work(tmp_path: Path) -> None:
+    f = tmp_path / "m.toml"
+    f.write_text(f'extends = "{MISSIONS / "paper_lawnmower.toml"}"\nduration = inf\n')
+    out = tmp_path / "out"
+    p = _run([*medusa_sitl_argv(), "simulate", str(f), "--out", str(out), "--quiet"])
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip().splitlines() == [
+        f"medusa-sitl: configuration error: {f}: duration: Input should be a finite number"]
+    assert not out.exists()
+
+
+def test_inf_stays_the_documented_never_where_the_default_is_inf() -> None:
+    """The fields that accept inf are exactly those whose default is inf, and each one's
+    description says what inf means; the paper variant keeps them at inf."""
+    fields = inf_fields(FollowerConfig)
+    assert fields == ["stale_after", "range_filter.rate_horizon",
+                      "heading_filter.rate_horizon", "modes.abort_after_lost"]
+    cfg = validate(FollowerConfig, {"stale_after": math.inf,
+                                    "modes": {"abort_after_lost": math.inf}}, "f.toml")
+    assert cfg.stale_after == math.inf
+    with pytest.raises(ConfigError, match="stale_after"):
+        validate(FollowerConfig, {"stale_after": math.nan}, "f.toml")
+    with pytest.raises(ConfigError, match="reacquire_after.*finite"):
+        validate(FollowerConfig, {"modes": {"reacquire_after": math.inf}}, "f.toml")
+    for name, f in FollowerConfig.model_fields.items():
+        if name in fields:
+            assert "inf =" in (f.description or ""), name
+    assert load_mission(MISSIONS / "paper_lawnmower.toml").follower.stale_after == math.inf
+
+
+def test_a_model_of_this_project_refuses_nan_in_an_unbounded_float() -> None:
+    class Plain(Model):
+        x: float = 0.0
+
+    with pytest.raises(ConfigError, match="x: Input should be a finite number"):
+        validate(Plain, {"x": math.nan}, "p.toml")
+
+
+def test_medusa_onboard_refuses_an_inf_link_timeout() -> None:
+    p = _run([str(BIN / "medusa-onboard"), "--config", str(VEHICLES / "follower.toml"),
+              "--link-timeout", "inf", "--log-dir", "/tmp"])
+    assert p.returncode == 2
+    assert "--link-timeout" in p.stderr.splitlines()[-1]
+
+
+# ------------------------------------------------------------------ a port in use
+def test_medusa_sitl_run_names_a_port_in_use_and_its_holder_before_any_child(
+        tmp_path: Path) -> None:
+    base = free_port_base()
+    port = sorted(run_ports(base))[3]
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", port))
+    out = tmp_path / "out"
+    try:
+        p = _run([*medusa_sitl_argv(), "run", str(MISSIONS / "paper_lawnmower.toml"), "--out",
+                  str(out), "--port-base", str(base), "--gcs-port", str(free_udp_port()),
+                  "--vehicles", str(VEHICLES), "--quiet"])
+    finally:
+        busy.close()
+    assert p.returncode == 2, p.stderr
+    line = p.stderr.strip()
+    assert f"UDP 127.0.0.1:{port} is in use by pid " in line and "\n" not in line
+    assert not (out / "logs").exists()  # nothing started
+
+
+# ------------------------------------------------------------------ medusa-monitor flags
+@pytest.mark.parametrize("argv", [
+    ["udpin:127.0.0.1:70000"],
+    ["udpin:nowhere"],
+    ["/dev/no-such-tty,57600"],
+    ["--keys", "/nonexistent"],
+    ["--screenshot", "/nonexistent/dir/shot.svg"],
+])
+def test_medusa_monitor_flag_errors_exit_2_without_a_traceback(argv: list[str]) -> None:
+    p = _run([str(BIN / "medusa-monitor"), *argv, "--no-tlog"], timeout=30)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith("medusa-monitor: error: argument")
+    assert "commands signed" not in p.stdout
+
+
+# ------------------------------------------------------------------ medusa-onboard alone
+def test_medusa_onboard_with_no_arguments_prints_its_usage_at_once() -> None:
+    p = _run([str(BIN / "medusa-onboard")], timeout=20)
+    assert p.returncode == 2
+    assert p.stderr.startswith("usage: medusa-onboard")
+    assert "give at least --config" in p.stderr

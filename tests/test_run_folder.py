@@ -1,0 +1,107 @@
+"""The run folder of ``medusa-sitl run`` survives what happens to the orchestrator: a
+SIGKILL leaves no world or daemon behind (within 5 s) and a ``modes.csv``; a full disk
+ends in one line naming the process and the file, exit 5. Real processes, real UDP on
+127.0.0.1, a real 64 KiB tmpfs (root only: skipped with the reason otherwise)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest import MISSIONS, VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv
+
+from sitl.multiprocess.tables import read_modes
+from sitl.results.outputs import EXIT_OUTPUT
+
+PAPER = MISSIONS / "paper_lawnmower.toml"
+
+
+def _argv(out: Path, *extra: str) -> list[str]:
+    return [*medusa_sitl_argv(), "run", str(PAPER), "--out", str(out), "--port-base",
+            str(free_port_base()), "--gcs-port", str(free_udp_port()), "--vehicles",
+            str(VEHICLES), "--no-figures", "--quiet", *extra]
+
+
+def _processes_of(out: Path) -> list[int]:
+    """Pids whose command line names the run folder (the world and the daemons)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        with contextlib.suppress(OSError):
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            if state != "Z" and any(str(out).encode() in c for c in cmd):
+                found.append(int(pid))
+    return found
+
+
+def test_a_sigkilled_orchestrator_leaves_no_process_and_a_modes_csv(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    p = subprocess.Popen(_argv(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not all(
+                read_modes(out / "logs" / f"{n}.modes.csv") for n in ("follower", "leader2",
+                                                                       "leader3")):
+            time.sleep(0.2)
+        time.sleep(2.5)  # the orchestrator merges modes.csv every second
+        children = [pid for pid in _processes_of(out) if pid != p.pid]
+        assert len(children) == 4, children
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+        t_kill = time.monotonic()
+        while _processes_of(out) and time.monotonic() - t_kill < 5.0:
+            time.sleep(0.1)
+        assert _processes_of(out) == [], "a world or daemon outlived the orchestrator by 5 s"
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    rows = read_modes(out / "modes.csv")
+    assert {r[1] for r in rows} == {1, 2, 3}  # every vehicle's initial mode at least
+    assert [r[0] for r in rows] == sorted(r[0] for r in rows)
+    for name in ("follower", "leader2", "leader3"):  # each daemon stopped by SIGTERM: exit 0
+        assert "stop: exit 0" in (out / "logs" / f"{name}.stderr.log").read_text()
+
+
+@pytest.fixture
+def tiny_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 64 KiB tmpfs mounted on a fresh folder (unmounted after)."""
+    where = tmp_path / "tiny"
+    where.mkdir()
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(where)],
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here (needs root): {p.stderr.strip()}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def test_a_full_disk_is_one_line_naming_process_and_file_and_exit_5(tiny_disk: Path) -> None:
+    out = tiny_disk / "run"
+    p = subprocess.run(_argv(out), capture_output=True, text=True, timeout=120)
+    assert p.returncode == EXIT_OUTPUT, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith(("medusa-sitl: world: cannot write ", "medusa-sitl: cannot write "))
+    assert str(out) in lines[0] and "No space left on device" in lines[0]
+    assert "Traceback" not in p.stderr
+
+
+def test_simulate_on_a_full_disk_names_the_file(tiny_disk: Path) -> None:
+    big = tiny_disk / "fill"
+    with contextlib.suppress(OSError), big.open("wb") as f:
+        f.write(b"\0" * 128 * 1024)
+    out = tiny_disk / "sim"
+    p = subprocess.run([*medusa_sitl_argv(), "simulate", str(PAPER), "--out", str(out),
+                        "--quiet", "--no-figures"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == EXIT_OUTPUT, p.stderr
+    assert p.stderr.strip().splitlines() == [
+        f"medusa-sitl: cannot write {out / 'mission.toml'}: No space left on device"]
