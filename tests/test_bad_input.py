@@ -4,10 +4,14 @@ daemon started with no arguments. Real processes and real sockets on 127.0.0.1."
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -130,3 +134,34 @@ def test_medusa_onboard_with_no_arguments_prints_its_usage_at_once() -> None:
     assert p.returncode == 2
     assert p.stderr.startswith("usage: medusa-onboard")
     assert "give at least --config" in p.stderr
+
+
+# ------------------------------------------------------------------ --parent-pid
+def test_a_daemon_whose_parent_pid_is_gone_stops_by_itself(tmp_path: Path) -> None:
+    """The fallback of PR_SET_PDEATHSIG: a shell starts the daemon with ``--parent-pid $$``
+    and is SIGKILLed (no death signal is set up): the daemon stops, exit 0, within 5 s."""
+    logs = tmp_path / "logs"
+    daemon = (f"{BIN / 'medusa-onboard'} --config {VEHICLES / 'follower.toml'} --port-base "
+              f"{free_port_base()} --gcs-port {free_udp_port()} --log-dir {logs} "
+              "--parent-pid $$")
+    sh = subprocess.Popen(["sh", "-c", f"{daemon} & echo $!; wait"], stdout=subprocess.PIPE,
+                          stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+    assert sh.stdout is not None
+    pid = int(sh.stdout.readline())
+    log = logs / "follower.log"
+    deadline = time.monotonic() + 30
+    while not (log.exists() and '"event": "start"' in log.read_text()):
+        assert time.monotonic() < deadline, "the daemon did not start"
+        time.sleep(0.1)
+    sh.kill()
+    sh.wait()
+    t0 = time.monotonic()
+    while Path(f"/proc/{pid}").exists() and time.monotonic() - t0 < 5.0:
+        time.sleep(0.1)
+    alive = Path(f"/proc/{pid}").exists()
+    if alive:
+        os.kill(pid, signal.SIGKILL)
+    assert not alive, "the daemon outlived its parent by 5 s"
+    stop = json.loads(log.read_text().splitlines()[-1])
+    assert stop["event"] == "stop" and stop["exit_code"] == 0
+    assert "--parent-pid" in stop["reason"]

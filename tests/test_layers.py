@@ -32,3 +32,16 @@ def test_an_import_that_runs_back_up_is_named(tmp_path):
     p = _lint(tmp_path)
     assert p.returncode != 0
     assert "medusa_onboard.estimation.outlier -> medusa_onboard.daemon.app" in p.stdout, p.stdout
+
+
+def test_the_daemons_import_circle_stays_gone(tmp_path):
+    """The control loop importing the command line (for its exit codes, as it once did)
+    breaks the daemon's floors contract, naming both modules."""
+    for pkg in ("medusa_onboard", "sitl"):
+        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    bad = tmp_path / "medusa_onboard" / "daemon" / "loop.py"
+    bad.write_text(bad.read_text() + "\nfrom medusa_onboard.daemon.cli import EXIT_OK  # noqa\n")
+    p = _lint(tmp_path)
+    assert p.returncode != 0
+    assert "medusa_onboard.daemon.loop -> medusa_onboard.daemon.cli" in p.stdout, p.stdout
