@@ -58,6 +58,19 @@ def test_medusa_sitl_refuses_duration_inf_before_any_work(tmp_path: Path) -> Non
     assert not out.exists()
 
 
+def test_a_sweep_set_of_inf_is_refused_by_key_before_any_run_starts(tmp_path: Path) -> None:
+    """A campaign records a bad combination as "could not run" (the others go on, the
+    campaign's rule), found while planning, before any run starts."""
+    out = tmp_path / "camp"
+    p = _run([*medusa_sitl_argv(), "sweep", str(MISSIONS / "paper_lawnmower.toml"),
+              "--seeds", "1", "--set", "formation.d=inf", "--out", str(out), "--workers", "1",
+              "--quiet"])
+    assert p.returncode == 1, p.stdout + p.stderr
+    assert "0 run on this process" in p.stdout and "1 could not run" in p.stdout
+    assert "formation.d: Input should be a finite number" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
 def test_inf_stays_the_documented_never_where_the_default_is_inf() -> None:
     """The fields that accept inf are exactly those whose default is inf, and each one's
     description says what inf means; the paper variant keeps them at inf."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import time
@@ -90,8 +91,8 @@ def test_a_full_disk_is_one_line_naming_process_and_file_and_exit_5(tiny_disk: P
     assert p.returncode == EXIT_OUTPUT, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1, p.stderr
-    assert lines[0].startswith(("medusa-sitl: world: cannot write ", "medusa-sitl: cannot write "))
-    assert str(out) in lines[0] and "No space left on device" in lines[0]
+    assert re.match(rf"medusa-sitl: (world: )?cannot write {re.escape(str(out))}/\S+: No space "
+                    "left on device", lines[0]), lines[0]  # the process, then the file
     assert "Traceback" not in p.stderr
 
 

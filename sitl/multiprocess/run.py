@@ -53,6 +53,7 @@ from sitl.results.outputs import (
     EXIT_OUTPUT,
     MODES_FILE,
     OutputError,
+    time_order,
     write_mission,
     write_modes,
     write_text,
@@ -172,7 +173,7 @@ def merged_modes(logs: Path) -> list[tuple[float, int, str, str]]:
     rows = []
     for cfg in VEHICLE_CONFIGS:
         rows += read_modes(logs / f"{Path(cfg).stem}.modes.csv")
-    return sorted(rows, key=lambda r: (r[0], r[1]))
+    return time_order(rows)
 
 
 def write_merged_modes(out: Path) -> None:

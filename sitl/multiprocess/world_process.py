@@ -76,7 +76,7 @@ from sitl.multiprocess.hil_world import ActuatorAnswer, HilWorldLink
 from sitl.multiprocess.orchestrator_link import OrchestratorLink
 from sitl.multiprocess.protocol import ALIVE_PERIOD
 from sitl.multiprocess.tables import CsvAppender
-from sitl.results.outputs import EXIT_OUTPUT
+from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_text
 from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World, start_poses
 
 EXIT_OK, EXIT_CONFIG, EXIT_VEHICLE = 0, 2, 4
@@ -369,7 +369,7 @@ class WorldRun:
             "status": self.status,
             "stopped": self.stopped,
         }
-        (self.out / "world.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+        write_text(self.out / "world.json", json.dumps(info, indent=2, default=str) + "\n")
         for link in self.hil.values():
             link.close()
         self.acoustic.close()
@@ -422,13 +422,26 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:  # the orchestrator is gone: nobody reads us any more
         return 1
-    except OSError as e:  # a full disk, a read-only folder: one line naming the file,
-        why = f"cannot write {e.filename or args.out}: {e.strerror or e}"
-        for say in (lambda: print(f"error {why}", flush=True),  # to the orchestrator's pipe
-                    lambda: print(f"world: {why}", file=sys.stderr)):  # world.log: may fail
-            with contextlib.suppress(OSError):
-                say()
-        return EXIT_OUTPUT
+    except (OutputError, OSError) as e:  # a full disk, a read-only folder
+        return _cannot_write(e, args.out)
+
+
+def _cannot_write(e: OutputError | OSError, out: str) -> int:
+    """Say which file could not be written first (``e`` may have replaced the first error
+    while world.json was written on the way out: its ``__context__``), on the
+    orchestrator's pipe (``error ...``) and in world.log (which may be unwritable too);
+    the exit code for it."""
+    while isinstance(e.__context__, OutputError | OSError) and not e.__suppress_context__:
+        e = e.__context__
+    if isinstance(e, OutputError):
+        why = f"cannot write {e.path}: {e.reason}"
+    else:
+        why = f"cannot write {e.filename or out}: {e.strerror or e}"
+    for say in (lambda: print(f"error {why}", flush=True),
+                lambda: print(f"world: {why}", file=sys.stderr)):
+        with contextlib.suppress(OSError):
+            say()
+    return EXIT_OUTPUT
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -61,13 +61,22 @@ def write_csv(path: Path, table: np.ndarray) -> None:
                encoding="ascii")
 
 
-def write_modes(path: Path, rows: Sequence[tuple[float, int, str, str]]) -> None:
-    """Mode transitions as CSV (:data:`MODE_COLUMNS`), the time as ``%.9g``; a reason
-    holding a comma is quoted."""
+ModeRow = tuple[float, int, str, str]
+
+
+def time_order(rows: Iterable[ModeRow]) -> list[ModeRow]:
+    """Mode transitions in time order; at the same time by system id, then as given (the
+    order of one vehicle's transitions within a tick is kept)."""
+    return sorted(rows, key=lambda r: (r[0], r[1]))
+
+
+def write_modes(path: Path, rows: Sequence[ModeRow]) -> None:
+    """Mode transitions as CSV (:data:`MODE_COLUMNS`) in time order (:func:`time_order`),
+    the time as ``%.9g``; a reason holding a comma is quoted."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(MODE_COLUMNS)
-    w.writerows((f"{t:.9g}", sysid, mode, reason) for t, sysid, mode, reason in rows)
+    w.writerows((f"{t:.9g}", sysid, mode, reason) for t, sysid, mode, reason in time_order(rows))
     write_text(path, buf.getvalue())
 
 
