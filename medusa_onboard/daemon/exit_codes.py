@@ -18,4 +18,5 @@ EXIT_LINK_LOST = 4
 """Link lost: in SITL no sensor frame from the world for ``link_timeout`` s of wall time."""
 EXIT_DISK = 5
 """A log file could not be created or written at start (disk full, read-only folder): the
-message names the file."""
+message names the file. The same number as ``medusa-sitl``'s code for a file it cannot
+write (``sitl.results.outputs.EXIT_OUTPUT``): the SITL orchestrator reads a daemon's 5 so."""

@@ -40,7 +40,7 @@ from sitl.mission import SitlSection
 from sitl.multiprocess import protocol
 from sitl.multiprocess.children import Child, describe_exit, stop_all
 from sitl.multiprocess.protocol import Line
-from sitl.results.outputs import EXIT_OUTPUT
+from sitl.results.outputs import EXIT_OUTPUT  # also medusa-onboard's code for its logs
 
 MAX_RESTARTS = 5  # restart_on_death: per vehicle, then a death ends the run
 POLL = 0.1  # [s, wall] the longest the orchestrator sleeps between checks
@@ -291,6 +291,11 @@ class Supervisor:
                 child.close()
                 self._tell_world(protocol.died(i, code))
                 continue
+            if code == EXIT_OUTPUT:  # the daemon's own code for a log it cannot write
+                self.out.disk = True
+                self._fail(f"{child.label}: {last_line(child.log_path)} (at t = "
+                           f"{self.out.t:.1f} s)", process=child.label)
+                return
             self._fail(f"{child.label} died: exit code {describe_exit(code)} at t = "
                        f"{self.out.t:.1f} s (see {child.log_path})", process=child.label)
             return
