@@ -98,6 +98,22 @@ def test_a_model_of_this_project_refuses_nan_in_an_unbounded_float() -> None:
         validate(Plain, {"x": math.nan}, "p.toml")
 
 
+def test_medusa_onboard_refuses_inf_in_a_vehicle_config_naming_file_and_key(
+        tmp_path: Path) -> None:
+    cfg = tmp_path / "follower.toml"
+    text = (VEHICLES / "follower.toml").read_text().replace("link_timeout = 5.0",
+                                                            "link_timeout = inf")
+    assert "link_timeout = inf" in text
+    mission = (VEHICLES / "follower.toml").parent.parent / "missions" / "paper_lawnmower.toml"
+    cfg.write_text(text)
+    p = _run([str(BIN / "medusa-onboard"), "--config", str(cfg), "--mission", str(mission),
+              "--log-dir", str(tmp_path / "logs")])
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip() == (f"medusa-onboard: configuration error: {cfg}: link_timeout: "
+                                "Input should be a finite number")
+    assert not (tmp_path / "logs").exists()  # before any log is opened
+
+
 def test_medusa_onboard_refuses_an_inf_link_timeout() -> None:
     p = _run([str(BIN / "medusa-onboard"), "--config", str(VEHICLES / "follower.toml"),
               "--link-timeout", "inf", "--log-dir", "/tmp"])
@@ -123,6 +139,21 @@ def test_medusa_sitl_run_names_a_port_in_use_and_its_holder_before_any_child(
     line = p.stderr.strip()
     assert f"UDP 127.0.0.1:{port} is in use by pid " in line and "\n" not in line
     assert not (out / "logs").exists()  # nothing started
+
+
+def test_the_daemon_names_a_port_in_use_and_its_holder(tmp_path: Path) -> None:
+    base = free_port_base()
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", base + 11))  # the follower's HIL port (B + 10 sysid + 1)
+    try:
+        p = _run([str(BIN / "medusa-onboard"), "--config", str(VEHICLES / "follower.toml"),
+                  "--port-base", str(base), "--gcs-port", str(free_udp_port()), "--log-dir",
+                  str(tmp_path)])
+    finally:
+        busy.close()
+    assert p.returncode == 3, p.stderr
+    assert (f"cannot bind 127.0.0.1:{base + 11}: [Errno 98] Address already in use (held by "
+            f"pid {os.getpid()} (") in p.stderr
 
 
 # ------------------------------------------------------------------ medusa-monitor flags
