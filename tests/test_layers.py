@@ -16,6 +16,16 @@ def _lint(cwd: Path) -> subprocess.CompletedProcess[str]:
                           timeout=120, env={"PYTHONPATH": str(cwd), "PATH": "/usr/bin:/bin"})
 
 
+def _lint_with(tmp_path: Path, module: str, line: str) -> subprocess.CompletedProcess[str]:
+    """lint-imports on a copy of the repository with ``line`` added to ``module``."""
+    for pkg in ("medusa_onboard", "sitl"):
+        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    bad = tmp_path / module
+    bad.write_text(bad.read_text() + f"\n{line}\n")
+    return _lint(tmp_path)
+
+
 def test_the_repository_keeps_its_layers():
     p = _lint(ROOT)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -24,12 +34,8 @@ def test_the_repository_keeps_its_layers():
 
 def test_an_import_that_runs_back_up_is_named(tmp_path):
     """A pure estimator importing the daemon breaks the contract; both modules are named."""
-    for pkg in ("medusa_onboard", "sitl"):
-        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
-    bad = tmp_path / "medusa_onboard" / "estimation" / "outlier.py"
-    bad.write_text(bad.read_text() + "\nfrom medusa_onboard.daemon import app  # noqa\n")
-    p = _lint(tmp_path)
+    p = _lint_with(tmp_path, "medusa_onboard/estimation/outlier.py",
+                   "from medusa_onboard.daemon import app  # noqa")
     assert p.returncode != 0
     assert "medusa_onboard.estimation.outlier -> medusa_onboard.daemon.app" in p.stdout, p.stdout
 
@@ -37,11 +43,7 @@ def test_an_import_that_runs_back_up_is_named(tmp_path):
 def test_the_daemons_import_circle_stays_gone(tmp_path):
     """The control loop importing the command line (for its exit codes, as it once did)
     breaks the daemon's floors contract, naming both modules."""
-    for pkg in ("medusa_onboard", "sitl"):
-        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
-    bad = tmp_path / "medusa_onboard" / "daemon" / "loop.py"
-    bad.write_text(bad.read_text() + "\nfrom medusa_onboard.daemon.cli import EXIT_OK  # noqa\n")
-    p = _lint(tmp_path)
+    p = _lint_with(tmp_path, "medusa_onboard/daemon/loop.py",
+                   "from medusa_onboard.daemon.cli import EXIT_OK  # noqa")
     assert p.returncode != 0
     assert "medusa_onboard.daemon.loop -> medusa_onboard.daemon.cli" in p.stdout, p.stdout
