@@ -168,7 +168,8 @@ def test_medusa_monitor_flag_errors_exit_2_without_a_traceback(argv: list[str]) 
     p = _run([str(BIN / "medusa-monitor"), *argv, "--no-tlog"], timeout=30)
     assert p.returncode == 2, p.stdout + p.stderr
     assert "Traceback" not in p.stderr
-    assert p.stderr.strip().splitlines()[-1].startswith("medusa-monitor: error: argument")
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("medusa-monitor: error: argument"), lines
     assert "commands signed" not in p.stdout
 
 

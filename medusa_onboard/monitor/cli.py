@@ -28,6 +28,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
 SUBCOMMANDS = ("replay", "plot", "install-dialect", "keygen")
@@ -42,6 +43,14 @@ def _positive(text: str) -> float:
     if not (math.isfinite(x) and x > 0):
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
     return x
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a bad flag as one line (``medusa-monitor: error: ...``, exit 2): no
+    usage block (``--help`` has it)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_FLAG, f"{self.prog}: error: {message} (--help: the usage)\n")
 
 
 NET_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
@@ -106,7 +115,7 @@ def _screenshot_flags(p: argparse.ArgumentParser) -> None:
 
 
 def live_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="medusa-monitor", description="MEDUSA ground station: dashboard and commands "
         f"(subcommands: {', '.join(SUBCOMMANDS)}; medusa-monitor SUBCOMMAND --help)")
     p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION, type=_connection,
@@ -125,7 +134,7 @@ def live_parser() -> argparse.ArgumentParser:
 
 
 def sub_parser(name: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=f"medusa-monitor {name}")
+    p = _Parser(prog=f"medusa-monitor {name}")
     if name == "replay":
         p.description = "play a recorded .tlog into the dashboard"
         p.add_argument("tlog", type=Path)
