@@ -11,7 +11,8 @@ Exit codes: 0 the mission's pass criteria hold (``sweep``: in every run), 1 they
 configuration or flags (checked before any work or run: the message names the flag or the
 file); ``run`` also: 4 a process of the run failed (stalled, froze, died, did not start;
 named on stderr, what was collected is written), 130 / 143 stopped by SIGINT / SIGTERM
-(every child stopped, what was collected written).
+(every child stopped, what was collected written); 5 a file of the output folder could not
+be written (disk full, read-only): one line naming the process and the file.
 
 Only the standard library is imported until the flags are checked, so ``--help`` and flag
 errors answer at once; the simulator (numpy, pydantic, the dialect, filterpy and scipy,
@@ -187,7 +188,14 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sitl.multiprocess.run import check_gcs_port, check_port_base, run_mission, vehicle_configs
+    from sitl.multiprocess.run import (
+        check_gcs_port,
+        check_port_base,
+        check_ports_free,
+        run_mission,
+        vehicle_configs,
+        write_run_keys,
+    )
 
     try:
         check_port_base(args.port_base)
@@ -197,6 +205,10 @@ def _run(args: argparse.Namespace) -> int:
         check_gcs_port(args.gcs_port, args.port_base)
     except ValueError as e:
         raise FlagError(f"--gcs-port {args.gcs_port}: {e}") from None
+    try:
+        check_ports_free(args.port_base)
+    except ValueError as e:
+        raise FlagError(f"--port-base {args.port_base}: {e}") from None
     beside = Path(args.mission).parent.parent / "vehicles"
     vehicles = Path(args.vehicles or (beside if beside.is_dir() else "configs/vehicles"))
     try:
@@ -206,12 +218,13 @@ def _run(args: argparse.Namespace) -> int:
     lm = _load(args)
     speed = 1.0 if args.realtime else (args.speed or 0.0)
     m = lm.mission
+    keys = write_run_keys(Path(args.out) / "keys") if args.monitor else None  # for both
     monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
     try:
         with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
                       not (args.quiet or monitor)) as bar:
             report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
-                                 args.gcs_port, progress=bar)
+                                 args.gcs_port, progress=bar, keys=keys)
             if report.exit_code is None:
                 bar.finish(report.result.metrics["sim_seconds"])
     except BaseException:
@@ -244,14 +257,18 @@ def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, fai
     """A run a process failure or a signal ended: name it, write what was collected (no
     figures), return ``code``."""
     from sitl.results.metrics import record_verdict
-    from sitl.results.outputs import write_run
+    from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_run
 
     print(f"medusa-sitl: {failure}", file=sys.stderr)
     mt = res.metrics
     if "eps_rms" in mt:
         record_verdict(mt, lm.mission)
     mt.update(passed=False, failure=failure, seed=lm.mission.seed, mission=lm.mission.name)
-    write_run(res, lm, Path(args.out), figures=False)
+    try:
+        write_run(res, lm, Path(args.out), figures=False)
+    except OutputError:
+        if code != EXIT_OUTPUT:  # else the line above already named the first file
+            raise
     print(f"stopped at t = {mt['sim_seconds']:.1f} s; what was collected is in {args.out} "
           "(faults.json: what happened)")
     return code
@@ -420,7 +437,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except Exception as e:
         from medusa_onboard.common.config import ConfigError  # pydantic: not at start-up
+        from sitl.results.outputs import EXIT_OUTPUT, OutputError
 
+        if isinstance(e, OutputError):
+            print(e, file=sys.stderr)
+            return EXIT_OUTPUT
         if not isinstance(e, ConfigError):
             raise
         print(f"medusa-sitl: configuration error: {e}", file=sys.stderr)

@@ -42,6 +42,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from medusa_onboard.common.udp_ports import in_use_message, port_in_use
 from medusa_onboard.links.run_token import RUN_TOKEN_ENV, TOKEN_LEN
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
@@ -50,7 +51,15 @@ from sitl.mission import LoadedMission, daemon_link_timeout
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
 from sitl.multiprocess.tables import read_modes, read_table
 from sitl.physics.channel import OutlierLeg
-from sitl.results.outputs import write_mission
+from sitl.results.outputs import (
+    EXIT_OUTPUT,
+    MODES_FILE,
+    OutputError,
+    time_order,
+    write_mission,
+    write_modes,
+    write_text,
+)
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
@@ -95,14 +104,30 @@ def check_port_base(port_base: int) -> None:
         sim_ports(port_base, i)
 
 
-def check_gcs_port(gcs_port: int, port_base: int) -> None:
-    """Raise ValueError if ``gcs_port`` is one of the ports the run with ``port_base`` binds
-    (the telemetry would land in a HIL or radio socket)."""
+def run_ports(port_base: int) -> set[int]:
+    """Every UDP port of the block of ``port_base`` the world and the daemons may bind."""
     bound: set[int] = set()
     for i in VEHICLES:
         p = sim_ports(port_base, i)
         bound |= {p.hil_world, p.hil_vehicle, p.acoustic_world, p.radio_relay, p.radio,
                   p.gcs_local}
+    return bound
+
+
+def check_ports_free(port_base: int) -> None:
+    """Raise ValueError naming the first port of the run (:func:`run_ports`) that is already
+    bound on 127.0.0.1, and the process holding it when /proc tells; before any child is
+    started (otherwise the world would name it in its log only, seconds later)."""
+    for port in sorted(run_ports(port_base)):
+        if port_in_use(port):
+            raise ValueError(f"{in_use_message(port)}; choose another --port-base "
+                             f"(the run uses {port_base}..{port_base + 39})")
+
+
+def check_gcs_port(gcs_port: int, port_base: int) -> None:
+    """Raise ValueError if ``gcs_port`` is one of the ports the run with ``port_base`` binds
+    (the telemetry would land in a HIL or radio socket)."""
+    bound = run_ports(port_base)
     if gcs_port in bound:
         raise ValueError(f"is one of the run's own ports ({min(bound)}..{max(bound)}, "
                          f"from --port-base {port_base})")
@@ -127,10 +152,13 @@ class RunReport:
     @property
     def exit_code(self) -> int | None:
         """None when the mission ran to its end (the criteria decide), else
-        :data:`EXIT_PROCESS` or 128 + the signal."""
+        :data:`EXIT_PROCESS`, :data:`~sitl.results.outputs.EXIT_OUTPUT` (a process could
+        not write its files) or 128 + the signal."""
         if self.outcome.signal is not None:
             return 128 + self.outcome.signal
-        return None if self.outcome.failure is None else EXIT_PROCESS
+        if self.outcome.failure is None:
+            return None
+        return EXIT_OUTPUT if self.outcome.disk else EXIT_PROCESS
 
 
 def _world_info(out: Path) -> dict:
@@ -147,7 +175,21 @@ def merged_modes(logs: Path) -> list[tuple[float, int, str, str]]:
     rows = []
     for cfg in VEHICLE_CONFIGS:
         rows += read_modes(logs / f"{Path(cfg).stem}.modes.csv")
-    return sorted(rows, key=lambda r: (r[0], r[1]))
+    return time_order(rows)
+
+
+def write_merged_modes(out: Path) -> None:
+    """``OUT/modes.csv`` from the daemons' ``NAME.modes.csv`` so far, replaced in one
+    rename (a reader never sees half a file): the orchestrator calls it every second of
+    the run, so the folder of a killed orchestrator still has it, at most 1 s behind. A
+    write that fails (disk full) is skipped: the run goes on, and the write at its end
+    names the file."""
+    tmp = out / f".{MODES_FILE}.tmp"
+    try:
+        write_modes(tmp, merged_modes(out / "logs"))
+        os.replace(tmp, out / MODES_FILE)
+    except (OutputError, OSError):
+        tmp.unlink(missing_ok=True)
 
 
 def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
@@ -191,30 +233,37 @@ def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: P
     argv = [sys.executable, "-m", "medusa_onboard.daemon", "--config", str(cfg),
             "--profile", "sim", "--mission", str(mission), "--port-base", str(port_base),
             "--gcs-port", str(gcs_port), "--log-dir", str(logs),
-            "--link-timeout", f"{link_timeout:g}"]
+            "--link-timeout", f"{link_timeout:g}", "--parent-pid", str(os.getpid())]
     return argv if keys is None else [*argv, "--keys", str(keys)]
 
 
 def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                 vehicles_dir: Path, gcs_port: int,
-                progress: Callable[[float], None] | None = None) -> RunReport:
+                progress: Callable[[float], None] | None = None,
+                keys: Path | None = None) -> RunReport:
     """Start the world and the daemons, watch them to the end, stop everything, collect
     and score what was written (also after a failure or a signal), write ``faults.json``.
 
     ``speed``: 0 = lockstep, else X times real time. ``gcs_port``: the daemons' GCS
     telemetry target on 127.0.0.1. ``progress`` is called with the simulated time [s] the
-    world reports (every 10 s and at the end).
+    world reports (every 10 s and at the end). ``keys``: the run's signing keys when the
+    caller wrote them already (:func:`write_run_keys`: ``medusa-sitl run --monitor`` gives
+    them to the monitor first), else fresh ones in ``OUT/keys``.
     """
     mission = write_mission(lm, out)  # what every process runs: the folder keeps it
     logs = out / "logs"
-    if logs.exists():  # the daemons append to their logs: start this run's from empty
-        shutil.rmtree(logs)
-    logs.mkdir()
-    for stale in ("truth.csv", "world.json", FAULTS_FILE):
-        (out / stale).unlink(missing_ok=True)
+    try:
+        if logs.exists():  # the daemons append to their logs: start this run's from empty
+            shutil.rmtree(logs)
+        logs.mkdir()
+        for stale in ("truth.csv", "world.json", FAULTS_FILE, MODES_FILE, "metrics.json"):
+            (out / stale).unlink(missing_ok=True)
+        keys = keys or write_run_keys(out / KEYS_DIR)
+    except OSError as e:
+        raise OutputError(e.filename or out, e.strerror or str(e)) from None
     link_timeout = daemon_link_timeout(lm.mission.sitl)
-    keys = write_run_keys(out / KEYS_DIR)
-    # the world and every daemon (restarts too) inherit it: the acoustic relay takes only them
+    # the world and every daemon (restarts too) inherit it: the acoustic relay and the HIL
+    # links take only them (medusa_onboard.links.run_token)
     os.environ[RUN_TOKEN_ENV] = secrets.token_hex(TOKEN_LEN)
     specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
                                                      link_timeout, keys),
@@ -224,7 +273,12 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                   "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
     wall0 = time.perf_counter()
     outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
-                         progress).run()
+                         progress, tick=lambda: write_merged_modes(out)).run()
     res = collect(lm, out, time.perf_counter() - wall0)
-    (out / FAULTS_FILE).write_text(json.dumps(outcome.as_dict(), indent=2, default=str) + "\n")
+    try:
+        write_text(out / FAULTS_FILE, json.dumps(outcome.as_dict(), indent=2, default=str)
+                   + "\n")
+    except OutputError:
+        if not outcome.disk:  # else the failure already names the first file not written
+            raise
     return RunReport(res, outcome)

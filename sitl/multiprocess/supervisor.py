@@ -12,7 +12,8 @@ logs appended), ``stall`` (SIGSTOP now, SIGCONT after the stall's wall seconds) 
   times per vehicle); otherwise the run ends, naming it and its exit code;
 - the watchdog: no line from the world for ``watchdog_timeout`` s of wall time (the world
   prints at least every 0.25 s, also while it waits): the run ends, naming the world;
-- SIGINT / SIGTERM to the orchestrator: the run ends.
+- SIGINT / SIGTERM to the orchestrator: the run ends;
+- every :data:`TICK` s, ``tick()`` (the run's ``modes.csv``, merged as it goes).
 
 However the run ends, the daemons are stopped first (SIGTERM, and SIGCONT to a stopped
 one, so that each zeroes its thrust and flushes its logs; SIGKILL after a grace of
@@ -39,9 +40,12 @@ from sitl.mission import SitlSection
 from sitl.multiprocess import protocol
 from sitl.multiprocess.children import Child, describe_exit, stop_all
 from sitl.multiprocess.protocol import Line
+from sitl.results.outputs import EXIT_OUTPUT  # also medusa-onboard's code for its logs
 
 MAX_RESTARTS = 5  # restart_on_death: per vehicle, then a death ends the run
 POLL = 0.1  # [s, wall] the longest the orchestrator sleeps between checks
+WORLD_ERROR = "error "  # the world's line before it exits 5: what it could not write
+TICK = 1.0  # [s, wall] between two calls of the run's tick (modes.csv merged so far)
 WORLD_EXIT_WAIT = 3.0  # [s, wall] for the world to exit by itself once it said why
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -68,12 +72,22 @@ class Outcome:
     exit_codes: dict[str, int] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     stop_wall: float = math.nan  # [s, wall] from the decision to stop to every child gone
+    disk: bool = False  # the failure: a process could not write its files (exit 5)
 
     def as_dict(self) -> dict[str, Any]:
         return {"failure": self.failure,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name,
                 "t": self.t, "stop_seconds": self.stop_wall, "exit_codes": self.exit_codes,
                 "events": self.events}
+
+
+def last_line(log: Path) -> str:
+    """The last line of a child's log (its one-line reason), or the log's name."""
+    try:
+        lines = log.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        lines = []
+    return lines[-1] if lines else f"see {log}"
 
 
 def _reader(stream: IO[bytes], into: queue.Queue) -> None:
@@ -86,12 +100,14 @@ class Supervisor:
     """One run's processes, watched (see the module docstring)."""
 
     def __init__(self, world_argv: list[str], world_log: Path, daemons: list[DaemonSpec],
-                 cfg: SitlSection, progress: Callable[[float], None] | None = None) -> None:
+                 cfg: SitlSection, progress: Callable[[float], None] | None = None,
+                 tick: Callable[[], None] | None = None) -> None:
         self.world_argv = world_argv
         self.world_log = world_log
         self.specs = {d.sysid: d for d in daemons}
         self.cfg = cfg
         self.progress = progress
+        self.tick = tick
         self.out = Outcome()
         self.world: Child | None = None
         self.daemons: dict[int, Child] = {}
@@ -101,6 +117,7 @@ class Supervisor:
         self._timers: list[tuple[float, Child]] = []  # (wall deadline, child to SIGCONT)
         self._signal: int | None = None
         self._said_why = False  # the world named the culprit and is exiting by itself
+        self._world_error = ""  # what the world could not write (its ``error`` line)
         self._wall0 = time.monotonic()
 
     # ------------------------------------------------------------------ the run
@@ -169,7 +186,7 @@ class Supervisor:
         return child
 
     def _watch(self) -> None:
-        last = time.monotonic()
+        last = next_tick = time.monotonic()
         while True:
             try:
                 line = self._lines.get(timeout=POLL)
@@ -179,6 +196,8 @@ class Supervisor:
             if line is None:
                 self._world_ended()
                 return
+            if line.startswith(WORLD_ERROR):  # the world's last word before its exit 5
+                self._world_error = line[len(WORLD_ERROR):].strip()
             if line:
                 last = now
                 msg = protocol.parse(line)
@@ -187,6 +206,9 @@ class Supervisor:
             if self.out.failure is not None or self._interrupted():
                 return
             self._continue_stalled(now)
+            if self.tick is not None and now >= next_tick:
+                next_tick = now + TICK
+                self.tick()
             self._check_daemons()
             if self.out.failure is not None:
                 return
@@ -269,6 +291,11 @@ class Supervisor:
                 child.close()
                 self._tell_world(protocol.died(i, code))
                 continue
+            if code == EXIT_OUTPUT:  # the daemon's own code for a log it cannot write
+                self.out.disk = True
+                self._fail(f"{child.label}: {last_line(child.log_path)} (at t = "
+                           f"{self.out.t:.1f} s)", process=child.label)
+                return
             self._fail(f"{child.label} died: exit code {describe_exit(code)} at t = "
                        f"{self.out.t:.1f} s (see {child.log_path})", process=child.label)
             return
@@ -277,7 +304,11 @@ class Supervisor:
         assert self.world is not None
         code = self.world.proc.wait()
         self.out.exit_codes["world"] = code
-        if self.out.failure is None and code != 0:
+        if self.out.failure is None and code == EXIT_OUTPUT:
+            self.out.disk = True
+            why = self._world_error or last_line(self.world_log)
+            self._fail(f"world: {why} (at t = {self.out.t:.1f} s)", process="world")
+        elif self.out.failure is None and code != 0:
             self._fail(f"world exited with code {describe_exit(code)} at t = {self.out.t:.1f} s "
                        f"(see {self.world_log})", process="world")
 

@@ -41,13 +41,15 @@ least twice a second: a reader accepts the file of a killed world); ``world.json
 the channel's record of multipath outliers for scoring, the faults applied with their
 simulated and wall times, the exit status) when the world stops, also on SIGTERM.
 ``[sitl]`` of the mission gives the answer and startup timeouts (the flags override it).
-Exit codes: 0 finished, 2 bad config, 4 a vehicle stopped answering or did not start again
+Exit codes: 0 finished, 2 bad config, 5 a file of the run folder could not be written
+(disk full: the one line names it), 4 a vehicle stopped answering or did not start again
 (named on stdout: ``stalled`` / ``nostart``), 130 SIGINT, 143 SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import math
@@ -75,6 +77,7 @@ from sitl.multiprocess.hil_world import ActuatorAnswer, HilWorldLink
 from sitl.multiprocess.orchestrator_link import OrchestratorLink
 from sitl.multiprocess.protocol import ALIVE_PERIOD
 from sitl.multiprocess.tables import CsvAppender
+from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_text
 from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World, start_poses
 
 EXIT_OK, EXIT_CONFIG, EXIT_VEHICLE = 0, 2, 4
@@ -369,7 +372,7 @@ class WorldRun:
             "status": self.status,
             "stopped": self.stopped,
         }
-        (self.out / "world.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+        write_text(self.out / "world.json", json.dumps(info, indent=2, default=str) + "\n")
         for link in self.hil.values():
             link.close()
         self.acoustic.close()
@@ -422,6 +425,26 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:  # the orchestrator is gone: nobody reads us any more
         return 1
+    except (OutputError, OSError) as e:  # a full disk, a read-only folder
+        return _cannot_write(e, args.out)
+
+
+def _cannot_write(e: OutputError | OSError, out: str) -> int:
+    """Say which file could not be written first (``e`` may have replaced the first error
+    while world.json was written on the way out: its ``__context__``), on the
+    orchestrator's pipe (``error ...``) and in world.log (which may be unwritable too);
+    the exit code for it."""
+    while isinstance(e.__context__, OutputError | OSError) and not e.__suppress_context__:
+        e = e.__context__
+    if isinstance(e, OutputError):
+        why = f"cannot write {e.path}: {e.reason}"
+    else:
+        why = f"cannot write {e.filename or out}: {e.strerror or e}"
+    for say in (lambda: print(f"error {why}", flush=True),
+                lambda: print(f"world: {why}", file=sys.stderr)):
+        with contextlib.suppress(OSError):
+            say()
+    return EXIT_OUTPUT
 
 
 if __name__ == "__main__":
