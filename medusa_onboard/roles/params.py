@@ -10,14 +10,13 @@ validators, e.g. ``ki < sqrt(3)/8 ksp``), hands the new frozen config to the cor
 one when refused) and the reason. Every value is a MAVLink REAL32; it is stored rounded to
 float32, so what a ground station reads back is exactly what the core uses.
 
-Before any of that, :func:`value_problem` refuses what a mission file could never mean:
-NaN, an infinite value (except +inf where the Field's default is inf: "never", e.g.
-``MODE_ABORT_AFT``); the Field's bounds are then the model's validation. ``FORM_D`` is the
+An infinity is refused by the models themselves (``common.config.Model``: no non-finite
+float except where the default is inf, "never", e.g. ``MODE_ABORT_AFT``). ``FORM_D`` is the
 formation side d [m], the same as the command MAV_CMD_MEDUSA_SET_FORMATION_SIDE
-(``Follower.set_d`` / ``Leader.set_d``); both go through :func:`d_problem`: finite, > 0,
-below the follower's ``ranging.max_range`` (a longer side makes every range invalid), and
-the centre path must be offset by +-d/2 (no turn tighter than d/2; the leaders' own rule).
-``SYSID_THISMAV`` and ``FORM_SPEED`` (the plan's formation speed [m/s]) are read-only.
+(``Follower.set_d`` / ``Leader.set_d``); both go through :func:`d_problem` first: finite,
+> 0, below the follower's ``ranging.max_range`` (a longer side makes every range invalid),
+and the centre path must be offset by +-d/2 (no turn tighter than d/2; the leaders' own
+rule). ``SYSID_THISMAV`` and ``FORM_SPEED`` (the plan's formation speed [m/s]) are read-only.
 """
 
 from __future__ import annotations
@@ -149,20 +148,6 @@ def _interval(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
     return f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
 
 
-def value_problem(role: str, spec: ParamSpec, value: float) -> str | None:
-    """Why ``value`` cannot be ``spec``'s on ``role`` before its Field sees it (None: it may
-    go on to the model's validation): NaN, infinite (only +inf where the Field's default is
-    inf, "never"). pydantic takes inf within ``gt=0``: a mission file's ``inf`` is chosen,
-    a set's may be a slip or an attack."""
-    if math.isnan(value):
-        return f"{spec.id}: not a number"
-    if math.isinf(value):
-        default = field_info(role, spec.key).default
-        if not (value > 0 and isinstance(default, float) and math.isinf(default)):
-            return f"{spec.id} = {value:g} refused: not a finite number"
-    return None
-
-
 def d_problem(core: Core, d: float, centre: CentrePath | None = None) -> str | None:
     """Why ``d`` [m] cannot be the formation side (None: it may; the Field's bounds are
     checked after this): see the module docstring.
@@ -240,10 +225,10 @@ def set_param(core: Core, spec: ParamSpec, value: float, plan_speed: float,
     old = param_value(core, spec, plan_speed)
     if spec.read_only:
         return ParamResult(False, old, f"{spec.id} is read-only", read_only=True)
+    if math.isnan(value):
+        return ParamResult(False, old, f"{spec.id}: not a number")
     v = float32(value)
-    why = value_problem(role, spec, v)
-    if why is None and spec.id == "FORM_D":
-        why = d_problem(core, v, centre)
+    why = d_problem(core, v, centre) if spec.id == "FORM_D" else None
     if why is not None:
         return ParamResult(False, old, why)
     if spec.id == "FORM_D":
