@@ -12,13 +12,16 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
 - ``loss_burst``: every frame on the acoustic channel is lost (no target).
 - ``modem_silent``: the target's modem neither sends nor hears (its frames and every frame
   to it are lost).
+- ``link_loss``: a bad link to the target: each frame it sends, and each frame to it, is
+  lost with the probability that loses ``exchange_loss`` (default 0.44) of its two-way
+  exchanges, ``1 - sqrt(1 - exchange_loss)`` per frame, on top of the channel's own losses.
 - ``outlier_storm``: each two-way range is a multipath outlier with ``outlier_prob``
   (default 0.5) instead of the channel's own probability (no target).
 - ``heading_corrupt``: the heading byte of every range reply the target leader sends is off
   by ``heading_offset_deg`` (default 90 deg): a leader whose compass or software is wrong.
-- ``clock_jump``: the target's clock steps ``clock_offset`` s (default 30 s) ahead at
-  ``start`` and stays there (a vehicle computer whose clock steps forward, as after a
-  resync; no ``end``: a lockstep clock never runs backwards). Its sensor time stamps,
+- ``clock_jump``: the target's clock steps ``clock_offset`` s (default 30 s; negative = back,
+  finite and not 0) at ``start`` and stays there (a vehicle computer whose clock is
+  resynced; no ``end``: a second step would be another fault). Its sensor time stamps,
   acoustic times and radio time stamps all carry the offset. One difference between the
   shells: a transmission the vehicle had already scheduled before the jump goes at its
   world time in ``simulate``, at once in ``run`` (the daemon's modem holds it on the
@@ -54,7 +57,7 @@ from pydantic import Field, model_validator
 
 from medusa_onboard.common.config import Model
 
-Kind = Literal["modem_silent", "loss_burst", "outlier_storm", "heading_corrupt", "clock_jump",
+Kind = Literal["modem_silent", "link_loss", "loss_burst", "outlier_storm", "heading_corrupt", "clock_jump",
                "kill", "stall", "world_freeze"]
 KINDS: tuple[str, ...] = Kind.__args__  # type: ignore[attr-defined]
 RUN_ONLY = frozenset({"kill", "stall", "world_freeze"})
@@ -75,7 +78,11 @@ class Fault(Model):
     heading_offset_deg: float = Field(
         90.0, ge=-180, le=180, description="heading_corrupt: error of the heading byte [deg]")
     clock_offset: float = Field(
-        30.0, gt=0, description="clock_jump: how far the target's clock steps ahead [s]")
+        30.0, allow_inf_nan=False,
+        description="clock_jump: how far the target's clock steps [s], + ahead, - back; not 0")
+    exchange_loss: float = Field(
+        0.44, gt=0, le=1, description="link_loss: share of the target's two-way exchanges "
+        "lost (each frame from or to it lost with 1 - sqrt(1 - exchange_loss))")
 
     @model_validator(mode="after")
     def _consistent(self) -> Fault:
@@ -87,7 +94,9 @@ class Fault(Model):
         elif self.target not in VEHICLE_IDS:
             raise ValueError(f"{self.kind} needs a target, one of {VEHICLE_IDS}")
         if self.kind == "clock_jump" and self.end is not None:
-            raise ValueError("clock_jump has no end: the clock steps ahead and stays there")
+            raise ValueError("clock_jump has no end: the clock steps and stays there")
+        if self.kind == "clock_jump" and self.clock_offset == 0:
+            raise ValueError("clock_jump: clock_offset must not be 0 (a step of 0 s is no fault)")
         if self.kind in LEADER_TARGET and self.target == 1:
             raise ValueError(f"{self.kind} targets a leader (2 or 3)")
         return self
@@ -124,6 +133,13 @@ class Faults:
         """``node``'s modem is silent (``modem_silent``)."""
         return any(f.target == node and f.active(t) for f in self._by_kind["modem_silent"])
 
+    def link_loss(self, t: float, node: int) -> float:
+        """Per-frame loss probability of ``link_loss`` faults on ``node``'s frames and the
+        frames to it (the largest in force; 0 without one)."""
+        ps = [f.exchange_loss for f in self._by_kind["link_loss"]
+              if f.target == node and f.active(t)]
+        return 1.0 - math.sqrt(1.0 - max(ps)) if ps else 0.0
+
     def outlier_prob(self, t: float) -> float | None:
         """The outlier probability of an ``outlier_storm`` in force (the largest), or None."""
         ps = [f.outlier_prob for f in self._by_kind["outlier_storm"] if f.active(t)]
@@ -135,7 +151,8 @@ class Faults:
                    if f.target == node and f.active(t))
 
     def clock_offset(self, t: float, node: int) -> float:
-        """How far [s] ``node``'s clock is ahead of mission time ``t`` (``clock_jump``)."""
+        """How far [s] ``node``'s clock is ahead of mission time ``t`` (``clock_jump``;
+        negative: behind)."""
         return sum(f.clock_offset for f in self._by_kind["clock_jump"]
                    if f.target == node and f.active(t))
 

@@ -70,6 +70,7 @@ from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConf
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
+from medusa_onboard.roles.guard import GuardConfig, RangeGuard
 from medusa_onboard.roles.modes import (
     MODE_CODES,
     FollowerModeConfig,
@@ -162,6 +163,7 @@ class FollowerConfig(Model):
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
     modes: FollowerModeConfig = FollowerModeConfig()
+    guard: GuardConfig = GuardConfig()
     start_on_command: bool = Field(
         False, description="stay in waiting until the ground station's start command "
         "(false: leave it at the first range)",
@@ -170,6 +172,11 @@ class FollowerConfig(Model):
         None, ge=0, description="the leaders pause on their path once the follower has "
         "been lost this long [s]; None = they never pause (set by the plan from "
         "leaders.core)",
+    )
+    leaders_pause_after_degraded: float | None = Field(
+        None, ge=0, description="the leaders pause once the follower has been degraded "
+        "this long [s], and the follower holds still; None = neither (set by the plan from "
+        "leaders.core.pause_after_degraded)",
     )
 
     @field_validator("current_feedforward", mode="before")
@@ -239,7 +246,9 @@ class Follower:
         self.leader_crabs: dict[int, tuple[float, float]] = {}  # leader: (t_rx [s], crab [rad])
         self.out_of_order = 0
         self._events: list[RangeEvent] = []
-        self.modes = FollowerModes(cfg.modes, started=not cfg.start_on_command)
+        self.modes = FollowerModes(cfg.modes, started=not cfg.start_on_command,
+                                   hold_after_degraded=cfg.leaders_pause_after_degraded)
+        self.guard = RangeGuard(cfg.guard, cfg.d)
         self.armed = True  # disarmed: thrusters at zero whatever the mode
         self._transitions: list[Transition] = []
         self._initial_mode_logged = False
@@ -261,6 +270,7 @@ class Follower:
 
     def _fuse(self, t: float, m: RangeMeasurement) -> None:
         self.last_range = m
+        self.guard.on_range(m.leader, m.t_mid, m.range)
         self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
         if self.joint is not None:
             self._fuse_joint(t, m)
@@ -361,12 +371,16 @@ class Follower:
         self.psi_f_hat = psi_f
         mode = self._update_mode(t, z, nav)
         self._ref = None
-        if mode in (Mode.LOST, Mode.HOLD):
+        holding = self.modes.holding(t)
+        if mode in (Mode.LOST, Mode.HOLD) or holding:
             self._while_stopped(t, dt, mode)
         coast = (mode is Mode.LOST and self.cfg.modes.lost_action == "coast"
                  and self.modes.time_in_mode(t) <= self.cfg.modes.lost_hold_max)
-        if mode in (Mode.ABORT, Mode.HOLD) or (mode is Mode.LOST and not coast):
-            out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
+        guard = self._guard_stops(t, nav)
+        if (mode in (Mode.ABORT, Mode.HOLD) or (mode is Mode.LOST and not coast)
+                or holding or guard):
+            out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode,
+                                                           brake=holding or guard)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
                 or math.isnan(psi_f)):
@@ -410,10 +424,29 @@ class Follower:
             self._transitions.append(Transition(t, None, self.modes.mode, "initial mode"))
 
     def _update_mode(self, t: float, z: list[tuple[float, float]], nav: NavSample) -> Mode:
+        held = self.modes.holding(t)
         tr = self.modes.update(t, self._mode_inputs(t, z))
         if tr is not None:
             self._record(tr, nav)
+            if held and self.joint is not None:  # the estimate dead-reckoned a moving
+                self._restart_joint()            # formation meanwhile: start afresh
         return self.modes.mode
+
+    def _restart_joint(self) -> None:
+        """Drop the joint estimator: it starts again at the goal from the next range."""
+        joint = self.joint
+        assert joint is not None
+        self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
+
+    def _guard_stops(self, t: float, nav: NavSample) -> bool:
+        """The proximity guard (:mod:`medusa_onboard.roles.guard`) on the measured ranges
+        at ``t`` [s]: True while tripped (the follower stops); a change is logged with the
+        mode it happened in (a row with old = new mode in ``modes.csv``)."""
+        reason = self.guard.update(t)
+        if reason is not None:
+            mode = self.modes.mode
+            self._record(Transition(t, mode, mode, reason), nav)
+        return self.guard.tripped
 
     def _record(self, tr: Transition, nav: NavSample | None) -> None:
         """Keep a transition for the shell; entering lost fixes hold_heading's heading (the
@@ -423,16 +456,21 @@ class Follower:
             psi = self.psi_f_hat
             self._lost_heading = nav.heading if math.isnan(psi) and nav is not None else psi
 
-    def _without_law(self, t: float, dt: float, nav: NavSample, mode: Mode) -> tuple[float, float]:
-        """Thruster commands [%] in lost, hold and abort: off (inner loops reset), or with
-        ``lost_action = "hold_heading"`` in lost the inner loops to ``lost_speed`` on the
-        heading held since entering lost. The formation law is not run; its clock is
-        kept (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
+    def _without_law(self, t: float, dt: float, nav: NavSample, mode: Mode,
+                     brake: bool = False) -> tuple[float, float]:
+        """Thruster commands [%] when the law does not run. Commanded hold and abort:
+        off (inner loops reset). Lost: with ``lost_action = "hold_heading"`` the inner loops
+        to ``lost_speed`` on the heading held since entering lost, for ``lost_hold_max``;
+        then (or at once) a stop. ``brake`` (holding in degraded, or the guard tripped) is
+        a stop whatever the mode. A stop is the inner loops to speed 0 on the formation
+        heading: they brake to rest in about 5 s (with the thrusters off the vehicle
+        glides 3 m and more from 0.5 m/s) and hold it. The formation law's clock is kept
+        (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
         cfg = self.cfg.modes
         self.formation.coast(t, self.psi_f_hat)
         hold = (cfg.lost_action == "hold_heading" and not math.isnan(self._lost_heading)
                 and self.modes.time_in_mode(t) <= cfg.lost_hold_max)
-        if mode is Mode.LOST and hold:
+        if mode is Mode.LOST and hold and not brake:
             speed = cfg.lost_speed
             if speed is None:
                 speed = self.cfg.speed_prior if self.cfg.speed_prior is not None else 0.3
@@ -441,24 +479,29 @@ class Follower:
                 heading = self.progress.heading(t)[0]  # the plan's turns go on
             self._ref = (speed, heading)
             return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
+        if brake or mode is Mode.LOST:
+            heading = self.psi_f_hat if math.isfinite(self.psi_f_hat) else nav.heading
+            self._ref = (0.0, heading)
+            return self.inner.step(dt, 0.0, heading, nav.surge, nav.heading, nav.yaw_rate)
         self._ref = (0.0, math.nan)
         self.inner.reset()
         return 0.0, 0.0
 
     def _while_stopped(self, t: float, dt: float, mode: Mode) -> None:
-        """Lost or hold: the formation's planned progress stands still once the leaders
-        pause (they pause on either report, after ``leaders_pause_after``); lost for
+        """Lost, hold, or holding in degraded: the formation's planned progress stands still
+        once the leaders pause (they pause on either report, after ``leaders_pause_after``;
+        at once when holding in degraded, which starts as they pause); lost for
         ``reacquire_after``, the joint estimator is dropped, to start again at the goal
         from the next range (its old state says nothing any more; in hold the ranges go
         on, and so does the estimate)."""
         pause = self.cfg.leaders_pause_after
-        if (pause is not None and self.progress is not None
-                and self.modes.time_in_mode(t) > pause):
+        if self.progress is not None and (self.modes.holding(t) or (
+                pause is not None and self.modes.time_in_mode(t) > pause)):
             self.progress.hold(dt)
         joint = self.joint
         if (mode is Mode.LOST and joint is not None and joint.started
                 and self.modes.time_in_mode(t) > self.cfg.modes.reacquire_after):
-            self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
+            self._restart_joint()
 
     def abort(self, t: float, reason: str) -> None:
         """External abort command at ``t`` [s]: thrusters off for good (ranging goes on)."""
@@ -513,6 +556,8 @@ class Follower:
         self.formation.g = cfg.formation
         self.formation.d = cfg.d
         self.modes.cfg = cfg.modes
+        self.guard.cfg = cfg.guard
+        self.guard.set_side(cfg.d)
         if self.joint is not None:
             self.joint.set_config(cfg.joint)
             self.joint.set_side(cfg.d)

@@ -26,8 +26,8 @@ Modes (:class:`~medusa_onboard.roles.modes.LeaderModes`): waiting for a fix, fol
 paused, done. Every ping heard from the follower (to either leader) tells its mode; with
 ``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
 heading, the coordination's planned speed 0) once the follower has reported lost or abort
-for ``pause_after_lost`` s (when it stops), or after ``follower_silent_after`` s without a
-ping of it, and goes on when the follower is heard in another mode. The two leaders pause
+for ``pause_after_lost`` s (when it stops), or degraded for ``pause_after_degraded`` s (one
+leader unheard: it holds still), or after ``follower_silent_after`` s without a ping of it, and goes on when the follower is heard in another mode. The two leaders pause
 together or not at all: each sends its vote on every coordination message (forced out when
 it changes) and pauses only while the other votes too, or has not been heard for
 ``partner_vote_timeout`` s.
@@ -101,6 +101,12 @@ class LeaderCoreConfig(Model):
         15.0, ge=0, description="pause once the follower has reported lost this long [s] "
         "(the follower's modes.lost_hold_max: it stops then)",
     )
+    pause_after_degraded: float | None = Field(
+        10.0, ge=0, description="pause once the follower has reported degraded (one leader "
+        "unheard) this long [s]; the follower holds still then (the plan tells it); none = "
+        "never: one leader's ranges steer it, and its estimate drifts along the other's "
+        "direction (20 m in 3 minutes, benchmarks/README.md)",
+    )
     follower_silent_after: float = Field(
         30.0, gt=0, description="no ping of the follower heard for this long counts as "
         "lost [s] (seven ping periods: a ping is a single frame, heard by both leaders)",
@@ -155,7 +161,8 @@ class Leader:
         self.u_ref = v_d  # last surge reference [m/s]
         self._t_tick: float | None = None
         self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.pause_after_lost,
-                                 cfg.follower_silent_after, started=not cfg.start_on_command)
+                                 cfg.follower_silent_after, started=not cfg.start_on_command,
+                                 pause_after_degraded=cfg.pause_after_degraded)
         self.armed = True  # disarmed: thrusters at zero whatever the mode
         self._transitions: list[Transition] = []
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
@@ -306,6 +313,7 @@ class Leader:
         self.modes.pause = cfg.pause_when_follower_lost
         self.modes.pause_after = cfg.pause_after_lost
         self.modes.silent_after = cfg.follower_silent_after
+        self.modes.pause_after_degraded = cfg.pause_after_degraded
         if cfg.inner_loops != old.inner_loops:
             self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
 

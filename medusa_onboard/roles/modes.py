@@ -11,7 +11,12 @@ Modes (:class:`Mode`, stable lowercase values as logged in ``modes.csv``):
 - ``degraded``: one leader's ranges are stale (none used for more than ``degraded_after``);
   the formation law runs on what remains, its speed reference capped at
   ``degraded_speed_factor`` times the planned formation speed (no sprint on one leader's
-  ranges).
+  ranges). With ``hold_after_degraded`` (the plan sets it from the leaders'
+  ``pause_after_degraded``: they pause then) the follower *holds* once degraded that long
+  (:meth:`FollowerModes.holding`: thrusters off, ranging goes on, still ``degraded`` on its
+  pings), so that one leader's ranges never steer it for long: along the unheard leader's
+  direction its estimate only dead-reckons. Leaving degraded from a hold restarts the
+  range ages like leaving ``lost``.
 - ``lost``: neither leader's range used for more than ``lost_after``, or the estimator's
   position sigma above ``lost_sigma`` (joint estimator only); ``lost_action``: ``coast``
   (the formation law goes on, on the estimator's dead reckoning, for at most
@@ -197,9 +202,11 @@ class FollowerModes:
     """The state machine of the module docstring. Starts in ``waiting``; ``started`` False
     keeps it there until :meth:`start`."""
 
-    def __init__(self, cfg: FollowerModeConfig, started: bool = True) -> None:
+    def __init__(self, cfg: FollowerModeConfig, started: bool = True,
+                 hold_after_degraded: float | None = None) -> None:
         self.cfg = cfg
         self.started = started
+        self.hold_after_degraded = hold_after_degraded  # [s]; None = never hold
         self._ranged = False  # left waiting once (a range was used)
         self._mode = Mode.WAITING
         self._t_mode = math.nan  # when the current mode was entered [s]
@@ -214,6 +221,13 @@ class FollowerModes:
     def time_in_mode(self, t: float) -> float:
         """Seconds since the current mode was entered (nan before the first update)."""
         return t - self._t_mode
+
+    def holding(self, t: float) -> bool:
+        """Degraded for more than ``hold_after_degraded`` at ``t`` [s]: the leaders pause,
+        the follower holds still."""
+        h = self.hold_after_degraded
+        return (h is not None and self._mode is Mode.DEGRADED
+                and self.time_in_mode(t) > h)
 
     def update(self, t: float, inputs: ModeInputs) -> Transition | None:
         """One step at ``t`` [s]; the transition it made, if any."""
@@ -253,7 +267,7 @@ class FollowerModes:
     # -- transitions ----------------------------------------------------------------------
     def _enter(self, t: float, new: Mode, reason: str) -> Transition:
         old = self._mode
-        if old in (Mode.WAITING, Mode.LOST, Mode.HOLD):
+        if old in (Mode.WAITING, Mode.LOST, Mode.HOLD) or self.holding(t):
             self._t_epoch = t
         if old is Mode.WAITING and new is not Mode.HOLD:
             self._ranged = True
@@ -411,6 +425,9 @@ class LeaderModeInputs:
     partner_vote: bool | None = None
 
 
+_DEGRADED = MODE_CODES[Mode.DEGRADED]
+
+
 class LeaderModes:
     """A leader's state machine, pure (time is an argument). Starts in ``waiting``.
 
@@ -419,8 +436,10 @@ class LeaderModes:
       other leader votes too (or has not been heard recently). A leader votes while the
       follower has reported lost, abort or hold on every ping it heard for ``pause_after``
       s (it holds its heading that long before it stops: a short loss of the channel does
-      not stop the formation), or no ping of it heard for ``silent_after`` s (a channel
-      that died: its own report cannot arrive) once it was heard at all. The vote travels
+      not stop the formation), or degraded (one leader unheard) for ``pause_after_degraded``
+      s (None: never; the follower holds still then), or no ping of it heard for
+      ``silent_after`` s (a channel that died: its own report cannot arrive) once it was
+      heard at all. The vote travels
       on every coordination message (:attr:`vote`): one leader alone never stops, which
       would bend the triangle (on a lossy channel one leader can miss the pings that the
       other hears), and a leader whose own modem went deaf does not stop the formation.
@@ -434,10 +453,12 @@ class LeaderModes:
     """
 
     def __init__(self, pause: bool, pause_after: float, silent_after: float,
-                 started: bool = True) -> None:
+                 started: bool = True, pause_after_degraded: float | None = None) -> None:
         self.pause = pause
         self.pause_after = pause_after
         self.silent_after = silent_after
+        self.pause_after_degraded = pause_after_degraded
+        self._degraded_since: float | None = None  # first ping reporting degraded [s]
         self.started = started
         self.held = False  # a commanded hold is on
         self._mode = LeaderMode.WAITING
@@ -454,6 +475,10 @@ class LeaderModes:
             self._lost_since = None
         elif self._lost_since is None:
             self._lost_since = t
+        if x.follower_code != _DEGRADED:
+            self._degraded_since = None
+        elif self._degraded_since is None:
+            self._degraded_since = t
         lost = self._follower_lost(t, x)
         self.vote = lost is not None and self._mode not in (LeaderMode.DONE, LeaderMode.ABORT)
         nxt = self._next(x, lost)
@@ -522,6 +547,10 @@ class LeaderModes:
         if self._lost_since is not None and t - self._lost_since >= self.pause_after:
             return (f"follower reports {MODE_OF_CODE[x.follower_code].value} for "
                     f"{t - self._lost_since:.1f} s")
+        after = self.pause_after_degraded
+        since = self._degraded_since
+        if after is not None and since is not None and t - since >= after:
+            return f"follower reports degraded (one leader unheard) for {t - since:.1f} s"
         return None
 
 

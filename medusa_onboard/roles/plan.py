@@ -95,6 +95,9 @@ class Plan:
                 "speed_prior": tables.formation.speed,
                 "leaders_pause_after": (self.leader.pause_after_lost
                                         if self.leader.pause_when_follower_lost else None),
+                "leaders_pause_after_degraded": (
+                    self.leader.pause_after_degraded
+                    if self.leader.pause_when_follower_lost else None),
             }, self.file, "follower.core"),
             self.file, "follower.core",
         )

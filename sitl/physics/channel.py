@@ -53,7 +53,10 @@ Losses, per (frame, receiver):
   distinct bits flipped; the receiver's CRC must reject it;
 * injected faults (:mod:`sitl.faults`, decided at the frame's start time): during a
   ``loss_burst`` every frame is lost, a ``modem_silent`` node's frames and every frame to
-  it are lost (``lost_fault``), and an ``outlier_storm`` replaces ``outlier_prob``.
+  it are lost (``lost_fault``), a ``link_loss`` loses a frame from or to its target with
+  its per-frame probability (decided by the draw that also sizes a corruption, so the
+  channel's random stream is the same with or without it; counted in ``lost_fault``), and
+  an ``outlier_storm`` replaces ``outlier_prob``.
 
 Each (frame, receiver) pair ends in exactly one counter of :class:`ChannelStats`: out of
 range (decided at once), else, when final, the first that applies of half duplex,
@@ -313,6 +316,7 @@ class AcousticChannel:
         storm = faults.outlier_prob(t_start)
         p_leg = self._p_leg if storm is None else 1.0 - math.sqrt(1.0 - storm)
         cut = faults.all_lost(t_start) or faults.silent(t_start, src)
+        link_src = faults.link_loss(t_start, src)
         for dst in self.nodes:
             if dst == src:
                 continue
@@ -338,7 +342,8 @@ class AcousticChannel:
             if excess > 0.0:
                 self.outlier_legs.append(
                     OutlierLeg(float(t_start), float(rx_start), src, dst, float(excess)))
-            if cut or faults.silent(t_start, dst):
+            if (cut or faults.silent(t_start, dst)
+                    or u[5] < max(link_src, faults.link_loss(t_start, dst))):
                 fate = _LOST_FAULT
             elif bad:
                 fate = _LOST_BURST
