@@ -254,6 +254,7 @@ class Follower:
         self._initial_mode_logged = False
         self._lost_heading = math.nan  # hold_heading's heading [rad]
         self._ref: tuple[float, float] | None = None  # (v_ref, psi_ref) set by the mode
+        self._ref_prev: tuple[float, float] | None = None  # the last tick's
 
     # -- events ---------------------------------------------------------------------------
     def on_sensors(self, nav: NavSample) -> None:
@@ -370,7 +371,7 @@ class Follower:
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
         mode = self._update_mode(t, z, nav)
-        self._ref = None
+        self._ref_prev, self._ref = self._ref, None
         holding = self.modes.holding(t)
         if mode in (Mode.LOST, Mode.HOLD) or holding:
             self._while_stopped(t, dt, mode)
@@ -462,8 +463,8 @@ class Follower:
         off (inner loops reset). Lost: with ``lost_action = "hold_heading"`` the inner loops
         to ``lost_speed`` on the heading held since entering lost, for ``lost_hold_max``;
         then (or at once) a stop. ``brake`` (holding in degraded, or the guard tripped) is
-        a stop whatever the mode. A stop is the inner loops to speed 0 on the formation
-        heading: they brake to rest in about 5 s (with the thrusters off the vehicle
+        a stop whatever the mode. A stop is the inner loops to speed 0 on the heading it
+        has (no turn at rest): they brake to rest in about 5 s (with the thrusters off the vehicle
         glides 3 m and more from 0.5 m/s) and hold it. The formation law's clock is kept
         (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
         cfg = self.cfg.modes
@@ -480,9 +481,10 @@ class Follower:
             self._ref = (speed, heading)
             return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
         if brake or mode is Mode.LOST:
-            heading = self.psi_f_hat if math.isfinite(self.psi_f_hat) else nav.heading
-            self._ref = (0.0, heading)
-            return self.inner.step(dt, 0.0, heading, nav.surge, nav.heading, nav.yaw_rate)
+            if self._ref_prev is None or self._ref_prev[0] != 0.0:
+                self.inner.reset()  # from the measured speed, no wound-up integrals
+            self._ref = (0.0, nav.heading)
+            return self.inner.step(dt, 0.0, nav.heading, nav.surge, nav.heading, nav.yaw_rate)
         self._ref = (0.0, math.nan)
         self.inner.reset()
         return 0.0, 0.0
