@@ -49,6 +49,7 @@ broadcasts), start (``start_on_command``), set d (its path's offset from the cen
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Literal
@@ -64,6 +65,7 @@ from medusa_onboard.estimation.current import CurrentEstimator, crab_angle, surg
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
+from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
@@ -168,11 +170,32 @@ class Leader:
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]
         self._votes: dict[int, tuple[bool, float]] = {}  # leader -> (pause vote, stamp [s])
+        self.clock = SteadyClock()  # the vehicle clock, steps absorbed
+        self.common_clock = SteadyClock()  # the common clock (t + common_offset), likewise
+
+    def _read_clock(self, t_raw: float) -> float:
+        """Core time [s] of a vehicle-clock reading; a step is absorbed and logged."""
+        steps = self.clock.steps
+        t = self.clock.read(t_raw)
+        if self.clock.steps != steps:
+            self._clock_stepped(t, "vehicle", self.clock.last_step)
+        return t
+
+    def _clock_stepped(self, t: float, which: str, step: float) -> None:
+        mode = self.modes.mode
+        self._transitions.append(Transition(
+            t, mode, mode, f"{which} clock stepped {step:+.1f} s: absorbed, time goes on"))
 
     def on_sensors(self, nav: NavSample) -> None:
-        self.nav = nav
+        """A sample on the vehicle clock; kept on the core's (steps absorbed, the common
+        offset as sampled: :meth:`_tick` reads the common clock from the raw time)."""
+        self.nav = dataclasses.replace(nav, t=self._read_clock(nav.t))
 
     def on_packet(self, t: float, t_rx: float, packet: bytes) -> list[Transmission]:
+        """A packet delivered at ``t`` whose reception started at ``t_rx`` [s, vehicle
+        clock]; the replies it schedules are on the vehicle clock too."""
+        t = self._read_clock(t)
+        t_rx = self.clock.core(t_rx)
         out = []
         for msg in self.codec.decode(packet):
             if isinstance(msg, RangePing):
@@ -181,7 +204,8 @@ class Leader:
                     self.follower_code = msg.status
                 sched = self.responder.on_ping(t_rx, msg)
                 if sched is not None:
-                    out.append(Transmission(sched.t_send, self._reply_builder(sched)))
+                    out.append(Transmission(self.clock.raw(sched.t_send),
+                                            self._reply_builder(sched)))
         return out
 
     def _reply_builder(self, sched: ScheduledReply):
@@ -216,6 +240,21 @@ class Leader:
     def on_radio(self, msg: RadioMessage) -> None:
         if self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma):
             self._votes[msg.src] = (msg.pause_vote, msg.t)  # the message the law holds
+
+    def _common_time(self, t: float, t_raw: float) -> float | None:
+        """The common clock [s] at the tick (None before GNSS time): the raw vehicle time
+        plus the sampled offset, its own steps absorbed. On hardware the offset follows a
+        vehicle-clock step (UTC does not step), so nothing is absorbed there; in SITL's
+        ``clock_jump`` it steps with the vehicle clock and is absorbed like it."""
+        nav = self.nav
+        if nav is None or nav.common_offset is None:
+            return None
+        c = self.common_clock
+        steps = c.steps
+        t_common = c.read(t_raw + nav.common_offset)
+        if c.steps != steps:
+            self._clock_stepped(t, "common", c.last_step)
+        return t_common
 
     def partner_vote(self, t_common: float | None) -> bool | None:
         """The other leaders' pause vote at ``t_common`` [s, common clock]: True when every
@@ -318,20 +357,21 @@ class Leader:
             self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
 
     def tick(self, t: float) -> TickOutput:
-        """Control step at ``t`` [s]; thrusters at zero while disarmed."""
-        out = self._tick(t)
+        """Control step at ``t`` [s, vehicle clock]; thrusters at zero while disarmed."""
+        t_raw, t = t, self._read_clock(t)
+        out = self._tick(t, t_raw)
         if not self.armed:
             self.inner.reset()
             out.cmd_port = out.cmd_stbd = 0.0
         return out
 
-    def _tick(self, t: float) -> TickOutput:
+    def _tick(self, t: float, t_raw: float) -> TickOutput:
         dt = 0.0 if self._t_tick is None else t - self._t_tick
         self._t_tick = t
         out = TickOutput(0.0, 0.0)
         nav = self.nav
         has_fix = nav is not None and nav.x is not None and nav.y is not None
-        t_common = None if nav is None or nav.common_offset is None else t + nav.common_offset
+        t_common = self._common_time(t, t_raw)
         vote = self.modes.vote
         mode = self._update_mode(t, has_fix, t_common)
         if (not has_fix or self.done or dt <= 0.0
