@@ -255,6 +255,7 @@ class Follower:
         self._lost_heading = math.nan  # hold_heading's heading [rad]
         self._ref: tuple[float, float] | None = None  # (v_ref, psi_ref) set by the mode
         self._ref_prev: tuple[float, float] | None = None  # the last tick's
+        self._t_consistent: dict[int, float] = {}  # leader: last consistent range's t_mid
 
     # -- events ---------------------------------------------------------------------------
     def on_sensors(self, nav: NavSample) -> None:
@@ -280,6 +281,8 @@ class Follower:
         t_range = m.t_mid if comp else t
         t_heading = m.t_rx if comp else t
         accepted = self.outliers[m.leader].check(t_range, m.range)
+        longer = m.range > self.range_filters[m.leader].estimate(t_range)[0]  # False for nan
+        self._heard(m, accepted or longer)
         self._events.append(RangeEvent(t, m, accepted))
         try:
             if accepted:
@@ -301,8 +304,18 @@ class Follower:
         if not joint.started and self.nav is not None:
             joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
         if joint.started:
-            accepted = joint.update(m.leader, m.t_mid, m.range).accepted
+            decision = joint.update(m.leader, m.t_mid, m.range)
+            accepted = decision.accepted
+            self._heard(m, accepted or decision.innovation > 0.0)
         self._events.append(RangeEvent(t, m, accepted))
+
+    def _heard(self, m: RangeMeasurement, consistent: bool) -> None:
+        """Keep the exchange time of a range consistent with the estimate: used, or
+        rejected as too long (multipath only lengthens a range: the leader is there).
+        The modes count a leader's silence from it, so an outlier storm, whose ranges
+        the estimator rejects for a while, is not taken for a silent channel."""
+        if consistent:
+            self._t_consistent[m.leader] = max(m.t_mid, self._t_consistent.get(m.leader, m.t_mid))
 
     def _heading_update(self, t: float, heading: float) -> None:
         """A piggybacked heading [rad] dated ``t`` [s] into the heading filter (ValueError
@@ -404,12 +417,14 @@ class Follower:
 
     # -- modes ----------------------------------------------------------------------------
     def _mode_inputs(self, t: float, z: list[tuple[float, float]]) -> ModeInputs:
-        """Range ages [s], the joint estimator's position sigma [m] (None without it, or
+        """Range ages [s] (since the last range used, or consistent with the estimate:
+        :meth:`_heard`), the joint estimator's position sigma [m] (None without it, or
         before its start) and the errors [m] of the estimated ranges ``z`` at ``t``."""
         ages: dict[int, float | None] = {}
         for i in self.cfg.ranging.leaders[:2]:
-            t_last = self._t_last_range(i)
-            ages[i] = None if t_last is None else t - t_last
+            times = [x for x in (self._t_last_range(i), self._t_consistent.get(i))
+                     if x is not None]
+            ages[i] = t - max(times) if times else None
         joint = self.joint
         sigma = joint.position_sigma() if joint is not None and joint.started else None
         eps = delta = math.nan
