@@ -15,6 +15,12 @@ for seeds 1..N and prints one markdown table per scenario, a row per seed and a 
   holds": a stopped vehicle without current, < 1 m);
 - loss_burst (every frame lost 300-420 s): seconds from the channel's return until |eps|,
   |delta| are within 2 m and stay there for 30 s (target <= 60 s).
+
+Then one table of the issue-16 scenarios (:data:`ISSUE16`, columns of
+``benchmarks/fault_scoring.py``), a row per scenario, worst over the seeds (closest
+approach: the least), the mode sequence of seed 1: one leader silent 180 s, gone for good,
+a 44 % lossy link to it for 150 s, an outlier storm of 60 s on both, its clock stepped
++30 s and -30 s, both leaders gone (``fault_leaders_lost``).
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fault_scoring import score_fault  # noqa: I001  (benchmarks/ is on sys.path)
 from sitl.results.metrics import formation_heading, true_errors
 from sitl.simulate import simulate_mission
 
@@ -100,8 +107,56 @@ SCENARIOS = {
 }
 
 
+KEEP = max(0.4 * 13.0, 4.0)  # [m] the distance to keep to any vehicle
+ISSUE16: dict[str, tuple[float, float | None, dict[str, float]]] = {
+    # mission stem after fault_: (start, end or None for good, targets)
+    "leader_silent_180": (300.0, 480.0, {"during_eps": 3.0, "during_delta": 3.0,
+                                         "after_eps": 2.0, "after_delta": 2.0}),
+    "leader_gone": (300.0, None, {"pause_s": 60.0}),
+    "leader_lossy": (300.0, 450.0, {"during_eps": 3.0, "during_delta": 3.0,
+                                    "after_eps": 2.0, "after_delta": 2.0}),
+    "outlier_storm": (300.0, 360.0, {"during_eps": 5.0, "during_delta": 5.0,
+                                     "after_eps": 5.0, "after_delta": 5.0, "lost_n": 0.0}),
+    "clock_jump_ahead": (300.0, 360.0, {"during_eps": 3.0, "during_delta": 3.0,
+                                        "after_eps": 2.0, "after_delta": 2.0}),
+    "clock_jump_back": (300.0, 360.0, {"during_eps": 3.0, "during_delta": 3.0,
+                                       "after_eps": 2.0, "after_delta": 2.0}),
+    "leaders_lost": (300.0, None, {"moved_m": 20.0}),
+}
+"""The clock jumps have no end: "during" is their first 60 s, "after" 60-120 s later."""
+COLUMNS = ("during_eps", "during_delta", "after_eps", "after_delta", "closest_2", "closest_3",
+           "recover_s", "pause_s", "moved_m", "lost_n")
+
+
+def issue16(job: tuple[str, int]) -> tuple[str, int, dict[str, float | str]]:
+    name, seed = job
+    start, end, _ = ISSUE16[name]
+    r = simulate_mission(str(MISSIONS / f"fault_{name}.toml"), seed=seed)
+    return name, seed, score_fault(r.truth, r.modes, start, end)
+
+
+def print_issue16(results: list[tuple[str, int, dict]]) -> None:
+    print("### issue 16 scenarios (worst over the seeds; closest approach: the least)\n")
+    print("| scenario | " + " | ".join(COLUMNS) + " | verdict | modes (seed 1) |")
+    print("|---" * (len(COLUMNS) + 3) + "|")
+    for name, (_, _, targets) in ISSUE16.items():
+        rows = [m for n, _, m in sorted(results, key=lambda x: x[1]) if n == name]
+        worst = {k: (min if k.startswith("closest") else max)(float(m[k]) for m in rows)
+                 for k in COLUMNS}
+        targets = {**targets, "closest_2": KEEP, "closest_3": KEEP}
+        miss = [k for k, v in targets.items()
+                if (worst[k] < v if k.startswith("closest") else not worst[k] <= v)]
+        verdict = "ok" if not miss else "MISS " + ", ".join(miss)
+        print(f"| {name} | " + " | ".join(f"{worst[k]:.2f}" for k in COLUMNS)
+              + f" | {verdict} | {rows[0]['modes']} |")
+    print(f"\ntargets: closest approach >= {KEEP:.1f} m everywhere; the rest per scenario in "
+          "ISSUE16 (nan: not defined for a fault for good)\n")
+
+
 def _run(job: tuple[str, int]) -> tuple[str, int, dict[str, float]]:
     name, seed = job
+    if name in ISSUE16:
+        return issue16(job)
     return name, seed, SCENARIOS[name][0](seed)
 
 
@@ -109,14 +164,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--only-issue16", action="store_true", help="only the issue-16 table")
     args = ap.parse_args()
-    jobs = [(n, s) for n in SCENARIOS for s in range(1, args.seeds + 1)]
+    names = [*([] if args.only_issue16 else SCENARIOS), *ISSUE16]
+    jobs = [(n, s) for n in names for s in range(1, args.seeds + 1)]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(_run, jobs))
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; seeds 1..{args.seeds}\n")
     for name, (_, targets) in SCENARIOS.items():
         rows = [(s, m) for n, s, m in results if n == name]
+        if not rows:
+            continue
         keys = list(rows[0][1])
         print(f"### {name}\n\n| seed | " + " | ".join(keys) + " |")
         print("|---" * (len(keys) + 1) + "|")
@@ -128,6 +187,7 @@ def main() -> None:
                             f" {'ok' if worst[k] <= v else 'MISS'}"
                             for k, v in targets.items())
         print(f"\ntargets: {verdict}\n")
+    print_issue16([r for r in results if r[0] in ISSUE16])
 
 
 if __name__ == "__main__":
