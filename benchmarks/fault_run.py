@@ -16,6 +16,10 @@ a free port block, and prints one table row per scenario:
   kill; the target is 2 m);
 - truth: continuous (every 0.1 s frame present, read back with numpy from the ``truth.csv``
   written as the run went) and, for the brief stall, byte-identical to the reference's;
+- safety (a leader killed for good, issue 16): the follower's closest approach to each
+  leader from the kill on [m, truth; target >= max(0.4 d, 4 m) = 5.2 m], when the other
+  leader paused [s after the kill; target <= 60 s] and the follower's largest speed over
+  the last 60 s (it holds);
 - left: processes of the run still alive (found by the port base on their command line,
   and every pid ``faults.json`` records) and ports of its block that cannot be bound again.
 
@@ -42,10 +46,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from conftest import free_port_base, free_udp_port, medusa_sitl_argv  # noqa: E402
 
+from sitl.multiprocess.tables import read_modes  # noqa: E402
+
 MISSIONS = ROOT / "configs" / "missions"
 REFERENCE = "paper_lawnmower_improved"
-SCENARIOS = ("fault_follower_kill", "fault_stall_brief", "fault_stall_long",
-             "fault_world_freeze")
+SCENARIOS = ("fault_follower_kill", "fault_leader_kill", "fault_stall_brief",
+             "fault_stall_long", "fault_world_freeze")
 REJOIN_AFTER = 90.0  # [s] after the restart
 D = 13.0  # formation side of the paper mission [m]
 
@@ -144,6 +150,25 @@ def rejoin(r: dict) -> str:
     return f"{np.abs(eps).max():.2f}, {np.abs(delta).max():.2f}"
 
 
+def safety(r: dict) -> str:
+    """Closest approaches, the other leader's pause and the follower's hold after a
+    leader's kill for good (module docstring); "-" for the other scenarios."""
+    kill = _ev(r, "kill")
+    if kill is None or _ev(r, "restart") is not None:
+        return "-"
+    tr = truth_of(r["out"])
+    after = tr["t"] >= kill["t"]
+    z2 = np.hypot(tr["x2"] - tr["x1"], tr["y2"] - tr["y1"])[after]
+    z3 = np.hypot(tr["x3"] - tr["x1"], tr["y3"] - tr["y1"])[after]
+    target = 5 - int(kill["sysid"])  # the other leader: 3 for 2, 2 for 3
+    paused = [t for t, sysid, mode, _ in read_modes(r["out"] / "modes.csv")
+              if sysid == target and mode == "paused" and t >= kill["t"]]
+    pause = f"{paused[0] - kill['t']:.1f}" if paused else "never"
+    last = tr["t"] >= tr["t"][-1] - 60.0
+    return (f"closest {z2.min():.2f} / {z3.min():.2f} m, leader {target} paused +{pause} s, "
+            f"follower |u| <= {np.abs(tr['u1'][last]).max():.2f} m/s last 60 s")
+
+
 def truth_note(r: dict, reference: Path | None) -> str:
     tr = truth_of(r["out"])
     continuous = bool(np.allclose(np.diff(tr["t"]), 0.1, atol=1e-6))
@@ -167,15 +192,15 @@ def main() -> None:
     print(f"# machine: {platform.machine()}, {__import__('os').cpu_count()} cores, "
           f"Python {platform.python_version()}; lockstep, [sitl] defaults (timeouts 10 s)")
     print("| scenario | outcome | time to name / stop [s wall] | max abs(eps), abs(delta) "
-          "from restart + 90 s [m] | truth | processes / ports left | run [s wall] |")
-    print("|---|---|---|---|---|---|---|")
+          "from restart + 90 s [m] | safety | truth | processes / ports left | run [s wall] |")
+    print("|---|---|---|---|---|---|---|---|")
     reference = None
     for name in [REFERENCE, *args.scenarios]:
         r = run(name, root / name)
         if name == REFERENCE:
             reference = r["out"]
         left = f"{len(r['left'])} / {len(r['ports'])}"
-        print(f"| {name} | {outcome(r)} | {timing(r)} | {rejoin(r)} | "
+        print(f"| {name} | {outcome(r)} | {timing(r)} | {rejoin(r)} | {safety(r)} | "
               f"{truth_note(r, reference)} | {left} | {r['wall']:.0f} |", flush=True)
     print(f"# run folders in {root}")
 

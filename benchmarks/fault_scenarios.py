@@ -33,8 +33,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from fault_scoring import score_fault  # benchmarks/ is on sys.path
 
-from fault_scoring import score_fault  # noqa: I001  (benchmarks/ is on sys.path)
 from sitl.results.metrics import formation_heading, true_errors
 from sitl.simulate import simulate_mission
 

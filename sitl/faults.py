@@ -57,8 +57,8 @@ from pydantic import Field, model_validator
 
 from medusa_onboard.common.config import Model
 
-Kind = Literal["modem_silent", "link_loss", "loss_burst", "outlier_storm", "heading_corrupt", "clock_jump",
-               "kill", "stall", "world_freeze"]
+Kind = Literal["modem_silent", "link_loss", "loss_burst", "outlier_storm", "heading_corrupt",
+               "clock_jump", "kill", "stall", "world_freeze"]
 KINDS: tuple[str, ...] = Kind.__args__  # type: ignore[attr-defined]
 RUN_ONLY = frozenset({"kill", "stall", "world_freeze"})
 NO_TARGET = frozenset({"loss_burst", "outlier_storm", "world_freeze"})

@@ -696,8 +696,8 @@ def test_degraded_caps_the_laws_speed_reference_at_a_share_of_the_planned_speed(
 
 def test_lost_stops_and_the_law_resumes_with_its_integrator_frozen() -> None:
     """Both leaders silent after 8 s (leader 2's last range on the 8.8 s tick): degraded at
-    36.9 s, lost at 68.9 s, stopped (speed reference 0), xi frozen; leader 2's reply to the 100 s ping
-    recovers and the law integrates from its last value, not over the silence."""
+    36.9 s, lost at 68.9 s, stopped (speed reference 0), xi frozen; leader 2's reply to the
+    100 s ping recovers and the law integrates from its last value, not over the silence."""
     sh = Shell.of()
     ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
     ranging_with(sh, 69.0, {})

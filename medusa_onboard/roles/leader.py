@@ -27,12 +27,18 @@ paused, done. Every ping heard from the follower (to either leader) tells its mo
 ``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
 heading, the coordination's planned speed 0) once the follower has reported lost or abort
 for ``pause_after_lost`` s (when it stops), or degraded for ``pause_after_degraded`` s (one
-leader unheard: it holds still), or after ``follower_silent_after`` s without a ping of it, and goes on when the follower is heard in another mode. The two leaders pause
+leader unheard: it holds still), or after ``follower_silent_after`` s without a ping of
+it, and goes on when the follower is heard in another mode. The two leaders pause
 together or not at all: each sends its vote on every coordination message (forced out when
 it changes) and pauses only while the other votes too, or has not been heard for
 ``partner_vote_timeout`` s.
 :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
 follower's mode to the shore (the leader's telemetry).
+
+Clock: the vehicle clock and the common clock are each read through a
+:class:`~medusa_onboard.roles.clock_steps.SteadyClock`: a step of either (a resync) is
+absorbed, so the core's time and its coordination stamps go on without it, and logged as
+a row of the mode log (old = new mode, reason "vehicle clock stepped +30.0 s: ...").
 
 Time: the core runs on the vehicle clock (``t``), except the coordination, which runs on the
 common clock the leaders share, ``t + nav.common_offset`` (the same in SITL; GNSS time on
