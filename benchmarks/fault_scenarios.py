@@ -33,7 +33,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from fault_scoring import score_fault  # benchmarks/ is on sys.path
+from fault_scoring import recovery, score_fault  # benchmarks/ is on sys.path
 
 from sitl.results.metrics import formation_heading, true_errors
 from sitl.simulate import simulate_mission
@@ -44,19 +44,6 @@ SQRT3_2 = math.sqrt(3.0) / 2.0
 
 def _window(t: np.ndarray, a: float, b: float) -> np.ndarray:
     return (t >= a) & (t <= b)
-
-
-def _recovery(t: np.ndarray, ok: np.ndarray, t0: float, hold: float = 30.0) -> float:
-    """Seconds after ``t0`` until ``ok`` holds for ``hold`` s without a break (inf never)."""
-    start = None
-    for ti, oi in zip(t[t >= t0], ok[t >= t0], strict=True):
-        if not oi:
-            start = None
-        elif start is None:
-            start = ti
-        if start is not None and ti - start >= hold:
-            return start - t0
-    return math.inf
 
 
 def leader_silent(seed: int) -> dict[str, float]:
@@ -94,7 +81,7 @@ def loss_burst(seed: int) -> dict[str, float]:
     f = r.truth
     eps, delta = true_errors(f, 13.0)
     ok = (np.abs(eps) <= 2.0) & (np.abs(delta) <= 2.0)
-    return {"recovered_s": _recovery(f["t"], ok, 420.0),
+    return {"recovered_s": recovery(f["t"], ok, 420.0),
             "max_eps_during": float(np.abs(eps[_window(f["t"], 300.0, 420.0)]).max())}
 
 

@@ -33,7 +33,7 @@ SETTLED = 2.0  # [m] "back within"
 HOLD = 30.0  # [s] "and stays there"
 
 
-def _recovery(t: np.ndarray, ok: np.ndarray, t0: float, hold: float = HOLD) -> float:
+def recovery(t: np.ndarray, ok: np.ndarray, t0: float, hold: float = HOLD) -> float:
     """Seconds after ``t0`` until ``ok`` holds for ``hold`` s without a break (inf never)."""
     start = None
     for ti, oi in zip(t[t >= t0], ok[t >= t0], strict=True):
@@ -85,7 +85,7 @@ def score_fault(truth: np.ndarray, modes: Sequence[tuple], start: float, end: fl
         after = (t >= end + AFTER[0]) & (t <= end + AFTER[1])
         ok = (np.abs(eps) <= SETTLED) & (np.abs(delta) <= SETTLED)
         out.update(after_eps=_worst(eps, after), after_delta=_worst(delta, after),
-                   recover_s=_recovery(t, ok, end))
+                   recover_s=recovery(t, ok, end))
     out["closest_2"] = float(z2[from_start].min())
     out["closest_3"] = float(z3[from_start].min())
     paused = both_paused_at(modes, start)
