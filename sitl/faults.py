@@ -14,7 +14,11 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
   to it are lost).
 - ``link_loss``: a bad link to the target: each frame it sends, and each frame to it, is
   lost with the probability that loses ``exchange_loss`` (default 0.44) of its two-way
-  exchanges, ``1 - sqrt(1 - exchange_loss)`` per frame, on top of the channel's own losses.
+  exchanges, ``1 - sqrt(1 - exchange_loss)`` per frame, on top of the channel's own losses;
+  with ``burst_s`` > 0 the link is bursty instead: the fault's time is cut in windows of
+  ``burst_s`` s from its start, each one lost whole (every frame from or to the target)
+  with probability ``exchange_loss``, drawn from the window's index and the target alone
+  (the same windows in both shells and for every seed).
 - ``outlier_storm``: each two-way range is a multipath outlier with ``outlier_prob``
   (default 0.5) instead of the channel's own probability (no target).
 - ``heading_corrupt``: the heading byte of every range reply the target leader sends is off
@@ -53,6 +57,7 @@ import math
 from collections.abc import Sequence
 from typing import Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from medusa_onboard.common.config import Model
@@ -83,6 +88,15 @@ class Fault(Model):
     exchange_loss: float = Field(
         0.44, gt=0, le=1, description="link_loss: share of the target's two-way exchanges "
         "lost (each frame from or to it lost with 1 - sqrt(1 - exchange_loss))")
+    burst_s: float = Field(
+        0.0, ge=0, allow_inf_nan=False, description="link_loss: 0 = frames lost each on "
+        "its own; > 0 = windows of this length [s] lost whole with exchange_loss")
+
+    def window_lost(self, t: float) -> bool:
+        """``link_loss`` with ``burst_s``: the window holding ``t`` [s] is lost."""
+        k = int((t - self.start) // self.burst_s)
+        u = np.random.default_rng([k, self.target or 0, 16]).random()
+        return bool(u < self.exchange_loss)
 
     @model_validator(mode="after")
     def _consistent(self) -> Fault:
@@ -136,9 +150,10 @@ class Faults:
     def link_loss(self, t: float, node: int) -> float:
         """Per-frame loss probability of ``link_loss`` faults on ``node``'s frames and the
         frames to it (the largest in force; 0 without one)."""
-        ps = [f.exchange_loss for f in self._by_kind["link_loss"]
-              if f.target == node and f.active(t)]
-        return 1.0 - math.sqrt(1.0 - max(ps)) if ps else 0.0
+        ps = [(float(f.window_lost(t)) if f.burst_s > 0
+               else 1.0 - math.sqrt(1.0 - f.exchange_loss))
+              for f in self._by_kind["link_loss"] if f.target == node and f.active(t)]
+        return max(ps, default=0.0)
 
     def outlier_prob(self, t: float) -> float | None:
         """The outlier probability of an ``outlier_storm`` in force (the largest), or None."""

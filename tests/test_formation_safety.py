@@ -173,6 +173,17 @@ def test_link_loss_loses_its_share_of_the_targets_frames_only():
         Fault(kind="link_loss", start=1.0)
 
 
+def test_a_bursty_link_loses_whole_windows_the_same_in_every_run():
+    f = Fault(kind="link_loss", target=2, start=300.0, end=450.0, burst_s=30.0)
+    fs = Faults([f])
+    lost = [fs.link_loss(300.0 + 30.0 * k + 15.0, 2) for k in range(5)]
+    assert lost == [1.0, 1.0, 0.0, 1.0, 0.0]  # the scenario fault_leader_lossy.toml's
+    assert fs.link_loss(301.0, 2) == fs.link_loss(329.9, 2) == 1.0  # one window, whole
+    share = np.mean([Fault(kind="link_loss", target=3, start=0.0, burst_s=1.0)
+                     .window_lost(k + 0.5) for k in range(4000)])
+    assert share == pytest.approx(0.44, abs=0.03)
+
+
 # ------------------------------------------------------------------ scenarios, in-process
 def scenario(name: str) -> tuple[np.ndarray, list[tuple]]:
     r = simulate_mission(str(MISSIONS / f"fault_{name}.toml"), seed=1)
@@ -205,6 +216,14 @@ def test_one_leader_silent_180_s_keeps_3_m_and_everyone_resumes_when_it_returns(
     assert both_paused_at(modes, 500.0) == math.inf
     end = truth["t"] > truth["t"][-1] - 60.0  # the pause cost the time to the path's end
     assert all(truth[f"u{i}"][end].min() > 0.3 for i in (1, 2, 3))  # all going on
+
+
+def test_a_bursty_link_to_one_leader_pauses_and_resumes_within_3_m():
+    truth, modes = scenario("leader_lossy")
+    s = score_fault(truth, modes, 300.0, 450.0)
+    assert max(s["during_eps"], s["during_delta"]) <= 3.0
+    assert max(s["after_eps"], s["after_delta"]) <= 2.0
+    assert min(s["closest_2"], s["closest_3"]) >= KEEP and s["pause_s"] <= 60.0
 
 
 @pytest.mark.parametrize("sign", ["ahead", "back"])
