@@ -19,8 +19,8 @@ for seeds 1..N and prints one markdown table per scenario, a row per seed and a 
 Then one table of the issue-16 scenarios (:data:`ISSUE16`, columns of
 ``benchmarks/fault_scoring.py``), a row per scenario, worst over the seeds (closest
 approach: the least), the mode sequence of seed 1: one leader silent 180 s, gone for good,
-a 44 % lossy link to it for 150 s, an outlier storm of 60 s on both, its clock stepped
-+30 s and -30 s, both leaders gone (``fault_leaders_lost``).
+a bursty link to it for 150 s, an outlier storm of 60 s on both, its clock stepped +30 s and
+-30 s, both leaders gone (``both_gone``: ``fault_leaders_lost.toml``).
 """
 
 from __future__ import annotations
@@ -96,7 +96,8 @@ SCENARIOS = {
 
 KEEP = max(0.4 * 13.0, 4.0)  # [m] the distance to keep to any vehicle
 ISSUE16: dict[str, tuple[float, float | None, dict[str, float]]] = {
-    # mission stem after fault_: (start, end or None for good, targets)
+    # mission stem after fault_ (both_gone: fault_leaders_lost), start, end (None: for good),
+    # targets
     "leader_silent_180": (300.0, 480.0, {"during_eps": 3.0, "during_delta": 3.0,
                                          "after_eps": 2.0, "after_delta": 2.0}),
     "leader_gone": (300.0, None, {"pause_s": 60.0}),
@@ -108,7 +109,7 @@ ISSUE16: dict[str, tuple[float, float | None, dict[str, float]]] = {
                                         "after_eps": 2.0, "after_delta": 2.0}),
     "clock_jump_back": (300.0, 360.0, {"during_eps": 3.0, "during_delta": 3.0,
                                        "after_eps": 2.0, "after_delta": 2.0}),
-    "leaders_lost": (300.0, None, {"moved_m": 20.0}),
+    "both_gone": (300.0, None, {"moved_m": 20.0}),
 }
 """The clock jumps have no end: "during" is their first 60 s, "after" 60-120 s later."""
 COLUMNS = ("during_eps", "during_delta", "after_eps", "after_delta", "closest_2", "closest_3",
@@ -118,7 +119,8 @@ COLUMNS = ("during_eps", "during_delta", "after_eps", "after_delta", "closest_2"
 def issue16(job: tuple[str, int]) -> tuple[str, int, dict[str, float | str]]:
     name, seed = job
     start, end, _ = ISSUE16[name]
-    r = simulate_mission(str(MISSIONS / f"fault_{name}.toml"), seed=seed)
+    stem = "leaders_lost" if name == "both_gone" else name
+    r = simulate_mission(str(MISSIONS / f"fault_{stem}.toml"), seed=seed)
     return name, seed, score_fault(r.truth, r.modes, start, end)
 
 
