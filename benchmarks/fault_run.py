@@ -25,8 +25,9 @@ a free port block, and prints one table row per scenario:
 
 Targets: the follower back within 2 m of the formation 90 s after its restart, truth and
 logs complete; a leader killed for good: the follower never closer than 5.2 m to a vehicle,
-the other leader paused within 60 s, the follower holding; a frozen world or a stalled daemon named and everything stopped within 10 s
-(or the run resumed when the stall was brief); no process or port left behind.
+the other leader paused within 60 s, the follower holding; a frozen world or a stalled
+daemon named and everything stopped within 10 s (or the run resumed when the stall was
+brief); no process or port left behind.
 """
 
 from __future__ import annotations

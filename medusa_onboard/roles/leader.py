@@ -76,6 +76,10 @@ from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
 
+PAUSED_REST = 0.05
+"""[m/s] a paused leader whose surge and surge reference are both under this is at rest:
+its thrusters go off (2.5 sigma of the simulated speed sensor's noise, 0.02 m/s)."""
+
 
 class LeaderCoreConfig(Model):
     followers: tuple[int, ...] = Field((1,), min_length=1, description="who may ping us")
@@ -412,6 +416,9 @@ class Leader:
         if self.cfg.speed_over_ground and c is not None and not paused:
             v = surge_for(c, self.path.heading(pf.gamma), v)
         self.u_ref = min(self.cfg.u_max, max(0.0, v))
+        if paused and self.u_ref < PAUSED_REST and abs(nav.surge) < PAUSED_REST:
+            self.inner.reset()  # at rest: thrusters off (a speed loop at 0 creeps on
+            return out          # the noise it cannot push back: 0.01 m/s, 6 m in 800 s)
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, self.u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
