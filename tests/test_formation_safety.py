@@ -297,3 +297,33 @@ start = 60.0
     assert np.abs(truth["u1"][end]).max() < 0.05
     eps, delta = true_errors(truth, D)
     assert np.isfinite(eps).all() and np.isfinite(delta).all()
+
+
+@pytest.mark.parametrize("offset", [30.0])
+def test_a_leaders_clock_step_in_run_is_absorbed_by_its_daemon(
+        mission_file, tmp_path, port_base, offset):
+    """The same SteadyClock behind the daemon: leader 2's clock steps at 40 s (its sensor,
+    acoustic and radio times); its mode log names the step, the formation keeps 2 m. (A
+    step back stalls the daemon's HIL link in `run`, which drops older stamps as stale:
+    README, "Modes"; not parametrized here until that link takes it.)"""
+    mission = mission_file(short_mission("clock") + f"""
+[[faults]]
+kind = "clock_jump"
+target = 2
+start = 40.0
+clock_offset = {offset}
+""", extends="paper_lawnmower_improved.toml", name="clock.toml")
+    out = tmp_path / "run"
+    p = subprocess.run([*medusa_sitl_argv(), "run", str(mission), "--out", str(out),
+                        "--port-base", str(port_base), "--gcs-port", str(free_udp_port()),
+                        "--vehicles", str(VEHICLES), "--no-figures", "--quiet"],
+                       capture_output=True, text=True, timeout=170)
+    assert p.returncode in (0, 1), p.stdout + p.stderr
+    modes = read_modes(out / "modes.csv")
+    steps = [m for m in modes if m[1] == 2 and "clock stepped" in m[3]]
+    assert steps and steps[0][3].startswith(f"vehicle clock stepped {offset:+.1f} s"), modes
+    truth = read_table(out / "truth.csv", TRUTH_COLUMNS)
+    eps, delta = true_errors(truth, D)
+    after = truth["t"] >= 40.0
+    assert max(np.abs(eps[after]).max(), np.abs(delta[after]).max()) <= 2.0
+    assert truth["t"][-1] > 115.0
