@@ -269,7 +269,17 @@ def test_the_guard_stops_the_follower_short_of_a_leader_it_still_hears():
     assert trips, "the guard never tripped: the test does not test it"
 
 
-# ------------------------------------------------------------------ a leader killed, in run
+# ------------------------------------------------------------------ real processes (run)
+def run_mission(mission: Path, out: Path, port_base: int) -> Path:
+    """``medusa-sitl run`` of ``mission`` into ``out`` (exit 0 or 1: criteria aside)."""
+    p = subprocess.run([*medusa_sitl_argv(), "run", str(mission), "--out", str(out),
+                        "--port-base", str(port_base), "--gcs-port", str(free_udp_port()),
+                        "--vehicles", str(VEHICLES), "--no-figures", "--quiet"],
+                       capture_output=True, text=True, timeout=170)
+    assert p.returncode in (0, 1), p.stdout + p.stderr
+    return out
+
+
 def test_a_leaders_daemon_killed_for_good_in_run_the_other_pauses_and_the_follower_holds(
         mission_file, tmp_path, port_base):
     text = short_mission("leader_kill").replace("leg_length = 60.0", "leg_length = 120.0")
@@ -280,12 +290,7 @@ kind = "kill"
 target = 2
 start = 60.0
 """, extends="paper_lawnmower_improved.toml", name="kill.toml")
-    out = tmp_path / "run"
-    p = subprocess.run([*medusa_sitl_argv(), "run", str(mission), "--out", str(out),
-                        "--port-base", str(port_base), "--gcs-port", str(free_udp_port()),
-                        "--vehicles", str(VEHICLES), "--no-figures", "--quiet"],
-                       capture_output=True, text=True, timeout=170)
-    assert p.returncode in (0, 1), p.stdout + p.stderr
+    out = run_mission(mission, tmp_path / "run", port_base)
     truth = read_table(out / "truth.csv", TRUTH_COLUMNS)
     modes = read_modes(out / "modes.csv")
     z2, z3 = true_ranges(truth)
@@ -313,12 +318,7 @@ target = 2
 start = 40.0
 clock_offset = {offset}
 """, extends="paper_lawnmower_improved.toml", name="clock.toml")
-    out = tmp_path / "run"
-    p = subprocess.run([*medusa_sitl_argv(), "run", str(mission), "--out", str(out),
-                        "--port-base", str(port_base), "--gcs-port", str(free_udp_port()),
-                        "--vehicles", str(VEHICLES), "--no-figures", "--quiet"],
-                       capture_output=True, text=True, timeout=170)
-    assert p.returncode in (0, 1), p.stdout + p.stderr
+    out = run_mission(mission, tmp_path / "run", port_base)
     modes = read_modes(out / "modes.csv")
     steps = [m for m in modes if m[1] == 2 and "clock stepped" in m[3]]
     assert steps and steps[0][3].startswith(f"vehicle clock stepped {offset:+.1f} s"), modes
