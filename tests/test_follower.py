@@ -694,10 +694,10 @@ def test_degraded_caps_the_laws_speed_reference_at_a_share_of_the_planned_speed(
     assert out.cmd_port + out.cmd_stbd > 0.0
 
 
-def test_lost_stops_and_the_law_resumes_with_its_integrator_frozen() -> None:
+def test_lost_stops_the_thrusters_and_the_law_resumes_with_its_integrator_frozen() -> None:
     """Both leaders silent after 8 s (leader 2's last range on the 8.8 s tick): degraded at
-    36.9 s, lost at 68.9 s, stopped (speed reference 0), xi frozen; leader 2's reply to the
-    100 s ping recovers and the law integrates from its last value, not over the silence."""
+    36.9 s, lost at 68.9 s, thrusters off, xi frozen; leader 2's reply to the 100 s ping
+    recovers and the law integrates from its last value, not over the silence."""
     sh = Shell.of()
     ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
     ranging_with(sh, 69.0, {})
@@ -705,12 +705,11 @@ def test_lost_stops_and_the_law_resumes_with_its_integrator_frozen() -> None:
                                                              (68.9, "lost")]
     xi = sh.est(68.9)["xi"]
     ranging_with(sh, 99.9, {})
-    # lost (coast ended at once: no range for 60 s): a stop, the inner loops to speed 0 on
-    # its own heading, which brake a moving vehicle; at rest here: no thrust
-    assert all(sh.outputs[k / 10].cmd_port + sh.outputs[k / 10].cmd_stbd <= 1e-9
+    # lost: thrusters off (the vehicle, at rest here, has not moved modes.lost_travel_max
+    # since its last range: tests/test_formation_safety.py has the brake beyond it)
+    assert all(sh.outputs[k / 10].cmd_port == sh.outputs[k / 10].cmd_stbd == 0.0
                for k in range(689, 1000))
-    e = sh.est(99.9)
-    assert e["v_ref"] == 0.0 and e["psi_ref"] == sh.heading
+    assert sh.est(99.9)["v_ref"] == 0.0 and math.isnan(sh.est(99.9)["psi_ref"])
     assert sh.est(99.9)["xi"] == xi
     ranging_with(sh, 100.8, {2: 14.0, 3: 16.0})
     (tr,) = sh.follower.drain_transitions()

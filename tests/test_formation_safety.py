@@ -152,6 +152,27 @@ def test_a_short_gap_is_time_and_a_reading_must_be_finite():
         c.read(math.nan)
 
 
+def test_lost_glides_then_brakes_once_it_moved_lost_travel_max_since_its_last_range():
+    """The follower moving at 0.5 m/s (its speed sensor) and both leaders silent after 8 s:
+    lost at 68.9 s, coasting for lost_hold_max; then, having moved more than 15 m since
+    its last range, the inner loops to speed 0 on its heading: they brake (no forward
+    thrust); with 100 m allowed it glides, thrusters off."""
+    from test_follower import Shell, ranging_with
+
+    for travel, braking in ((15.0, True), (100.0, False)):
+        sh = Shell.of(modes={"lost_travel_max": travel})
+        sh.surge = 0.5
+        ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
+        ranging_with(sh, 99.9, {})
+        e = sh.est(99.9)
+        out = sh.outputs[99.9]
+        assert e["v_ref"] == 0.0
+        if braking:
+            assert e["psi_ref"] == sh.heading and out.cmd_port + out.cmd_stbd < 0.0
+        else:
+            assert math.isnan(e["psi_ref"]) and out.cmd_port == out.cmd_stbd == 0.0
+
+
 # ------------------------------------------------------------------ the fault schema
 def test_clock_offset_may_be_negative_but_not_zero_or_non_finite(tmp_path):
     assert Fault(kind="clock_jump", target=2, start=1.0, clock_offset=-30.0).clock_offset == -30

@@ -256,6 +256,7 @@ class Follower:
         self._ref: tuple[float, float] | None = None  # (v_ref, psi_ref) set by the mode
         self._ref_prev: tuple[float, float] | None = None  # the last tick's
         self._t_consistent: dict[int, float] = {}  # leader: last consistent range's t_mid
+        self._travel = 0.0  # distance moved since the last consistent range [m, own DR]
 
     # -- events ---------------------------------------------------------------------------
     def on_sensors(self, nav: NavSample) -> None:
@@ -315,6 +316,7 @@ class Follower:
         The modes count a leader's silence from it, so an outlier storm, whose ranges
         the estimator rejects for a while, is not taken for a silent channel."""
         if consistent:
+            self._travel = 0.0
             self._t_consistent[m.leader] = max(m.t_mid, self._t_consistent.get(m.leader, m.t_mid))
 
     def _heading_update(self, t: float, heading: float) -> None:
@@ -380,6 +382,7 @@ class Follower:
             return out
         if self.joint is not None and self.joint.started:
             self.joint.step(t, self._joint_inputs(t, nav))
+        self._travel += abs(nav.surge) * dt
         z = self._range_estimates(t)
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
@@ -477,8 +480,9 @@ class Follower:
         """Thruster commands [%] when the law does not run. Commanded hold and abort:
         off (inner loops reset). Lost: with ``lost_action = "hold_heading"`` the inner loops
         to ``lost_speed`` on the heading held since entering lost, for ``lost_hold_max``;
-        then (or at once) a stop. ``brake`` (holding in degraded, or the guard tripped) is
-        a stop whatever the mode. A stop is the inner loops to speed 0 on the heading it
+        then (or at once) thrusters off, gliding, until it has moved ``lost_travel_max``
+        since its last range, then a stop. ``brake`` (holding in degraded, or the guard
+        tripped) is a stop whatever the mode. A stop is the inner loops to speed 0 on the heading it
         has (no turn at rest): they brake to rest in about 5 s (with the thrusters off the vehicle
         glides 3 m and more from 0.5 m/s) and hold it. The formation law's clock is kept
         (:meth:`FormationController.coast`) so that its integrator resumes frozen."""
@@ -495,7 +499,7 @@ class Follower:
                 heading = self.progress.heading(t)[0]  # the plan's turns go on
             self._ref = (speed, heading)
             return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
-        if brake or mode is Mode.LOST:
+        if brake or (mode is Mode.LOST and self._travel >= cfg.lost_travel_max):
             if self._ref_prev is None or self._ref_prev[0] != 0.0:
                 self.inner.reset()  # from the measured speed, no wound-up integrals
             self._ref = (0.0, nav.heading)

@@ -160,6 +160,11 @@ class FollowerModeConfig(Model):
         15.0, ge=0, description="how long lost_action 'coast' or 'hold_heading' goes on "
         "before the thrusters go off [s]",
     )
+    lost_travel_max: float = Field(
+        15.0, ge=0, description="in lost, once lost_action is over, the thrusters are off "
+        "(it glides) until the follower has moved this far since its last range (its own "
+        "dead reckoning), then it brakes to rest [m]: 20 m asked, less 1-2 m of braking",
+    )
     reacquire_after: float = Field(
         60.0, gt=0, description="lost for this long: the estimator starts afresh from the "
         "next range [s]",
