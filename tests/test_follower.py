@@ -705,6 +705,8 @@ def test_lost_stops_the_thrusters_and_the_law_resumes_with_its_integrator_frozen
                                                              (68.9, "lost")]
     xi = sh.est(68.9)["xi"]
     ranging_with(sh, 99.9, {})
+    # lost: thrusters off (the vehicle, at rest here, has not moved modes.lost_travel_max
+    # since its last range: tests/test_formation_safety.py has the brake beyond it)
     assert all(sh.outputs[k / 10].cmd_port == sh.outputs[k / 10].cmd_stbd == 0.0
                for k in range(689, 1000))
     assert sh.est(99.9)["v_ref"] == 0.0 and math.isnan(sh.est(99.9)["psi_ref"])

@@ -26,13 +26,19 @@ Modes (:class:`~medusa_onboard.roles.modes.LeaderModes`): waiting for a fix, fol
 paused, done. Every ping heard from the follower (to either leader) tells its mode; with
 ``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
 heading, the coordination's planned speed 0) once the follower has reported lost or abort
-for ``pause_after_lost`` s (when it stops), or after ``follower_silent_after`` s without a
-ping of it, and goes on when the follower is heard in another mode. The two leaders pause
+for ``pause_after_lost`` s (when it stops), or degraded for ``pause_after_degraded`` s (one
+leader unheard: it holds still), or after ``follower_silent_after`` s without a ping of
+it, and goes on when the follower is heard in another mode. The two leaders pause
 together or not at all: each sends its vote on every coordination message (forced out when
 it changes) and pauses only while the other votes too, or has not been heard for
 ``partner_vote_timeout`` s.
 :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
 follower's mode to the shore (the leader's telemetry).
+
+Clock: the vehicle clock and the common clock are each read through a
+:class:`~medusa_onboard.roles.clock_steps.SteadyClock`: a step of either (a resync) is
+absorbed, so the core's time and its coordination stamps go on without it, and logged as
+a row of the mode log (old = new mode, reason "vehicle clock stepped +30.0 s: ...").
 
 Time: the core runs on the vehicle clock (``t``), except the coordination, which runs on the
 common clock the leaders share, ``t + nav.common_offset`` (the same in SITL; GNSS time on
@@ -49,6 +55,7 @@ broadcasts), start (``start_on_command``), set d (its path's offset from the cen
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Literal
@@ -64,9 +71,14 @@ from medusa_onboard.estimation.current import CurrentEstimator, crab_angle, surg
 from medusa_onboard.guidance.coordination import CoordinationGains, Coordinator
 from medusa_onboard.guidance.path_following import PathFollower, PathFollowingGains
 from medusa_onboard.guidance.paths import Path
+from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
+
+PAUSED_REST = 0.05
+"""[m/s] a paused leader whose surge and surge reference are both under this is at rest:
+its thrusters go off (2.5 sigma of the simulated speed sensor's noise, 0.02 m/s)."""
 
 
 class LeaderCoreConfig(Model):
@@ -100,6 +112,12 @@ class LeaderCoreConfig(Model):
     pause_after_lost: float = Field(
         15.0, ge=0, description="pause once the follower has reported lost this long [s] "
         "(the follower's modes.lost_hold_max: it stops then)",
+    )
+    pause_after_degraded: float | None = Field(
+        10.0, ge=0, description="pause once the follower has reported degraded (one leader "
+        "unheard) this long [s]; the follower holds still then (the plan tells it); none = "
+        "never: one leader's ranges steer it, and its estimate drifts along the other's "
+        "direction (20 m in 3 minutes, benchmarks/README.md)",
     )
     follower_silent_after: float = Field(
         30.0, gt=0, description="no ping of the follower heard for this long counts as "
@@ -155,17 +173,39 @@ class Leader:
         self.u_ref = v_d  # last surge reference [m/s]
         self._t_tick: float | None = None
         self.modes = LeaderModes(cfg.pause_when_follower_lost, cfg.pause_after_lost,
-                                 cfg.follower_silent_after, started=not cfg.start_on_command)
+                                 cfg.follower_silent_after, started=not cfg.start_on_command,
+                                 pause_after_degraded=cfg.pause_after_degraded)
         self.armed = True  # disarmed: thrusters at zero whatever the mode
         self._transitions: list[Transition] = []
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]
         self._votes: dict[int, tuple[bool, float]] = {}  # leader -> (pause vote, stamp [s])
+        self.clock = SteadyClock()  # the vehicle clock, steps absorbed
+        self.common_clock = SteadyClock()  # the common clock (t + common_offset), likewise
+
+    def _read_clock(self, t_raw: float) -> float:
+        """Core time [s] of a vehicle-clock reading; a step is absorbed and logged."""
+        steps = self.clock.steps
+        t = self.clock.read(t_raw)
+        if self.clock.steps != steps:
+            self._clock_stepped(t, "vehicle", self.clock.last_step)
+        return t
+
+    def _clock_stepped(self, t: float, which: str, step: float) -> None:
+        mode = self.modes.mode
+        self._transitions.append(Transition(
+            t, mode, mode, f"{which} clock stepped {step:+.1f} s: absorbed, time goes on"))
 
     def on_sensors(self, nav: NavSample) -> None:
-        self.nav = nav
+        """A sample on the vehicle clock; kept on the core's (steps absorbed, the common
+        offset as sampled: :meth:`_tick` reads the common clock from the raw time)."""
+        self.nav = dataclasses.replace(nav, t=self._read_clock(nav.t))
 
     def on_packet(self, t: float, t_rx: float, packet: bytes) -> list[Transmission]:
+        """A packet delivered at ``t`` whose reception started at ``t_rx`` [s, vehicle
+        clock]; the replies it schedules are on the vehicle clock too."""
+        t = self._read_clock(t)
+        t_rx = self.clock.core(t_rx)
         out = []
         for msg in self.codec.decode(packet):
             if isinstance(msg, RangePing):
@@ -174,7 +214,8 @@ class Leader:
                     self.follower_code = msg.status
                 sched = self.responder.on_ping(t_rx, msg)
                 if sched is not None:
-                    out.append(Transmission(sched.t_send, self._reply_builder(sched)))
+                    out.append(Transmission(self.clock.raw(sched.t_send),
+                                            self._reply_builder(sched)))
         return out
 
     def _reply_builder(self, sched: ScheduledReply):
@@ -209,6 +250,21 @@ class Leader:
     def on_radio(self, msg: RadioMessage) -> None:
         if self.coordinator.on_broadcast(msg.t, msg.src, msg.gamma):
             self._votes[msg.src] = (msg.pause_vote, msg.t)  # the message the law holds
+
+    def _common_time(self, t: float, t_raw: float) -> float | None:
+        """The common clock [s] at the tick (None before GNSS time): the raw vehicle time
+        plus the sampled offset, its own steps absorbed. On hardware the offset follows a
+        vehicle-clock step (UTC does not step), so nothing is absorbed there; in SITL's
+        ``clock_jump`` it steps with the vehicle clock and is absorbed like it."""
+        nav = self.nav
+        if nav is None or nav.common_offset is None:
+            return None
+        c = self.common_clock
+        steps = c.steps
+        t_common = c.read(t_raw + nav.common_offset)
+        if c.steps != steps:
+            self._clock_stepped(t, "common", c.last_step)
+        return t_common
 
     def partner_vote(self, t_common: float | None) -> bool | None:
         """The other leaders' pause vote at ``t_common`` [s, common clock]: True when every
@@ -306,24 +362,26 @@ class Leader:
         self.modes.pause = cfg.pause_when_follower_lost
         self.modes.pause_after = cfg.pause_after_lost
         self.modes.silent_after = cfg.follower_silent_after
+        self.modes.pause_after_degraded = cfg.pause_after_degraded
         if cfg.inner_loops != old.inner_loops:
             self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
 
     def tick(self, t: float) -> TickOutput:
-        """Control step at ``t`` [s]; thrusters at zero while disarmed."""
-        out = self._tick(t)
+        """Control step at ``t`` [s, vehicle clock]; thrusters at zero while disarmed."""
+        t_raw, t = t, self._read_clock(t)
+        out = self._tick(t, t_raw)
         if not self.armed:
             self.inner.reset()
             out.cmd_port = out.cmd_stbd = 0.0
         return out
 
-    def _tick(self, t: float) -> TickOutput:
+    def _tick(self, t: float, t_raw: float) -> TickOutput:
         dt = 0.0 if self._t_tick is None else t - self._t_tick
         self._t_tick = t
         out = TickOutput(0.0, 0.0)
         nav = self.nav
         has_fix = nav is not None and nav.x is not None and nav.y is not None
-        t_common = None if nav is None or nav.common_offset is None else t + nav.common_offset
+        t_common = self._common_time(t, t_raw)
         vote = self.modes.vote
         mode = self._update_mode(t, has_fix, t_common)
         if (not has_fix or self.done or dt <= 0.0
@@ -358,6 +416,9 @@ class Leader:
         if self.cfg.speed_over_ground and c is not None and not paused:
             v = surge_for(c, self.path.heading(pf.gamma), v)
         self.u_ref = min(self.cfg.u_max, max(0.0, v))
+        if paused and self.u_ref < PAUSED_REST and abs(nav.surge) < PAUSED_REST:
+            self.inner.reset()  # at rest: thrusters off (a speed loop at 0 creeps on
+            return out          # the noise it cannot push back: 0.01 m/s, 6 m in 800 s)
         out.cmd_port, out.cmd_stbd = self.inner.step(
             dt, self.u_ref, pf.psi_ref, nav.surge, nav.heading, nav.yaw_rate
         )
