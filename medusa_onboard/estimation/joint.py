@@ -268,6 +268,7 @@ class JointRangeFilter:
         self._hist: list[_Entry] = []
         self.stats = JointStats()
         self.last_decision: RangeDecision | None = None
+        self._ungated = cfg.ungated_first  # the first this many fused ranges skip the gate
 
     def set_config(self, cfg: JointConfig) -> None:
         """Tuning from now on (a parameter set): noises, gate; the state is kept."""
@@ -299,12 +300,26 @@ class JointRangeFilter:
         """The follower's goal in the formation frame [m]."""
         return (-SQRT3_2 * self.d, 0.0)
 
-    def start(self, t: float, inputs: JointInputs) -> None:
+    def start(
+        self, t: float, inputs: JointInputs,
+        position: tuple[float, float] | None = None, cov: np.ndarray | None = None,
+        heard: dict[int, float] | None = None,
+    ) -> None:
         """Prior at time ``t`` [s]: the goal (behind the leaders, not its mirror in front),
-        ``prior_position_sigma`` per axis, zero bias with ``prior_bias_sigma``."""
+        ``prior_position_sigma`` per axis; or ``position`` [m] with covariance ``cov``
+        (2x2 [m^2]) from a robust start (:mod:`medusa_onboard.estimation.start_fit`), whose
+        ranges were checked already: then no range skips the gate, and ``heard`` gives
+        the time [s] of each leader's last range in it (:meth:`t_fused`). Zero bias with
+        ``prior_bias_sigma``."""
         cfg = self.cfg
-        x = np.array([[self.goal[0]], [self.goal[1]], [0.0], [0.0]])
+        q = self.goal if position is None else position
+        x = np.array([[q[0]], [q[1]], [0.0], [0.0]])
         P = np.diag([cfg.prior_position_sigma**2] * 2 + [cfg.prior_bias_sigma**2] * 2)
+        if cov is not None:
+            P[:2, :2] = cov
+        self._ungated = cfg.ungated_first if position is None else 0
+        for leader, t_heard in (heard or {}).items():
+            self._leader[leader].t_fused = t_heard
         self._hist = [_Entry(t, x, P, inputs)]
 
     @property
@@ -394,7 +409,7 @@ class JointRangeFilter:
             ls.t_fused is None or t - ls.t_fused > cfg.reacquire_gap
         )
         inflate = False
-        if self.stats.fused < cfg.ungated_first:
+        if self.stats.fused < self._ungated:
             kind = "ungated"
         elif y > min(max(gate, cfg.gate_min_excess), cfg.gate_max_excess):
             if ls.rejections < cfg.max_rejections:

@@ -66,6 +66,9 @@ from medusa_onboard.estimation.heading_estimator import range_only_heading
 from medusa_onboard.estimation.joint import JointConfig, JointInputs, JointRangeFilter
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.estimation.start_fit import StartConfig, StartFit
+from medusa_onboard.estimation.start_motion import start_velocity, to_command
+from medusa_onboard.estimation.trilateration import trilaterate
 from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
@@ -158,6 +161,7 @@ class FollowerConfig(Model):
     )
     outlier: OutlierConfig = OutlierConfig()
     joint: JointConfig = JointConfig()
+    robust_start: StartConfig = StartConfig()
     path_progress: PathProgressConfig = PathProgressConfig()
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
@@ -220,6 +224,8 @@ class Follower:
             assert cfg.speed_prior is not None  # the config's validator
             self.joint = JointRangeFilter(cfg.joint, cfg.d, cfg.speed_prior,
                                           cfg.ranging.leaders[:2])
+        self.start_fit = self._new_start_fit()
+        self.path = path
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
         self.progress: PathProgress | None = None
         if cfg.formation_heading == "path":
@@ -287,11 +293,56 @@ class Follower:
         except ValueError:
             self.out_of_order += 1
         accepted = False
-        if not joint.started and self.nav is not None:
-            joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
-        if joint.started:
-            accepted = joint.update(m.leader, m.t_mid, m.range).accepted
+        if self.start_fit is not None:  # the joint estimator starts at its fit
+            if self.nav is not None:
+                accepted = self._fuse_start(t, m)
+        else:
+            if not joint.started and self.nav is not None:
+                joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
+            if joint.started:
+                accepted = joint.update(m.leader, m.t_mid, m.range).accepted
         self._events.append(RangeEvent(t, m, accepted))
+
+    def _new_start_fit(self) -> StartFit | None:
+        """The robust start of the joint estimator (None without it, or disabled)."""
+        cfg = self.cfg
+        if self.joint is None or not cfg.robust_start.enabled:
+            return None
+        assert cfg.speed_prior is not None  # the config's validator (joint)
+        a, b = cfg.ranging.leaders[:2]
+        return StartFit(cfg.robust_start, cfg.d, cfg.speed_prior, (a, b))
+
+    def _fuse_start(self, t: float, m: RangeMeasurement) -> bool:
+        """A range into the robust start; the joint estimator started at its fit once it
+        is consistent and behind the baseline by ``handover_behind`` (then the start is
+        done: ``start_fit`` None). True when the range is one of the fit's inliers."""
+        fit, joint, nav = self.start_fit, self.joint, self.nav
+        assert fit is not None and joint is not None and nav is not None
+        if not fit.started:
+            fit.step(min(m.t_mid, t), self._joint_inputs(t, nav))
+        res = fit.add(m.leader, m.t_mid, m.range)
+        if res is None:
+            return True
+        if res.consistent and res.q[0] < -fit.cfg.handover_behind:
+            joint.start(m.t_mid, self._joint_inputs(t, nav), res.q, res.cov, fit.t_last)
+            self.start_fit = None
+        return abs(m.range - math.dist(res.q, fit.anchors[m.leader])) <= (
+            fit.cfg.trunc * fit.cfg.sigma)
+
+    def _start_motion(self, t: float, dt: float, nav: NavSample, psi_f: float
+                      ) -> tuple[float, float]:
+        """Thruster commands [%] before the robust start hands over: the motion of
+        :func:`~medusa_onboard.estimation.start_motion.start_velocity` on the fit's |qx|
+        and qy (not known before a range of each leader); the law's clock kept."""
+        fit = self.start_fit
+        assert fit is not None and self.cfg.speed_prior is not None
+        self.formation.coast(t, psi_f)
+        q = fit.position(t)
+        v_rel = start_velocity(None if q is None else abs(q[0]), None if q is None else q[1],
+                               self.cfg.d, fit.cfg)
+        speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
+        self._ref = (speed, heading)
+        return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
 
     def _heading_update(self, t: float, heading: float) -> None:
         """A piggybacked heading [rad] dated ``t`` [s] into the heading filter (ValueError
@@ -324,6 +375,8 @@ class Follower:
         """Time of the last range of ``leader`` the estimator used [s]."""
         if self.joint is None:
             return self.range_filters[leader].t_last
+        if self.start_fit is not None:
+            return self.start_fit.t_last.get(leader)
         return self.joint.t_fused(leader)
 
     def _stale(self, t: float, leader: int) -> bool:
@@ -356,6 +409,8 @@ class Follower:
             return out
         if self.joint is not None and self.joint.started:
             self.joint.step(t, self._joint_inputs(t, nav))
+        if self.start_fit is not None and self.start_fit.started:
+            self.start_fit.step(t, self._joint_inputs(t, nav))
         z = self._range_estimates(t)
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
@@ -367,6 +422,10 @@ class Follower:
                  and self.modes.time_in_mode(t) <= self.cfg.modes.lost_hold_max)
         if mode in (Mode.ABORT, Mode.HOLD) or (mode is Mode.LOST and not coast):
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
+            return out
+        if self.start_fit is not None and mode in (Mode.ACQUIRING, Mode.RECOVERING,
+                                                   Mode.DEGRADED) and not math.isnan(psi_f):
+            out.cmd_port, out.cmd_stbd = self._start_motion(t, dt, nav, psi_f)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
                 or math.isnan(psi_f)):
@@ -401,7 +460,7 @@ class Follower:
         if len(z) >= 2:
             e = formation_errors(z[0][0], z[1][0], self.cfg.d)
             eps, delta = e.eps, e.delta
-        return ModeInputs(ages, sigma, eps, delta)
+        return ModeInputs(ages, sigma, eps, delta, consistent=self.start_fit is None)
 
     def _log_initial_mode(self, t: float) -> None:
         """The initial mode as the first transition (``old`` None), once, at ``t`` [s]."""
@@ -459,6 +518,7 @@ class Follower:
         if (mode is Mode.LOST and joint is not None and joint.started
                 and self.modes.time_in_mode(t) > self.cfg.modes.reacquire_after):
             self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
+            self.start_fit = self._new_start_fit()
 
     def abort(self, t: float, reason: str) -> None:
         """External abort command at ``t`` [s]: thrusters off for good (ranging goes on)."""
@@ -533,19 +593,17 @@ class Follower:
         """The follower's position in the formation frame at ``t`` [s] (origin at the
         leaders' midpoint, x along the formation heading, y to starboard) [m] and its
         1-sigma [m]: the joint estimator's (worst-axis sigma), or the range filters' two
-        ranges solved for the point behind the leaders (sigma nan); None before it has one."""
+        ranges solved for the point behind the leaders (sigma from their variances,
+        :func:`~medusa_onboard.estimation.trilateration.trilaterate`); None before it has
+        one (with the robust start: before it handed over)."""
         if self.joint is not None:
             if not self.joint.ready:
                 return None
             qx, qy = (float(v) for v in self.joint.state(t)[:2])
             return qx, qy, self.joint.position_sigma()
         (z2, _), (z3, _) = self._range_estimates(t)
-        d = self.cfg.d
-        if not (math.isfinite(z2) and math.isfinite(z3)):
-            return None
-        qy = (z2 * z2 - z3 * z3) / (2.0 * d)
-        qx = -math.sqrt(max(0.0, z2 * z2 - (qy + 0.5 * d) ** 2))
-        return qx, qy, math.nan
+        f2, f3 = (self.range_filters[i] for i in self.cfg.ranging.leaders[:2])
+        return trilaterate(z2, z3, self.cfg.d, f2.std(t), f3.std(t))
 
     def position_ned(self, t: float) -> tuple[float, float, float] | None:
         """The follower's estimated position in the local NED frame at ``t`` [s] and its
@@ -563,9 +621,16 @@ class Follower:
 
     def formation_midpoint(self, t: float) -> tuple[float, float] | None:
         """Where the follower's model of the formation puts the leaders' midpoint at ``t``
-        [s]: the centre path at its modelled progress (local NED [m]); None without the
-        path progress or before it is synced."""
-        if self.progress is None or not self.progress.synced:
+        [s]: the centre path at its modelled progress (local NED [m]); None before that is
+        synced. Without the path progress (``formation_heading = "filter"``): the centre
+        path at the plan's schedule, ``s = speed_prior t`` (None without path or speed)."""
+        if self.progress is None:
+            v = self.cfg.speed_prior
+            if self.path is None or v is None:
+                return None
+            p = self.path.point(max(0.0, min(v * t, self.path.length)))
+            return p[0], p[1]
+        if not self.progress.synced:
             return None
         p = self.progress.path.point(self.progress.s(t))
         return p[0], p[1]

@@ -180,6 +180,8 @@ class ModeInputs:
     sigma: float | None  # the estimator's position sigma [m], None = no such figure
     eps_hat: float  # estimated common-mode error [m], nan = unknown
     delta_hat: float  # estimated differential-mode error [m], nan = unknown
+    consistent: bool = True  # the estimate passed the robust start's check (else never
+    # in_formation: the estimated errors of an unchecked estimate say nothing)
 
 
 @dataclass(frozen=True)
@@ -364,7 +366,7 @@ class FollowerModes:
         since the start of ranging or of recovering."""
         since = t - self._t_epoch
         heard = all(a is not None and a <= since for a in x.range_age.values())
-        return (heard and self._t_small is not None
+        return (heard and x.consistent and self._t_small is not None
                 and t - self._t_small >= self.cfg.in_formation_hold)
 
     def _within(self) -> str:

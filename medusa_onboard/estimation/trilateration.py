@@ -1,0 +1,41 @@
+"""The follower's position from two ranges and the known leader geometry, with its sigma.
+
+Formation frame (:mod:`medusa_onboard.estimation.joint`): origin at the leaders' midpoint,
+x along the formation heading, y to starboard [m]; the port leader at ``(0, -d/2)``, the
+starboard one at ``(0, +d/2)``. Ranges ``z2`` (port) and ``z3`` (starboard) [m] give
+``qy = (z2^2 - z3^2) / (2 d)`` and ``|qx| = sqrt(z2^2 - (qy + d/2)^2)``; the follower is
+taken behind the baseline (``qx <= 0``), where it belongs (the ranges cannot tell it from
+the mirror in front). The 1-sigma [m] is that of the worst axis of ``J diag(s2^2, s3^2) J'``,
+``J`` the Jacobian of ``(qx, qy)`` in ``(z2, z3)``, ``s2``, ``s3`` the ranges' sigmas: it
+grows without bound towards the baseline, where ``|qx|`` is badly conditioned. Pure.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def trilaterate(
+    z2: float, z3: float, d: float, s2: float = math.nan, s3: float = math.nan
+) -> tuple[float, float, float] | None:
+    """``(qx, qy, sigma)`` [m] behind the baseline from the ranges ``z2``, ``z3`` [m] with
+    sigmas ``s2``, ``s3`` [m] (nan sigma when either is not finite; an inconsistent pair,
+    closer to each other than ``d`` allows, is put on the baseline); None for a range that
+    is not finite or ``d <= 0``."""
+    if not (math.isfinite(z2) and math.isfinite(z3)) or d <= 0:
+        return None
+    qy = (z2 * z2 - z3 * z3) / (2.0 * d)
+    u = qy + 0.5 * d
+    qx = -math.sqrt(max(0.0, z2 * z2 - u * u))
+    if not (math.isfinite(s2) and math.isfinite(s3)):
+        return qx, qy, math.nan
+    if qx == 0.0:
+        return qx, qy, math.inf
+    # J = [[dqx/dz2, dqx/dz3], [dqy/dz2, dqy/dz3]]
+    jy2, jy3 = z2 / d, -z3 / d
+    jx2, jx3 = (z2 - u * jy2) / qx, (-u * jy3) / qx
+    a = jx2 * jx2 * s2 * s2 + jx3 * jx3 * s3 * s3
+    b = jx2 * jy2 * s2 * s2 + jx3 * jy3 * s3 * s3
+    c = jy2 * jy2 * s2 * s2 + jy3 * jy3 * s3 * s3
+    lam = 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)
+    return qx, qy, math.sqrt(max(lam, 0.0))
