@@ -23,9 +23,12 @@ A range ``z`` to leader ``p`` at ``t`` predicts ``|A(t) q0 + c(t) - p|``. The un
 ``q0`` (2 numbers); the bias is left out: over the ``window`` (40 s) a current of 0.1 m/s
 moves the dead reckoning by 4 m at most, which ``sigma`` and the truncation absorb.
 
-Cost (a truncated quadratic, robust): ``J(q0) = sum_k min(e_k^2 / sigma^2, trunc^2)``,
-``e_k`` the residual of range ``k``: an outlier costs at most ``trunc^2`` whatever its size,
-so it cannot pull the fit. Minimised on a 1 m grid over a square that holds every position
+Cost (a truncated quadratic, robust, one-sided as multipath is):
+``J(q0) = sum_k min(e_k^2 / sigma^2, c_k^2)``, ``e_k`` the residual (measured minus
+predicted) of range ``k``, ``c_k = trunc`` for a long range and ``trunc_short`` for a short
+one: an outlier costs at most ``trunc^2`` whatever its size, so it cannot pull the fit, and
+a candidate that makes true ranges look too short pays more than one that makes them look
+long. Minimised on a 1 m grid over a square that holds every position
 the ranges allow (half side: the longest range + the baseline), then on a 0.1 m grid about
 the best cell on *each side* of the baseline (the side of the latest position, ``A q + c``).
 The inliers are the ranges with ``|e| <= trunc sigma`` at the best.
@@ -64,7 +67,13 @@ class StartConfig(Model):
         "the dead reckoning's drift over the window",
     )
     trunc: float = Field(
-        3.0, gt=0, description="a residual beyond trunc sigma costs trunc^2 (an outlier)"
+        3.0, gt=0, description="a range longer than predicted by more than trunc sigma "
+        "costs trunc^2 (multipath)",
+    )
+    trunc_short: float = Field(
+        6.0, gt=0, description="one shorter by more than trunc_short sigma costs "
+        "trunc_short^2 (multipath cannot shorten a range: a short one counts against the "
+        "candidate; bounded so that a gross error cannot rule everything out)",
     )
     window: float = Field(40.0, gt=0, description="ranges of the last this many s are fitted")
     min_per_leader: int = Field(3, ge=2, description="inliers needed from each leader")
@@ -76,7 +85,8 @@ class StartConfig(Model):
         "above the best (cost in squared sigmas)",
     )
     mirror_merge: float = Field(
-        2.0, ge=0, description="or when its best is within this of the best [m]"
+        3.0, ge=0, description="or when its best is within this of the best (both near the "
+        "baseline, where qx is badly conditioned) [m]",
     )
     handover_behind: float = Field(
         5.0, ge=0, description="the formation law takes over once the consistent estimate "
@@ -86,8 +96,21 @@ class StartConfig(Model):
         4.0, gt=0, description="the start motion keeps this far from a leader [m]"
     )
     back_speed: float = Field(
-        0.2, ge=0, description="before the handover the follower falls back, relative to "
-        "the formation, at this speed [m/s]",
+        0.2, ge=0, description="before the handover: the largest speed backwards relative "
+        "to the formation [m/s]",
+    )
+    forward_speed: float = Field(
+        0.4, ge=0, description="before the handover: the largest speed forwards relative "
+        "to the formation [m/s]",
+    )
+    min_speed: float = Field(
+        0.05, ge=0, description="before the fit is consistent it falls back at least this "
+        "fast near the goal's distance from the baseline (the motion that resolves the "
+        "mirror) [m/s]",
+    )
+    along_gain: float = Field(
+        0.1, gt=0, description="before the handover: speed along the formation per metre "
+        "from the goal's distance to the baseline [1/s]",
     )
     lateral_speed: float = Field(
         0.3, ge=0, description="the start motion's largest speed across the formation [m/s]"
@@ -103,7 +126,9 @@ class FitResult:
     formation frame; ``cost`` and ``mirror_cost`` [squared sigmas] at the best and at the
     best on the other side of the baseline (inf when that side is empty), ``mirror`` its
     position at the latest range [m]; ``inliers`` per leader; ``n`` ranges fitted;
-    ``cov`` the 2x2 covariance of ``q`` [m^2] from the inliers."""
+    ``cov`` the 2x2 covariance of ``q`` [m^2] from the inliers; ``located``: enough
+    inliers (the position is known up to its mirror); ``consistent``: located and the
+    mirror excluded."""
 
     q0: tuple[float, float]
     q: tuple[float, float]
@@ -113,6 +138,7 @@ class FitResult:
     inliers: dict[int, int]
     n: int
     cov: np.ndarray
+    located: bool
     consistent: bool
 
 
@@ -200,12 +226,19 @@ class StartFit:
 
     def position(self, t: float) -> tuple[float, float] | None:
         """The fitted position [m] at ``t`` [s] (the best q0 dead-reckoned), None before a
-        fit."""
-        if self.result is None or not self.started:
+        fit that is ``located``."""
+        if self.result is None or not self.result.located or not self.started:
             return None
         a, c = self._head_at(t)
         q = a @ np.array(self.result.q0) + c
         return float(q[0]), float(q[1])
+
+    def nearest(self, t: float, span: float = 8.0) -> float | None:
+        """The shortest range [m] of the last ``span`` s before ``t`` [s] (two ranging
+        cycles), None if none: multipath only lengthens a range, so this bounds the
+        distance to the nearer leader from above, robustly, before there is a fit."""
+        recent = [r.z for tr, r in self._ranges if tr >= t - span]
+        return min(recent) if recent else None
 
     # -- the fit --------------------------------------------------------------------------
     def _costs(self, qx: np.ndarray, qy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -219,7 +252,8 @@ class StartFit:
             y = r.a[1, 0] * qx + r.a[1, 1] * qy + r.c[1] - py
             res.append(r.z - np.hypot(x, y))
         e = np.stack(res)
-        cost = np.minimum((e / cfg.sigma) ** 2, cfg.trunc**2).sum(axis=0)
+        cap = np.where(e > 0.0, cfg.trunc**2, cfg.trunc_short**2)
+        cost = np.minimum((e / cfg.sigma) ** 2, cap).sum(axis=0)
         return cost, e
 
     def _side(self, qx: np.ndarray, qy: np.ndarray, t: float) -> np.ndarray:
@@ -268,14 +302,13 @@ class StartFit:
         cov = self._covariance(np.array([bx, by]), inl, a)
         n = len(self._ranges)
         mirror_cost = other[2] if other is not None else math.inf
-        consistent = (
-            all(v >= cfg.min_per_leader for v in per.values())
-            and int(inl.sum()) >= cfg.min_inlier_fraction * n
-            and (mirror_cost - bcost >= cfg.mirror_margin or mirror is None
-                 or math.dist(mirror, (float(q[0]), float(q[1]))) <= cfg.mirror_merge)
-        )
+        located = (all(v >= cfg.min_per_leader for v in per.values())
+                   and int(inl.sum()) >= cfg.min_inlier_fraction * n)
+        consistent = located and (
+            mirror_cost - bcost >= cfg.mirror_margin or mirror is None
+            or math.dist(mirror, (float(q[0]), float(q[1]))) <= cfg.mirror_merge)
         return FitResult((bx, by), (float(q[0]), float(q[1])), bcost, mirror_cost, mirror,
-                         per, n, cov, consistent)
+                         per, n, cov, located, consistent)
 
     def _covariance(self, q0: np.ndarray, inliers: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``A (H' H)^-1 A' sigma^2`` on the inliers (H the range Jacobians in q0); a

@@ -7,24 +7,36 @@ mirrors, so a follower in front of the leaders is held at the mirror of its goal
 of them, for ever; and steering on the wrong mirror can take it into a leader.
 
 So, until the robust start (:mod:`medusa_onboard.estimation.start_fit`) is consistent and
-its estimate is behind the baseline, the follower does not run the law. It moves, relative
-to the formation, backwards (``-back_speed`` along the formation heading) and sideways into a
-*lane*: the centre line between the leaders (``y = 0``, ``d/2`` from both) when it is
-between them and the leaders are at least ``2 clearance`` apart, else the line
-``clearance + 1`` m outside the nearer leader. Why this is safe on both mirrors:
+its estimate is behind the baseline, the follower does not run the law. Relative to the
+formation it moves along the formation heading: before the fit, forwards while the
+shortest recent range is above ``d + 1`` m (``along_gain (z_min - d)``, at most
+``forward_speed``); with a fit whose side is unknown, back at ``min_speed``; with the side
+known, towards the goal's ``qx = -L``, ``L = sqrt(3)/2 d`` (``along_gain (-L - qx)``, at
+most ``forward_speed`` forwards and ``back_speed`` backwards). Sideways it moves into a
+*lane*: the
+centre line between the leaders (``y = 0``, ``d/2`` from both) when it is between them and
+they are at least ``2 clearance`` apart, else the line ``clearance + 1`` m outside the
+nearer leader. Why this is safe on both mirrors:
 
 - sideways, it only moves away from the nearer leader's line (towards the centre from
-  inside, outwards from outside), whatever the sign of ``qx``;
-- backwards is away from the leaders if it is behind them; if it is in front, the leaders
-  come towards it, so it falls back at full speed only in its lane (where the leaders pass
-  at least ``clearance`` away) or while ``|qx|`` is above ``clearance + 2`` m, and slows to
-  zero relative speed (it keeps the formation's pace) as ``|qx|`` shrinks to ``clearance``
-  out of its lane: it then only moves sideways until it is in its lane.
+  inside, outwards from outside), whatever the sign of ``qx``; between leaders closer than
+  ``2 clearance`` it must cross one's line to its outside lane, which it does only while
+  ``|qx|`` is above ``clearance`` (at full speed above ``clearance + 2`` m);
+- forwards (before the fit): behind, towards the goal while the nearer leader is more
+  than ``d`` away; in front, away from the leaders;
+- backwards: behind, away from the leaders; in front, the leaders come
+  towards it, so it falls back at full speed only in its lane (where they pass at least
+  ``clearance`` away) or while ``|qx|`` is above ``clearance + 2`` m, and slows to zero
+  relative speed (the formation's pace) as ``|qx|`` shrinks to ``clearance`` out of its
+  lane: it then only moves sideways until it is in its lane.
 
-Falling back is also what resolves the mirror: behind the baseline both ranges grow, in
-front of it they shrink, at ``back_speed |qx| / z`` each, which the fit tells apart within
-a few ranging cycles. The cost on an ordinary start (at its goal) is the distance fallen
-back meanwhile (``back_speed`` times the time to consistency, 2-4 m), which the law makes up.
+The motion along x is also what resolves the mirror: the ranges change at ``vx qx / z``,
+with opposite signs on the two mirrors, which the fit tells apart within a few ranging
+cycles; it has to be one way (a motion towards a target distance would stop at it, and
+with it the evidence), hence the steady fall-back while the side is unknown. Once the fit
+is consistent the sign of ``qx`` is known: a follower in front goes on towards ``-L``
+(through its lane), one behind is handed to the law. On an ordinary start at its goal the
+cost is the fall-back until then (``min_speed`` for 10-40 s: 0.5-2 m), which the law makes up.
 
 Frames: formation frame (x along the formation heading ``psi_f``, y to starboard) for the
 relative velocity [m/s]; NED (heading clockwise from north) for the command. Pure.
@@ -40,28 +52,43 @@ from medusa_onboard.estimation.start_fit import StartConfig
 def lane(qy: float, d: float, cfg: StartConfig) -> tuple[float, float]:
     """The lane for lateral position ``qy`` [m]: (its centre [m], its half-width [m])."""
     half = 0.5 * d
-    if abs(qy) < half and half >= 2.0 * cfg.clearance:
+    if abs(qy) < half and half >= cfg.clearance:
         return 0.0, half - cfg.clearance
     side = 1.0 if qy >= 0.0 else -1.0
     return side * (half + cfg.clearance + 1.0), 1.0
 
 
 def start_velocity(
-    abs_qx: float | None, qy: float | None, d: float, cfg: StartConfig
+    q: tuple[float, float] | None, side_known: bool, d: float, cfg: StartConfig,
+    nearest: float | None = None,
 ) -> tuple[float, float]:
     """Velocity relative to the formation (x forward, y to starboard) [m/s] for a follower
-    ``abs_qx`` [m] from the baseline and at ``qy`` [m] across it (None: not known yet: fall
-    back slowly, no lateral motion)."""
-    if abs_qx is None or qy is None:
-        return -0.5 * cfg.back_speed, 0.0
-    y_lane, width = lane(qy, d, cfg)
-    off = y_lane - qy
+    at ``q`` [m] (formation frame). ``side_known``: the sign of ``qx`` is right (the fit is
+    consistent); else only ``|qx|`` and ``qy`` are used, and the motion is the one towards
+    the goal on the hypothesis behind the baseline, made safe on the one in front. ``q``
+    None (no fit yet): along x only, forwards while ``nearest`` (the shortest recent
+    range [m], None: none) is above ``d + 1`` m (behind, the goal is still ahead and the
+    nearer leader more than d away; in front, that is away from the leaders), else back at
+    ``min_speed``."""
+    if q is None:
+        if nearest is not None and nearest > d + 1.0:
+            return min(cfg.forward_speed, cfg.along_gain * (nearest - d)), 0.0
+        return -cfg.min_speed, 0.0
+    if side_known:
+        x_goal = -math.sqrt(3.0) / 2.0 * d
+        vx = max(-cfg.back_speed, min(cfg.forward_speed, cfg.along_gain * (x_goal - q[0])))
+    else:
+        vx = -cfg.min_speed  # the relative motion that tells the mirrors apart
+    y_lane, width = lane(q[1], d, cfg)
+    off = y_lane - q[1]
     vy = max(-cfg.lateral_speed, min(cfg.lateral_speed, cfg.lateral_gain * off))
-    if abs(off) <= width:
-        return -cfg.back_speed, vy
-    margin = 2.0
-    scale = max(0.0, min(1.0, (abs_qx - cfg.clearance) / margin))
-    return -cfg.back_speed * scale, vy
+    near = max(0.0, min(1.0, (abs(q[0]) - cfg.clearance) / 2.0))  # 0 within clearance
+    maybe_ahead = not side_known or q[0] > -cfg.mirror_merge  # merged mirrors: either side
+    if vx < 0.0 and maybe_ahead and abs(off) > width:
+        vx *= near  # the leaders may be coming towards it, and it is out of its lane
+    if abs(q[1]) < 0.5 * d and y_lane != 0.0:
+        vy *= near  # leaders too close for a lane between them: it crosses a leader's line
+    return vx, vy
 
 
 def to_command(

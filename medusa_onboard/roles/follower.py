@@ -332,14 +332,13 @@ class Follower:
     def _start_motion(self, t: float, dt: float, nav: NavSample, psi_f: float
                       ) -> tuple[float, float]:
         """Thruster commands [%] before the robust start hands over: the motion of
-        :func:`~medusa_onboard.estimation.start_motion.start_velocity` on the fit's |qx|
-        and qy (not known before a range of each leader); the law's clock kept."""
+        :func:`~medusa_onboard.estimation.start_motion.start_velocity` on the fit (not
+        known before a range of each leader); the law's clock kept."""
         fit = self.start_fit
         assert fit is not None and self.cfg.speed_prior is not None
         self.formation.coast(t, psi_f)
         q = fit.position(t)
-        v_rel = start_velocity(None if q is None else abs(q[0]), None if q is None else q[1],
-                               self.cfg.d, fit.cfg)
+        v_rel = start_velocity(q, fit.consistent, self.cfg.d, fit.cfg, fit.nearest(t))
         speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
         self._ref = (speed, heading)
         return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
@@ -423,8 +422,8 @@ class Follower:
         if mode in (Mode.ABORT, Mode.HOLD) or (mode is Mode.LOST and not coast):
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode)
             return out
-        if self.start_fit is not None and mode in (Mode.ACQUIRING, Mode.RECOVERING,
-                                                   Mode.DEGRADED) and not math.isnan(psi_f):
+        if self.start_fit is not None and mode is not Mode.WAITING and not math.isnan(psi_f):
+            # before the robust start hands over (lost: while it coasts)
             out.cmd_port, out.cmd_stbd = self._start_motion(t, dt, nav, psi_f)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
