@@ -41,11 +41,16 @@ def test_it_moves_one_way_until_the_side_is_known_then_towards_the_goal() -> Non
     # no fit yet: forwards while the nearest range says the goal is still ahead
     assert start_velocity(None, False, D, CFG, nearest=20.0)[0] == pytest.approx(
         min(CFG.forward_speed, CFG.along_gain * 7.0))
-    assert start_velocity(None, False, D, CFG, nearest=13.5) == (-CFG.min_speed, 0.0)
-    assert start_velocity(None, False, D, CFG) == (-CFG.min_speed, 0.0)
+    assert start_velocity(None, False, D, CFG, nearest=13.5) == (0.0, 0.0)  # at the goal's
+    assert start_velocity(None, False, D, CFG, nearest=9.0) == (-CFG.min_speed, 0.0)
+    assert start_velocity(None, False, D, CFG, nearest=5.0) == (0.0, 0.0)  # close: no x
+    assert start_velocity(None, False, D, CFG) == (0.0, 0.0)
     # a fit, side unknown: the same steady fall-back on both mirrors, wherever it is
-    for ax in (2.0 * L, L, 6.0):
+    for ax in (L + 2.9, L, 6.0):
         assert start_velocity((-ax, 0.0), False, D, CFG)[0] == pytest.approx(-CFG.min_speed)
+    # ... up to max_fallback beyond the goal's distance; from farther, forwards to there
+    assert start_velocity((-L - 8.0, 0.0), False, D, CFG)[0] == pytest.approx(
+        min(CFG.forward_speed, CFG.along_gain * (8.0 - CFG.max_fallback)))
     # side known: towards qx = -L, at most forward_speed / back_speed
     assert start_velocity((-30.0, 0.0), True, D, CFG)[0] == pytest.approx(CFG.forward_speed)
     assert start_velocity((L, 0.0), True, D, CFG)[0] == pytest.approx(-CFG.back_speed)

@@ -104,9 +104,13 @@ class StartConfig(Model):
         "to the formation [m/s]",
     )
     min_speed: float = Field(
-        0.05, ge=0, description="before the fit is consistent it falls back at least this "
+        0.15, ge=0, description="before the fit is consistent it falls back at least this "
         "fast near the goal's distance from the baseline (the motion that resolves the "
         "mirror) [m/s]",
+    )
+    max_fallback: float = Field(
+        3.0, ge=0, description="before the fit is consistent it falls back to at most this "
+        "beyond the goal's distance from the baseline [m]",
     )
     along_gain: float = Field(
         0.1, gt=0, description="before the handover: speed along the formation per metre "

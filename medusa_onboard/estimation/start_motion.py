@@ -8,22 +8,30 @@ of them, for ever; and steering on the wrong mirror can take it into a leader.
 
 So, until the robust start (:mod:`medusa_onboard.estimation.start_fit`) is consistent and
 its estimate is behind the baseline, the follower does not run the law. Relative to the
-formation it moves along the formation heading: before the fit, forwards while the
-shortest recent range is above ``d + 1`` m (``along_gain (z_min - d)``, at most
-``forward_speed``); with a fit whose side is unknown, back at ``min_speed``; with the side
-known, towards the goal's ``qx = -L``, ``L = sqrt(3)/2 d`` (``along_gain (-L - qx)``, at
-most ``forward_speed`` forwards and ``back_speed`` backwards). Sideways it moves into a
-*lane*: the
-centre line between the leaders (``y = 0``, ``d/2`` from both) when it is between them and
-they are at least ``2 clearance`` apart, else the line ``clearance + 1`` m outside the
+formation it moves along the formation heading:
+
+- before the fit, on the shortest recent range ``z_min`` alone (multipath only lengthens
+  a range): forwards while it is above ``d + 1`` m (``along_gain (z_min - d)``, at most
+  ``forward_speed``), back at ``min_speed`` while it is between ``clearance + 2`` m and
+  ``d - 1`` m, else at the formation's pace;
+- with a fit whose side is unknown: back at ``min_speed`` while ``|qx|`` is under
+  ``L + max_fallback`` (``L = sqrt(3)/2 d``, the goal's distance from the baseline),
+  forwards to there from farther (both one way, see below);
+- with the side known: towards the goal's ``qx = -L`` (``along_gain (-L - qx)``, at most
+  ``forward_speed`` forwards and ``back_speed`` backwards).
+
+Sideways it moves into a *lane*: the centre line between the leaders (``y = 0``, ``d/2``
+from both) when it is between them and they are at least ``2 clearance`` apart, else the
+line ``clearance + 1`` m outside the
 nearer leader. Why this is safe on both mirrors:
 
 - sideways, it only moves away from the nearer leader's line (towards the centre from
   inside, outwards from outside), whatever the sign of ``qx``; between leaders closer than
   ``2 clearance`` it must cross one's line to its outside lane, which it does only while
   ``|qx|`` is above ``clearance`` (at full speed above ``clearance + 2`` m);
-- forwards (before the fit): behind, towards the goal while the nearer leader is more
-  than ``d`` away; in front, away from the leaders;
+- forwards (before the fit, or beyond ``L + max_fallback``): behind, towards the goal, not
+  closer than ``d`` to the nearer leader or ``L + max_fallback`` to the baseline; in front,
+  away from the leaders;
 - backwards: behind, away from the leaders; in front, the leaders come
   towards it, so it falls back at full speed only in its lane (where they pass at least
   ``clearance`` away) or while ``|qx|`` is above ``clearance + 2`` m, and slows to zero
@@ -32,11 +40,13 @@ nearer leader. Why this is safe on both mirrors:
 
 The motion along x is also what resolves the mirror: the ranges change at ``vx qx / z``,
 with opposite signs on the two mirrors, which the fit tells apart within a few ranging
-cycles; it has to be one way (a motion towards a target distance would stop at it, and
-with it the evidence), hence the steady fall-back while the side is unknown. Once the fit
+cycles; it has to be one way (a motion that turns back on itself brings no evidence),
+hence the steady fall-back while the side is unknown, up to ``max_fallback`` beyond the
+goal's distance (3 m: 20 s at 0.15 m/s, enough for the fit on a clean channel; then it keeps
+the formation's pace, and the ranges there, against those before, decide). Once the fit
 is consistent the sign of ``qx`` is known: a follower in front goes on towards ``-L``
 (through its lane), one behind is handed to the law. On an ordinary start at its goal the
-cost is the fall-back until then (``min_speed`` for 10-40 s: 0.5-2 m), which the law makes up.
+cost is the fall-back until then (at most ``max_fallback``), which the law makes up.
 
 Frames: formation frame (x along the formation heading ``psi_f``, y to starboard) for the
 relative velocity [m/s]; NED (heading clockwise from north) for the command. Pure.
@@ -66,19 +76,27 @@ def start_velocity(
     at ``q`` [m] (formation frame). ``side_known``: the sign of ``qx`` is right (the fit is
     consistent); else only ``|qx|`` and ``qy`` are used, and the motion is the one towards
     the goal on the hypothesis behind the baseline, made safe on the one in front. ``q``
-    None (no fit yet): along x only, forwards while ``nearest`` (the shortest recent
-    range [m], None: none) is above ``d + 1`` m (behind, the goal is still ahead and the
-    nearer leader more than d away; in front, that is away from the leaders), else back at
-    ``min_speed``."""
+    None (no fit yet): along x only, on ``nearest`` (the shortest recent range [m], None:
+    none: the formation's pace): forwards while it is above ``d + 1`` m (behind, the goal
+    is still ahead and the nearer leader more than d away; in front, that is away from
+    the leaders), back at ``min_speed`` while it is between ``clearance + 2`` m and
+    ``d - 1`` m (behind, towards the goal; in front, the leaders come, but it stops
+    ``clearance + 2`` m from the nearer), else at the formation's pace."""
     if q is None:
-        if nearest is not None and nearest > d + 1.0:
+        if nearest is None:
+            return 0.0, 0.0
+        if nearest > d + 1.0:
             return min(cfg.forward_speed, cfg.along_gain * (nearest - d)), 0.0
-        return -cfg.min_speed, 0.0
+        if cfg.clearance + 2.0 < nearest < d - 1.0:
+            return -cfg.min_speed, 0.0
+        return 0.0, 0.0
+    big_l = math.sqrt(3.0) / 2.0 * d
     if side_known:
-        x_goal = -math.sqrt(3.0) / 2.0 * d
-        vx = max(-cfg.back_speed, min(cfg.forward_speed, cfg.along_gain * (x_goal - q[0])))
-    else:
+        vx = max(-cfg.back_speed, min(cfg.forward_speed, cfg.along_gain * (-big_l - q[0])))
+    elif abs(q[0]) < big_l + cfg.max_fallback:
         vx = -cfg.min_speed  # the relative motion that tells the mirrors apart
+    else:  # as far as it falls back, or farther: forwards to there (away, if in front)
+        vx = min(cfg.forward_speed, cfg.along_gain * (abs(q[0]) - big_l - cfg.max_fallback))
     y_lane, width = lane(q[1], d, cfg)
     off = y_lane - q[1]
     vy = max(-cfg.lateral_speed, min(cfg.lateral_speed, cfg.lateral_gain * off))
