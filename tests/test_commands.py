@@ -156,7 +156,9 @@ def test_position_estimate_from_two_ranges_is_the_point_behind_the_leaders() -> 
     sh, t = ranging(D)
     qx, qy, sd = sh.follower.position_estimate(t)
     assert qx == pytest.approx(-math.sqrt(3) / 2 * D, abs=1e-6) and qy == pytest.approx(0.0)
-    assert math.isnan(sd)  # the range filters give no position sigma
+    # the sigma from the two range filters' variances (one range each so far)
+    f2, f3 = (sh.follower.range_filters[i] for i in (2, 3))
+    assert math.isfinite(sd) and sd > max(f2.std(t), f3.std(t))
 
 
 def test_the_follower_in_hold_makes_the_leaders_pause() -> None:

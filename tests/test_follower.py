@@ -510,7 +510,8 @@ def test_joint_estimator_gives_the_ranges_and_gates_an_outlier() -> None:
     ranges (both d for exact ranges d at the goal prior, the follower keeping station at
     v_f), the law runs on them, and a range 6 m too long is rejected in the range log while
     the estimates stay put."""
-    sh = Shell.of(estimator="joint", speed_prior=0.5, use_speed_prior=True)
+    sh = Shell.of(estimator="joint", speed_prior=0.5, use_speed_prior=True,
+                  robust_start={"enabled": False})  # the goal prior at the first range
     sh.surge = 0.5  # heading EAST with the leaders: station keeping
     sh.run_until(0.0)
     t1 = tick_after(sh.answer(sh.pings[0], D, EAST) + 0.3)  # leader 2's range is in
@@ -606,7 +607,7 @@ def test_current_feedforward_crabs_against_the_bias_turned_to_ned_and_low_passed
     current runs along the formation and asks for no crab; a new bias reaches the
     low-passed current with the time constant."""
     sh = Shell.of(estimator="joint", speed_prior=0.5, current_feedforward=True,
-                  current_time_constant=100.0)
+                  current_time_constant=100.0, robust_start={"enabled": False})
     f = sh.follower
     sh.run_until(0.0)
     sh.answer(sh.pings[0], D, 0.0)
@@ -743,7 +744,8 @@ def test_abort_command_stops_for_good() -> None:
 
 def test_joint_estimator_sigma_feeds_the_lost_check() -> None:
     """lost_sigma below the joint prior's 5 m: lost on the tick after acquiring."""
-    sh = Shell.of(estimator="joint", speed_prior=0.5, modes={"lost_sigma": 1.0})
+    sh = Shell.of(estimator="joint", speed_prior=0.5, modes={"lost_sigma": 1.0},
+                  robust_start={"enabled": False})  # the goal prior at the first range
     ranging_with(sh, 2.0, {2: D, 3: D})
     got = sh.follower.drain_transitions()
     assert [tr.new.value for tr in got] == ["waiting", "acquiring", "lost"]

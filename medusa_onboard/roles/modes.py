@@ -353,9 +353,11 @@ class FollowerModes:
         return reason + (f" (last one {real:.1f} s ago)" if real > age + 0.05 else "")
 
     def _track_errors(self, t: float, x: ModeInputs) -> None:
-        """Restart the hold timer when an error is above in_formation_tol or unknown."""
+        """Restart the hold timer when an error is above in_formation_tol or unknown, or
+        the estimate is not consistent (the robust start has not handed over)."""
         tol = self.cfg.in_formation_tol
         small = abs(x.eps_hat) <= tol and abs(x.delta_hat) <= tol  # False for nan
+        small = small and x.consistent  # an unchecked estimate's errors say nothing
         if not small or self._mode in (Mode.WAITING, Mode.LOST, Mode.HOLD):
             self._t_small = None
         elif self._t_small is None:
@@ -366,7 +368,7 @@ class FollowerModes:
         since the start of ranging or of recovering."""
         since = t - self._t_epoch
         heard = all(a is not None and a <= since for a in x.range_age.values())
-        return (heard and x.consistent and self._t_small is not None
+        return (heard and self._t_small is not None
                 and t - self._t_small >= self.cfg.in_formation_hold)
 
     def _within(self) -> str:
