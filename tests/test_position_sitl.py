@@ -1,0 +1,54 @@
+"""The follower's position from the paper's estimator (estimator = "ranges") reaches a
+ground station: a real ``medusa-sitl run`` of a one-leg paper mission (world and three
+daemons as processes), a pymavlink client on its GCS port. Before, the follower sent no
+GLOBAL_POSITION_INT at all with this estimator (MAVSDK NaN, the monitor "-")."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from conftest import free_udp_port, short_mission
+from test_gcs_sitl import Client, L, finish, run_keys, start_run, vehicles  # noqa: F401
+
+from medusa_onboard.common.geo import LocalFrame
+from medusa_onboard.dialect.install import install
+
+
+@pytest.fixture(scope="module")
+def paper_mission(mission_file: Callable[..., Path]) -> Path:
+    return mission_file(short_mission("short_paper"), extends="paper_lawnmower.toml",
+                        name="short_paper.toml")
+
+
+def test_the_paper_estimators_position_and_sigma_reach_the_ground_station(
+        paper_mission: Path, vehicles: Path, tmp_path: Path,  # noqa: F811
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MAVLINK20", "1")
+    install()
+    port = free_udp_port()
+    client = Client(port)
+    run = start_run(paper_mission, vehicles, tmp_path / "run", port)
+    try:
+        run_keys(tmp_path / "run")
+        client.collect(60.0, lambda: len(client.of("GLOBAL_POSITION_INT", 1)) >= 5)
+        client.collect(4.0)
+    finally:
+        finish(run)
+        client.conn.close()
+    fixes = client.of("GLOBAL_POSITION_INT", 1)
+    assert len(fixes) >= 5, "the follower sent no position with estimator 'ranges'"
+    frame = LocalFrame()
+    pos = {s: frame.from_latlon_e7(client.of("GLOBAL_POSITION_INT", s)[-1].lat,
+                                   client.of("GLOBAL_POSITION_INT", s)[-1].lon)
+           for s in (1, 2, 3)}
+    mid = [(a + b) / 2 for a, b in zip(pos[2], pos[3], strict=True)]
+    assert abs(math.dist(mid, pos[1]) - L) < 3.0  # about L behind the leaders' midpoint
+    values = {m.name: m.value for m in client.of("NAMED_VALUE_FLOAT", 1)}
+    assert math.isfinite(values["pos_sd"]) and 0.0 < values["pos_sd"] < 5.0
+    assert values["q_x"] < 0.0  # behind the leaders
+    raw = client.of("GPS_RAW_INT", 1)[-1]  # no GNSS: the estimate, its sigma as h_acc
+    assert (raw.lat, raw.lon) != (0, 0)
+    assert raw.h_acc == pytest.approx(1000.0 * values["pos_sd"], rel=0.5)
