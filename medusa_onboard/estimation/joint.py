@@ -51,7 +51,11 @@ from one leader the next long range is inflated for and fused the same way; the 
 ``ungated_first`` ranges are fused without the gate.
 
 The prior is the goal (behind the leaders): ranges alone cannot tell it from its mirror in
-front of them, the prior picks the right one.
+front of them, the prior picks the right one when the follower does start near it. The
+follower (``robust_start``, the default) starts the filter instead at the position and
+covariance of an outlier-robust batch fit of the first ranges
+(:mod:`medusa_onboard.estimation.start_fit`) once that fit has excluded the mirror; no
+range skips the gate then.
 
 filterpy (scipy, about 1 s) is imported where the first filter is built, so reading a
 configuration (``JointConfig``) does not pay for it. No I/O, no clock: time is an argument.

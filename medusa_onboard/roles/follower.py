@@ -14,6 +14,11 @@ Variants behind switches (the paper's choices are the defaults):
   instead of the outlier filter and the two range filters (which it then bypasses). It
   always fuses a range at its exchange midpoint; its gate decides ``accepted`` in the range
   log. Needs the piggybacked heading and ``speed_prior`` (the planned formation speed).
+  With ``robust_start`` (the default) the EKF starts at a robust batch fit of the first
+  ranges (:mod:`medusa_onboard.estimation.start_fit`; ``accepted``: an inlier of it) once
+  it is consistent and behind the baseline; until then the follower runs the start motion
+  (:mod:`medusa_onboard.estimation.start_motion`, also while lost and coasting) instead of
+  the law, and its mode cannot become in_formation.
 - ``formation_heading = "path"``: psi_f_hat and the turn rate from the formation's
   progress along its planned centre path (:mod:`medusa_onboard.guidance.path_progress`,
   corrected by the piggybacked headings) instead of the heading filter, which stays the
