@@ -12,8 +12,9 @@ estimator). Beside it, the ground station's reconstruction (``medusa-monitor``,
 :meth:`~medusa_onboard.monitor.fleet.FleetModel.reconstructed`): the midpoint of the two
 leaders' GNSS fixes of the frame (their cores' ``nav``, GNSS noise included) + R(psi_f_hat)
 q, which replaces the plan model of the midpoint by the measured one. The paper's variant
-has no path progress (``formation_heading = "filter"``), hence no position: only the
-improved missions are rows.
+has no path progress (``formation_heading = "filter"``): its midpoint is the plan's centre
+path at the plan's schedule, s = v_f t, and q the two filtered ranges trilaterated (sigma
+from the range filters' variances).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 from sitl.mission import load_mission  # noqa: E402
 from sitl.simulate import Simulation  # noqa: E402
 
-MISSIONS = ("paper_lawnmower_improved", "harsh_improved")
+MISSIONS = ("paper_lawnmower", "paper_lawnmower_improved", "harsh_improved")
 
 
 def one(mission: str, seed: int) -> tuple[list[float], list[float], int, int, int]:

@@ -381,3 +381,23 @@ def test_config_is_cheap_and_checked() -> None:
         JointConfig(gate_max_excess=1.0, gate_min_excess=1.2)
     with pytest.raises(ValueError):
         JointConfig(range_sigma=0.0)
+
+
+def test_a_start_from_the_robust_fit_gates_from_the_first_range() -> None:
+    """Started at a fit's position and covariance (not the goal prior): no range skips the
+    gate, so a multipath first range is rejected, and the leaders count as heard when the
+    fit heard them."""
+    f = make()
+    q = (-14.0, 1.0)
+    cov = np.array([[0.3, 0.05], [0.05, 0.2]])
+    f.start(0.0, STILL, position=q, cov=cov, heard={2: -2.0, 3: 0.0})
+    assert tuple(f.state(0.0)[:2]) == pytest.approx(q)
+    assert f.covariance()[:2, :2] == pytest.approx(cov)
+    assert (f.t_fused(2), f.t_fused(3)) == (-2.0, 0.0)
+    d = f.update(2, 0.0, true_range(q, 2) + 8.0)
+    assert not d.accepted and d.kind == "rejected"
+    assert f.update(3, 0.0, true_range(q, 3) + 0.2).kind == "gated"
+    # the goal prior still lets its first ranges through ungated
+    g = make()
+    g.start(0.0, STILL)
+    assert g.update(2, 0.0, D + 8.0).kind == "ungated"
