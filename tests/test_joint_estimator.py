@@ -394,6 +394,7 @@ def test_a_start_from_the_robust_fit_gates_from_the_first_range() -> None:
     assert tuple(f.state(0.0)[:2]) == pytest.approx(q)
     assert f.covariance()[:2, :2] == pytest.approx(cov)
     assert (f.t_fused(2), f.t_fused(3)) == (-2.0, 0.0)
+    assert f.ready  # both ranges predicted at once: the follower's law runs on them
     d = f.update(2, 0.0, true_range(q, 2) + 8.0)
     assert not d.accepted and d.kind == "rejected"
     assert f.update(3, 0.0, true_range(q, 3) + 0.2).kind == "gated"

@@ -273,6 +273,7 @@ class JointRangeFilter:
         self.stats = JointStats()
         self.last_decision: RangeDecision | None = None
         self._ungated = cfg.ungated_first  # the first this many fused ranges skip the gate
+        self._seeded = False  # started at a robust fit's position
 
     def set_config(self, cfg: JointConfig) -> None:
         """Tuning from now on (a parameter set): noises, gate; the state is kept."""
@@ -295,9 +296,10 @@ class JointRangeFilter:
 
     @property
     def ready(self) -> bool:
-        """Started and a range fused: the prior (the goal) and dead reckoning give both
-        ranges from then on, even before the other leader is heard."""
-        return self.started and self.stats.fused > 0
+        """Started at a robust fit, or started and a range fused: the prior (the goal) and
+        dead reckoning give both ranges from then on, even before the other leader is
+        heard."""
+        return self.started and (self._seeded or self.stats.fused > 0)
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -322,6 +324,7 @@ class JointRangeFilter:
         if cov is not None:
             P[:2, :2] = cov
         self._ungated = cfg.ungated_first if position is None else 0
+        self._seeded = position is not None  # ready at once: the fit used the ranges
         for leader, t_heard in (heard or {}).items():
             self._leader[leader].t_fused = t_heard
         self._hist = [_Entry(t, x, P, inputs)]
