@@ -51,7 +51,11 @@ from one leader the next long range is inflated for and fused the same way; the 
 ``ungated_first`` ranges are fused without the gate.
 
 The prior is the goal (behind the leaders): ranges alone cannot tell it from its mirror in
-front of them, the prior picks the right one.
+front of them, the prior picks the right one when the follower does start near it. The
+follower (``robust_start``, the default) starts the filter instead at the position and
+covariance of an outlier-robust batch fit of the first ranges
+(:mod:`medusa_onboard.estimation.start_fit`) once that fit has excluded the mirror; no
+range skips the gate then.
 
 filterpy (scipy, about 1 s) is imported where the first filter is built, so reading a
 configuration (``JointConfig``) does not pay for it. No I/O, no clock: time is an argument.
@@ -268,6 +272,8 @@ class JointRangeFilter:
         self._hist: list[_Entry] = []
         self.stats = JointStats()
         self.last_decision: RangeDecision | None = None
+        self._ungated = cfg.ungated_first  # the first this many fused ranges skip the gate
+        self._seeded = False  # started at a robust fit's position
 
     def set_config(self, cfg: JointConfig) -> None:
         """Tuning from now on (a parameter set): noises, gate; the state is kept."""
@@ -290,21 +296,37 @@ class JointRangeFilter:
 
     @property
     def ready(self) -> bool:
-        """Started and a range fused: the prior (the goal) and dead reckoning give both
-        ranges from then on, even before the other leader is heard."""
-        return self.started and self.stats.fused > 0
+        """Started at a robust fit, or started and a range fused: the prior (the goal) and
+        dead reckoning give both ranges from then on, even before the other leader is
+        heard."""
+        return self.started and (self._seeded or self.stats.fused > 0)
 
     @property
     def goal(self) -> tuple[float, float]:
         """The follower's goal in the formation frame [m]."""
         return (-SQRT3_2 * self.d, 0.0)
 
-    def start(self, t: float, inputs: JointInputs) -> None:
+    def start(
+        self, t: float, inputs: JointInputs,
+        position: tuple[float, float] | None = None, cov: np.ndarray | None = None,
+        heard: dict[int, float] | None = None,
+    ) -> None:
         """Prior at time ``t`` [s]: the goal (behind the leaders, not its mirror in front),
-        ``prior_position_sigma`` per axis, zero bias with ``prior_bias_sigma``."""
+        ``prior_position_sigma`` per axis; or ``position`` [m] with covariance ``cov``
+        (2x2 [m^2]) from a robust start (:mod:`medusa_onboard.estimation.start_fit`), whose
+        ranges were checked already: then no range skips the gate, and ``heard`` gives
+        the time [s] of each leader's last range in it (:meth:`t_fused`). Zero bias with
+        ``prior_bias_sigma``."""
         cfg = self.cfg
-        x = np.array([[self.goal[0]], [self.goal[1]], [0.0], [0.0]])
+        q = self.goal if position is None else position
+        x = np.array([[q[0]], [q[1]], [0.0], [0.0]])
         P = np.diag([cfg.prior_position_sigma**2] * 2 + [cfg.prior_bias_sigma**2] * 2)
+        if cov is not None:
+            P[:2, :2] = cov
+        self._ungated = cfg.ungated_first if position is None else 0
+        self._seeded = position is not None  # ready at once: the fit used the ranges
+        for leader, t_heard in (heard or {}).items():
+            self._leader[leader].t_fused = t_heard
         self._hist = [_Entry(t, x, P, inputs)]
 
     @property
@@ -394,7 +416,7 @@ class JointRangeFilter:
             ls.t_fused is None or t - ls.t_fused > cfg.reacquire_gap
         )
         inflate = False
-        if self.stats.fused < cfg.ungated_first:
+        if self.stats.fused < self._ungated:
             kind = "ungated"
         elif y > min(max(gate, cfg.gate_min_excess), cfg.gate_max_excess):
             if ls.rejections < cfg.max_rejections:

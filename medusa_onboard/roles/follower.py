@@ -14,6 +14,11 @@ Variants behind switches (the paper's choices are the defaults):
   instead of the outlier filter and the two range filters (which it then bypasses). It
   always fuses a range at its exchange midpoint; its gate decides ``accepted`` in the range
   log. Needs the piggybacked heading and ``speed_prior`` (the planned formation speed).
+  With ``robust_start`` (the default) the EKF starts at a robust batch fit of the first
+  ranges (:mod:`medusa_onboard.estimation.start_fit`; ``accepted``: an inlier of it) once
+  it is consistent and behind the baseline; until then the follower runs the start motion
+  (:mod:`medusa_onboard.estimation.start_motion`, also while lost and coasting) instead of
+  the law, and its mode cannot become in_formation.
 - ``formation_heading = "path"``: psi_f_hat and the turn rate from the formation's
   progress along its planned centre path (:mod:`medusa_onboard.guidance.path_progress`,
   corrected by the piggybacked headings) instead of the heading filter, which stays the
@@ -66,6 +71,9 @@ from medusa_onboard.estimation.heading_estimator import range_only_heading
 from medusa_onboard.estimation.joint import JointConfig, JointInputs, JointRangeFilter
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.estimation.start_fit import StartConfig, StartFit
+from medusa_onboard.estimation.start_motion import start_velocity, to_command
+from medusa_onboard.estimation.trilateration import trilaterate
 from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
@@ -159,6 +167,7 @@ class FollowerConfig(Model):
     )
     outlier: OutlierConfig = OutlierConfig()
     joint: JointConfig = JointConfig()
+    robust_start: StartConfig = StartConfig()
     path_progress: PathProgressConfig = PathProgressConfig()
     formation: FormationGains = FormationGains()
     inner_loops: InnerLoopGains = InnerLoopGains()
@@ -227,6 +236,8 @@ class Follower:
             assert cfg.speed_prior is not None  # the config's validator
             self.joint = JointRangeFilter(cfg.joint, cfg.d, cfg.speed_prior,
                                           cfg.ranging.leaders[:2])
+        self.start_fit = self._new_start_fit()
+        self.path = path
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
         self.progress: PathProgress | None = None
         if cfg.formation_heading == "path":
@@ -302,12 +313,17 @@ class Follower:
         except ValueError:
             self.out_of_order += 1
         accepted = False
-        if not joint.started and self.nav is not None:
-            joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
-        if joint.started:
-            decision = joint.update(m.leader, m.t_mid, m.range)
-            accepted = decision.accepted
-            self._heard(m, accepted or decision.innovation > 0.0)
+        if self.start_fit is not None:  # the joint estimator starts at its fit
+            if self.nav is not None:
+                accepted = self._fuse_start(t, m)
+                self._heard(m, True)  # any range proves the channel; no estimate to judge it yet
+        else:
+            if not joint.started and self.nav is not None:
+                joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
+            if joint.started:
+                decision = joint.update(m.leader, m.t_mid, m.range)
+                accepted = decision.accepted
+                self._heard(m, accepted or decision.innovation > 0.0)
         self._events.append(RangeEvent(t, m, accepted))
 
     def _heard(self, m: RangeMeasurement, consistent: bool) -> None:
@@ -318,6 +334,46 @@ class Follower:
         if consistent:
             self._travel = 0.0
             self._t_consistent[m.leader] = max(m.t_mid, self._t_consistent.get(m.leader, m.t_mid))
+
+    def _new_start_fit(self) -> StartFit | None:
+        """The robust start of the joint estimator (None without it, or disabled)."""
+        cfg = self.cfg
+        if self.joint is None or not cfg.robust_start.enabled:
+            return None
+        assert cfg.speed_prior is not None  # the config's validator (joint)
+        a, b = cfg.ranging.leaders[:2]
+        return StartFit(cfg.robust_start, cfg.d, cfg.speed_prior, (a, b))
+
+    def _fuse_start(self, t: float, m: RangeMeasurement) -> bool:
+        """A range into the robust start; the joint estimator started at its fit once it
+        is consistent and behind the baseline by ``handover_behind`` (then the start is
+        done: ``start_fit`` None). True when the range is one of the fit's inliers."""
+        fit, joint, nav = self.start_fit, self.joint, self.nav
+        assert fit is not None and joint is not None and nav is not None
+        if not fit.started:
+            fit.step(min(m.t_mid, t), self._joint_inputs(t, nav))
+        res = fit.add(m.leader, m.t_mid, m.range)
+        if res is None:
+            return True
+        if res.consistent and res.q[0] < -fit.cfg.handover_behind:
+            joint.start(m.t_mid, self._joint_inputs(t, nav), res.q, res.cov, fit.t_last)
+            self.start_fit = None
+        return abs(m.range - math.dist(res.q, fit.anchors[m.leader])) <= (
+            fit.cfg.trunc * fit.cfg.sigma)
+
+    def _start_motion(self, t: float, dt: float, nav: NavSample, psi_f: float
+                      ) -> tuple[float, float]:
+        """Thruster commands [%] before the robust start hands over: the motion of
+        :func:`~medusa_onboard.estimation.start_motion.start_velocity` on the fit (not
+        known before a range of each leader); the law's clock kept."""
+        fit = self.start_fit
+        assert fit is not None and self.cfg.speed_prior is not None
+        self.formation.coast(t, psi_f)
+        q = fit.position(t)
+        v_rel = start_velocity(q, fit.consistent, self.cfg.d, fit.cfg, fit.nearest(t))
+        speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
+        self._ref = (speed, heading)
+        return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
 
     def _heading_update(self, t: float, heading: float) -> None:
         """A piggybacked heading [rad] dated ``t`` [s] into the heading filter (ValueError
@@ -350,6 +406,8 @@ class Follower:
         """Time of the last range of ``leader`` the estimator used [s]."""
         if self.joint is None:
             return self.range_filters[leader].t_last
+        if self.start_fit is not None:
+            return self.start_fit.t_last.get(leader)
         return self.joint.t_fused(leader)
 
     def _stale(self, t: float, leader: int) -> bool:
@@ -383,6 +441,8 @@ class Follower:
         if self.joint is not None and self.joint.started:
             self.joint.step(t, self._joint_inputs(t, nav))
         self._travel += abs(nav.surge) * dt
+        if self.start_fit is not None and self.start_fit.started:
+            self.start_fit.step(t, self._joint_inputs(t, nav))
         z = self._range_estimates(t)
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
@@ -398,6 +458,10 @@ class Follower:
                 or holding or guard):
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode,
                                                            brake=holding or guard)
+            return out
+        if self.start_fit is not None and mode is not Mode.WAITING and not math.isnan(psi_f):
+            # before the robust start hands over (lost: while it coasts)
+            out.cmd_port, out.cmd_stbd = self._start_motion(t, dt, nav, psi_f)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
                 or math.isnan(psi_f)):
@@ -434,7 +498,7 @@ class Follower:
         if len(z) >= 2:
             e = formation_errors(z[0][0], z[1][0], self.cfg.d)
             eps, delta = e.eps, e.delta
-        return ModeInputs(ages, sigma, eps, delta)
+        return ModeInputs(ages, sigma, eps, delta, consistent=self.start_fit is None)
 
     def _log_initial_mode(self, t: float) -> None:
         """The initial mode as the first transition (``old`` None), once, at ``t`` [s]."""
@@ -456,6 +520,7 @@ class Follower:
         joint = self.joint
         assert joint is not None
         self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
+        self.start_fit = self._new_start_fit()
 
     def _guard_stops(self, t: float, nav: NavSample) -> bool:
         """The proximity guard (:mod:`medusa_onboard.roles.guard`) on the measured ranges
@@ -599,19 +664,17 @@ class Follower:
         """The follower's position in the formation frame at ``t`` [s] (origin at the
         leaders' midpoint, x along the formation heading, y to starboard) [m] and its
         1-sigma [m]: the joint estimator's (worst-axis sigma), or the range filters' two
-        ranges solved for the point behind the leaders (sigma nan); None before it has one."""
+        ranges solved for the point behind the leaders (sigma from their variances,
+        :func:`~medusa_onboard.estimation.trilateration.trilaterate`); None before it has
+        one (with the robust start: before it handed over)."""
         if self.joint is not None:
             if not self.joint.ready:
                 return None
             qx, qy = (float(v) for v in self.joint.state(t)[:2])
             return qx, qy, self.joint.position_sigma()
         (z2, _), (z3, _) = self._range_estimates(t)
-        d = self.cfg.d
-        if not (math.isfinite(z2) and math.isfinite(z3)):
-            return None
-        qy = (z2 * z2 - z3 * z3) / (2.0 * d)
-        qx = -math.sqrt(max(0.0, z2 * z2 - (qy + 0.5 * d) ** 2))
-        return qx, qy, math.nan
+        f2, f3 = (self.range_filters[i] for i in self.cfg.ranging.leaders[:2])
+        return trilaterate(z2, z3, self.cfg.d, f2.std(t), f3.std(t))
 
     def position_ned(self, t: float) -> tuple[float, float, float] | None:
         """The follower's estimated position in the local NED frame at ``t`` [s] and its
@@ -629,9 +692,16 @@ class Follower:
 
     def formation_midpoint(self, t: float) -> tuple[float, float] | None:
         """Where the follower's model of the formation puts the leaders' midpoint at ``t``
-        [s]: the centre path at its modelled progress (local NED [m]); None without the
-        path progress or before it is synced."""
-        if self.progress is None or not self.progress.synced:
+        [s]: the centre path at its modelled progress (local NED [m]); None before that is
+        synced. Without the path progress (``formation_heading = "filter"``): the centre
+        path at the plan's schedule, ``s = speed_prior t`` (None without path or speed)."""
+        if self.progress is None:
+            v = self.cfg.speed_prior
+            if self.path is None or v is None:
+                return None
+            p = self.path.point(max(0.0, min(v * t, self.path.length)))
+            return p[0], p[1]
+        if not self.progress.synced:
             return None
         p = self.progress.path.point(self.progress.s(t))
         return p[0], p[1]

@@ -190,6 +190,8 @@ class ModeInputs:
     sigma: float | None  # the estimator's position sigma [m], None = no such figure
     eps_hat: float  # estimated common-mode error [m], nan = unknown
     delta_hat: float  # estimated differential-mode error [m], nan = unknown
+    consistent: bool = True  # the estimate passed the robust start's check (else never
+    # in_formation: the estimated errors of an unchecked estimate say nothing)
 
 
 @dataclass(frozen=True)
@@ -370,9 +372,11 @@ class FollowerModes:
         return reason + (f" (last one {real:.1f} s ago)" if real > age + 0.05 else "")
 
     def _track_errors(self, t: float, x: ModeInputs) -> None:
-        """Restart the hold timer when an error is above in_formation_tol or unknown."""
+        """Restart the hold timer when an error is above in_formation_tol or unknown, or
+        the estimate is not consistent (the robust start has not handed over)."""
         tol = self.cfg.in_formation_tol
         small = abs(x.eps_hat) <= tol and abs(x.delta_hat) <= tol  # False for nan
+        small = small and x.consistent  # an unchecked estimate's errors say nothing
         if not small or self._mode in (Mode.WAITING, Mode.LOST, Mode.HOLD):
             self._t_small = None
         elif self._t_small is None:
