@@ -1,15 +1,19 @@
 """The run folder of ``medusa-sitl run`` survives what happens to the orchestrator: a
-SIGKILL leaves no world or daemon behind (within 5 s) and a ``modes.csv``; a full disk
-ends in one line naming the process and the file, exit 5. Real processes, real UDP on
-127.0.0.1, a real 64 KiB tmpfs (root only: skipped with the reason otherwise)."""
+SIGKILL leaves no world or daemon behind (within 5 s) and a ``modes.csv``, and each daemon
+logs its stop even when the death signal comes more than once (it does, once per thread of
+the orchestrator that dies after another); a full disk ends in one line naming the process
+and the file, exit 5. Real processes, real UDP on 127.0.0.1, a real 64 KiB tmpfs (root
+only: skipped with the reason otherwise)."""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -69,6 +73,39 @@ def test_a_sigkilled_orchestrator_leaves_no_process_and_a_modes_csv(tmp_path: Pa
     for name in ("follower", "leader2", "leader3"):  # each daemon stopped by SIGTERM: exit 0
         assert "stop: exit 0" in (out / "logs" / f"{name}.stderr.log").read_text()
 
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_daemon_signalled_again_and_again_still_logs_its_stop_and_exits_0(
+        tmp_path: Path, sig: signal.Signals) -> None:
+    """The same signal every 2 ms from start-up on until the daemon is gone (as the death
+    signal of a SIGKILLed orchestrator can come twice): the first one stops it, the others
+    change nothing; the stop line names the first, exit 0."""
+    logs = tmp_path / "logs"
+    with (tmp_path / "stderr.log").open("wb") as err:
+        p = subprocess.Popen([str(Path(sys.executable).parent / "medusa-onboard"), "--config",
+                              str(VEHICLES / "follower.toml"), "--port-base",
+                              str(free_port_base()), "--gcs-port", str(free_udp_port()),
+                              "--log-dir", str(logs)], stdout=subprocess.DEVNULL, stderr=err)
+    log = logs / "follower.log"
+    try:
+        deadline = time.monotonic() + 30
+        while not (log.exists() and '"event": "start"' in log.read_text()):
+            assert time.monotonic() < deadline and p.poll() is None, "the daemon did not start"
+            time.sleep(0.05)
+        deadline = time.monotonic() + 10
+        while p.poll() is None and time.monotonic() < deadline:
+            p.send_signal(sig)
+            time.sleep(0.002)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    code = p.wait()
+    assert code == 0, f"exit {code} (-N: killed by signal N; -9: still there after 10 s)"
+    stop = json.loads(log.read_text().splitlines()[-1])
+    assert (stop["event"], stop["exit_code"], stop["reason"]) == (
+        "stop", 0, f"{sig.name} received")
+    assert f"stop: exit 0 ({sig.name} received)" in (tmp_path / "stderr.log").read_text()
 
 @pytest.fixture
 def tiny_disk(tmp_path: Path) -> Iterator[Path]:

@@ -14,7 +14,8 @@ the open :class:`~medusa_onboard.daemon.logs.RunLogs`, :meth:`Daemon.main`:
    ``estimates.csv`` row, its new ``ranges.csv`` rows and the GCS telemetry;
 4. shuts down, whatever happened: zero thrust, stop the tasks, last HEARTBEAT (POWEROFF),
    close the links, log the ``stop`` event (exit code, reason, every counter: the last
-   line of ``NAME.log``), close the logs.
+   line of ``NAME.log``), close the logs. A second SIGINT / SIGTERM changes nothing: the
+   first one's reason is logged, and the exit code is the one the stop line names.
 
 The clock is the world's (:class:`~medusa_onboard.common.clock.LockstepClock`, simulated
 seconds) in the sim profile, the monotonic clock since start on hardware. The leaders'
@@ -222,9 +223,6 @@ class Daemon:
             reports = self.reports()
         except Exception:
             log.exception("collecting the reports failed", extra={"event": "error"})
-        loop = asyncio.get_running_loop()
-        for sig in _SIGNALS:
-            loop.remove_signal_handler(sig)
         if self.feed is not None:
             self.feed.power_off()
         await self.links.close()
@@ -233,3 +231,16 @@ class Daemon:
                  extra={"event": "stop", "exit_code": code, "reason": reason,
                         "t": self.clock.now(), "reports": reports})
         self.logs.close()  # "stop" is the last line of the JSON log, whatever logs later
+        _ignore_signals(asyncio.get_running_loop())
+
+
+def _ignore_signals(loop: asyncio.AbstractEventLoop) -> None:
+    """From the stop line on, SIGINT / SIGTERM are ignored, so that the exit code is the
+    one it names. Until then the handlers of :meth:`Daemon.main` stay installed, where a
+    repeated signal changes nothing: a SIGKILLed orchestrator's daemons get its death signal
+    (``PR_SET_PDEATHSIG``) once per thread of the orchestrator that dies after another
+    (the kernel hands the child to the next live thread, and signals it each time), and
+    SIGTERM's default action would kill the daemon before its stop line."""
+    for sig in _SIGNALS:
+        loop.remove_signal_handler(sig)  # back to SIG_DFL: ignore at once
+        signal.signal(sig, signal.SIG_IGN)

@@ -53,10 +53,12 @@ class StopRequest:
 
     def request(self, name: str, reason: str) -> None:
         """Stop as after a signal (``name`` in place of its name), e.g. when the process
-        that started the daemon is gone."""
-        if self.signal is None:
-            self.signal = name
-            self.reason = reason
+        that started the daemon is gone. Only the first request counts: a repeated signal
+        neither changes the reason nor cancels the task again."""
+        if self.signal is not None:
+            return
+        self.signal = name
+        self.reason = reason
         if self._waiter is not None:
             self._waiter.cancel()
 
