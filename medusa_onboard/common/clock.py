@@ -3,7 +3,9 @@
 - :class:`MonotonicClock`: hardware; seconds of ``time.monotonic()`` since start.
 - :class:`LockstepClock`: SITL; time only moves when the vehicle interface receives a
   sensor frame stamped with simulated time (PX4/ArduPilot lockstep), so the autopilot cannot
-  tell simulated from real time and a run gives the same result at any speed.
+  tell simulated from real time and a run gives the same result at any speed. It moves
+  forward (:meth:`LockstepClock.advance`) except when the vehicle's clock is stepped back
+  (a resync, SITL's ``clock_jump``): :meth:`LockstepClock.step_back`.
 
 Both give ``now()`` [s] and ``await sleep_until(t)``.
 """
@@ -39,7 +41,7 @@ class MonotonicClock(Clock):
 
 
 class LockstepClock(Clock):
-    """Simulated time, advanced by :meth:`advance` (never backwards)."""
+    """Simulated time, advanced by :meth:`advance`; backwards only by :meth:`step_back`."""
 
     def __init__(self, t0: float = 0.0) -> None:
         self._t = t0
@@ -61,6 +63,14 @@ class LockstepClock(Clock):
             else:
                 keep.append((deadline, fut))
         self._waiters = keep
+
+    def step_back(self, t: float) -> None:
+        """The vehicle clock stepped back to ``t`` [s] (< now): ``now()`` reads ``t`` from
+        here on. A sleeper keeps its deadline, a time on this clock: it wakes when the clock
+        reaches it again (what an absolute timer does when the clock is set back)."""
+        if not t < self._t:
+            raise ValueError(f"a step back must go back ({t} >= {self._t}): use advance()")
+        self._t = t
 
     async def sleep_until(self, t: float) -> None:
         if t <= self._t:

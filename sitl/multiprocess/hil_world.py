@@ -85,6 +85,7 @@ class HilWorldLink:
         self._udp = DatagramEndpoint((check_loopback(host), local_port), name="hil world",
                                      peer=self.vehicle_addr).open()
         self.latest: ActuatorAnswer | None = None
+        self.stamp_sent: int | None = None  # the latest HIL_SENSOR's stamp [us]
         self.latest_mode: int | None = None
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
         self.sensor_frames = 0
@@ -146,6 +147,7 @@ class HilWorldLink:
         )  # fmt: skip
         self._send(pack(self._mav, msg))
         self.sensor_frames += 1
+        self.stamp_sent = stamp
         return stamp
 
     def gps_frame(self, stamp: int, x: float, y: float, vn: float, ve: float) -> bytes:
@@ -171,11 +173,14 @@ class HilWorldLink:
 
     def wait_actuators(self, time_usec: int, timeout: float) -> ActuatorAnswer | None:
         """Block until an answer stamped ``time_usec`` or later arrives (returned), or until
-        ``timeout`` [s, wall clock] has passed (None)."""
+        ``timeout`` [s, wall clock] has passed (None). An answer stamped after the latest
+        sensor frame sent is not one: after the vehicle's clock stepped back (``clock_jump``
+        < 0) it answers a frame of the old time line."""
         deadline = time.monotonic() + timeout
+        newest = self.stamp_sent
         while True:
             for a in self._drain():
-                if a.time_usec >= time_usec:
+                if a.time_usec >= time_usec and (newest is None or a.time_usec <= newest):
                     return a
             remaining = deadline - time.monotonic()
             if remaining <= 0:

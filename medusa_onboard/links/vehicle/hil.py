@@ -43,19 +43,27 @@ time_usec / 1e6 exactly when it hands the sample over, so the consumer sees the 
 before any task sleeping on the clock wakes for that time. The daemon must answer every
 sample with :meth:`HilVehicle.command` (or :meth:`HilVehicle.zero`). A HIL_SENSOR repeated
 with the stamp already answered (the world retrying) gets the same answer again; an older
-stamp is dropped as stale. In a SITL run (:mod:`medusa_onboard.links.run_token`) every
-frame is signed both ways with the run's key and one that is not is refused (``refused``):
-a process that took the other end's port cannot drive or feed the vehicle. Both ends'
-sockets are connected to each other: the kernel
-drops datagrams from any other address before they are queued (a flood from another local
-process cannot end the run, issue 16); frames from another system and malformed frames
-are counted and dropped; nothing a datagram holds can raise.
+stamp is dropped as stale, except a *clock step back*: a stamp more than
+:data:`STEP_BACK_MIN` behind the last one, in a frame that follows the world's previous
+frame in sequence (its MAVLink ``seq`` is the next one; in a run, its signature is fresh
+too), is the vehicle's clock set back (a resync; SITL's ``clock_jump``), as it would be at
+sea: the sample is taken, the clock steps back with it (:meth:`LockstepClock.step_back`),
+the step is counted (``clock_steps``) and logged once, and the frames after it go on from
+there. A datagram the network repeats or delays is never a step: its seq is an old one
+(and under the run token its signature a replay, ``refused``).
+In a SITL run (:mod:`medusa_onboard.links.run_token`) every frame is signed both ways
+with the run's key and one that is not is refused (``refused``): a process that took the
+other end's port cannot drive or feed the vehicle. Both ends' sockets are connected to each
+other: the kernel drops datagrams from any other address before they are queued (a flood
+from another local process cannot end the run, issue 16); frames from another system and
+malformed frames are counted and dropped; nothing a datagram holds can raise.
 """
 
 from __future__ import annotations
 
 import asyncio
 import ipaddress
+import logging
 import math
 from collections.abc import AsyncIterator
 from dataclasses import asdict, dataclass
@@ -93,6 +101,13 @@ SENSOR_FIELDS = (
     | mavlink.HIL_SENSOR_UPDATED_DIFF_PRESSURE
 )
 """``fields_updated`` bits a HIL_SENSOR must carry."""
+
+STEP_BACK_MIN = 1.0
+"""A sensor stamp this far [s] (ten frames at 10 Hz) or more behind the last one, in
+sequence, is a step back of the vehicle clock; less, a stale frame."""
+_SEQ_MOD = 256  # MAVLink header seq wraps here
+
+log = logging.getLogger(__name__)
 
 MODE_BASE = mavlink.MAV_MODE_FLAG_HIL_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
 N_CONTROLS = 16
@@ -137,6 +152,7 @@ class HilCounters:
     missed: int = 0  # sensor frames superseded before they were answered
     repeats: int = 0  # sensor frames repeated with an answered stamp (answer re-sent)
     stale: int = 0  # sensor frames older than the last one, dropped
+    clock_steps: int = 0  # steps back of the vehicle clock taken (module docstring)
     heartbeats: int = 0  # HEARTBEATs sent
     send_errors: int = 0  # socket errors reported by the OS
     refused: int = 0  # frames not signed by this run's world (a SITL run's token)
@@ -181,6 +197,8 @@ class HilVehicle(VehicleInterface):
         self._transport: asyncio.DatagramTransport | None = None
         self._queue: asyncio.Queue[NavSample | None] = asyncio.Queue()
         self._last_stamp: int | None = None  # time_usec of the latest sensor frame
+        self._world_seq: int | None = None  # MAVLink seq of the world's latest frame
+        self.last_clock_step: float | None = None  # the latest step back [s], negative
         self._pending = False  # the latest sensor frame is not answered yet
         self._last_answer: mavlink.MAVLink_message | None = None  # re-packed on a repeat
         self._last_answer_stamp: int | None = None
@@ -227,6 +245,8 @@ class HilVehicle(VehicleInterface):
                 return
             if s.t > self.clock.now():
                 self.clock.advance(s.t)
+            elif s.t < self.clock.now():  # a step back, taken in _on_sensor
+                self.clock.step_back(s.t)
             self._heartbeat_due(s.t)
             self.counters.samples += 1
             yield s
@@ -307,9 +327,11 @@ class HilVehicle(VehicleInterface):
                     self.hil.refused += 1
                     continue
                 self._auth.fresh()
+            seq, prev = m.get_seq(), self._world_seq
+            self._world_seq = seq
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
-                self._on_sensor(m)
+                self._on_sensor(m, prev is not None and seq == (prev + 1) % _SEQ_MOD)
             elif mid == mavlink.MAVLINK_MSG_ID_HIL_GPS:
                 self._on_gps(m)
             else:
@@ -323,10 +345,13 @@ class HilVehicle(VehicleInterface):
             return
         self._on_fix(m.time_usec / 1e6, m.lat * 1e-7, m.lon * 1e-7)
 
-    def _on_sensor(self, m: mavlink.MAVLink_hil_sensor_message) -> None:
+    def _on_sensor(self, m: mavlink.MAVLink_hil_sensor_message, in_sequence: bool) -> None:
+        """A HIL_SENSOR; ``in_sequence``: it follows the world's previous frame (its seq)."""
         stamp = m.time_usec
-        if self._last_stamp is not None and stamp <= self._last_stamp:
-            if stamp == self._last_stamp and stamp == self._last_answer_stamp:
+        last = self._last_stamp
+        step = last is not None and last - stamp >= STEP_BACK_MIN * 1e6 and in_sequence
+        if last is not None and stamp <= last and not step:
+            if stamp == last and stamp == self._last_answer_stamp:
                 self.hil.repeats += 1
                 if self._last_answer is not None:  # packed again: a new signature
                     self._send(pack(self._mav, self._last_answer))
@@ -353,6 +378,8 @@ class HilVehicle(VehicleInterface):
             x=x,
             y=y,
         )
+        if step:
+            self._stepped_back(last, stamp)
         self._last_stamp = stamp
         self._pending = True
         if self._queue.qsize() >= self.cfg.queue_size:
@@ -360,11 +387,22 @@ class HilVehicle(VehicleInterface):
             self.counters.overruns += 1
         self._queue.put_nowait(sample)
 
+    def _stepped_back(self, last: int, stamp: int) -> None:
+        """Count and log a step back of the vehicle clock from ``last`` to ``stamp`` [us]."""
+        self.hil.clock_steps += 1
+        self.last_clock_step = (stamp - last) / 1e6
+        self._next_heartbeat = None  # the heartbeat period goes on from the new time
+        log.warning("HIL link %d: vehicle clock stepped back %+.3f s (from %.3f s to %.3f s)",
+                    self.sysid, self.last_clock_step, last / 1e6, stamp / 1e6,
+                    extra={"event": "clock_step", "sysid": self.sysid,
+                           "step": self.last_clock_step, "t": stamp / 1e6})
+
     def report(self) -> dict:
         rep = self._base_report()
         rep.update(kind="hil", link_up=self._transport is not None and self._last_stamp is not None)
         rep.update(asdict(self.hil))
         rep["t_last"] = self._last_stamp / 1e6 if self._last_stamp is not None else None
         rep["pending"] = self._pending
+        rep["last_clock_step"] = self.last_clock_step
         rep["t_command"] = self._last_command_t
         return rep
