@@ -20,6 +20,10 @@ a free port block, and prints one table row per scenario:
   leader from the kill on [m, truth; target >= max(0.4 d, 4 m) = 5.2 m], when the other
   leader paused [s after the kill; target <= 60 s] and the follower's largest speed over
   the last 60 s (it holds);
+- safety of a leader's clock step (``--scenarios fault_clock_jump_back``, issue 16): max
+  of abs(eps), abs(delta) [m, truth] over the 60 s after the step (target 3 m) and from 60 s
+  after it to the end (target 2 m), and the steps the leader's daemon logged (its HIL
+  link's ``clock_step`` events / its core's "vehicle clock stepped" mode rows; 1 / 1);
 - left: processes of the run still alive (found by the port base on their command line,
   and every pid ``faults.json`` records) and ports of its block that cannot be bound again.
 
@@ -48,7 +52,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from conftest import free_port_base, free_udp_port, medusa_sitl_argv  # noqa: E402
 
-from sitl.multiprocess.tables import read_modes  # noqa: E402
+from sitl.mission import load_mission  # noqa: E402
+from sitl.multiprocess.tables import read_modes, read_table  # noqa: E402
+from sitl.results.metrics import true_errors  # noqa: E402
+from sitl.world import TRUTH_COLUMNS  # noqa: E402
 
 MISSIONS = ROOT / "configs" / "missions"
 REFERENCE = "paper_lawnmower_improved"
@@ -56,6 +63,7 @@ SCENARIOS = ("fault_follower_kill", "fault_leader_kill", "fault_stall_brief",
              "fault_stall_long", "fault_world_freeze")
 REJOIN_AFTER = 90.0  # [s] after the restart
 D = 13.0  # formation side of the paper mission [m]
+STEP_WINDOW = 60.0  # [s] after a clock step: within 3 m during, 2 m after
 
 
 def processes_of(base: int) -> list[int]:
@@ -156,7 +164,9 @@ def safety(r: dict) -> str:
     """Closest approaches, the other leader's pause and the follower's hold after a
     leader's kill for good (module docstring); "-" for the other scenarios."""
     kill = _ev(r, "kill")
-    if kill is None or _ev(r, "restart") is not None:
+    if kill is None:
+        return clock_step_safety(r)
+    if _ev(r, "restart") is not None:
         return "-"
     tr = truth_of(r["out"])
     after = tr["t"] >= kill["t"]
@@ -169,6 +179,31 @@ def safety(r: dict) -> str:
     last = tr["t"] >= tr["t"][-1] - 60.0
     return (f"closest {z2.min():.2f} / {z3.min():.2f} m, leader {target} paused +{pause} s, "
             f"follower |u| <= {np.abs(tr['u1'][last]).max():.2f} m/s last 60 s")
+
+
+def clock_step_safety(r: dict) -> str:
+    """Formation error during and after a ``clock_jump``, and the steps its target logged
+    (module docstring); "-" without one."""
+    jumps = [f for f in load_mission(r["out"] / "mission.toml").mission.faults
+             if f.kind == "clock_jump"]
+    if not jumps:
+        return "-"
+    f = jumps[0]
+    tr = read_table(r["out"] / "truth.csv", TRUTH_COLUMNS)
+    eps, delta = true_errors(tr, D)
+    worst = np.maximum(np.abs(eps), np.abs(delta))
+    during = (tr["t"] >= f.start) & (tr["t"] < f.start + STEP_WINDOW)
+    after = tr["t"] >= f.start + STEP_WINDOW
+    log = r["out"] / "logs" / f"leader{f.target}.log"
+    hil = sum('"event": "clock_step"' in line for line in log.read_text().splitlines())
+    core = sum(1 for _, sysid, _, why in read_modes(r["out"] / "modes.csv")
+               if sysid == f.target and why.startswith("vehicle clock stepped"))
+    def peak(sel: np.ndarray) -> str:  # a run that stopped early has no "after"
+        return f"{worst[sel].max():.2f}" if sel.any() else "none"
+
+    return (f"clock {f.clock_offset:+.0f} s on {f.target}: max(abs(eps), abs(delta)) "
+            f"{peak(during)} m first {STEP_WINDOW:.0f} s, {peak(after)} m after; "
+            f"logged {hil} / {core}")
 
 
 def truth_note(r: dict, reference: Path | None) -> str:
