@@ -330,8 +330,7 @@ def test_a_leaders_clock_step_in_run_is_absorbed_by_its_daemon(
         mission_file, tmp_path, port_base, offset):
     """The same SteadyClock behind the daemon: leader 2's clock steps at 40 s (its sensor,
     acoustic and radio times); its mode log names the step, the formation keeps 2 m. (A
-    step back stalls the daemon's HIL link in `run`, which drops older stamps as stale:
-    README, "Modes"; not parametrized here until that link takes it.)"""
+    step back in `run`: tests/test_clock_step_run.py.)"""
     mission = mission_file(short_mission("clock") + f"""
 [[faults]]
 kind = "clock_jump"
