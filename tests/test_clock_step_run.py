@@ -166,6 +166,7 @@ def test_a_step_back_of_the_vehicle_clock_is_taken_answered_and_logged_once(
         assert rep["clock_steps"] == 1 and rep["stale"] == 0 and rep["refused"] == 0
         assert rep["last_clock_step"] == pytest.approx(-29.9)
         assert rep["answered"] == 9
+        assert world.heartbeats == 2  # at 40.0 s, and at 10.5 s: the period goes on from there
         steps = [r for r in caplog.records if getattr(r, "event", "") == "clock_step"]
         assert len(steps) == 1 and "stepped back -29.900 s" in steps[0].getMessage()
 

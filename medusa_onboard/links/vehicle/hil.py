@@ -43,20 +43,17 @@ time_usec / 1e6 exactly when it hands the sample over, so the consumer sees the 
 before any task sleeping on the clock wakes for that time. The daemon must answer every
 sample with :meth:`HilVehicle.command` (or :meth:`HilVehicle.zero`). A HIL_SENSOR repeated
 with the stamp already answered (the world retrying) gets the same answer again; an older
-stamp is dropped as stale, except a *clock step back*: a stamp more than
-:data:`STEP_BACK_MIN` behind the last one, in a frame that follows the world's previous
-frame in sequence (its MAVLink ``seq`` is the next one; in a run, its signature is fresh
-too), is the vehicle's clock set back (a resync; SITL's ``clock_jump``), as it would be at
-sea: the sample is taken, the clock steps back with it (:meth:`LockstepClock.step_back`),
-the step is counted (``clock_steps``) and logged once, and the frames after it go on from
-there. A datagram the network repeats or delays is never a step: its seq is an old one
-(and under the run token its signature a replay, ``refused``).
-In a SITL run (:mod:`medusa_onboard.links.run_token`) every frame is signed both ways
-with the run's key and one that is not is refused (``refused``): a process that took the
-other end's port cannot drive or feed the vehicle. Both ends' sockets are connected to each
-other: the kernel drops datagrams from any other address before they are queued (a flood
-from another local process cannot end the run, issue 16); frames from another system and
-malformed frames are counted and dropped; nothing a datagram holds can raise.
+stamp is dropped as stale, except a *clock step back* (a resync; SITL's ``clock_jump``): a
+stamp :data:`STEP_BACK_MIN` or more behind the last one in a frame that follows the world's
+previous one (the next MAVLink ``seq``) is taken, the clock steps back with it
+(:meth:`LockstepClock.step_back`), counted (``clock_steps``) and logged once. A datagram
+the network repeats or delays is no step: its seq is an old one (signed, a replay). In a
+SITL run (:mod:`medusa_onboard.links.run_token`) every frame is signed both ways with the
+run's key and one that is not is refused (``refused``): a process that took the other end's
+port cannot drive or feed the vehicle. Both ends' sockets are connected to each other: the
+kernel drops datagrams from any other address before they are queued (a flood from another
+local process cannot end the run, issue 16); frames from another system and malformed
+frames are counted and dropped; nothing a datagram holds can raise.
 """
 
 from __future__ import annotations
@@ -105,8 +102,6 @@ SENSOR_FIELDS = (
 STEP_BACK_MIN = 1.0
 """A sensor stamp this far [s] (ten frames at 10 Hz) or more behind the last one, in
 sequence, is a step back of the vehicle clock; less, a stale frame."""
-_SEQ_MOD = 256  # MAVLink header seq wraps here
-
 log = logging.getLogger(__name__)
 
 MODE_BASE = mavlink.MAV_MODE_FLAG_HIL_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
@@ -327,11 +322,10 @@ class HilVehicle(VehicleInterface):
                     self.hil.refused += 1
                     continue
                 self._auth.fresh()
-            seq, prev = m.get_seq(), self._world_seq
-            self._world_seq = seq
-            mid = m.get_msgId()
+            prev, seq = self._world_seq, m.get_seq()
+            mid, self._world_seq = m.get_msgId(), seq
             if mid == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
-                self._on_sensor(m, prev is not None and seq == (prev + 1) % _SEQ_MOD)
+                self._on_sensor(m, prev is not None and seq == (prev + 1) & 0xFF)
             elif mid == mavlink.MAVLINK_MSG_ID_HIL_GPS:
                 self._on_gps(m)
             else:
@@ -347,8 +341,7 @@ class HilVehicle(VehicleInterface):
 
     def _on_sensor(self, m: mavlink.MAVLink_hil_sensor_message, in_sequence: bool) -> None:
         """A HIL_SENSOR; ``in_sequence``: it follows the world's previous frame (its seq)."""
-        stamp = m.time_usec
-        last = self._last_stamp
+        stamp, last = m.time_usec, self._last_stamp
         step = last is not None and last - stamp >= STEP_BACK_MIN * 1e6 and in_sequence
         if last is not None and stamp <= last and not step:
             if stamp == last and stamp == self._last_answer_stamp:
@@ -392,10 +385,9 @@ class HilVehicle(VehicleInterface):
         self.hil.clock_steps += 1
         self.last_clock_step = (stamp - last) / 1e6
         self._next_heartbeat = None  # the heartbeat period goes on from the new time
-        log.warning("HIL link %d: vehicle clock stepped back %+.3f s (from %.3f s to %.3f s)",
-                    self.sysid, self.last_clock_step, last / 1e6, stamp / 1e6,
-                    extra={"event": "clock_step", "sysid": self.sysid,
-                           "step": self.last_clock_step, "t": stamp / 1e6})
+        log.warning("HIL link %d: vehicle clock stepped back %+.3f s (%.3f s to %.3f s)",
+                    self.sysid, self.last_clock_step, last / 1e6, stamp / 1e6, extra={
+                        "event": "clock_step", "step": self.last_clock_step, "t": stamp / 1e6})
 
     def report(self) -> dict:
         rep = self._base_report()
