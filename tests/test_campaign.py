@@ -2,7 +2,9 @@
 reproduction of a run from its folder, several mission files in one sweep, flags checked
 before any run.
 
-Short missions (120 s on the improved paper mission) keep each run under a second or two.
+Short missions (150 s on the improved paper mission, settled after 60 s like the real ones:
+the robust start takes up to about 55 s at 30 % exchange loss) keep each run under a second
+or two.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from sitl.campaign.report import WALL_TIME_COLUMNS, read_runs_csv
 from sitl.campaign.sweep import SweepSpec, run_sweep
 from sitl.cli import main
 
-SHORT = "duration = 120.0\nsettle_time = 30.0\n"
+SHORT = "duration = 150.0\nsettle_time = 60.0\n"
 SWEEP = ("--seeds", "2", "--set", "formation.d=12.0,14.0",
          "--set", "follower.core.formation.khp=0.1,0.2")
 IDS = [f"follower.core.formation.khp={k}__formation.d={d}__seed={s}"

@@ -6,11 +6,12 @@ checks because it gives typed models, range constraints and error locations for 
 
 Non-finite numbers: every float of every :class:`Model` refuses ``nan``, ``inf`` and
 ``-inf`` ("Input should be a finite number"), in mission files, vehicle configs and
-``--set`` values alike, since each of them is validated through a :class:`Model`. The one
-exception is explicit: a float field whose *default* is ``inf`` (``abort_after_lost``,
+``--set`` values alike, since each of them is validated through a :class:`Model`. The
+exceptions are explicit: a float field whose *default* is ``inf`` (``abort_after_lost``,
 ``stale_after``, ``rate_horizon``: "inf = never" in their descriptions, the paper
-variant's values) accepts ``inf`` (:meth:`Model.__pydantic_init_subclass__`);
-:func:`inf_fields` lists them.
+variant's values) accepts ``inf`` (:meth:`Model.__pydantic_init_subclass__`), and so does
+one that says ``Field(..., allow_inf_nan=True)`` with a bound that refuses ``nan``
+(``refresh_period``: "inf = pure event triggering"); :func:`inf_fields` lists them.
 """
 
 from __future__ import annotations
@@ -58,11 +59,15 @@ def _default_is_inf(f: FieldInfo) -> bool:
     return f.annotation is float and isinstance(f.default, float) and math.isinf(f.default)
 
 
+def _says_inf(f: FieldInfo) -> bool:
+    return any(getattr(m, "allow_inf_nan", False) for m in f.metadata)
+
+
 def inf_fields(model: type[BaseModel]) -> list[str]:
     """The dotted keys of ``model`` (and of its nested models) that accept ``inf``."""
     out = []
     for name, f in model.model_fields.items():
-        if _default_is_inf(f):
+        if _default_is_inf(f) or _says_inf(f):
             out.append(name)
         elif isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel):
             out += [f"{name}.{k}" for k in inf_fields(f.annotation)]

@@ -78,6 +78,7 @@ class CoordinationGains(Model):
     refresh_period: float = Field(
         10.0,
         gt=0,
+        allow_inf_nan=True,  # its documented inf; nan fails gt
         description="broadcast at least this often [s] so that a lost message is repaired "
         "(inf = pure event triggering)",
     )
