@@ -18,6 +18,7 @@ import pytest
 from conftest import MISSIONS, VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv
 
 from medusa_onboard.common.config import ConfigError, Model, inf_fields, validate
+from medusa_onboard.estimation.joint import JointConfig
 from medusa_onboard.roles.follower import FollowerConfig
 from sitl.mission import load_mission
 from sitl.multiprocess.run import run_ports
@@ -72,11 +73,13 @@ def test_a_sweep_set_of_inf_is_refused_by_key_before_any_run_starts(tmp_path: Pa
 
 
 def test_inf_stays_the_documented_never_where_the_default_is_inf() -> None:
-    """The fields that accept inf are exactly those whose default is inf, and each one's
-    description says what inf means; the paper variant keeps them at inf."""
+    """The fields that accept inf are exactly those whose default is inf and the one
+    that says so (joint.long_step_max), and each one's description says what inf means;
+    the paper variant keeps them at inf."""
     fields = inf_fields(FollowerConfig)
     assert fields == ["stale_after", "range_filter.rate_horizon",
-                      "heading_filter.rate_horizon", "modes.abort_after_lost"]
+                      "heading_filter.rate_horizon", "joint.long_step_max",
+                      "modes.abort_after_lost"]
     cfg = validate(FollowerConfig, {"stale_after": math.inf,
                                     "modes": {"abort_after_lost": math.inf}}, "f.toml")
     assert cfg.stale_after == math.inf
@@ -87,6 +90,7 @@ def test_inf_stays_the_documented_never_where_the_default_is_inf() -> None:
     for name, f in FollowerConfig.model_fields.items():
         if name in fields:
             assert "inf =" in (f.description or ""), name
+    assert "inf =" in (JointConfig.model_fields["long_step_max"].description or "")
     assert load_mission(MISSIONS / "paper_lawnmower.toml").follower.stale_after == math.inf
 
 

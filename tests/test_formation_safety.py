@@ -278,11 +278,18 @@ def test_both_leaders_gone_the_follower_moves_at_most_20_m_and_holds():
 
 
 def test_the_guard_stops_the_follower_short_of_a_leader_it_still_hears():
-    """No pause (leaders.core.pause_after_degraded off) and leader 2 silent for good: the
-    follower's estimate drifts on leader 3's ranges alone; the guard on the measured range
-    keeps it apart from leader 3, which it hears (the silent one it cannot measure)."""
+    """No pause (leaders.core.pause_after_degraded off) and leader 2 silent for good. The
+    joint estimator keeps the follower's place on leader 3's ranges and its dead reckoning
+    (it does not come within the guard's distance of either leader); the paper's per-range
+    filters (estimator "ranges") coast on leader 2's stale range and drift: the guard on
+    the measured range keeps it apart from leader 3, which it hears (the silent one it
+    cannot measure: hence the pause)."""
+    off = {"leaders": {"core": {"pause_after_degraded": None}}}
+    joint = simulate_mission(str(MISSIONS / "fault_leader_gone.toml"), seed=1, overrides=off)
+    after = joint.truth["t"] >= 300.0
+    assert min(z[after].min() for z in true_ranges(joint.truth)) >= KEEP + 3.0
     r = simulate_mission(str(MISSIONS / "fault_leader_gone.toml"), seed=1, overrides={
-        "leaders": {"core": {"pause_after_degraded": None}}})
+        **off, "follower": {"core": {"estimator": "ranges"}}})
     _, z3 = true_ranges(r.truth)
     after = r.truth["t"] >= 300.0
     assert z3[after].min() >= KEEP

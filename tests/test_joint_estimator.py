@@ -294,17 +294,53 @@ def test_long_ranges_are_rejected_then_forced_after_three() -> None:
 
 def test_the_long_gate_does_not_open_with_the_covariance() -> None:
     """After 30 s without ranges the covariance allows a 3.5 m longer range inside
-    3 sqrt(S); gate_max_excess (3 m) rejects it still, without the cap it is fused."""
-    for cap, accepted in ((3.0, False), (1e6, True)):  # no cap: 1e6 m (inf is refused)
-        f = make(gate_max_excess=cap)
+    3 sqrt(S). Without the bounded step (long_step_max inf) gate_max_excess (3 m) rejects
+    it, and without the cap either it is fused whole; with the bound (the default) it moves
+    the predicted range by long_step_max only."""
+    for cap, bound, kind in ((3.0, math.inf, "rejected"), (1e6, math.inf, "gated"),
+                             (3.0, 0.8, "bounded")):  # no cap: 1e6 m (inf is refused)
+        f = make(gate_max_excess=cap, long_step_max=bound)
         f.start(0.0, STILL)
         for k in range(4):
             f.step(2.0 * k, STILL)
             f.update(2 if k % 2 == 0 else 3, 2.0 * k, D)
         f.step(36.0, STILL)
+        before = f.ranges(36.0)[0]
         dec = f.update(2, 36.0, D + 3.5)
         assert 3.0 * math.sqrt(dec.s) > 3.5  # the plain gate would let it in
-        assert dec.accepted is accepted
+        assert dec.kind == kind
+        step = f.ranges(36.0)[0] - before
+        if kind == "bounded":
+            assert step == pytest.approx(0.8, abs=0.05)
+        elif kind == "gated":
+            assert step > 2.0
+
+
+def test_a_long_range_in_a_wide_covariance_moves_the_estimate_a_bounded_step() -> None:
+    """After 30 s without ranges the covariance is wide and a 2 m longer range (multipath,
+    or a drift) is inside the gate: it moves the predicted range to that leader by
+    long_step_max (0.8 m), where the plain update (long_step_max inf) takes most of the
+    2 m; a run of long ranges (a real drift of 2 m) is followed within a few of them."""
+    steps = {}
+    for cap in (0.8, math.inf):
+        f = make(long_step_max=cap)
+        f.start(0.0, STILL)
+        for k in range(4):
+            f.step(2.0 * k, STILL)
+            f.update(2 if k % 2 == 0 else 3, 2.0 * k, D)
+        f.step(36.0, STILL)
+        before = f.ranges(36.0)[0]
+        dec = f.update(2, 36.0, D + 2.0)
+        assert dec.accepted and dec.kind == ("bounded" if cap < math.inf else "gated")
+        steps[cap] = f.ranges(36.0)[0] - before
+        if cap < math.inf:
+            assert f.stats.bounded == 1
+            for k in range(1, 4):  # the drift is real: the next ranges say the same
+                f.step(36.0 + 4.0 * k, STILL)
+                f.update(2, 36.0 + 4.0 * k, D + 2.0)
+            assert f.ranges(48.0)[0] == pytest.approx(D + 2.0, abs=0.4)
+    assert steps[0.8] == pytest.approx(0.8, abs=0.05)
+    assert steps[math.inf] > 1.4
 
 
 def test_the_prior_picks_the_mirror_behind_the_leaders() -> None:

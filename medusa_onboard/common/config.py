@@ -11,7 +11,8 @@ exceptions are explicit: a float field whose *default* is ``inf`` (``abort_after
 ``stale_after``, ``rate_horizon``: "inf = never" in their descriptions, the paper
 variant's values) accepts ``inf`` (:meth:`Model.__pydantic_init_subclass__`), and so does
 one that says ``Field(..., allow_inf_nan=True)`` with a bound that refuses ``nan``
-(``refresh_period``: "inf = pure event triggering"); :func:`inf_fields` lists them.
+(``refresh_period``: "inf = pure event triggering"; ``long_step_max``: "inf = the plain
+update"); :func:`inf_fields` lists them.
 """
 
 from __future__ import annotations

@@ -170,6 +170,33 @@ class ThrusterDrive:
         self.f_stbd = _curve(self.pct_stbd, mp, self._dz, self._kf)
 
 
+class Heave(Model):
+    """Heave (depth) of a diving MEDUSA-class vehicle: pitch and roll neglected (the
+    vehicle stays level, the depth loop is decoupled from surge and yaw).
+
+    No public parameter set of a diving MEDUSA exists; the numbers are chosen, each for a
+    reason (README, reference section): the hull's mass; a heave added mass and damping
+    equal to the sway ones (a slender body moves across its axis alike up-down and
+    sideways); a net buoyancy of +4 N (0.4 kg positive, 1.3 % of the weight: with the
+    thrusters off it rises at 0.065 m/s, the safe state of an AUV); two vertical
+    thrusters of the project's one thruster model (:class:`Thrusters`: 36 N each).
+
+    z positive down [m], w = z' [m/s]::
+
+        m_w w' + (-Z_w - Z_|w|w |w|) w = tau_w - buoyancy,  m_w = m - Z_wdot
+        tau_w = n_vertical F(cmd_vert)
+    """
+
+    z_wdot: float = Field(-30.0, le=0, description="heave added mass Z_wdot [kg]")
+    z_w: float = Field(-55.1, le=0, description="linear heave damping Z_w [kg/s]")
+    z_ww: float = Field(-101.0, le=0, description="quadratic heave damping Z_|w|w [kg/m]")
+    buoyancy: float = Field(
+        4.0, ge=0, description="net buoyancy, up [N]: it surfaces with thrusters off")
+    n_vertical: int = Field(2, ge=1, description="vertical thrusters (Thrusters curve each)")
+    max_depth: float = Field(100.0, gt=0, description="rated depth of the hull [m]")
+
+
 class VehicleModel(Model):
     hull: Hull = Hull()
     thrusters: Thrusters = Thrusters()
+    heave: Heave = Heave()

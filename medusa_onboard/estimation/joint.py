@@ -48,7 +48,19 @@ rejected. One *shorter* by more than ``gate_sigmas sqrt(S)`` cannot be multipath
 evidence against the state: the position covariance is inflated until the innovation is
 ``inflate_sigmas sqrt(S)``, and it is fused. After ``max_rejections`` rejections in a row
 from one leader the next long range is inflated for and fused the same way; the first
-``ungated_first`` ranges are fused without the gate.
+``ungated_first`` ranges are fused without the gate. A long range inside the gate moves
+the predicted range by at most ``long_step_max`` (its variance is raised until the step
+``HPH' y / S`` is that): with a wide covariance (after losses, after the start) the plain
+update takes most of an innovation, and a multipath excess of 2 m is inside a gate of
+3 sqrt(S); a real drift is followed over a few ranges instead of one (a Huber-like bound
+on the long side only, multipath being one-sided). With that bound, a range beyond
+``gate_max_excess`` but inside ``gate_sigmas sqrt(S)`` takes the bounded step instead of
+being rejected: when the covariance has really grown (ranges of one leader rejected, its
+direction unobserved), rejecting the true ranges that say so only lets it grow further,
+while an outlier there moves the estimate by ``long_step_max`` at most
+(``long_step_max = inf``: the cap rejects, as before). Bounded steps count with the
+rejections toward ``max_rejections``: a run of long ranges from one leader says the state
+is wrong, and the next long one is forced.
 
 The prior is the goal (behind the leaders): ranges alone cannot tell it from its mirror in
 front of them, the prior picks the right one when the follower does start near it. The
@@ -127,6 +139,11 @@ class JointConfig(Model):
         "and fuse the next long range",
     )
     ungated_first: int = Field(2, ge=0, description="the first this many ranges skip the gate")
+    long_step_max: float = Field(
+        0.8, gt=0, allow_inf_nan=True,
+        description="a long range inside the gate moves the predicted range by at most this "
+        "(its variance raised to that end) [m]; inf = the plain update",
+    )
 
     @model_validator(mode="after")
     def _inflation_inside_gate(self) -> JointConfig:
@@ -150,8 +167,9 @@ class JointInputs:
 @dataclass(frozen=True)
 class RangeDecision:
     """What the filter did with one range: ``kind`` is ``ungated`` (one of the first),
-    ``gated`` (inside the gate), ``short`` (too short: inflated and fused), ``forced``
-    (too long after ``max_rejections`` rejections: inflated and fused) or ``rejected``."""
+    ``gated`` (inside the gate), ``bounded`` (inside the gate, long, its step held to
+    ``long_step_max``), ``short`` (too short: inflated and fused), ``forced`` (too long
+    after ``max_rejections`` rejections: inflated and fused) or ``rejected``."""
 
     accepted: bool
     kind: str
@@ -165,6 +183,7 @@ class JointStats:
     fused: int = 0
     rejected: int = 0
     inflated: int = 0
+    bounded: int = 0  # long ranges inside the gate whose step was held to long_step_max
     too_old: int = 0  # ranges older than the history, fused at its oldest state
 
 
@@ -239,7 +258,7 @@ def range_and_jacobian(x: np.ndarray, p: tuple[float, float]) -> tuple[float, np
 class _LeaderState:
     anchor: tuple[float, float]  # position in the formation frame [m]
     t_fused: float | None = None  # midpoint time of its last fused range [s]
-    rejections: int = 0  # rejected in a row
+    rejections: int = 0  # rejected (or fused with a bounded step) in a row
     stats: JointStats = field(default_factory=JointStats)
 
 
@@ -416,8 +435,11 @@ class JointRangeFilter:
             ls.t_fused is None or t - ls.t_fused > cfg.reacquire_gap
         )
         inflate = False
+        bounded = math.isfinite(cfg.long_step_max)
         if self.stats.fused < self._ungated:
             kind = "ungated"
+        elif ls.rejections < cfg.max_rejections and bounded and cfg.gate_max_excess < y <= gate:
+            kind = "gated"  # inside the filter's own gate, beyond the cap: a bounded step
         elif y > min(max(gate, cfg.gate_min_excess), cfg.gate_max_excess):
             if ls.rejections < cfg.max_rejections:
                 ls.rejections += 1
@@ -435,8 +457,18 @@ class JointRangeFilter:
             self.stats.inflated += 1
             ls.stats.inflated += 1
         steps = cfg.iterations if iterate else 1
-        x, P = self._fuse(x, P, ls.anchor, z, steps)
-        ls.rejections = 0
+        R = self._R
+        hph = s - cfg.range_sigma**2
+        long_run = 0
+        if bounded and kind == "gated" and y * hph / s > cfg.long_step_max:
+            # the range-space step hph y / (hph + R) held to long_step_max
+            R = np.array([[hph * (y / cfg.long_step_max - 1.0)]])
+            kind = "bounded"
+            self.stats.bounded += 1
+            ls.stats.bounded += 1
+            long_run = ls.rejections + 1  # counts with the rejections toward "forced"
+        x, P = self._fuse(x, P, ls.anchor, z, steps, R)
+        ls.rejections = long_run
         ls.t_fused = t if ls.t_fused is None else max(ls.t_fused, t)
         self.stats.fused += 1
         ls.stats.fused += 1
@@ -455,7 +487,8 @@ class JointRangeFilter:
         return P
 
     def _fuse(
-        self, x0: np.ndarray, P0: np.ndarray, anchor: tuple[float, float], z: float, n: int
+        self, x0: np.ndarray, P0: np.ndarray, anchor: tuple[float, float], z: float, n: int,
+        R: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(Iterated) EKF update, Joseph form (filterpy). Each step linearises at the last
         iterate ``xi`` and updates the prior with the pseudo-measurement
@@ -466,7 +499,7 @@ class JointRangeFilter:
         for _ in range(n):
             h, H = range_and_jacobian(xi, anchor)
             kf.x, kf.P = x0, P0
-            kf.update(np.array([[z - h + float((H @ xi)[0, 0])]]), R=self._R, H=H)
+            kf.update(np.array([[z - h + float((H @ xi)[0, 0])]]), R=R, H=H)
             xi = kf.x
         x = kf.x.copy()
         np.clip(x[2:], -self.cfg.bias_max, self.cfg.bias_max, out=x[2:])
@@ -505,6 +538,11 @@ class JointRangeFilter:
     def t_fused(self, leader: int) -> float | None:
         """Midpoint time [s] of the last range of ``leader`` that was fused, or None."""
         return self._leader[leader].t_fused
+
+    def rejecting(self, leader: int) -> bool:
+        """True while the last ranges of ``leader`` were long: rejected by the gate, or
+        fused with a bounded step."""
+        return self._leader[leader].rejections > 0
 
     def leader_stats(self, leader: int) -> JointStats:
         return self._leader[leader].stats

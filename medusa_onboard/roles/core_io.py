@@ -28,6 +28,10 @@ class NavSample:
     runs on the world's simulated time); on hardware the offset of GNSS time (UTC [s since
     the Unix epoch]) measured by the vehicle link, and ``None`` while it is not known yet
     (before the first GNSS time): then a leader does not coordinate.
+
+    ``depth`` [m, positive down, of the pressure sensor]: the vehicle's depth sensor
+    reading (the follower's; a surface vehicle has none), ``None`` while there is no valid
+    reading (no sensor, or the sensor lost).
     """
 
     t: float
@@ -37,6 +41,7 @@ class NavSample:
     x: float | None = None
     y: float | None = None
     common_offset: float | None = 0.0
+    depth: float | None = None
 
 
 @dataclass(frozen=True)
@@ -69,5 +74,6 @@ class TickOutput:
 
     cmd_port: float  # thruster command [%]
     cmd_stbd: float  # thruster command [%]
+    cmd_vert: float = 0.0  # vertical thruster(s) command [%], positive pushes down (dives)
     acoustic: list[Transmission] = field(default_factory=list)
     radio: list[RadioMessage] = field(default_factory=list)

@@ -157,8 +157,9 @@ class FollowerConfig(Model):
     )
     stale_after: float = Field(
         math.inf, gt=0,
-        description="coast with the formation while a range is older than this [s]; "
-        "inf = always act on the filters' prediction (the paper)",
+        description="coast with the formation while a range is older than this [s] (joint "
+        "estimator: while the newest of both leaders is, or a leader's whose last ranges "
+        "were rejected); inf = always act on the filters' prediction (the paper)",
     )
     ranging: RangingConfig = RangingConfig()
     range_filter: CVFilterConfig = CVFilterConfig()
@@ -411,9 +412,21 @@ class Follower:
         return self.joint.t_fused(leader)
 
     def _stale(self, t: float, leader: int) -> bool:
-        """No range of ``leader`` used for more than ``stale_after`` s, or none yet."""
+        """No range of ``leader`` used for more than ``stale_after`` s, or none yet. With
+        the joint estimator, whose one position estimate the other leader's ranges and the
+        dead reckoning keep (and its covariance says how well): only while the last ranges
+        of ``leader`` were rejected (the estimate disagrees with them), or no range of
+        either leader was used for that long. Coasting at ``xi`` on a leader merely
+        unheard ran the follower into the formation at a wound-up speed."""
         t_last = self._t_last_range(leader)
-        return t_last is None or t - t_last > self.cfg.stale_after
+        old = t_last is None or t - t_last > self.cfg.stale_after
+        joint = self.joint
+        if joint is None or self.start_fit is not None:
+            return old
+        last = [self._t_last_range(i) for i in self.cfg.ranging.leaders[:2]]
+        known = [x for x in last if x is not None]
+        silent = not known or t - max(known) > self.cfg.stale_after
+        return silent or (old and joint.rejecting(leader))
 
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t``: ranging schedule, estimates, mode, formation law, inner
