@@ -30,6 +30,12 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
   shells: a transmission the vehicle had already scheduled before the jump goes at its
   world time in ``simulate``, at once in ``run`` (the daemon's modem holds it on the
   vehicle's clock, on which its time has passed), as a real modem would.
+- ``depth_stuck``: the follower's pressure-depth reading freezes at the value it had
+  when the fault began (target 1).
+- ``depth_offset``: ``value`` [m] is added to the follower's depth readings (target 1).
+- ``depth_lost``: the follower has no depth reading (``NavSample.depth`` None; target 1).
+- ``vertical_thruster``: the follower's vertical thrust is scaled by ``value`` (efficiency
+  0..1; 0 = dead): a thruster that cannot hold depth (target 1).
 - ``kill`` (``run`` only): SIGKILL of the target's daemon at ``start``; restarted at
   ``end`` when given (the same command; its logs are appended, its core starts afresh, so
   a follower re-acquires the formation from ranges alone). Meanwhile the world steps the
@@ -63,11 +69,14 @@ from pydantic import Field, model_validator
 from medusa_onboard.common.config import Model
 
 Kind = Literal["modem_silent", "link_loss", "loss_burst", "outlier_storm", "heading_corrupt",
-               "clock_jump", "kill", "stall", "world_freeze"]
+               "clock_jump", "depth_stuck", "depth_offset", "depth_lost", "vertical_thruster",
+               "kill", "stall", "world_freeze"]
 KINDS: tuple[str, ...] = Kind.__args__  # type: ignore[attr-defined]
 RUN_ONLY = frozenset({"kill", "stall", "world_freeze"})
 NO_TARGET = frozenset({"loss_burst", "outlier_storm", "world_freeze"})
 LEADER_TARGET = frozenset({"heading_corrupt"})
+FOLLOWER_TARGET = frozenset({"depth_stuck", "depth_offset", "depth_lost", "vertical_thruster"})
+VALUE_KINDS = frozenset({"depth_offset", "vertical_thruster"})
 VEHICLE_IDS = (1, 2, 3)  # follower, leader 2, leader 3 (sitl.world.VEHICLES)
 
 
@@ -88,6 +97,9 @@ class Fault(Model):
     exchange_loss: float = Field(
         0.44, gt=0, le=1, description="link_loss: share of the target's two-way exchanges "
         "lost (each frame from or to it lost with 1 - sqrt(1 - exchange_loss))")
+    value: float | None = Field(
+        None, allow_inf_nan=False, description="depth_offset: added depth [m]; "
+        "vertical_thruster: efficiency of the vertical thrust, 0..1")
     burst_s: float = Field(
         0.0, ge=0, allow_inf_nan=False, description="link_loss: 0 = frames lost each on "
         "its own; > 0 = windows of this length [s] lost whole with exchange_loss")
@@ -113,6 +125,14 @@ class Fault(Model):
             raise ValueError("clock_jump: clock_offset must not be 0 (a step of 0 s is no fault)")
         if self.kind in LEADER_TARGET and self.target == 1:
             raise ValueError(f"{self.kind} targets a leader (2 or 3)")
+        if self.kind in FOLLOWER_TARGET and self.target != 1:
+            raise ValueError(f"{self.kind} targets the follower (1): only it dives")
+        if (self.value is None) == (self.kind in VALUE_KINDS):
+            raise ValueError(f"value is required for {self.kind}" if self.value is None
+                             else f"value is only for {', '.join(sorted(VALUE_KINDS))}")
+        if self.kind == "vertical_thruster" and not 0.0 <= self.value <= 1.0:  # type: ignore[operator]
+            raise ValueError(f"vertical_thruster: value (efficiency) must be in 0..1, "
+                             f"got {self.value}")
         return self
 
     @property
@@ -170,6 +190,25 @@ class Faults:
         negative: behind)."""
         return sum(f.clock_offset for f in self._by_kind["clock_jump"]
                    if f.target == node and f.active(t))
+
+    def depth_stuck(self, t: float) -> bool:
+        """The follower's depth reading is frozen (``depth_stuck``)."""
+        return any(f.active(t) for f in self._by_kind["depth_stuck"])
+
+    def depth_lost(self, t: float) -> bool:
+        """The follower has no depth reading (``depth_lost``)."""
+        return any(f.active(t) for f in self._by_kind["depth_lost"])
+
+    def depth_offset(self, t: float) -> float:
+        """Error [m] added to the follower's depth readings (``depth_offset``)."""
+        return sum(f.value for f in self._by_kind["depth_offset"]  # type: ignore[misc]
+                   if f.active(t))
+
+    def vertical_efficiency(self, t: float) -> float:
+        """Efficiency 0..1 of the follower's vertical thrust (the lowest
+        ``vertical_thruster`` in force; 1 without one)."""
+        return min((f.value for f in self._by_kind["vertical_thruster"]  # type: ignore[misc]
+                    if f.active(t)), default=1.0)
 
     def run_only(self) -> list[Fault]:
         """The faults only ``run`` can apply."""

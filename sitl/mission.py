@@ -47,6 +47,8 @@ class FollowerStart(Model):
 
 class FollowerSection(Model):
     start: FollowerStart = FollowerStart()
+    start_depth: float = Field(
+        0.0, ge=0, le=1000, description="the follower's depth at the start [m, positive down]")
     core: dict = Field(default_factory=dict, description="FollowerConfig overrides")
 
 
@@ -65,6 +67,21 @@ class Sensors(Model):
     speed_sigma: float = Field(0.02, ge=0, description="DVL surge-speed noise [m/s]")
     gps_sigma: float = Field(0.1, ge=0, description="leader GNSS noise per axis [m]")
     rate: float = Field(10.0, gt=0, le=100, description="sensor and control rate [Hz]")
+    depth_sigma: float = Field(0.02, ge=0, description="follower pressure-depth noise [m]")
+    depth_offset: float = Field(
+        0.0, ge=-10, le=10, description="follower pressure-depth fixed error [m]")
+    depth_rate: float = Field(
+        10.0, gt=0, le=100, description="pressure-depth readings per second [Hz]; held "
+        "between readings (at most one new reading per sensor period)")
+
+
+class Transducers(Model):
+    """``[transducers]``: depths of the acoustic transducers [m, positive down]. Without
+    the table every transducer sits at its vehicle's depth (the 2-D surface world)."""
+
+    leaders: float = Field(0.5, ge=0, le=100, description="leaders' transducer depth [m]")
+    follower: float = Field(
+        0.0, ge=-5, le=5, description="follower's transducer below its pressure sensor [m]")
 
 
 class Radio(Model):
@@ -132,6 +149,8 @@ class Mission(Model):
     leaders: LeadersSection = LeadersSection()
     ranging: RangingConfig = RangingConfig()
     channel: ChannelConfig = ChannelConfig()
+    transducers: Transducers | None = Field(
+        None, description="[transducers]; none = every transducer at its vehicle's depth")
     current: Current = Current()
     sensors: Sensors = Sensors()
     radio: Radio = Radio()

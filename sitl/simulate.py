@@ -130,7 +130,7 @@ class Simulation:
                     nav = dataclasses.replace(nav, t=nav.t + clock[i])
                 core.on_sensors(nav)
                 out = core.tick(t + clock[i])
-                w.cmds[i] = (out.cmd_port, out.cmd_stbd)
+                w.cmds[i] = (out.cmd_port, out.cmd_stbd, out.cmd_vert)
                 self._schedule(i, out.acoustic)
                 for msg in out.radio:
                     w.send_radio(msg, tuple(j for j in LEADERS if j != i))
@@ -140,7 +140,7 @@ class Simulation:
             est.append((t, *(e[c] for c in ESTIMATE_COLUMNS[1:])))
             for ev in self.follower.drain_events():
                 mm = ev.measurement
-                ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, ev.accepted,
+                ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, math.nan, ev.accepted,
                                mm.heading, math.nan))
                 headings.append((ev.t, mm.leader, mm.heading))
             for i, core in self.cores.items():
@@ -159,7 +159,7 @@ class Simulation:
             headings=headings,
             modes=modes,
         )
-        fill_true_ranges(res.ranges, res.truth)
+        fill_true_ranges(res.ranges, res.truth, m.transducers)
         mark_outliers(res.ranges, w.channel.outlier_legs, self.lm.follower.ranging.reply_timeout)
         res.metrics = self._metrics(res, wall)
         return res

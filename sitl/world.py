@@ -7,6 +7,14 @@ shells inject them identically: the channel loses what ``loss_burst`` and ``mode
 say, ``heading_corrupt`` rewrites the heading byte of the target's range replies as they go
 on the channel, and :meth:`World.clock_offset` is how far a vehicle's clock is ahead
 (``clock_jump``).
+
+Under water: the follower also has a depth (:class:`~sitl.physics.heave.HeaveDynamics`,
+stepped with the vertical command, the third entry of :attr:`World.cmds`; a
+``vertical_thruster`` fault scales its thrust) and a pressure-depth sensor
+(:mod:`sitl.depth_sensor`); the leaders stay at the surface. The channel gets every
+transducer's (x, y, z): z is the leaders' ``[transducers] leaders`` depth and the
+follower's depth plus ``[transducers] follower`` (without the table, each vehicle's own
+depth: 0 for a surface vehicle, so a surface mission is the 2-D world bit for bit).
 """
 
 from __future__ import annotations
@@ -20,10 +28,12 @@ import numpy as np
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, RadioMessage
+from sitl.depth_sensor import DepthSensor
 from sitl.faults import Faults
 from sitl.mission import LoadedMission, Mission
 from sitl.physics.channel import AcousticChannel
 from sitl.physics.dynamics import MedusaDynamics
+from sitl.physics.heave import HeaveDynamics
 
 FOLLOWER = 1
 LEADERS = (2, 3)
@@ -51,10 +61,11 @@ class Seeds:
     sensors: int
     start: int
     radio: int
+    depth: int  # a fifth child: the first four are those of before it existed
 
     @classmethod
     def from_seed(cls, seed: int) -> Seeds:
-        kids = np.random.SeedSequence(seed).spawn(4)
+        kids = np.random.SeedSequence(seed).spawn(5)
         return cls(*(int(k.generate_state(1)[0]) for k in kids))
 
 
@@ -73,13 +84,20 @@ class World:
             for i, (x, y, psi) in starts.items()
         }
         self.faults = Faults(mission.faults)
+        self.heave = HeaveDynamics(mission.vehicle, z=mission.follower.start_depth,
+                                   dt=mission.dt)
+        self.depth_sensor = DepthSensor(mission.sensors, self.faults,
+                                        Noise(np.random.default_rng(seeds.depth)))
+        tr = mission.transducers
+        self._tr_leaders = 0.0 if tr is None else tr.leaders
+        self._tr_follower = 0.0 if tr is None else tr.follower
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
                                        faults=self.faults)
         self._noise = Noise(np.random.default_rng(seeds.sensors))
         self._radio_rng = np.random.default_rng(seeds.radio)
         self._radio: list[tuple[float, int, int, RadioMessage | bytes]] = []
         self._radio_n = 0
-        self.cmds = {i: (0.0, 0.0) for i in starts}
+        self.cmds = {i: (0.0, 0.0, 0.0) for i in starts}  # (port, stbd, vertical) [%]
         self.step_index = 0
         self.radio_sent = 0
         self.radio_lost = 0
@@ -88,8 +106,15 @@ class World:
     def t(self) -> float:
         return self.step_index * self.mission.dt
 
-    def positions(self) -> dict[int, tuple[float, float]]:
-        return {i: (v.x, v.y) for i, v in self.vehicles.items()}
+    def transducer_depth(self, i: int) -> float:
+        """True depth [m, positive down] of vehicle ``i``'s acoustic transducer."""
+        if i == FOLLOWER:
+            return self.heave.z + self._tr_follower
+        return self._tr_leaders
+
+    def positions(self) -> dict[int, tuple[float, float, float]]:
+        """Every transducer's (x, y, z) [m, NED, z positive down]."""
+        return {i: (v.x, v.y, self.transducer_depth(i)) for i, v in self.vehicles.items()}
 
     def sense(self, i: int) -> NavSample:
         """Noisy sensors of vehicle ``i``; only the leaders get a GNSS position."""
@@ -104,6 +129,9 @@ class World:
         if i in LEADERS:
             nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
                             x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
+        else:
+            nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
+                            depth=self.depth_sensor.read(self.t, self.heave.z))
         return nav
 
     def transmit_acoustic(self, t_start: float, src: int, frame: bytes) -> None:
@@ -141,8 +169,9 @@ class World:
         """Advance every vehicle one physics step with the last thruster commands."""
         c = self.mission.current
         for i, v in self.vehicles.items():
-            port, stbd = self.cmds[i]
+            port, stbd, _ = self.cmds[i]
             v.step(port, stbd, c.north, c.east)
+        self.heave.step(self.cmds[FOLLOWER][2], self.faults.vertical_efficiency(self.t))
         self.step_index += 1
 
     def leaders_finished(self, margin: float = 0.5) -> bool:
@@ -159,6 +188,7 @@ class World:
         for i in VEHICLES:
             v = self.vehicles[i]
             row += [v.x, v.y, v.psi, v.u]
+        row.append(self.heave.z)
         return tuple(row)
 
 
@@ -190,7 +220,9 @@ def corrupt_reply_heading(frame: bytes, offset: float) -> bytes:
     return bytes(out + frame[i:])
 
 
-TRUTH_COLUMNS = ["t"] + [f"{k}{i}" for i in VEHICLES for k in ("x", "y", "psi", "u")]
+TRUTH_COLUMNS = ["t"] + [f"{k}{i}" for i in VEHICLES for k in ("x", "y", "psi", "u")] + ["z1"]
+"""Truth table: time [s], each vehicle's x, y [m NED], psi [rad], u [m/s], then the
+follower's depth z1 [m, positive down]."""
 
 
 SQRT3_2 = math.sqrt(3.0) / 2.0

@@ -202,7 +202,7 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     est = read_table(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
     ranges = read_table(out / "logs" / "ranges.csv", RANGE_COLUMNS)
     if len(truth):
-        fill_true_ranges(ranges, truth)
+        fill_true_ranges(ranges, truth, lm.mission.transducers)
     world = _world_info(out)
     legs = world.get("outlier_legs")
     mark_outliers(ranges, None if legs is None else [OutlierLeg(**leg) for leg in legs],

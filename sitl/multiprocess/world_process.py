@@ -230,10 +230,10 @@ class WorldRun:
                 continue
             if ans is None:
                 return False
-            w.cmds[i] = (ans.port, ans.stbd)
+            w.cmds[i] = (ans.port, ans.stbd, ans.vert)
             self.answered_at[i].append(time.perf_counter())
         for i in self.plan.down:
-            w.cmds[i] = (0.0, 0.0)  # a dead computer commands nothing: the vehicle drifts
+            w.cmds[i] = (0.0, 0.0, 0.0)  # a dead computer commands nothing: the vehicle drifts
         for sysid, t_send, frame in self.acoustic.submissions():
             t_send -= clock[sysid]  # its clock -> world time
             if t_send < t - 1e-9:
@@ -312,7 +312,7 @@ class WorldRun:
         t, w = self.t, self.world
         if a.kind == "kill":
             acked = self.ctl.request(protocol.fault("kill", t, a.sysid), t)
-            w.cmds[a.sysid] = (0.0, 0.0)  # type: ignore[index]
+            w.cmds[a.sysid] = (0.0, 0.0, 0.0)  # type: ignore[index]
             self.starting.pop(a.sysid, None)  # type: ignore[arg-type]
         elif a.kind == "restart":
             acked = self.ctl.request(protocol.fault("restart", t, a.sysid), t)
@@ -335,7 +335,7 @@ class WorldRun:
         for m in self.ctl.poll():
             if m.word == "died" and m.sysid in VEHICLES and m.sysid not in self.plan.down:
                 self.plan.died(m.sysid, self.t, self.m.sitl.restart_delay)
-                self.world.cmds[m.sysid] = (0.0, 0.0)
+                self.world.cmds[m.sysid] = (0.0, 0.0, 0.0)
                 self.starting.pop(m.sysid, None)
                 self._record("died", m.sysid, exit_code=None if math.isnan(m.wall)
                              else int(m.wall),

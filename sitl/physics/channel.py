@@ -9,7 +9,13 @@ the reception. Times are simulated seconds, positions local NED metres (x north,
 Timing of one frame of ``B`` bytes sent by ``src`` at ``t_start`` and heard by ``dst``:
 
 * airtime ``T = 8 B / bit_rate``; propagation delay ``D = |p_dst - p_src| / sound_speed``
-  with the positions at ``t_start`` (the few millisecond change over one flight is ignored);
+  with the transducers' positions (x, y, z) at ``t_start`` (the few millisecond change
+  over one flight is ignored; z positive down, 0 for a position given as (x, y); with
+  ``dz == 0`` the distance is the 2-D ``hypot(dx, dy)``, bit for bit). With a
+  ``sound_speed_profile`` the delay is that of a straight ray
+  (:mod:`sitl.physics.sound_speed`: harmonic mean of c over the depths spanned; no
+  refraction); ``sound_speed`` stays the nominal speed that sizes the timing noise and
+  the outliers below. ``max_range`` applies to the same 3-D distance;
 * reception at ``dst`` spans ``[t_rx_start, t_rx_start + T)``, with
   ``t_rx_start = t_start + D + n + o`` (``n``: timing noise, ``o``: multipath extra delay),
   never earlier than ``t_start``; ``t_rx_start`` is what the receiving modem time-stamps;
@@ -82,6 +88,7 @@ from pydantic import Field, ModelWrapValidatorHandler, model_validator
 
 from medusa_onboard.common.config import Model
 from sitl.faults import Faults
+from sitl.physics.sound_speed import SoundSpeedProfile, check_profile
 
 
 class ChannelConfig(Model):
@@ -89,6 +96,9 @@ class ChannelConfig(Model):
     a 500 bit/s modem with propagation, airtime and latency, but no noise and no losses."""
 
     sound_speed: float = Field(1500.0, gt=0.0, description="speed of sound [m/s]")
+    sound_speed_profile: list[tuple[float, float]] | None = Field(
+        None, description="[[depth m, c m/s], ...]: c(z) piecewise linear, straight rays "
+        "(sitl.physics.sound_speed); none = sound_speed everywhere")
     bit_rate: float = Field(
         500.0, gt=0.0, description="modem bit rate [bit/s]; airtime = 8 * bytes / bit_rate"
     )
@@ -126,6 +136,12 @@ class ChannelConfig(Model):
         3, ge=1, le=64, description="a corrupted frame has 1..corrupt_max_bits bits flipped"
     )
     max_range: float = Field(500.0, gt=0.0, description="nothing is heard beyond this [m]")
+
+    @model_validator(mode="after")
+    def _profile_ok(self) -> ChannelConfig:
+        if self.sound_speed_profile is not None:
+            check_profile(self.sound_speed_profile)
+        return self
 
     @model_validator(mode="wrap")
     @classmethod
@@ -217,6 +233,11 @@ class OutlierLeg:
     excess: float
 
 
+def _xyz(p: tuple[float, ...]) -> tuple[float, float, float]:
+    """(x, y, z) of a position given as (x, y) (z = 0) or (x, y, z)."""
+    return (p[0], p[1], p[2]) if len(p) > 2 else (p[0], p[1], 0.0)
+
+
 _LOST_BURST = 1
 _LOST_RANDOM = 2
 _CORRUPTED = 3
@@ -267,6 +288,8 @@ class AcousticChannel:
         self._counter = 0
         self._t_floor = -math.inf  # earliest start time transmit() still accepts
         self.outlier_legs: list[OutlierLeg] = []  # ground truth of the multipath outliers
+        prof = cfg.sound_speed_profile
+        self._profile = None if prof is None else SoundSpeedProfile(prof)
 
     # ------------------------------------------------------------------ sending
     def airtime(self, n_bytes: int) -> float:
@@ -278,11 +301,12 @@ class AcousticChannel:
         t_start: float,
         src: int,
         frame: bytes,
-        positions: Mapping[int, tuple[float, float]],
+        positions: Mapping[int, tuple[float, ...]],
     ) -> None:
-        """Node src starts sending frame at t_start (simulated s); positions (NED m) of all
-        nodes now. Raises ValueError for an unknown node, an empty frame, a missing position
-        or a start time more than processing_latency before the latest poll."""
+        """Node src starts sending frame at t_start (simulated s); positions (x, y[, z]) [m,
+        NED, z positive down] of all nodes' transducers now. Raises ValueError for an
+        unknown node, an empty frame, a missing position or a start time more than
+        processing_latency before the latest poll."""
         if src not in self._rx_active:
             raise ValueError(f"unknown source node {src}")
         if not frame:
@@ -295,7 +319,7 @@ class AcousticChannel:
         missing = [n for n in self.nodes if n not in positions]
         if missing:
             raise ValueError(f"no position for node(s) {missing}")
-        xs, ys = positions[src]
+        xs, ys, zs = _xyz(positions[src])
         cfg = self.cfg
         frame = bytes(frame)
         airtime = self.airtime(len(frame))
@@ -324,8 +348,9 @@ class AcousticChannel:
             u = rng.random(6)
             z = float(rng.standard_normal())
             flip_bits = rng.choice(n_bits, size=k_bits, replace=False)
-            xd, yd = positions[dst]
-            dist = math.hypot(xd - xs, yd - ys)
+            xd, yd, zd = _xyz(positions[dst])
+            dz = zd - zs
+            dist = math.hypot(xd - xs, yd - ys) if dz == 0.0 else math.hypot(xd - xs, yd - ys, dz)
             if dist > cfg.max_range:
                 self.stats.out_of_range += 1
                 continue
@@ -337,7 +362,9 @@ class AcousticChannel:
             if u[2] < p_leg:
                 excess = cfg.outlier_min + u[3] * (cfg.outlier_max - cfg.outlier_min)
                 extra = 2.0 * excess / cfg.sound_speed
-            rx_start = t_start + dist / cfg.sound_speed + z * self._sigma_t + extra
+            flight = (dist / cfg.sound_speed if self._profile is None
+                      else self._profile.travel_time(dist, zs, zd))
+            rx_start = t_start + flight + z * self._sigma_t + extra
             rx_start = max(rx_start, t_start)
             if excess > 0.0:
                 self.outlier_legs.append(

@@ -9,17 +9,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from medusa_onboard.roles.follower import RANGE_LOG_COLUMNS
-from sitl.mission import LoadedMission
+from sitl.mission import LoadedMission, Transducers
 from sitl.physics.channel import OutlierLeg
 from sitl.results.metrics import compute_metrics, estimator_errors
 from sitl.world import FOLLOWER, LEADERS
 
-RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", *RANGE_LOG_COLUMNS[4:], "outlier"]
+RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", "true_horizontal", *RANGE_LOG_COLUMNS[4:],
+                 "outlier"]
 """Columns of ``ranges.csv`` in a run folder: the follower's range log plus what only the
 world knows (:data:`TRUTH_RANGE_COLUMNS`)."""
-TRUTH_RANGE_COLUMNS = ("true_range", "outlier")
-"""Range-log columns from ground truth: the true range at the exchange midpoint [m]
-(:func:`fill_true_ranges`) and whether the channel lengthened the exchange by multipath
+TRUTH_RANGE_COLUMNS = ("true_range", "true_horizontal", "outlier")
+"""Range-log columns from ground truth: the true (slant) range between the transducers and
+the true horizontal distance at the exchange midpoint [m] (:func:`fill_true_ranges`) and
+whether the channel lengthened the exchange by multipath
 (1/0, nan where the shell cannot tell; :func:`mark_outliers`)."""
 
 
@@ -43,8 +45,18 @@ def as_table(rows: list[tuple], columns: list[str]) -> np.ndarray:
     return np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
 
 
-def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
-    """True range at each measurement's midpoint time, interpolated from the truth log."""
+def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray,
+                     transducers: Transducers | None = None) -> None:
+    """True slant range and horizontal distance at each measurement's midpoint time,
+    interpolated from the truth log. The vertical offset between the transducers is the
+    follower's depth ``z1`` plus ``transducers.follower`` minus ``transducers.leaders``
+    (without the table: ``z1``, the world's convention; a truth log without ``z1``, 0);
+    where it is 0 the range is the horizontal distance itself (the 2-D arithmetic)."""
+    f_off, l_depth = ((0.0, 0.0) if transducers is None
+                      else (transducers.follower, transducers.leaders))
+    z1 = truth["z1"] if "z1" in (truth.dtype.names or ()) else np.zeros(len(truth))
+    if len(z1) and np.isnan(z1).all():
+        z1 = np.zeros(len(truth))
     for leader in LEADERS:
         sel = ranges["leader"] == leader
         if not sel.any():
@@ -52,7 +64,10 @@ def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray) -> None:
         tm = ranges["t_mid"][sel]
         dn = np.interp(tm, truth["t"], truth[f"x{leader}"] - truth["x1"])
         de = np.interp(tm, truth["t"], truth[f"y{leader}"] - truth["y1"])
-        ranges["true_range"][sel] = np.hypot(dn, de)
+        dz = np.interp(tm, truth["t"], z1) + f_off - l_depth
+        h = np.hypot(dn, de)
+        ranges["true_horizontal"][sel] = h
+        ranges["true_range"][sel] = np.where(dz == 0.0, h, np.hypot(h, dz))
 
 
 def mark_outliers(
