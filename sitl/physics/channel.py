@@ -84,7 +84,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
-from pydantic import Field, ModelWrapValidatorHandler, model_validator
+from pydantic import Field, ModelWrapValidatorHandler, field_validator, model_validator
 
 from medusa_onboard.common.config import Model
 from sitl.faults import Faults
@@ -137,11 +137,12 @@ class ChannelConfig(Model):
     )
     max_range: float = Field(500.0, gt=0.0, description="nothing is heard beyond this [m]")
 
-    @model_validator(mode="after")
-    def _profile_ok(self) -> ChannelConfig:
-        if self.sound_speed_profile is not None:
-            check_profile(self.sound_speed_profile)
-        return self
+    @field_validator("sound_speed_profile")
+    @classmethod
+    def _profile_ok(cls, v: list[tuple[float, float]] | None) -> list[tuple[float, float]] | None:
+        if v is not None:
+            check_profile(v)
+        return v
 
     @model_validator(mode="wrap")
     @classmethod
