@@ -14,7 +14,7 @@ d. the transmissions from (a) and (c) are handed to the modem. In SITL one is ha
    that frame's sensors); then ``modem.drain()``. Hardware drivers get it at once (they
    time it themselves);
 e. leaders: ``out.radio`` on the surface radio;
-f. ``vehicle.command(t, out.cmd_port, out.cmd_stbd)`` [thrust, %]: in SITL this answer
+f. ``vehicle.command(t, out.cmd_port, out.cmd_stbd, out.cmd_vert)`` [thrust, %]: in SITL this answer
    releases the world, so (d) and (e) are already on the wire (loopback UDP is in the
    receiver's queue when ``sendto`` returns).
 
@@ -114,7 +114,7 @@ class FrameRunner:
             for msg in out.radio:
                 radio.send(msg)
                 st.radio_out += 1
-        await self.links.vehicle.command(t, out.cmd_port, out.cmd_stbd)
+        await self.links.vehicle.command(t, out.cmd_port, out.cmd_stbd, out.cmd_vert)
         self.armed = True
         st.frames += 1
         return out

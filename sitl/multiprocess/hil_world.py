@@ -9,7 +9,9 @@ field encodings, answers) is defined once, in :mod:`medusa_onboard.links.vehicle
 What to send: the values as the vehicle's sensors read them (with the world's noise) for
 heading, yaw rate and surge; a GNSS fix for every vehicle. For a leader the fix is its
 navigation GNSS (noisy); for the follower pass the true position: the follower never
-navigates on it and logs it as ground truth.
+navigates on it and logs it as ground truth. The follower's pressure-depth reading goes in
+HIL_SENSOR.abs_pressure, its vertical command comes back in controls[2]
+(:mod:`medusa_onboard.links.vehicle.hil_depth`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from medusa_onboard.links.vehicle.hil import (
     hil_ports,
     surge_to_pressure,
 )
+from medusa_onboard.links.vehicle.hil_depth import VERT, encode_depth
 
 _INT16_MAX = 32767
 MAX_DATAGRAMS_PER_DRAIN = 256
@@ -40,11 +43,13 @@ MAX_DATAGRAMS_PER_DRAIN = 256
 
 
 class ActuatorAnswer(NamedTuple):
-    """A vehicle's answer: the stamp it answers [us] and thruster commands [%]."""
+    """A vehicle's answer: the stamp it answers [us] and thruster commands [%] (vert: the
+    vertical thrusters, + pushes down)."""
 
     time_usec: int
     port: float
     stbd: float
+    vert: float = 0.0
 
 
 def _cm_s(v: float) -> int:
@@ -127,12 +132,14 @@ class HilWorldLink:
         y: float | None = None,
         vn: float = 0.0,
         ve: float = 0.0,
+        depth: float | None = None,
     ) -> int:
         """Send one step's sensors stamped with simulated time ``t`` [s]; returns the stamp.
 
         heading [rad, NED], yaw_rate [rad/s], surge speed through water [m/s]; with x, y
         (north, east [m, local]) also a HIL_GPS fix (sent first) with ground velocity vn, ve
-        [m/s]. The stamp is round(t * 1e6) us: wait for the answer with that value.
+        [m/s]; ``depth`` [m, positive down]: a pressure-depth reading (None: no sensor).
+        The stamp is round(t * 1e6) us: wait for the answer with that value.
         """
         stamp = round(t * 1e6)
         if self._auth is not None:
@@ -141,9 +148,10 @@ class HilWorldLink:
             self._send(self.gps_frame(stamp, x, y, vn, ve))
             self.gps_frames += 1
         xmag, ymag, zmag = heading_to_mag(heading)
+        abs_pressure, depth_bit = encode_depth(depth)
         msg = self._mav.hil_sensor_encode(
             stamp, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rate, xmag, ymag, zmag,
-            0.0, surge_to_pressure(surge), 0.0, 0.0, SENSOR_FIELDS,
+            abs_pressure, surge_to_pressure(surge), 0.0, 0.0, SENSOR_FIELDS | depth_bit,
         )  # fmt: skip
         self._send(pack(self._mav, msg))
         self.sensor_frames += 1
@@ -213,14 +221,15 @@ class HilWorldLink:
                 continue
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
-                port, stbd = m.controls[0], m.controls[1]
-                if not (math.isfinite(port) and math.isfinite(stbd)):
+                port, stbd, vert = m.controls[0], m.controls[1], m.controls[VERT]
+                if not (math.isfinite(port) and math.isfinite(stbd) and math.isfinite(vert)):
                     self.malformed += 1
                     continue
                 a = ActuatorAnswer(
                     m.time_usec,
                     100.0 * max(-1.0, min(1.0, port)),
                     100.0 * max(-1.0, min(1.0, stbd)),
+                    100.0 * max(-1.0, min(1.0, vert)),
                 )
                 self.latest, self.latest_mode = a, m.mode
                 self.answers += 1

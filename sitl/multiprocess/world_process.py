@@ -253,7 +253,7 @@ class WorldRun:
         else:
             x, y = nav.x, nav.y
         return self.hil[i].send_sensors(nav.t + offset, nav.heading, nav.yaw_rate, nav.surge,
-                                        x=x, y=y, vn=v.v_north, ve=v.v_east)
+                                        x=x, y=y, vn=v.v_north, ve=v.v_east, depth=nav.depth)
 
     def _answer(self, i: int, nav: NavSample, offset: float, stamp: int
                 ) -> ActuatorAnswer | None:

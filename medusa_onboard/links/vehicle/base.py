@@ -235,8 +235,10 @@ class VehicleInterface(ABC):
         """Each new navigation sample, stamped on the vehicle clock; ends after close()."""
 
     @abstractmethod
-    async def command(self, t: float, cmd_port: float, cmd_stbd: float) -> None:
-        """Send thruster commands [%] computed for vehicle time ``t`` [s]."""
+    async def command(self, t: float, cmd_port: float, cmd_stbd: float,
+                      cmd_vert: float = 0.0) -> None:
+        """Send thruster commands [%] computed for vehicle time ``t`` [s]: port, starboard
+        and the vertical thrusters (+ pushes down; 0 on a surface vehicle)."""
 
     @abstractmethod
     async def zero(self) -> None:

@@ -52,6 +52,12 @@ class HardwareConfig(ReopenConfig):
     stw_source: Literal["named_value_float", "vfr_hud"] = "named_value_float"
     stw_name: str = Field("STW", min_length=1, max_length=10)
     yaw_rate_source: Literal["attitude", "scaled_imu"] = "attitude"
+    pressure_source: Literal["scaled_pressure2", "scaled_pressure", "none"] = Field(
+        "scaled_pressure2", description="the depth sensor's press_abs: SCALED_PRESSURE2 "
+        "(ArduSub's external depth sensor), SCALED_PRESSURE, or none (no depth sensor)")
+    surface_pressure: float = Field(
+        1013.25, gt=500.0, lt=1500.0, description="absolute pressure at the surface [hPa], "
+        "the zero of depth")
     time_source: Literal["system_time", "gps_raw_int", "host", "vehicle"] = Field(
         "system_time",
         description="the leaders' common clock (coordination stamps): 'system_time' = the "

@@ -15,6 +15,8 @@ Messages read (from system ``target_system``; any component unless stated):
   ``GPS_RAW_INT`` (only with fix_type >= 3D) with ``position_source = "gps_raw_int"``;
   converted to local NED by :mod:`medusa_onboard.common.geo`. Leaders navigate on it; the
   follower keeps it as ground truth only (see :mod:`.base`).
+- depth: ``SCALED_PRESSURE2.press_abs`` or ``SCALED_PRESSURE.press_abs`` [hPa]
+  (``pressure_source``, :mod:`.hardware_depth`) -> NavSample.depth.
 - ``HEARTBEAT`` from (``target_system``, ``target_component``): the link watchdog.
 - the common clock of the leaders' coordination (``time_source``), GNSS time as UTC
   [us since the Unix epoch]: ``SYSTEM_TIME.time_unix_usec`` (the default: the MAVLink field
@@ -40,7 +42,8 @@ position is used while no older than ``sensor_timeout`` (else x = y = None).
 
 Sent: ``SET_ACTUATOR_CONTROL_TARGET`` (time_usec = vehicle time of the command [us],
 group_mlx 0, target system/component from the config, controls[0] = port,
-controls[1] = starboard in [-1, 1] = command / 100 %, controls[2..7] = 0), and our own
+controls[1] = starboard, controls[2] = vertical in [-1, 1] = command / 100 %,
+controls[3..7] = 0), and our own
 ``HEARTBEAT`` every ``heartbeat_period`` from (sysid, ``own_component``): type SUBMARINE for
 the follower, SURFACE_BOAT for leaders, autopilot GENERIC.
 
@@ -74,6 +77,7 @@ from medusa_onboard.common.geo import GeoOrigin
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.vehicle.base import MavParser, VehicleInterface, mav_type, pack
 from medusa_onboard.links.vehicle.config import HardwareConfig
+from medusa_onboard.links.vehicle.hardware_depth import VERT, PressureDepth
 from medusa_onboard.roles.core_io import NavSample
 
 log = logging.getLogger(__name__)
@@ -148,6 +152,7 @@ class HardwareVehicle(VehicleInterface):
         self._last_heartbeat = -math.inf
         self._stw: tuple[float, float] | None = None  # (t, m/s)
         self._imu_rate: tuple[float, float] | None = None  # (t, rad/s)
+        self.depth = PressureDepth(cfg)
         self._frame_on_port = False  # a valid frame arrived since the port was opened
         self.common_offset: float | None = 0.0 if cfg.time_source == "vehicle" else None
         """Common clock (UTC [s]) minus vehicle clock [s]; None until the first GNSS time."""
@@ -271,22 +276,24 @@ class HardwareVehicle(VehicleInterface):
             self._send_controls(self.clock.now(), 0.0, 0.0)
 
     # ------------------------------------------------------------------ commands
-    async def command(self, t: float, cmd_port: float, cmd_stbd: float) -> None:
+    async def command(self, t: float, cmd_port: float, cmd_stbd: float,
+                      cmd_vert: float = 0.0) -> None:
         """Send thruster commands [%]; sent as zero while the link is down."""
         port, stbd = self._thrust_fraction(cmd_port), self._thrust_fraction(cmd_stbd)
+        vert = self._thrust_fraction(cmd_vert)
         self._armed = True
         if not self.link_up:
             self.hw.commands_zeroed += 1
-            port = stbd = 0.0
-        self._send_controls(t, port, stbd)
+            port = stbd = vert = 0.0
+        self._send_controls(t, port, stbd, vert)
 
     async def zero(self) -> None:
         self._armed = False
         self._send_controls(self.clock.now(), 0.0, 0.0)
 
-    def _send_controls(self, t: float, port: float, stbd: float) -> None:
+    def _send_controls(self, t: float, port: float, stbd: float, vert: float = 0.0) -> None:
         controls = [0.0] * N_CONTROLS
-        controls[0], controls[1] = port, stbd
+        controls[0], controls[1], controls[VERT] = port, stbd, vert
         msg = self._mav.set_actuator_control_target_encode(
             max(0, round(t * 1e6)), 0, self.target_system, self.cfg.target_component, controls
         )
@@ -370,7 +377,7 @@ class HardwareVehicle(VehicleInterface):
                     self._on_fix(t, m.lat * 1e-7, m.lon * 1e-7)
         elif mid == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME and cfg.time_source == "system_time":
             self._on_utc(t, m.time_unix_usec)
-        else:
+        elif not self.depth.take(t, m):
             self.hw.ignored += 1
 
     def _on_utc(self, t: float, usec: int) -> None:
@@ -410,7 +417,7 @@ class HardwareVehicle(VehicleInterface):
         if self.cfg.time_source == "host":
             self._on_utc(t, time.time_ns() // 1000)
         sample = NavSample(t=t, heading=wrap_pi(m.yaw), yaw_rate=rate, surge=stw[1], x=x, y=y,
-                           common_offset=self.common_offset)
+                           common_offset=self.common_offset, depth=self.depth.depth(t))
         if self._queue.qsize() >= self.cfg.queue_size:
             self._queue.get_nowait()
             self.counters.overruns += 1
@@ -425,4 +432,5 @@ class HardwareVehicle(VehicleInterface):
         rep["last_error"] = self.last_error
         rep["time_source"] = self.cfg.time_source
         rep["common_offset"] = self.common_offset
+        rep.update(depth_readings=self.depth.readings, bad_pressure=self.depth.bad_pressure)
         return rep

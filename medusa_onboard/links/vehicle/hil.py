@@ -24,15 +24,17 @@ World -> vehicle, stamped with simulated ``time_usec`` [us]:
     diff_pressure [hPa] = 0.5 * rho * u * |u| / 100, rho = :data:`RHO_WATER` kg/m^3;
     decoded as u = sign(q) * sqrt(200 |q| / rho).
 
+  - the follower's pressure depth in abs_pressure (:mod:`.hil_depth`, its bit when set).
+
   Values are float32 on the wire: heading and rates come back to about 1e-7 relative.
 
 Vehicle -> world:
 
 - ``HIL_ACTUATOR_CONTROLS`` answering each HIL_SENSOR: time_usec = the stamp answered,
-  controls[0] = port, controls[1] = starboard thruster in [-1, 1] (= command / 100 %),
-  controls[2..15] = 0; mode = MAV_MODE_FLAG_HIL_ENABLED | MAV_MODE_FLAG_AUTO_ENABLED, plus
-  MAV_MODE_FLAG_SAFETY_ARMED after a command() and until a zero(); flags =
-  HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP.
+  controls[0] = port, controls[1] = starboard thruster, controls[2] = vertical thrusters
+  in [-1, 1] (= command / 100 %), controls[3..15] = 0; mode = MAV_MODE_FLAG_HIL_ENABLED |
+  MAV_MODE_FLAG_AUTO_ENABLED, plus MAV_MODE_FLAG_SAFETY_ARMED after a command() and until
+  a zero(); flags = HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP.
 - ``HEARTBEAT`` once per simulated second (type MAV_TYPE_SUBMARINE for sysid 1,
   MAV_TYPE_SURFACE_BOAT for the leaders, autopilot MAV_AUTOPILOT_GENERIC, base_mode as mode
   above, system_status ACTIVE when armed, else STANDBY).
@@ -78,6 +80,7 @@ from medusa_onboard.links.vehicle.config import (  # noqa: F401 (the HIL protoco
     HilConfig,
     hil_ports,
 )
+from medusa_onboard.links.vehicle.hil_depth import VERT, decode_depth, depth_valid
 from medusa_onboard.roles.core_io import NavSample
 
 WORLD_SYSID = 250
@@ -247,7 +250,8 @@ class HilVehicle(VehicleInterface):
             yield s
 
     # ------------------------------------------------------------------ commands
-    async def command(self, t: float, cmd_port: float, cmd_stbd: float) -> None:
+    async def command(self, t: float, cmd_port: float, cmd_stbd: float,
+                      cmd_vert: float = 0.0) -> None:
         """Answer the latest sensor frame with these thruster commands [%].
 
         ``t`` is the vehicle time the commands were computed for (normally the sample's t);
@@ -256,21 +260,21 @@ class HilVehicle(VehicleInterface):
         """
         self._armed = True
         self._last_command_t = t
-        self._answer(self._thrust_fraction(cmd_port), self._thrust_fraction(cmd_stbd))
+        self._answer(self._thrust_fraction(cmd_port), self._thrust_fraction(cmd_stbd),
+                     self._thrust_fraction(cmd_vert))
 
     async def zero(self) -> None:
         """Answer / send zero thrust now, disarmed (mode without SAFETY_ARMED)."""
         self._armed = False
         self._answer(0.0, 0.0)
 
-    def _answer(self, port: float, stbd: float) -> None:
+    def _answer(self, port: float, stbd: float, vert: float = 0.0) -> None:
         stamp = self._last_stamp if self._last_stamp is not None else 0
         controls = [0.0] * N_CONTROLS
-        controls[0], controls[1] = port, stbd
+        controls[0], controls[1], controls[VERT] = port, stbd, vert
         mode = MODE_BASE | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self._armed else 0)
         msg = self._mav.hil_actuator_controls_encode(
-            stamp, controls, mode, mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
-        )
+            stamp, controls, mode, mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)
         frame = pack(self._mav, msg)
         if not self._send(frame):
             return
@@ -356,6 +360,7 @@ class HilVehicle(VehicleInterface):
             m.fields_updated & SENSOR_FIELDS != SENSOR_FIELDS
             or not all(math.isfinite(v) for v in values)
             or m.xmag == 0.0 == m.ymag
+            or not depth_valid(m)
         ):
             self.counters.malformed += 1
             return
@@ -363,14 +368,9 @@ class HilVehicle(VehicleInterface):
             self.hil.missed += 1
         t = stamp / 1e6
         x, y = self._nav_position(t)
-        sample = NavSample(
-            t=t,
-            heading=mag_to_heading(m.xmag, m.ymag),
-            yaw_rate=float(m.zgyro),
-            surge=pressure_to_surge(m.diff_pressure),
-            x=x,
-            y=y,
-        )
+        sample = NavSample(t=t, heading=mag_to_heading(m.xmag, m.ymag), yaw_rate=float(m.zgyro),
+                           surge=pressure_to_surge(m.diff_pressure), x=x, y=y,
+                           depth=decode_depth(m))
         if step:
             self._stepped_back(last, stamp)
         self._last_stamp = stamp
