@@ -250,7 +250,7 @@ def test_repeated_and_stale_frames() -> None:
         await answer_for(world, stamp)
         world.send_sensors(1.0, 0.0, 0.0, 0.0)  # the world retries the same step
         a = await answer_for(world, stamp)
-        assert a == (stamp, pytest.approx(30.0), pytest.approx(30.0))
+        assert a == (stamp, pytest.approx(30.0), pytest.approx(30.0), 0.0)
         world.send_sensors(0.5, 0.0, 0.0, 0.0)  # older than the last frame
         stamp2 = world.send_sensors(1.1, 0.0, 0.0, 0.0)
         s2 = await next_sample(it)
@@ -278,7 +278,7 @@ def test_commands_clamped_and_sanitised_and_zero_disarms() -> None:
             if world.answers == 2:
                 break
             await asyncio.sleep(0.001)
-        assert world.latest == (stamp, 0.0, 0.0)
+        assert world.latest == (stamp, 0.0, 0.0, 0.0)
         assert not world.latest_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         assert not world.report()["armed"]
 
