@@ -188,7 +188,7 @@ def test_estimator_errors_against_the_truth() -> None:
 
 def _range_log(rows: list[tuple[float, int, bool]]) -> np.ndarray:
     """A range table: (t_mid [s], leader, accepted) per row, other columns filler."""
-    return as_table([(tm + 0.6, tm, leader, 13.0, 13.0, float(acc), 0.0, math.nan)
+    return as_table([(tm + 0.6, tm, leader, 13.0, 13.0, 13.0, float(acc), 0.0, math.nan)
                      for tm, leader, acc in rows], RANGE_COLUMNS)
 
 

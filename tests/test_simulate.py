@@ -84,7 +84,8 @@ def test_cli_writes_every_output_and_exit_code_follows_the_criteria(short_missio
     assert m["seed"] == 2 and m["passed"] is True
     with (out / "truth.csv").open() as f:
         header = next(csv.reader(f))
-    assert header == ["t"] + [f"{k}{i}" for i in (1, 2, 3) for k in ("x", "y", "psi", "u")]
+    assert header == ["t"] + [f"{k}{i}" for i in (1, 2, 3) for k in ("x", "y", "psi", "u")] + [
+        "z1"]
     with (out / "estimates.csv").open() as f:
         header = next(csv.reader(f))
     assert {"t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref"} <= set(header)
