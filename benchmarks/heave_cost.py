@@ -1,5 +1,6 @@
-"""Cost of the world under water: one HeaveDynamics step and one World step (three
-vehicles' horizontal dynamics plus the follower's heave), and the heave's share of it.
+"""Cost of the world under water: one HeaveDynamics step (diving, and floating idle at the
+surface) and one World step (three vehicles' horizontal dynamics plus the follower's
+heave; diving, and a surface mission), and the heave's share of it.
 
     python benchmarks/heave_cost.py [--steps 200000] [--repeat 5]
 
@@ -46,13 +47,21 @@ def main() -> None:
     horiz = MedusaDynamics(model, 0.0, 0.0, 0.0)
     lm = load_mission(ROOT / "configs" / "missions" / "paper_lawnmower.toml")
     centre = path_from_config(lm.mission.path)
-    world = World(lm.mission, start_poses(lm, centre), centre)
-    world.cmds = {i: (40.0, 42.0, 23.6) for i in world.cmds}
+    idle = HeaveDynamics(model)
+    worlds = []
+    for vert in (23.6, 0.0):
+        w = World(lm.mission, start_poses(lm, centre), centre)
+        w.cmds = {i: (40.0, 42.0, vert) for i in w.cmds}
+        worlds.append(w)
     rows = [
-        ("HeaveDynamics.step", per_step(lambda k: heave.step(23.6), a.steps, a.repeat)),
+        ("HeaveDynamics.step, diving", per_step(lambda k: heave.step(23.6), a.steps, a.repeat)),
+        ("HeaveDynamics.step, idle at the surface",
+         per_step(lambda k: idle.step(0.0), a.steps, a.repeat)),
         ("MedusaDynamics.step", per_step(lambda k: horiz.step(40.0, 42.0), a.steps, a.repeat)),
-        ("World.step (3 vehicles + heave)",
-         per_step(lambda k: world.step(), a.steps // 3, a.repeat)),
+        ("World.step, follower diving",
+         per_step(lambda k: worlds[0].step(), a.steps // 3, a.repeat)),
+        ("World.step, surface mission",
+         per_step(lambda k: worlds[1].step(), a.steps // 3, a.repeat)),
     ]
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; {a.steps} steps, median of {a.repeat}")
@@ -60,7 +69,8 @@ def main() -> None:
     print("|---|---|")
     for name, us in rows:
         print(f"| {name} | {us:.2f} |")
-    print(f"# heave share of a World step: {100 * rows[0][1] / rows[2][1]:.0f} %")
+    print(f"# heave share of a World step: diving {100 * rows[0][1] / rows[3][1]:.0f} %, "
+          f"surface {100 * rows[1][1] / rows[4][1]:.0f} %")
 
 
 if __name__ == "__main__":

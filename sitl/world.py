@@ -88,6 +88,7 @@ class World:
                                    dt=mission.dt)
         self.depth_sensor = DepthSensor(mission.sensors, self.faults,
                                         Noise(np.random.default_rng(seeds.depth)))
+        self._vertical_faults = bool(self.faults.of("vertical_thruster"))
         tr = mission.transducers
         self._tr_leaders = 0.0 if tr is None else tr.leaders
         self._tr_follower = 0.0 if tr is None else tr.follower
@@ -171,7 +172,8 @@ class World:
         for i, v in self.vehicles.items():
             port, stbd, _ = self.cmds[i]
             v.step(port, stbd, c.north, c.east)
-        self.heave.step(self.cmds[FOLLOWER][2], self.faults.vertical_efficiency(self.t))
+        eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
+        self.heave.step(self.cmds[FOLLOWER][2], eff)
         self.step_index += 1
 
     def leaders_finished(self, margin: float = 0.5) -> bool:

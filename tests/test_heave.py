@@ -93,3 +93,19 @@ def test_same_commands_same_states_bit_for_bit():
             hd.step(60.0 * math.sin(k * 0.01))
         runs.append((hd.z, hd.w, hd.tau_w))
     assert runs[0] == runs[1]
+
+
+def test_idle_at_the_surface_then_a_dive_is_the_same_dive_as_from_a_fresh_start():
+    """Floating idle steps are skipped exactly: after any number of them a command
+    sequence gives the same states, bit for bit, as from a fresh vehicle."""
+    cmds = [0.0] * 10 + [80.0] * 500 + [0.0] * 40 + [-30.0] * 300
+    fresh = HeaveDynamics(MODEL)
+    idle = HeaveDynamics(MODEL)
+    for _ in range(1000):
+        idle.step(0.0)
+    assert (idle.z, idle.w, idle.steps) == (0.0, 0.0, 1000)
+    for c in cmds:
+        fresh.step(c)
+        idle.step(c)
+        assert (idle.z, idle.w, idle.tau_w) == (fresh.z, fresh.w, fresh.tau_w)
+    assert fresh.z > 1.0

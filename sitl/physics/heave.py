@@ -21,6 +21,10 @@ after the step); the hull's rated depth ``max_depth`` is not a wall: the vehicle
 and the world records it (:attr:`HeaveDynamics.deepest`, :attr:`HeaveDynamics.t_over_max`)
 for the controller to answer and the scoring to see. Deterministic: the same inputs give
 bit-identical states.
+
+Idle at the surface (z = w = 0, no thrust, and zero commands for longer than the thruster
+delay, so the delay line holds only zeros) a step changes nothing but time, and is skipped
+exactly: the follower of a surface mission costs no heave arithmetic.
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ class HeaveDynamics:
         self._drive = ThrusterDrive(model.thrusters, self.dt)
         self.tau_w = 0.0
         self.steps = 0
+        self._zero_run = 0  # consecutive zero commands
         self.deepest = self.z
         self.t_over_max: float | None = None  # first time [s] below max_depth
 
@@ -69,6 +74,14 @@ class HeaveDynamics:
     def step(self, cmd_vert: float, efficiency: float = 1.0) -> None:
         """Advance one dt with the vertical command [%, + pushes down] (clamped), the
         thrust scaled by ``efficiency`` (0..1)."""
+        if cmd_vert == 0.0:
+            self._zero_run += 1
+            if (self._zero_run > self._drive.delay_steps and self.z == 0.0 and self.w == 0.0
+                    and self.tau_w == 0.0 and self._drive.pct_port == 0.0):
+                self.steps += 1  # floating idle: the full step would give these states
+                return
+        else:
+            self._zero_run = 0
         tau0 = self.tau_w
         drive = self._drive
         drive.step(cmd_vert, cmd_vert)
