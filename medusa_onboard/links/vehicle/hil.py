@@ -81,6 +81,7 @@ from medusa_onboard.links.vehicle.config import (  # noqa: F401 (the HIL protoco
     hil_ports,
 )
 from medusa_onboard.links.vehicle.hil_depth import VERT, decode_depth, depth_valid
+from medusa_onboard.links.vehicle.pressure import RHO_SEA as RHO_WATER  # of the STW encoding
 from medusa_onboard.roles.core_io import NavSample
 
 WORLD_SYSID = 250
@@ -90,8 +91,6 @@ MAG_H_GAUSS = 0.27
 """Horizontal (north) component of the simulated magnetic field [gauss]."""
 MAG_Z_GAUSS = 0.35
 """Vertical (down) component of the simulated magnetic field [gauss]."""
-RHO_WATER = 1025.0
-"""Sea-water density of the speed-through-water encoding [kg/m^3]."""
 
 SENSOR_FIELDS = (
     mavlink.HIL_SENSOR_UPDATED_ZGYRO
