@@ -145,11 +145,12 @@ def test_set_d_changes_the_laws_side_at_once_and_out_of_bounds_changes_nothing()
 def test_set_d_moves_the_joint_estimators_leaders_and_goal() -> None:
     cfg = FollowerConfig(estimator="joint", speed_prior=0.5)
     f = Follower(cfg)
-    assert f.joint is not None and f.joint.goal == pytest.approx((-math.sqrt(3) / 2 * D, 0.0))
+    joint = f.estimate.joint
+    assert joint.goal == pytest.approx((-math.sqrt(3) / 2 * D, 0.0))
     assert f.command(0.0, Command.SET_D, 20.0).accepted
-    assert f.joint.d == 20.0
-    assert f.joint.goal == pytest.approx((-math.sqrt(3) / 2 * 20.0, 0.0))
-    assert f.joint._leader[2].anchor == (0.0, -10.0) and f.joint._leader[3].anchor == (0.0, 10.0)
+    assert joint.d == 20.0
+    assert joint.goal == pytest.approx((-math.sqrt(3) / 2 * 20.0, 0.0))
+    assert joint._leader[2].anchor == (0.0, -10.0) and joint._leader[3].anchor == (0.0, 10.0)
 
 
 def test_position_estimate_from_two_ranges_is_the_point_behind_the_leaders() -> None:
@@ -157,7 +158,7 @@ def test_position_estimate_from_two_ranges_is_the_point_behind_the_leaders() -> 
     qx, qy, sd = sh.follower.position_estimate(t)
     assert qx == pytest.approx(-math.sqrt(3) / 2 * D, abs=1e-6) and qy == pytest.approx(0.0)
     # the sigma from the two range filters' variances (one range each so far)
-    f2, f3 = (sh.follower.range_filters[i] for i in (2, 3))
+    f2, f3 = (sh.follower.estimate.range_filters[i] for i in (2, 3))
     assert math.isfinite(sd) and sd > max(f2.std(t), f3.std(t))
 
 

@@ -26,6 +26,7 @@ import pytest
 from medusa_onboard.acoustics.messages import HEADING_STEP, AcousticCodec, RangePing, RangeReply
 from medusa_onboard.guidance.paths import Arc, Line, Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput
+from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
 from medusa_onboard.roles.follower import Follower, FollowerConfig
 
 C = 1500.0  # RangingConfig.sound_speed default [m/s]
@@ -304,7 +305,7 @@ def test_latency_compensation_dates_the_range_at_the_exchange_midpoint() -> None
         (ev,) = sh.follower.drain_events()
         assert ev.t == t_dlv and ev.measurement.t_mid == pytest.approx(0.5 * t_rx, abs=1e-12)
         f = sh.follower
-        assert f.range_filters[2].t_last == pytest.approx(0.5 * t_rx if comp else t_dlv)
+        assert f.estimate.range_filters[2].t_last == pytest.approx(0.5 * t_rx if comp else t_dlv)
         assert f.heading_filter.t_last == pytest.approx(t_rx if comp else t_dlv)
 
 
@@ -319,7 +320,7 @@ def two_ranges_of_leader_2(**cfg: object) -> tuple[Shell, float]:
     sh.run_until(2 * SLOT)
     t_last = tick_after(sh.answer(sh.pings[2], 15.0) + 0.3)
     sh.run_until(t_last)
-    assert sh.follower.range_filters[2].t_last == t_last
+    assert sh.follower.estimate.range_filters[2].t_last == t_last
     return sh, t_last
 
 
@@ -328,7 +329,7 @@ def test_rate_horizon_limits_the_extrapolation(horizon: float) -> None:
     """z_hat(t) = z(t_last) + rate * min(t - t_last, rate_horizon)."""
     sh, t_last = two_ranges_of_leader_2(range_filter={"rate_horizon": horizon})
     z0 = sh.est(t_last)["z2_hat"]
-    rate = sh.follower.range_filters[2].estimate(t_last)[1]
+    rate = sh.follower.estimate.range_filters[2].estimate(t_last)[1]
     assert rate > 0.0  # the range grew from 14 to 15 m
     for dt in (3.0, 6.0, 20.0):
         want = z0 + rate * min(dt, horizon)
@@ -344,7 +345,7 @@ def test_stale_ranges_coast_with_the_formation_then_resume() -> None:
     law. 10.05 s keeps the switch between two 10 Hz ticks."""
     sh = Shell.of(stale_after=10.05)
     t0 = both_ranges(sh, 14.0, 16.0)  # eps = 2, delta = 2; leader 2's range arrived at 0.8 s
-    assert sh.follower.range_filters[2].t_last == 0.8 and t0 == 2.8
+    assert sh.follower.estimate.range_filters[2].t_last == 0.8 and t0 == 2.8
     sh.run_until(10.8)  # 10.8 - 0.8 = 10 s <= 10.05 s: not stale yet
     e = sh.est(10.8)
     assert e["xi"] == pytest.approx(KI * 2.0 * (10.8 - t0), rel=1e-9)
@@ -500,7 +501,7 @@ def test_joint_estimator_needs_the_piggyback_heading_and_the_planned_speed() -> 
         FollowerConfig(estimator="joint")
     with pytest.raises(ValueError, match="piggyback"):
         FollowerConfig(estimator="joint", speed_prior=0.5, heading_source="ranges")
-    assert Follower(FollowerConfig()).joint is None  # the paper's variant: no joint filter
+    assert isinstance(Follower(FollowerConfig()).estimate, RangeFiltersEstimate)  # the paper's
 
 
 def test_joint_estimator_gives_the_ranges_and_gates_an_outlier() -> None:
@@ -519,7 +520,7 @@ def test_joint_estimator_gives_the_ranges_and_gates_an_outlier() -> None:
     assert math.isnan(sh.est(t1 - 0.1)["z2_hat"])
     assert all(o.cmd_port == 0.0 and o.cmd_stbd == 0.0 for o in sh.outputs.values())
     sh.run_until(t1)
-    joint = sh.follower.joint
+    joint = sh.follower.estimate.joint
     assert joint is not None and joint.ready and joint.t_fused(3) is None
     assert sh.est(t1)["z3_hat"] == pytest.approx(D, abs=0.05)  # from the prior
     coasting = sh.outputs[t1]
@@ -612,7 +613,7 @@ def test_current_feedforward_crabs_against_the_bias_turned_to_ned_and_low_passed
     sh.run_until(0.0)
     sh.answer(sh.pings[0], D, 0.0)
     sh.run_until(1.0)
-    joint = f.joint
+    joint = f.estimate.joint
     assert joint is not None and joint.ready
     head = joint._hist[-1]
     head.x[2:, 0] = (0.0, 0.1)  # b: 0.1 m/s to starboard
@@ -673,7 +674,7 @@ def degraded_shell(**cfg: object) -> Shell:
     sh = Shell.of(**cfg)
     ranging_with(sh, 8.0, {2: 14.0, 3: 16.0})
     ranging_with(sh, 36.8, {2: 14.0})
-    assert sh.follower.range_filters[3].t_last == 6.8
+    assert sh.follower.estimate.range_filters[3].t_last == 6.8
     assert sh.follower.modes.mode.value == "in_formation"
     return sh
 

@@ -60,8 +60,8 @@ def test_bounds_come_from_the_field_constraints() -> None:
 def test_a_set_is_in_force_on_the_component_and_stored_as_float32() -> None:
     f = follower()
     res = set_param(f, find("EST_RNG_SD"), 0.6, SPEED)
-    assert res.accepted and res.value == float32(0.6) == f.joint.cfg.range_sigma
-    assert f.joint._R[0, 0] == pytest.approx(0.36)
+    assert res.accepted and res.value == float32(0.6) == f.estimate.joint.cfg.range_sigma
+    assert f.estimate.joint._R[0, 0] == pytest.approx(0.36)
     res = set_param(f, find("MODE_LOST_AFT"), 20.0, SPEED)
     assert res.accepted and f.modes.cfg.lost_after == 20.0
     xi = f.formation.xi = 0.3

@@ -107,5 +107,5 @@ def role_report(core: Core) -> dict[str, Any]:
 
 
 def rejected_ranges(follower: Follower) -> int:
-    """Ranges the follower's outlier filters rejected so far (both leaders)."""
-    return sum(o.rejected for o in follower.outliers.values())
+    """Ranges the follower's position estimator rejected so far (both leaders)."""
+    return follower.estimate.rejected

@@ -68,16 +68,18 @@ from medusa_onboard.control.formation import (
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.estimation.heading_estimator import range_only_heading
-from medusa_onboard.estimation.joint import JointConfig, JointInputs, JointRangeFilter
-from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
+from medusa_onboard.estimation.joint import JointConfig, JointInputs
+from medusa_onboard.estimation.outlier import OutlierConfig
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
-from medusa_onboard.estimation.start_fit import StartConfig, StartFit
+from medusa_onboard.estimation.start_fit import StartConfig
 from medusa_onboard.estimation.start_motion import start_velocity, to_command
-from medusa_onboard.estimation.trilateration import trilaterate
 from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
+from medusa_onboard.roles.estimate import SURFACE, FormationEstimate, Vertical
+from medusa_onboard.roles.estimate_joint import JointEstimate
+from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
 from medusa_onboard.roles.guard import GuardConfig, RangeGuard
 from medusa_onboard.roles.modes import (
     MODE_CODES,
@@ -230,14 +232,7 @@ class Follower:
         model = model or VehicleModel()
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
         self.ranging = RangingMaster(cfg.ranging, cfg.sysid)
-        self.range_filters = {i: HybridCVFilter(cfg.range_filter) for i in cfg.ranging.leaders}
-        self.outliers = {i: SlidingWindowOutlierFilter(cfg.outlier) for i in cfg.ranging.leaders}
-        self.joint: JointRangeFilter | None = None
-        if cfg.estimator == "joint":
-            assert cfg.speed_prior is not None  # the config's validator
-            self.joint = JointRangeFilter(cfg.joint, cfg.d, cfg.speed_prior,
-                                          cfg.ranging.leaders[:2])
-        self.start_fit = self._new_start_fit()
+        self.estimate = self._new_estimate(cfg)
         self.path = path
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
         self.progress: PathProgress | None = None
@@ -256,7 +251,7 @@ class Follower:
         self.psi_f_hat = math.nan
         self.current_ned: tuple[float, float] | None = None  # current feed-forward [m/s]
         self.leader_crabs: dict[int, tuple[float, float]] = {}  # leader: (t_rx [s], crab [rad])
-        self.out_of_order = 0
+        self.out_of_order = 0  # ranges older than a filter's state (range or heading)
         self._events: list[RangeEvent] = []
         self.modes = FollowerModes(cfg.modes, started=not cfg.start_on_command,
                                    hold_after_degraded=cfg.leaders_pause_after_degraded)
@@ -283,49 +278,40 @@ class Follower:
                     self._fuse(t, m)
         return []
 
+    @staticmethod
+    def _new_estimate(cfg: FollowerConfig) -> FormationEstimate:
+        """The position estimator the config names (``estimator``)."""
+        if cfg.estimator == "joint":
+            assert cfg.speed_prior is not None  # the config's validator
+            return JointEstimate(cfg.joint, cfg.robust_start, cfg.d, cfg.speed_prior,
+                                 cfg.ranging.leaders)
+        return RangeFiltersEstimate(cfg.range_filter, cfg.outlier, cfg.ranging.leaders,
+                                    cfg.latency_compensation, project=False)
+
     def _fuse(self, t: float, m: RangeMeasurement) -> None:
+        """A range available at ``t`` [s]: the guard, the piggybacked crab angle, the
+        heading filter (the heading at the reply's transmission with
+        ``latency_compensation``), then the position estimator (with the range's vertical
+        offset, and the dead reckoning's inputs on that heading)."""
         self.last_range = m
         self.guard.on_range(m.leader, m.t_mid, m.range)
         self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
-        if self.joint is not None:
-            self._fuse_joint(t, m)
-            return
-        comp = self.cfg.latency_compensation
-        t_range = m.t_mid if comp else t
-        t_heading = m.t_rx if comp else t
-        accepted = self.outliers[m.leader].check(t_range, m.range)
-        longer = m.range > self.range_filters[m.leader].estimate(t_range)[0]  # False for nan
-        self._heard(m, accepted or longer)
-        self._events.append(RangeEvent(t, m, accepted))
-        try:
-            if accepted:
-                self.range_filters[m.leader].update(t_range, m.range)
-            self._heading_update(t_heading, m.heading)
-        except ValueError:
-            self.out_of_order += 1
-
-    def _fuse_joint(self, t: float, m: RangeMeasurement) -> None:
-        """The heading filter as in :meth:`_fuse`, then the range into the joint estimator
-        at its exchange midpoint (started there, at the goal, on the first range)."""
-        joint = self.joint
-        assert joint is not None
+        late = self.estimate.out_of_order
         try:
             self._heading_update(m.t_rx if self.cfg.latency_compensation else t, m.heading)
         except ValueError:
+            late -= 1
+        nav = self.nav
+        inputs = None if nav is None else self._joint_inputs(t, nav)
+        fused = self.estimate.fuse(t, m, inputs, self._vertical(m.leader))
+        if self.estimate.out_of_order != late:
             self.out_of_order += 1
-        accepted = False
-        if self.start_fit is not None:  # the joint estimator starts at its fit
-            if self.nav is not None:
-                accepted = self._fuse_start(t, m)
-                self._heard(m, True)  # any range proves the channel; no estimate to judge it yet
-        else:
-            if not joint.started and self.nav is not None:
-                joint.start(min(m.t_mid, t), self._joint_inputs(t, self.nav))
-            if joint.started:
-                decision = joint.update(m.leader, m.t_mid, m.range)
-                accepted = decision.accepted
-                self._heard(m, accepted or decision.innovation > 0.0)
-        self._events.append(RangeEvent(t, m, accepted))
+        self._heard(m, fused.consistent)
+        self._events.append(RangeEvent(t, m, fused.accepted))
+
+    def _vertical(self, leader: int) -> Vertical:
+        """The vertical offset of a range to ``leader`` now (the plane: 0)."""
+        return SURFACE
 
     def _heard(self, m: RangeMeasurement, consistent: bool) -> None:
         """Keep the exchange time of a range consistent with the estimate: used, or
@@ -336,42 +322,17 @@ class Follower:
             self._travel = 0.0
             self._t_consistent[m.leader] = max(m.t_mid, self._t_consistent.get(m.leader, m.t_mid))
 
-    def _new_start_fit(self) -> StartFit | None:
-        """The robust start of the joint estimator (None without it, or disabled)."""
-        cfg = self.cfg
-        if self.joint is None or not cfg.robust_start.enabled:
-            return None
-        assert cfg.speed_prior is not None  # the config's validator (joint)
-        a, b = cfg.ranging.leaders[:2]
-        return StartFit(cfg.robust_start, cfg.d, cfg.speed_prior, (a, b))
-
-    def _fuse_start(self, t: float, m: RangeMeasurement) -> bool:
-        """A range into the robust start; the joint estimator started at its fit once it
-        is consistent and behind the baseline by ``handover_behind`` (then the start is
-        done: ``start_fit`` None). True when the range is one of the fit's inliers."""
-        fit, joint, nav = self.start_fit, self.joint, self.nav
-        assert fit is not None and joint is not None and nav is not None
-        if not fit.started:
-            fit.step(min(m.t_mid, t), self._joint_inputs(t, nav))
-        res = fit.add(m.leader, m.t_mid, m.range)
-        if res is None:
-            return True
-        if res.consistent and res.q[0] < -fit.cfg.handover_behind:
-            joint.start(m.t_mid, self._joint_inputs(t, nav), res.q, res.cov, fit.t_last)
-            self.start_fit = None
-        return abs(m.range - math.dist(res.q, fit.anchors[m.leader])) <= (
-            fit.cfg.trunc * fit.cfg.sigma)
-
-    def _start_motion(self, t: float, dt: float, nav: NavSample, psi_f: float
+    def _start_motion(self, t: float, dt: float, nav: NavSample, psi_f: float,
+                      start: tuple[tuple[float, float] | None, bool, float | None]
                       ) -> tuple[float, float]:
         """Thruster commands [%] before the robust start hands over: the motion of
-        :func:`~medusa_onboard.estimation.start_motion.start_velocity` on the fit (not
-        known before a range of each leader); the law's clock kept."""
-        fit = self.start_fit
-        assert fit is not None and self.cfg.speed_prior is not None
+        :func:`~medusa_onboard.estimation.start_motion.start_velocity` on the fit
+        (``start``: its position, None before a range of each leader; whether it is
+        consistent; the shortest recent range); the law's clock kept."""
+        assert self.cfg.speed_prior is not None
         self.formation.coast(t, psi_f)
-        q = fit.position(t)
-        v_rel = start_velocity(q, fit.consistent, self.cfg.d, fit.cfg, fit.nearest(t))
+        q, consistent, nearest = start
+        v_rel = start_velocity(q, consistent, self.cfg.d, self.cfg.robust_start, nearest)
         speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
         self._ref = (speed, heading)
         return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
@@ -395,38 +356,9 @@ class Follower:
         return JointInputs(surge=nav.surge, heading=nav.heading, psi_f=psi_f, omega=omega)
 
     def _range_estimates(self, t: float) -> list[tuple[float, float]]:
-        """(z_hat [m], rate [m/s]) per leader (the first two): the range filters', or the
-        joint estimator's prediction (rate nan; nan until it fused a range)."""
-        if self.joint is None:
-            return [self.range_filters[i].estimate(t) for i in self.cfg.ranging.leaders[:2]]
-        if not self.joint.ready:
-            return [(math.nan, math.nan)] * 2
-        return [(z, math.nan) for z in self.joint.ranges(t)]
-
-    def _t_last_range(self, leader: int) -> float | None:
-        """Time of the last range of ``leader`` the estimator used [s]."""
-        if self.joint is None:
-            return self.range_filters[leader].t_last
-        if self.start_fit is not None:
-            return self.start_fit.t_last.get(leader)
-        return self.joint.t_fused(leader)
-
-    def _stale(self, t: float, leader: int) -> bool:
-        """No range of ``leader`` used for more than ``stale_after`` s, or none yet. With
-        the joint estimator, whose one position estimate the other leader's ranges and the
-        dead reckoning keep (and its covariance says how well): only while the last ranges
-        of ``leader`` were rejected (the estimate disagrees with them), or no range of
-        either leader was used for that long. Coasting at ``xi`` on a leader merely
-        unheard ran the follower into the formation at a wound-up speed."""
-        t_last = self._t_last_range(leader)
-        old = t_last is None or t - t_last > self.cfg.stale_after
-        joint = self.joint
-        if joint is None or self.start_fit is not None:
-            return old
-        last = [self._t_last_range(i) for i in self.cfg.ranging.leaders[:2]]
-        known = [x for x in last if x is not None]
-        silent = not known or t - max(known) > self.cfg.stale_after
-        return silent or (old and joint.rejecting(leader))
+        """(z_hat [m], rate [m/s]) per leader (the first two), horizontal: the position
+        estimator's."""
+        return self.estimate.ranges(t)
 
     def tick(self, t: float) -> TickOutput:
         """Control step at ``t``: ranging schedule, estimates, mode, formation law, inner
@@ -451,11 +383,8 @@ class Follower:
         nav = self.nav
         if nav is None or dt <= 0.0:  # no sensors yet, or first tick: no time step to act on
             return out
-        if self.joint is not None and self.joint.started:
-            self.joint.step(t, self._joint_inputs(t, nav))
+        self.estimate.step(t, self._joint_inputs(t, nav))
         self._travel += abs(nav.surge) * dt
-        if self.start_fit is not None and self.start_fit.started:
-            self.start_fit.step(t, self._joint_inputs(t, nav))
         z = self._range_estimates(t)
         psi_f = self._formation_heading(t, nav, z)
         self.psi_f_hat = psi_f
@@ -472,15 +401,17 @@ class Follower:
             out.cmd_port, out.cmd_stbd = self._without_law(t, dt, nav, mode,
                                                            brake=holding or guard)
             return out
-        if self.start_fit is not None and mode is not Mode.WAITING and not math.isnan(psi_f):
+        start = self.estimate.start_position(t)
+        if start is not None and mode is not Mode.WAITING and not math.isnan(psi_f):
             # before the robust start hands over (lost: while it coasts)
-            out.cmd_port, out.cmd_stbd = self._start_motion(t, dt, nav, psi_f)
+            out.cmd_port, out.cmd_stbd = self._start_motion(t, dt, nav, psi_f, start)
             return out
         if (mode is Mode.WAITING or len(z) < 2 or math.isnan(z[0][0]) or math.isnan(z[1][0])
                 or math.isnan(psi_f)):
             self.inner.reset()  # wait for the first ranges: thrusters off
             return out
-        stale = any(self._stale(t, i) for i in self.cfg.ranging.leaders[:2])
+        stale = any(self.estimate.stale(t, i, self.cfg.stale_after)
+                    for i in self.cfg.ranging.leaders[:2])
         course = psi_f + self._crab(dt, t, psi_f)
         if stale:
             v_ref, psi_ref = self.formation.coast(t, course, self._psi_f_rate(t))
@@ -502,16 +433,15 @@ class Follower:
         before its start) and the errors [m] of the estimated ranges ``z`` at ``t``."""
         ages: dict[int, float | None] = {}
         for i in self.cfg.ranging.leaders[:2]:
-            times = [x for x in (self._t_last_range(i), self._t_consistent.get(i))
+            times = [x for x in (self.estimate.t_last(i), self._t_consistent.get(i))
                      if x is not None]
             ages[i] = t - max(times) if times else None
-        joint = self.joint
-        sigma = joint.position_sigma() if joint is not None and joint.started else None
+        sigma = self.estimate.sigma()
         eps = delta = math.nan
         if len(z) >= 2:
             e = formation_errors(z[0][0], z[1][0], self.cfg.d)
             eps, delta = e.eps, e.delta
-        return ModeInputs(ages, sigma, eps, delta, consistent=self.start_fit is None)
+        return ModeInputs(ages, sigma, eps, delta, consistent=self.estimate.consistent)
 
     def _log_initial_mode(self, t: float) -> None:
         """The initial mode as the first transition (``old`` None), once, at ``t`` [s]."""
@@ -524,16 +454,9 @@ class Follower:
         tr = self.modes.update(t, self._mode_inputs(t, z))
         if tr is not None:
             self._record(tr, nav)
-            if held and self.joint is not None:  # the estimate dead-reckoned a moving
-                self._restart_joint()            # formation meanwhile: start afresh
+            if held:  # the estimate dead-reckoned a moving formation meanwhile:
+                self.estimate.restart()  # start afresh
         return self.modes.mode
-
-    def _restart_joint(self) -> None:
-        """Drop the joint estimator: it starts again at the goal from the next range."""
-        joint = self.joint
-        assert joint is not None
-        self.joint = JointRangeFilter(joint.cfg, self.cfg.d, joint.v_f, joint.leaders)
-        self.start_fit = self._new_start_fit()
 
     def _guard_stops(self, t: float, nav: NavSample) -> bool:
         """The proximity guard (:mod:`medusa_onboard.roles.guard`) on the measured ranges
@@ -597,10 +520,9 @@ class Follower:
         if self.progress is not None and (self.modes.holding(t) or (
                 pause is not None and self.modes.time_in_mode(t) > pause)):
             self.progress.hold(dt)
-        joint = self.joint
-        if (mode is Mode.LOST and joint is not None and joint.started
+        if (mode is Mode.LOST and self.estimate.restartable
                 and self.modes.time_in_mode(t) > self.cfg.modes.reacquire_after):
-            self._restart_joint()
+            self.estimate.restart()
 
     def abort(self, t: float, reason: str) -> None:
         """External abort command at ``t`` [s]: thrusters off for good (ranging goes on)."""
@@ -657,9 +579,7 @@ class Follower:
         self.modes.cfg = cfg.modes
         self.guard.cfg = cfg.guard
         self.guard.set_side(cfg.d)
-        if self.joint is not None:
-            self.joint.set_config(cfg.joint)
-            self.joint.set_side(cfg.d)
+        self.estimate.set_config(cfg)
         if cfg.inner_loops != old.inner_loops:
             self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
 
@@ -676,18 +596,9 @@ class Follower:
     def position_estimate(self, t: float) -> tuple[float, float, float] | None:
         """The follower's position in the formation frame at ``t`` [s] (origin at the
         leaders' midpoint, x along the formation heading, y to starboard) [m] and its
-        1-sigma [m]: the joint estimator's (worst-axis sigma), or the range filters' two
-        ranges solved for the point behind the leaders (sigma from their variances,
-        :func:`~medusa_onboard.estimation.trilateration.trilaterate`); None before it has
-        one (with the robust start: before it handed over)."""
-        if self.joint is not None:
-            if not self.joint.ready:
-                return None
-            qx, qy = (float(v) for v in self.joint.state(t)[:2])
-            return qx, qy, self.joint.position_sigma()
-        (z2, _), (z3, _) = self._range_estimates(t)
-        f2, f3 = (self.range_filters[i] for i in self.cfg.ranging.leaders[:2])
-        return trilaterate(z2, z3, self.cfg.d, f2.std(t), f3.std(t))
+        1-sigma [m], from whichever estimator runs (:meth:`FormationEstimate.position`);
+        None before it has one."""
+        return self.estimate.position(t, self.cfg.d)
 
     def position_ned(self, t: float) -> tuple[float, float, float] | None:
         """The follower's estimated position in the local NED frame at ``t`` [s] and its
@@ -732,10 +643,11 @@ class Follower:
             fresh = [c for t_rx, c in self.leader_crabs.values() if t - t_rx <= cfg.crab_max_age]
             lim = cfg.max_crab_deg * DEG
             return max(-lim, min(lim, sum(fresh) / len(fresh))) if fresh else 0.0
-        if cfg.current_feedforward != "joint" or self.joint is None or not self.joint.ready:
+        bias = self.estimate.bias(t) if cfg.current_feedforward == "joint" else None
+        if bias is None:
             return 0.0
         assert cfg.speed_prior is not None  # the config's validator (joint)
-        bx, by = (float(v) for v in self.joint.state(t)[2:4])
+        bx, by = bias
         c, s = math.cos(psi_f), math.sin(psi_f)
         north, east = c * bx - s * by, s * bx + c * by
         if self.current_ned is None:
