@@ -151,7 +151,7 @@ def test_slant_ratio_bound() -> None:
     out = check(plan((0, 23.2)))
     assert out == [("follower.core.depth.plan.0.depth",
                     "23.2 m: the leaders' transducers at 0.5 m and the side d = 13 m give "
-                    "h / r = 0.499, under 0.5 (the range noise amplified 2.0 x in the "
+                    "h / r = 0.497, under 0.5 (the range noise amplified 2.0 x in the "
                     "horizontal triangle)")]
     out = check(plan((0, 40)))
     assert out[0][1].startswith("40 m: ") and "h / r = 0.313" in out[0][1]
