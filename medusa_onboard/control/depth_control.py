@@ -74,9 +74,10 @@ class DepthControlGains(Model):
         description="D gain on the rate error [N/(m/s)]; with -Z_w 55 kg/s it damps the "
         "0.48 s of thruster delay and motor lag")
     err_limit: float = Field(
-        1.0, gt=0,
-        description="limit of the depth error P and I act on [m]: a far depth is the "
-        "reference model's job, not a saturated P")
+        3.0, gt=0,
+        description="limit of the depth error P and I act on [m]: kp x 3 m = 90 N, over "
+        "the 72 N of thrust, so a vehicle that cannot hold its depth saturates the command "
+        "(what the depth supervisor's thruster check looks for)")
     int_limit: float = Field(
         10.0, ge=0,
         description="limit of the integral term's force [N]: 2.5 x the buoyancy, the model "
