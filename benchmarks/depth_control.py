@@ -32,6 +32,32 @@ PROFILE = ((0.0, 5.0), (100.0, 15.0), (200.0, 5.0), (300.0, 0.0))  # surface -> 
 Row = tuple[float, float, float, float, bool]  # (t, z, z_d, cmd, saturated)
 
 
+class HeaveWorld:
+    """The simulated heave of one vehicle: ``advance(seconds, cmd)`` at dt = DT with the
+    command [%] on both vertical thrusters; ``buoyancy`` [N, up] and ``thrust_scale`` (a
+    weak or dead thruster pair) may change between calls. State: ``t``, ``z``, ``w``."""
+
+    def __init__(self, z0: float = 0.0) -> None:
+        hv = MODEL.heave
+        self._m_w = MODEL.hull.m - hv.z_wdot
+        self._d_lin, self._d_quad = -hv.z_w, -hv.z_ww
+        self._drive = ThrusterDrive(MODEL.thrusters, DT)
+        self.buoyancy = hv.buoyancy
+        self.thrust_scale = 1.0
+        self.t, self.z, self.w = 0.0, z0, 0.0
+
+    def advance(self, seconds: float, cmd: float) -> None:
+        for _ in range(round(seconds / DT)):
+            self._drive.step(cmd, cmd)  # both vertical thrusters get the one command
+            tau = self.thrust_scale * (self._drive.f_port + self._drive.f_stbd)
+            damping = (self._d_lin + self._d_quad * abs(self.w)) * self.w
+            self.w += DT * (tau - self.buoyancy - damping) / self._m_w
+            self.z += DT * self.w
+            self.t += DT
+            if self.z < 0.0:  # floating at the surface
+                self.z, self.w = 0.0, max(self.w, 0.0)
+
+
 def fly(
     seconds: float,
     ref: Callable[[float], tuple[float, float]],
@@ -42,26 +68,18 @@ def fly(
     gains: DepthControlGains | None = None,
 ) -> list[Row]:
     """Closed loop from rest at depth ``z0`` [m]; one row per controller tick."""
-    hv = MODEL.heave
-    m_w = MODEL.hull.m - hv.z_wdot
-    drive = ThrusterDrive(MODEL.thrusters, DT)
+    world = HeaveWorld(z0)
     ctl = DepthControl(gains or DepthControlGains(), MODEL)
     rng = random.Random(seed)
-    z, w, cmd = z0, 0.0, 0.0
     out = []
-    for k in range(round(seconds / DT)):
-        t = k * DT
-        if k % EVERY == 0:
-            z_ref, w_ref = ref(t)
-            cmd = ctl.step(EVERY * DT, z_ref, w_ref, z + rng.gauss(0.0, noise))
-            out.append((t, z, ctl.z_d, cmd, ctl.saturated))
-        drive.step(cmd, cmd)  # both vertical thrusters get the one command
-        b = hv.buoyancy if buoyancy is None else buoyancy(t)
-        tau = drive.f_port + drive.f_stbd
-        w += DT * (tau - b - (-hv.z_w - hv.z_ww * abs(w)) * w) / m_w
-        z += DT * w
-        if z < 0.0:  # floating at the surface
-            z, w = 0.0, max(w, 0.0)
+    for k in range(round(seconds / (EVERY * DT))):
+        t = k * EVERY * DT
+        z_ref, w_ref = ref(t)
+        cmd = ctl.step(EVERY * DT, z_ref, w_ref, world.z + rng.gauss(0.0, noise))
+        out.append((t, world.z, ctl.z_d, cmd, ctl.saturated))
+        if buoyancy is not None:
+            world.buoyancy = buoyancy(t)
+        world.advance(EVERY * DT, cmd)
     return out
 
 

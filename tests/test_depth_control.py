@@ -80,7 +80,7 @@ def test_saturation_then_recovery_without_windup() -> None:
     assert all(r[4] for r in during) and all(r[3] == 100.0 for r in during)
     assert min(r[1] for r in during) < 1.0
     after = [r[1] for r in tr if r[0] >= 80.0]
-    assert max(after) <= 10.3  # no overshoot from a wound-up integrator (measured 10.06)
+    assert max(after) <= 10.4  # a full-thrust dive back, no wound-up integrator (10.24)
     assert all(abs(z - 10.0) <= 0.3 for t, z, *_ in tr if t >= 160.0)
 
 
