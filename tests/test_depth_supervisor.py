@@ -167,7 +167,9 @@ def test_sensor_stuck_while_commanded_to_move() -> None:
 @pytest.mark.parametrize(
     "bad, text",
     [(lambda t, z: z + 7.0 if t >= 60 else z, "depth sensor implausible: 5.00 -> 12.00 m in 0.1 s"),
-     (lambda t, z: 150.0 if t >= 60 else z, "is outside 0..100 m"),
+     (lambda t, z: 150.0 if t >= 60 else z, "5.00 -> 150.00 m in 0.1 s"),
+     (lambda t, z: 150.0, "150.00 m is outside 0..100 m (the hull's rated depth)"),
+     (lambda t, z: -1.0 if t >= 60 else z, "-1.00 m is outside 0..100 m"),
      (lambda t, z: float("nan") if t >= 60 else z, "depth sensor lost")],
 )
 def test_sensor_implausible(bad: Sensor, text: str) -> None:
@@ -182,6 +184,19 @@ def test_thrusters_that_cannot_hold() -> None:
     t, state, reason = r.reasons[-1]
     assert state == "float_up" and reason.startswith("vertical thrusters cannot hold depth")
     assert "saturated for 20 s" in reason and 130.0 <= t <= 150.0
+
+
+def test_thrusters_that_cannot_hold_it_up_keep_pushing_up() -> None:
+    r = Run().run(150.0)
+    r.world.buoyancy = -80.0  # 80 N down: over the 72 N the thrusters push up
+    r.run(40.0)
+    t, state, reason = r.reasons[-1]
+    assert state == "ascend" and reason.startswith("vertical thrusters cannot hold depth: "
+                                                   "error -")
+    assert reason.endswith(": controlled ascent") and r.cmd == -100.0
+    r.world.buoyancy = 4.0
+    r.run(80.0)
+    assert r.reasons[-1][1] == "surface" and r.z < 0.5
 
 
 def test_depth_limit_holds_above_then_ascends_when_passed() -> None:
@@ -205,3 +220,11 @@ def test_plan_at_the_surface_turns_the_thrusters_off() -> None:
     assert not r.last.fly and r.z < 0.5
     r.run(40.0)
     assert r.reasons[-1][2] == "plan below the surface: depth 5.0 m" and r.last.fly
+
+
+def test_no_reading_before_the_dive_means_no_dive() -> None:
+    r = Run(sensor=lambda t, z: None).run(30.0, mode="acquiring", acquired=False)
+    assert r.reasons == [(pytest.approx(2.0), "float_up", "depth sensor lost: no valid reading "
+                          "for 2.0 s: vertical thrusters off, rising on the buoyancy")]
+    r.run(60.0)  # in formation: it stays at the surface
+    assert r.last.state is DepthState.FLOAT_UP and r.z == 0.0 and r.cmd == 0.0

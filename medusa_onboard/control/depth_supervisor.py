@@ -14,15 +14,21 @@ without a valid reading (shorter than ``sensor_lost_after``) it keeps the last c
 States (:class:`DepthState`): ``surface`` (off: before the dive, or at the surface after an
 ascent), ``dive`` (the plan, its clock running), ``hold`` (the plan's clock frozen: its
 reference held), ``ascend`` (flown to depth 0 at the controller's w_max, then ``surface``),
-``float_up`` (off for good after a sensor or thruster fault: the buoyancy brings it up).
+``float_up`` (off for good after a sensor fault or thrusters too weak to go down: the
+buoyancy brings it up).
 
 Surfacing is of two kinds, chosen by what can still be trusted. With a valid depth reading
 and working thrusters (abort, lost too long, end of mission, depth limit) it is a
 *controlled ascent*: at 0.3 m/s it takes 50 s from 15 m instead of 230 s on the buoyancy
 (0.065 m/s), and the controller slows it before the surface. When the depth reading or a
-vertical thruster is not trusted, the thrusters go *off*: a loop on a wrong reading can push
-the vehicle down, and a failing thruster can push the wrong way, while the +4 N of buoyancy
-needs no sensor and no software. A depth limit reached is an ascent, not a hold above: the
+vertical thruster is too weak to take it down, the thrusters go *off*: a loop on a wrong
+reading can push the vehicle down, and a weak thruster only fights the way up, while the
++4 N of buoyancy needs no sensor and no software. Thrusters that cannot hold the vehicle
+*up* (it is deeper than its reference, the command saturated upwards: a heavy payload, a
+downwelling) keep pushing up in a controlled ascent: off, it would sink faster. A reading
+beyond the hull's rated depth is implausible only as the first one: later readings must be
+continuous (the rate check), so the vehicle passes the depth limit first, which is an
+ascent. A depth limit reached is an ascent, not a hold above: the
 reference is already held ``DepthLimits.margin`` above the limit, so a reading past it
 means the loop failed by more than the margin (a current, a lost thruster) and cannot be
 trusted to hold there either. The dive is resumed only after a ``lost`` ascent, once the
@@ -157,7 +163,8 @@ class DepthSupervisor:
             since = self._t_valid if self._t_valid is not None else self._t_first
             return (f"depth sensor lost: no valid reading for {t - since:.1f} s"
                     if t - since >= c.sensor_lost_after else None)
-        if z < -c.surface_band or z > self.rated:
+        first = self._z_valid is None  # later readings are continuous (the rate check)
+        if z < -c.surface_band or (first and z > self.rated):
             return (f"depth sensor implausible: {z:.2f} m is outside 0..{self.rated:g} m "
                     "(the hull's rated depth)")
         if self._z_valid is not None and self._t_valid is not None:
@@ -246,10 +253,17 @@ class DepthSupervisor:
         old = self.state
         if old is DepthState.FLOAT_UP:
             return None
-        fault = self._sensor_fault(t, depth, loop) or self._thruster_fault(t, loop)
+        fault = self._sensor_fault(t, depth, loop)
         if fault is not None:
             self.state = DepthState.FLOAT_UP
             return f"{fault}: vertical thrusters off, rising on the buoyancy"
+        fault = self._thruster_fault(t, loop)
+        if fault is not None and loop is not None and loop.err > 0.0:  # too shallow
+            self.state = DepthState.FLOAT_UP
+            return f"{fault}: vertical thrusters off, rising on the buoyancy"
+        if fault is not None and old is not DepthState.ASCEND:  # too deep: full thrust up
+            self._final, self.state = True, DepthState.ASCEND
+            return f"{fault}: controlled ascent"
         if self._final:
             return None
         ascent = None
