@@ -38,9 +38,8 @@ class Run:
                  limits: DepthLimits | None = None, **cfg: object) -> None:
         self.world = HeaveWorld()
         self.ctl = DepthControl(DepthControlGains(), MODEL)
-        ref = plan.reference if plan is not None else None
         self.sup = DepthSupervisor(DepthSupervisorConfig(**cfg), limits or DepthLimits(),
-                                   MODEL, ref)
+                                   MODEL, plan)
         rng = random.Random(3)
         self.sensor = sensor or (lambda t, z: z + rng.gauss(0.0, 0.02))
         self.cmd = 0.0
@@ -75,8 +74,9 @@ class Run:
 def test_no_plan_is_a_surface_vehicle() -> None:
     r = Run(plan=None).run(30.0)
     assert r.reasons == [] and not r.last.fly and r.cmd == 0.0 and r.z == 0.0
-    r = Run(plan=DepthPlanConfig()).run(30.0)  # an empty plan stays at the surface too
-    assert r.last.state is DepthState.DIVE and not r.last.fly and r.z == 0.0
+    for plan in (DepthPlanConfig(), DepthPlanConfig(plan=[{"at": 0, "depth": "surface"}])):
+        r = Run(plan=plan, sensor=lambda t, z: None).run(30.0)  # no sensor needed either
+        assert r.reasons == [] and r.last.state is DepthState.SURFACE and not r.last.fly
 
 
 def test_dive_only_after_the_formation_is_acquired() -> None:
@@ -228,3 +228,15 @@ def test_no_reading_before_the_dive_means_no_dive() -> None:
                           "for 2.0 s: vertical thrusters off, rising on the buoyancy")]
     r.run(60.0)  # in formation: it stays at the surface
     assert r.last.state is DepthState.FLOAT_UP and r.z == 0.0 and r.cmd == 0.0
+
+
+def test_modes_are_the_followers() -> None:
+    from medusa_onboard.control.depth_supervisor import FOLLOWING
+    from medusa_onboard.roles.modes import Mode
+
+    values = {m.value for m in Mode}
+    assert FOLLOWING.issubset(values)
+    assert {"lost", "abort", "in_formation", "waiting"}.issubset(values)
+    r = Run()
+    c = r.sup.update(0.0, Mode.IN_FORMATION, True, 0.0, 0.0)  # the enum itself is taken too
+    assert c.state is DepthState.DIVE and c.reason == "formation acquired: dive"

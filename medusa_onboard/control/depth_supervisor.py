@@ -50,6 +50,8 @@ from medusa_onboard.common.config import Model
 from medusa_onboard.control.depth_checks import DepthLimits
 from medusa_onboard.control.vehicle_model import VehicleModel
 
+_OFF = "vertical thrusters off, rising on the buoyancy"
+
 FOLLOWING = frozenset({"acquiring", "in_formation", "degraded", "recovering"})
 """Modes in which the formation law runs: the plan's clock runs (unless paused)."""
 
@@ -60,6 +62,16 @@ class DepthState(enum.Enum):
     HOLD = "hold"
     ASCEND = "ascend"
     FLOAT_UP = "float_up"
+
+
+class PlanLike(Protocol):
+    """What the supervisor reads of the depth plan (``guidance.depth_plan.DepthPlanConfig``;
+    a protocol: the control and guidance floors do not import each other)."""
+
+    @property
+    def dives(self) -> bool: ...
+
+    def reference(self, t_plan: float) -> tuple[float, float]: ...
 
 
 class LoopLike(Protocol):
@@ -128,21 +140,23 @@ class DepthSupervisorConfig(Model):
 
 
 class DepthSupervisor:
-    """The state machine of the module doc. ``reference`` is the plan's
-    ``reference(t_plan) -> (depth_ref, rate_ref)``; None = no plan: always off, no reasons."""
+    """The state machine of the module doc, on the depth plan ``plan``
+    (``reference(t_plan) -> (depth_ref, rate_ref)``). A plan that never goes below the
+    surface (the empty default) or None: a surface vehicle, always off, no reason ever."""
 
     def __init__(
         self,
         config: DepthSupervisorConfig,
         limits: DepthLimits,
         model: VehicleModel,
-        reference: Callable[[float], tuple[float, float]] | None,
+        plan: PlanLike | None,
     ) -> None:
         self.config = config
         self.limit = limits.limit(model)
         self.hold_above = self.limit - limits.margin
         self.rated = model.heave.max_depth
-        self._ref = reference
+        self._ref: Callable[[float], tuple[float, float]] | None = (
+            plan.reference if plan is not None and plan.dives else None)
         self.state = DepthState.SURFACE
         self.t_plan = 0.0
         self._dived = False
@@ -202,7 +216,7 @@ class DepthSupervisor:
     def update(
         self,
         t: float,
-        mode: str,
+        mode: str | enum.Enum,
         acquired: bool,
         time_in_lost: float,
         depth: float | None,
@@ -211,8 +225,10 @@ class DepthSupervisor:
         loop: LoopLike | None = None,
     ) -> DepthCommand:
         """One tick (module doc). ``mode`` a ``Mode`` value ("in_formation", ...),
-        ``time_in_lost`` [s] (0 when not lost), ``paused``: the formation holds (a leader
-        pause, the degraded hold)."""
+        or the ``Mode`` itself, ``time_in_lost`` [s] (0 when not lost), ``paused``: the
+        formation holds (a leader pause, the degraded hold)."""
+        if isinstance(mode, enum.Enum):
+            mode = str(mode.value)
         if self._t_prev is None:
             self._t_first = t
         dt = 0.0 if self._t_prev is None else max(0.0, t - self._t_prev)
@@ -256,11 +272,11 @@ class DepthSupervisor:
         fault = self._sensor_fault(t, depth, loop)
         if fault is not None:
             self.state = DepthState.FLOAT_UP
-            return f"{fault}: vertical thrusters off, rising on the buoyancy"
+            return f"{fault}: {_OFF}"
         fault = self._thruster_fault(t, loop)
         if fault is not None and loop is not None and loop.err > 0.0:  # too shallow
             self.state = DepthState.FLOAT_UP
-            return f"{fault}: vertical thrusters off, rising on the buoyancy"
+            return f"{fault}: {_OFF}"
         if fault is not None and old is not DepthState.ASCEND:  # too deep: full thrust up
             self._final, self.state = True, DepthState.ASCEND
             return f"{fault}: controlled ascent"
