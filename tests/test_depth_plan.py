@@ -6,6 +6,8 @@ import math
 import tomllib
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from medusa_onboard.common.config import ConfigError, validate
 from medusa_onboard.control.depth_checks import DepthLimits, check_depth_plan, step_time
@@ -155,3 +157,25 @@ def test_slant_ratio_bound() -> None:
                     "horizontal triangle)")]
     out = check(plan((0, 40)))
     assert out[0][1].startswith("40 m: ") and "h / r = 0.313" in out[0][1]
+
+
+@given(
+    st.lists(st.tuples(st.floats(1.0, 200.0), st.floats(0.0, 50.0),
+                       st.one_of(st.none(), st.floats(0.01, 0.5))), min_size=1, max_size=6),
+    st.floats(0.0, 1500.0),
+)
+def test_reference_moves_at_most_at_the_ramp_rate(segs, t) -> None:
+    """Between two instants 0.1 s apart inside one ramp the reference moves by rate x 0.1 s at
+    most, with the sign of its rate; it always lies between the plan's depths (and 0)."""
+    at, rows = 0.0, []
+    for gap, depth, rate in segs:
+        rows.append({"at": at, "depth": depth, "rate": rate})
+        at += gap
+    p = DepthPlanConfig(plan=rows)
+    z0, w0 = p.reference(t)
+    z1, _ = p.reference(t + 0.1)
+    lo = min([0.0] + [r["depth"] for r in rows])
+    assert lo - 1e-9 <= z0 <= p.deepest() + 1e-9
+    starts = [r["at"] for r in rows]
+    if w0 != 0.0 and not any(t < a <= t + 0.1 for a in starts):
+        assert 0.0 <= (z1 - z0) * math.copysign(1.0, w0) <= abs(w0) * 0.1 + 1e-9

@@ -15,7 +15,9 @@ States (:class:`DepthState`): ``surface`` (off: before the dive, or at the surfa
 ascent), ``dive`` (the plan, its clock running), ``hold`` (the plan's clock frozen: its
 reference held), ``ascend`` (flown to depth 0 at the controller's w_max, then ``surface``),
 ``float_up`` (off for good after a sensor fault or thrusters too weak to go down: the
-buoyancy brings it up).
+buoyancy brings it up). A hold freezes the plan's clock: a ramp stops where it is, a step
+already begun is finished (it is one instant of the plan). An ascent, once begun, goes on
+to the surface.
 
 Surfacing is of two kinds, chosen by what can still be trusted. With a valid depth reading
 and working thrusters (abort, lost too long, end of mission, depth limit) it is a
@@ -299,7 +301,7 @@ class DepthSupervisor:
                 return f"lost for {time_in_lost:.0f} s: controlled ascent"
             return None
         if old in (DepthState.ASCEND, DepthState.SURFACE) and self._dived:
-            return None  # a lost ascent in progress, or at the surface waiting (below)
+            return None  # a lost ascent goes on to the surface
         if old is DepthState.SURFACE:
             again = self.t_plan > 0.0
             if again and mode == "in_formation":
