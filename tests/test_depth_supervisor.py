@@ -240,3 +240,23 @@ def test_modes_are_the_followers() -> None:
     r = Run()
     c = r.sup.update(0.0, Mode.IN_FORMATION, True, 0.0, 0.0)  # the enum itself is taken too
     assert c.state is DepthState.DIVE and c.reason == "formation acquired: dive"
+
+
+def test_the_dive_profile_through_the_supervisor() -> None:
+    # surface -> 5 -> 15 -> 5 -> surface on the plan clock, then the end of the mission.
+    plan = DepthPlanConfig(plan=[{"at": 0, "depth": 5}, {"at": 100, "depth": 15},
+                                 {"at": 200, "depth": 5}, {"at": 300, "depth": "surface"}])
+    r = Run(plan=plan).run(10.0, mode="acquiring", acquired=False)
+    depths = []
+    for _ in range(40):
+        r.run(10.0)
+        depths.append(r.z)
+    # 10 s before each next step the vehicle is at the plan's depth (plan time = t - 10 s).
+    for k, want in ((9, 5.0), (19, 15.0), (29, 5.0), (39, 0.0)):
+        assert depths[k - 1] == pytest.approx(want, abs=0.3), k
+    r.run(5.0, end=True)
+    assert [(s, why) for _, s, why in r.reasons] == [
+        ("dive", "formation acquired: dive"),
+        ("dive", "plan at the surface: vertical thrusters off"),
+        ("surface", "end of the mission: at the surface: vertical thrusters off"),
+    ]

@@ -53,6 +53,7 @@ from medusa_onboard.control.depth_checks import DepthLimits
 from medusa_onboard.control.vehicle_model import VehicleModel
 
 _OFF = "vertical thrusters off, rising on the buoyancy"
+_AT_SURFACE = "at the surface: vertical thrusters off"
 
 FOLLOWING = frozenset({"acquiring", "in_formation", "degraded", "recovering"})
 """Modes in which the formation law runs: the plan's clock runs (unless paused)."""
@@ -253,7 +254,7 @@ class DepthSupervisor:
         if fly and z_ref <= 0.0 and depth is not None and depth <= self.config.surface_band:
             if self.state is DepthState.ASCEND:
                 self.state, self._dived = DepthState.SURFACE, False
-                reason = reason or "at the surface: vertical thrusters off"
+                reason = reason or _AT_SURFACE
             fly = False  # at the surface the buoyancy holds it
         if (self.state, fly) != self._last and reason is None:
             reason = ("plan at the surface: vertical thrusters off" if not fly
@@ -293,8 +294,11 @@ class DepthSupervisor:
             ascent = "end of the mission"
         if ascent is not None:
             self._final = True
-            self.state = DepthState.ASCEND if self._dived else DepthState.SURFACE
-            return f"{ascent}: controlled ascent" if self._dived else f"{ascent}: no dive"
+            up = depth is not None and depth <= c.surface_band
+            self.state = DepthState.ASCEND if self._dived and not up else DepthState.SURFACE
+            if not self._dived:
+                return f"{ascent}: no dive"
+            return f"{ascent}: " + (_AT_SURFACE if up else "controlled ascent")
         if mode == "lost" and time_in_lost >= c.surface_after_lost:
             if old in (DepthState.DIVE, DepthState.HOLD):
                 self.state = DepthState.ASCEND
