@@ -77,9 +77,10 @@ from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConf
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
-from medusa_onboard.roles.estimate import SURFACE, FormationEstimate, Vertical
+from medusa_onboard.roles.estimate import FormationEstimate, Vertical
 from medusa_onboard.roles.estimate_joint import JointEstimate
 from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
+from medusa_onboard.roles.follower_depth import DepthConfig, FollowerDepth
 from medusa_onboard.roles.guard import GuardConfig, RangeGuard
 from medusa_onboard.roles.modes import (
     MODE_CODES,
@@ -94,6 +95,7 @@ DEG = math.pi / 180.0
 
 ESTIMATE_COLUMNS = [
     "t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref", "eps_hat", "delta_hat", "xi",
+    "depth", "depth_ref",
 ]
 """Columns of a follower's estimate log (``estimates.csv``): time [s] and :meth:`Follower.
 estimates` [m, rad, m/s], in both shells."""
@@ -176,6 +178,7 @@ class FollowerConfig(Model):
     inner_loops: InnerLoopGains = InnerLoopGains()
     modes: FollowerModeConfig = FollowerModeConfig()
     guard: GuardConfig = GuardConfig()
+    depth: DepthConfig = DepthConfig()
     start_on_command: bool = Field(
         False, description="stay in waiting until the ground station's start command "
         "(false: leave it at the first range)",
@@ -233,6 +236,8 @@ class Follower:
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
         self.ranging = RangingMaster(cfg.ranging, cfg.sysid)
         self.estimate = self._new_estimate(cfg)
+        self.depth = FollowerDepth(cfg.depth, model)
+        self._acquired = False  # in_formation once: the dive may start
         self.path = path
         self.heading_filter = HybridCVFilter(cfg.heading_filter, angular=True)
         self.progress: PathProgress | None = None
@@ -286,7 +291,7 @@ class Follower:
             return JointEstimate(cfg.joint, cfg.robust_start, cfg.d, cfg.speed_prior,
                                  cfg.ranging.leaders)
         return RangeFiltersEstimate(cfg.range_filter, cfg.outlier, cfg.ranging.leaders,
-                                    cfg.latency_compensation, project=False)
+                                    cfg.latency_compensation, cfg.depth.slant_projection)
 
     def _fuse(self, t: float, m: RangeMeasurement) -> None:
         """A range available at ``t`` [s]: the guard, the piggybacked crab angle, the
@@ -310,8 +315,8 @@ class Follower:
         self._events.append(RangeEvent(t, m, fused.accepted))
 
     def _vertical(self, leader: int) -> Vertical:
-        """The vertical offset of a range to ``leader`` now (the plane: 0)."""
-        return SURFACE
+        """The vertical offset of a range to ``leader`` now (:meth:`FollowerDepth.vertical`)."""
+        return self.depth.vertical(leader)
 
     def _heard(self, m: RangeMeasurement, consistent: bool) -> None:
         """Keep the exchange time of a range consistent with the estimate: used, or
@@ -366,11 +371,31 @@ class Follower:
         speed integrator xi frozen then (the vehicle does not move as the law asks)."""
         xi = self.formation.xi
         out = self._tick(t)
+        out.cmd_vert = self._depth_tick(t)
         if not self.armed:
             self.formation.xi = xi
             self.inner.reset()
-            out.cmd_port = out.cmd_stbd = 0.0
+            out.cmd_port = out.cmd_stbd = out.cmd_vert = 0.0
         return out
+
+    def _depth_tick(self, t: float) -> float:
+        """The vertical thrusters' command [%] at ``t`` [s] (:class:`FollowerDepth`); a
+        change of its state is logged as a row of modes.csv (``depth: ...``)."""
+        nav, mode = self.nav, self.modes.mode
+        if mode is Mode.IN_FORMATION:
+            self._acquired = True
+        if not self.depth.dives:
+            return 0.0
+        lost = self.modes.time_in_mode(t) if mode is Mode.LOST else 0.0
+        progress = self.progress
+        end = (progress is not None and progress.synced
+               and progress.s(t) >= progress.path.length)
+        paused = mode is Mode.HOLD or self.modes.holding(t)
+        reason = self.depth.tick(t, mode, self._acquired, lost,
+                                 None if nav is None else nav.depth, end, paused)
+        if reason is not None:
+            self._record(Transition(t, mode, mode, f"depth: {reason}"), nav)
+        return self.depth.cmd
 
     def _tick(self, t: float) -> TickOutput:
         self._log_initial_mode(t)
@@ -711,4 +736,6 @@ class Follower:
             "v_ref": v_ref,
             "psi_ref": psi_ref,
             "xi": self.formation.xi,
+            "depth": math.nan if self.depth.reading is None else self.depth.reading,
+            "depth_ref": self.depth.depth_ref,
         }
