@@ -24,7 +24,13 @@ from medusa_onboard.acoustics.ranging import RangingConfig
 from medusa_onboard.common.config import Model, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import PathConfig
-from medusa_onboard.roles.plan import FormationSpec, deep_merge, plan_from_tables, read_with_extends
+from medusa_onboard.roles.plan import (
+    FormationSpec,
+    Transducers,
+    deep_merge,
+    plan_from_tables,
+    read_with_extends,
+)
 from sitl.faults import Fault
 from sitl.physics.channel import ChannelConfig
 
@@ -136,6 +142,7 @@ class Mission(Model):
     sensors: Sensors = Sensors()
     radio: Radio = Radio()
     vehicle: VehicleModel = VehicleModel()
+    transducers: Transducers = Transducers()
     criteria: Criteria = Criteria()
     faults: list[Fault] = Field(default_factory=list, description="[[faults]] (sitl.faults)")
     sitl: SitlSection = SitlSection()

@@ -15,6 +15,8 @@ from pydantic import Field
 
 from medusa_onboard.acoustics.ranging import RangingConfig
 from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
+from medusa_onboard.control.depth_checks import check_depth_plan
+from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import Path as CentrePath
 from medusa_onboard.guidance.paths import PathConfig, path_from_config
 from medusa_onboard.roles.follower import FollowerConfig
@@ -29,6 +31,18 @@ class FormationSpec(Model):
     speed: float = Field(0.5, gt=0, le=1.5, description="formation speed v_f [m/s]")
 
 
+class Transducers(Model):
+    """Where the acoustic transducers sit (``[transducers]``): what turns a slant range
+    into the horizontal. Defaults: all in one plane (the paper's surface missions)."""
+
+    leaders: float = Field(
+        0.0, ge=0, le=10, description="depth of the leaders' transducers [m] (a surface "
+        "vehicle's hull-mounted modem: about 0.3-1 m)")
+    follower: float = Field(
+        0.0, ge=-2, le=2, description="the follower's transducer below its pressure sensor "
+        "[m] (negative: above it)")
+
+
 class _CoreSection(Model):
     core: dict = Field(default_factory=dict, description="role core overrides")
 
@@ -41,6 +55,8 @@ class PlanTables(Model):
     ranging: RangingConfig = RangingConfig()
     follower: _CoreSection = _CoreSection()
     leaders: _CoreSection = _CoreSection()
+    transducers: Transducers = Transducers()
+    vehicle: VehicleModel = VehicleModel()
 
 
 def deep_merge(base: dict, extra: dict) -> dict:
@@ -88,9 +104,14 @@ class Plan:
             _with(tables.leaders.core, {"ranging": ranging}, self.file, "leaders.core"),
             self.file, "leaders.core",
         )
+        core = dict(tables.follower.core)
+        core["depth"] = _with(core.get("depth", {}), {
+            "leader_transducer_depth": tables.transducers.leaders,
+            "transducer_offset": tables.transducers.follower,
+        }, self.file, "follower.core.depth")
         self.follower = validate(
             FollowerConfig,
-            _with(tables.follower.core, {
+            _with(core, {
                 "d": tables.formation.d, "ranging": ranging,
                 "speed_prior": tables.formation.speed,
                 "leaders_pause_after": (self.leader.pause_after_lost
@@ -101,6 +122,7 @@ class Plan:
             }, self.file, "follower.core"),
             self.file, "follower.core",
         )
+        self._check_depth()
         centre = self.centre_path()
         for lateral in self.leader_offsets():  # each leader's path must exist
             try:
@@ -108,6 +130,20 @@ class Plan:
             except ValueError as e:
                 raise ConfigError(self.file, "path", f"with formation.d = {tables.formation.d} "
                                   f"m: {e}") from None
+
+    def _check_depth(self) -> None:
+        """The follower's depth plan against the vehicle, the limits and the triangle
+        (:func:`~medusa_onboard.control.depth_checks.check_depth_plan`), before any work."""
+        depth = self.follower.depth
+        if not depth.dives:
+            return
+        problems = check_depth_plan(depth.plan_config, self.tables.vehicle,
+                                    self.tables.formation.d, depth.leader_transducer_depth,
+                                    depth.limits, depth.control)
+        if problems:
+            key, reason = problems[0]
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise ConfigError(self.file, key, reason + more)
 
     @property
     def formation(self) -> FormationSpec:
@@ -126,7 +162,8 @@ class Plan:
 
 
 def plan_from_tables(data: dict, file: str | Path) -> Plan:
-    picked = {k: data[k] for k in ("path", "formation", "ranging") if k in data}
+    picked = {k: data[k] for k in ("path", "formation", "ranging", "transducers", "vehicle")
+              if k in data}
     for role in ("follower", "leaders"):
         if isinstance(data.get(role), dict) and "core" in data[role]:
             picked[role] = {"core": data[role]["core"]}
