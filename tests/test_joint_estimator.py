@@ -199,6 +199,9 @@ class Scenario:
     sigma: float = 0.3
     t: float = 0.0
     k: int = 0  # next range index
+    dz: float = 0.0  # true vertical offset follower - leader transducers [m]: slant ranges
+    dz_told: float | None = None  # the offset the filter is given (None: the true one)
+    dz_sigma: float = 0.0  # std of the depth reading's error [m], told as its variance
 
     def inputs(self, t: float) -> JointInputs:
         return JointInputs(surge=VF + 0.05 * math.sin(t / 7.0),
@@ -208,21 +211,27 @@ class Scenario:
             lost: set[int] | None = None) -> list[float]:
         """Advance to ``t_end``; range k gets ``extra[k]`` [m] added (an outlier) or is
         lost if k is in ``lost``. Returns the position error after each tick [m]."""
-        pending: list[tuple[float, int, float, float]] = []  # (t_deliver, leader, t_mid, z)
+        # (t_deliver, leader, t_mid, z, dz, dz_var)
+        pending: list[tuple[float, int, float, float, float, float]] = []
         errors = []
         while self.t < t_end - 1e-9:
             inp = self.inputs(self.t)
             self.f.step(self.t, inp)
             for item in [p for p in pending if p[0] <= self.t + 1e-9]:
                 pending.remove(item)
-                self.f.update(item[1], item[2], item[3])
+                self.f.update(*item[1:])
             errors.append(float(np.hypot(*(self.f.state(self.t)[:2] - self.q))))
             if abs(self.t - 2.0 * self.k) < 1e-9:
                 leader = 2 if self.k % 2 == 0 else 3
-                z = true_range(tuple(self.q), leader) + self.sigma * self.rng.standard_normal()
+                h = true_range(tuple(self.q), leader)
+                r = h if self.dz == 0.0 else math.hypot(h, self.dz)
+                z = r + self.sigma * self.rng.standard_normal()
                 z += (extra or {}).get(self.k, 0.0)
+                told = self.dz if self.dz_told is None else self.dz_told
+                if self.dz_sigma > 0.0:
+                    told += self.dz_sigma * self.rng.standard_normal()
                 if self.k not in (lost or set()):
-                    pending.append((self.t + 0.6, leader, self.t, z))
+                    pending.append((self.t + 0.6, leader, self.t, z, told, self.dz_sigma**2))
                 self.k += 1
             rel = inp.heading - inp.psi_f
             vel = np.array([inp.surge * math.cos(rel) - VF, inp.surge * math.sin(rel)])
@@ -438,3 +447,178 @@ def test_a_start_from_the_robust_fit_gates_from_the_first_range() -> None:
     g = make()
     g.start(0.0, STILL)
     assert g.update(2, 0.0, D + 8.0).kind == "ungated"
+
+
+# --- slant ranges (issue 17: the follower under water) -------------------------------------
+
+
+def test_one_slant_range_update_by_hand() -> None:
+    """Plain EKF update with the follower dz = 10 m below the leader's transducer: the
+    predicted range is sqrt(d^2 + dz^2), H = (q - p)/r (the horizontal part shrunk by h/r),
+    R = sigma^2 + (dz/r)^2 dz_var + (k u'Pu)^2 / 2 with k = dz^2 / r^3, P = diag(1, 1)."""
+    f = make(iterations=1, prior_position_sigma=1.0, prior_bias_sigma=0.1)
+    f.start(0.0, STILL)
+    dz, dz_var = 10.0, 0.05**2
+    r = math.sqrt(D**2 + dz**2)
+    z = r + 0.5
+    dec = f.update(2, 0.0, z, dz=dz, dz_var=dz_var)
+    hx, hy = -L / r, 0.5 * D / r
+    k2 = (dz**2 / r**3) ** 2
+    R = 0.4**2 + (dz / r) ** 2 * dz_var + 0.5 * k2 * 1.0  # u'Pu = 1 for P = I
+    s = hx**2 + hy**2 + R
+    assert dec.accepted and dec.kind == "ungated"
+    assert dec.s == pytest.approx(s, rel=1e-12) and dec.innovation == pytest.approx(0.5)
+    k = np.array([hx, hy, 0.0, 0.0]) / s
+    np.testing.assert_allclose(f.state(0.0), [-L, 0, 0, 0] + k * 0.5, atol=1e-12)
+    H = np.array([[hx, hy, 0.0, 0.0]])
+    ikh = np.eye(4) - k[:, None] @ H
+    P0 = np.diag([1.0, 1.0, 0.01, 0.01])
+    np.testing.assert_allclose(f.covariance(), ikh @ P0 @ ikh.T + R * k[:, None] @ k[None, :],
+                               atol=1e-12)
+    # the state and its predicted ranges stay horizontal
+    assert f.ranges(0.0)[0] == pytest.approx(math.hypot(*(f.state(0.0)[:2] - np.array(P2))))
+
+
+def test_a_zero_offset_gives_the_surface_numbers_bit_for_bit() -> None:
+    """dz = 0, even with a depth variance, is the 2-D filter of before: on a scenario with
+    noise, outliers (rejected, bounded, inflated) and losses, the state and covariance are
+    equal to the last bit to those of the calls without dz, and to the numbers the filter
+    gave before slant ranges existed (pinned from main at 016baa4)."""
+
+    class AtZero(JointRangeFilter):  # every range told dz = 0 with a 5 cm depth sigma
+        def update(self, leader: int, t: float, z: float, dz: float = 0.0,
+                   dz_var: float = 0.0) -> object:
+            return super().update(leader, t, z, 0.0, 0.05**2)
+
+    outcome = []
+    for told in (False, True):
+        sc = scenario((-L + 1.0, -1.5))
+        if told:
+            sc.f = AtZero(JointConfig(), D, VF)
+            sc.f.start(0.0, JointInputs(VF, 0.0, 0.0, 0.0))
+        sc.run(100.0, extra={10: 4.0, 11: 3.0, 20: -3.0, 30: 2.0}, lost={15, 16, 17})
+        outcome.append((sc.f.state(sc.t), sc.f.covariance(), sc.f.stats))
+    (x0, p0, st0), (x1, p1, st1) = outcome
+    np.testing.assert_array_equal(x0, x1)
+    np.testing.assert_array_equal(p0, p1)
+    assert st0 == st1 and (st0.rejected, st0.bounded, st0.inflated) == (5, 1, 2)
+    np.testing.assert_array_equal(x0, [
+        -6.052276032796106, -3.947765533722675, 0.03228158053168829, -0.05296482788690178])
+    assert (p0[0, 0], p0[1, 1], p0[0, 1]) == (
+        0.14024876487402563, 0.13818904199000318, -0.03007337792117388)
+
+
+def _depth_rms(dz: float, told: float | None = None, seeds: range = range(3)) -> float:
+    """RMS position error [m] over 60-120 s of the scenario (no current, so the follower
+    stays near the goal) with the follower ``dz`` below the leaders' transducers, a 5 cm
+    depth sensor, and the filter told ``told`` (None: the true offset), mean over seeds."""
+    out = []
+    for seed in seeds:
+        sc = scenario((-L + 1.0, -1.5), bias=(0.0, 0.0))
+        sc.rng = np.random.default_rng(seed)
+        sc.dz, sc.dz_told, sc.dz_sigma = dz, told, 0.05 if dz else 0.0
+        errors = sc.run(120.0)
+        out.append(math.sqrt(float(np.mean(np.square(errors[600:])))))
+    return float(np.mean(out))
+
+
+@pytest.mark.parametrize("dz", [5.0, 10.0, 20.0])
+def test_at_depth_the_position_is_as_good_as_the_geometry_allows(dz: float) -> None:
+    """The follower 5, 10, 20 m deep with slant ranges and its depth: the position error is
+    the surface's, times at most the noise amplification r/h at the goal (1.07, 1.26,
+    1.83), and under 0.6 m (measured: 0.34, 0.39, 0.50 m against 0.32 m at the surface)."""
+    surface = _depth_rms(0.0)
+    deep = _depth_rms(dz)
+    assert deep <= math.hypot(D, dz) / D * surface + 0.02
+    assert deep < 0.6
+
+
+def test_slant_ranges_taken_as_horizontal_put_the_follower_metres_off() -> None:
+    """The feature matters: 10 m deep, the filter told dz = 0 puts the follower where the
+    horizontal ranges would be the slant ones, about 4 m behind the truth (the trilaterated
+    slant ranges), against 0.4 m with the offset."""
+    from medusa_onboard.estimation.trilateration import trilaterate
+
+    sc = scenario((-L + 1.0, -1.5), bias=(0.0, 0.0))
+    sc.dz, sc.dz_told = 10.0, 0.0
+    errors = sc.run(120.0)
+    wrong = math.sqrt(float(np.mean(np.square(errors[600:]))))
+    q = tuple(sc.q)
+    expect = trilaterate(math.hypot(true_range(q, 2), 10.0),
+                         math.hypot(true_range(q, 3), 10.0), D)
+    assert expect is not None
+    assert np.hypot(*(sc.f.state(sc.t)[:2] - expect[:2])) < 0.5
+    assert wrong > 3.5 and wrong > 8.0 * _depth_rms(10.0)
+
+
+def _under_leader(seed: int, offset: tuple[float, float], dz: float = 10.0,
+                  t_end: float = 200.0) -> tuple[JointRangeFilter, Scenario]:
+    """The follower straight under leader 2 (h = 0), dz below it, the filter started at
+    ``offset`` [m] from the truth with 2 m per axis (a robust start's), both leaders
+    heard; ranges with 0.3 m noise, so about half of leader 2's are shorter than dz."""
+    f = make()
+    q0 = P2
+    f.start(0.0, STILL, position=(q0[0] + offset[0], q0[1] + offset[1]),
+            cov=np.eye(2) * 4.0, heard={2: 0.0, 3: 0.0})
+    sc = Scenario(f, np.array(q0), np.zeros(2), np.random.default_rng(seed))
+    sc.dz, sc.dz_sigma = dz, 0.05
+    sc.run(t_end)
+    return f, sc
+
+
+def test_under_a_leader_the_filter_invents_no_horizontal_information() -> None:
+    """Straight under leader 2 at 10 m, neither range says anything about qx (along the
+    formation) to first order at the truth: dr/dqx = qx / r = 0 for both leaders. What
+    leader 2's N ranges do hold is h^2 = r^2 - dz^2 to 2 r sigma / sqrt(N), so qx to about
+    the square root of that (slant.horizontal_sigma of their mean: 0.9 m for 50 ranges).
+    Over 200 s and 12 seeds the qx sigma stays above that (it is under 0.5 m beside the
+    leaders, as deep), the errors are consistent with the covariance (mean NEES at most its
+    2 degrees of freedom), and nothing is NaN."""
+    from medusa_onboard.estimation.slant import horizontal_sigma
+
+    nees, sd_x = [], []
+    for seed in range(12):
+        f, sc = _under_leader(seed, (1.5, 0.5) if seed % 2 else (-2.0, 1.0))
+        x, P = f.state(sc.t)[:2], f.covariance()[:2, :2]
+        assert np.all(np.isfinite(x)) and np.all(np.isfinite(P))
+        err = x - sc.q
+        nees.append(float(err @ np.linalg.solve(P, err)))
+        sd_x.append(math.sqrt(P[0, 0]))
+    n = f.leader_stats(2).fused
+    assert n >= 45
+    assert min(sd_x) > horizontal_sigma(10.0, 10.0, sc.sigma / math.sqrt(n), 0.0)
+    assert float(np.mean(nees)) < 2.0 and max(nees) < 13.8  # chi2(2) at 0.999
+    sc = scenario((-L + 1.0, -1.5), bias=(0.0, 0.0))  # beside the leaders, as deep
+    sc.dz = 10.0
+    sc.run(200.0)
+    assert math.sqrt(sc.f.covariance()[0, 0]) < 0.5
+
+
+def test_a_range_shorter_than_the_depth_offset_is_fused_without_harm() -> None:
+    """Exactly under the leader (H = 0), and 1.5 m beside it: a range of 5 m with dz = 10 m
+    fits no position. It is a short range: inflated and fused, but the position variance
+    grows by no more than the surface would add ((y / inflate_sigmas)^2) and the estimate
+    moves less than a metre; no NaN."""
+    for offset in ((0.0, 0.0), (1.5, 0.0)):
+        f = make()
+        f.start(0.0, STILL, position=(P2[0] + offset[0], P2[1] + offset[1]),
+                cov=np.eye(2) * 0.25, heard={2: 0.0, 3: 0.0})
+        before = f.state(0.0)[:2]
+        p_before = f.covariance()[:2, :2]
+        dec = f.update(2, 0.0, 5.0, dz=10.0, dz_var=0.0025)
+        assert dec.accepted and dec.kind == "short"
+        x, P = f.state(0.0), f.covariance()
+        assert np.all(np.isfinite(x)) and np.all(np.isfinite(P))
+        assert np.linalg.norm(x[:2] - before) < 1.0
+        assert np.trace(P[:2, :2]) <= np.trace(p_before) + 2 * dec.innovation**2 + 1e-9
+        if offset == (0.0, 0.0):  # no horizontal direction to move along
+            np.testing.assert_array_equal(x[:2], before)
+
+
+def test_bad_depth_offsets_are_refused() -> None:
+    f = make()
+    f.start(0.0, STILL)
+    for dz, var in ((math.nan, 0.0), (1.0, -0.1), (math.inf, 0.0)):
+        with pytest.raises(ValueError, match="dz"):
+            f.update(2, 0.0, D, dz=dz, dz_var=var)
+    assert f.stats.fused == 0

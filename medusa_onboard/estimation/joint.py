@@ -35,9 +35,25 @@ neglected in ``Q``; and the error of the turn-rate input, which the lever arm tu
 a velocity error ``d_omega (qy, -qx)`` (at the goal, ``d_omega L`` to the side: the heading
 filter's rate is the noisiest input), as white noise on ``omega``.
 
-Measurements ``z_i = |q - p_i|`` [m], dated at the exchange midpoint: the filter keeps a
-short history of states and inputs (``history`` s) and fuses a range at its own time, then
-re-propagates the later steps. The update is the EKF's in Joseph form (filterpy's
+Measurements: slant ranges ``z_i = sqrt(|q - p_i|^2 + dz^2)`` [m] between the transducers,
+``dz`` [m] the known vertical offset (the follower's depth from its pressure sensor minus
+the leader's transducer depth, positive down; 0 at the surface, where ``z_i = |q - p_i|``
+with the 2-D computation of before, bit for bit), dated at the exchange midpoint. The
+state, the formation and :meth:`JointRangeFilter.ranges` stay horizontal: depth is
+measured, not estimated, and the formation is a horizontal triangle. The Jacobian is
+``H = [(q - p_i)' / z_i, 0, 0]`` (:func:`range_and_jacobian`): its horizontal part has the
+length ``h / z_i`` (h the horizontal distance), so a range carries less horizontal
+information the steeper it is, and none straight under the leader (h = 0, H = 0: the
+update leaves the state and covariance as they were, no NaN). The offset's variance
+``dz_var`` [m^2] enters the range's through ``dz / z_i`` (the slant range's derivative in
+dz), and near the vertical the slant range's curvature along the horizontal direction
+``u`` (``dz^2 / z_i^3``, 0 at the surface) adds its second-order term
+``(dz^2 / z_i^3)^2 (u' P u)^2 / 2`` (:func:`measurement_variance`): where the horizontal
+uncertainty is large against the geometry, a linearised range would claim information it
+does not hold. A range shorter than ``|dz|`` fits no horizontal position: it is a short
+range like any other (inflation below). The filter keeps a short history of states and
+inputs (``history`` s) and fuses a range at its own time, then re-propagates the later
+steps. The update is the EKF's in Joseph form (filterpy's
 ``KalmanFilter.update`` on the linearised measurement), iterated (IEKF: relinearised at the
 new estimate) for the first ranges and after a re-acquisition.
 
@@ -46,7 +62,11 @@ Gate (multipath only lengthens a path): a range longer than predicted by more th
 whatever ``S`` (so the gate does not open as the covariance grows over losses), is
 rejected. One *shorter* by more than ``gate_sigmas sqrt(S)`` cannot be multipath, so it is
 evidence against the state: the position covariance is inflated until the innovation is
-``inflate_sigmas sqrt(S)``, and it is fused. After ``max_rejections`` rejections in a row
+``inflate_sigmas sqrt(S)``, and it is fused (slant ranges: the position variances grow by
+at most what they would at the surface, ``(y / inflate_sigmas)^2``; the part of the
+innovation a horizontal move cannot explain near the vertical is put on the range's
+variance instead, :meth:`JointRangeFilter._inflated`). The gate, the inflation and the
+bounded step below are all in slant-range units. After ``max_rejections`` rejections in a row
 from one leader the next long range is inflated for and fused the same way; the first
 ``ungated_first`` ranges are fused without the gate. A long range inside the gate moves
 the predicted range by at most ``long_step_max`` (its variance is raised until the step
@@ -243,15 +263,40 @@ def process_noise(cfg: JointConfig, dt: float, q: tuple[float, float] = (0.0, 0.
     ])
 
 
-def range_and_jacobian(x: np.ndarray, p: tuple[float, float]) -> tuple[float, np.ndarray]:
-    """Predicted range ``|q - p|`` [m] from state ``x`` to anchor ``p`` and its Jacobian
-    ``H = [(qx - px)/r, (qy - py)/r, 0, 0]`` (1x4)."""
+def range_and_jacobian(
+    x: np.ndarray, p: tuple[float, float], dz: float = 0.0
+) -> tuple[float, np.ndarray]:
+    """Predicted slant range ``r = sqrt(|q - p|^2 + dz^2)`` [m] from state ``x`` to anchor
+    ``p`` with the vertical offset ``dz`` [m] (``|q - p|`` computed in 2-D when ``dz == 0``)
+    and its Jacobian ``H = [(qx - px)/r, (qy - py)/r, 0, 0]`` (1x4): 0 under the leader."""
     dx = float(x[0, 0]) - p[0]
     dy = float(x[1, 0]) - p[1]
-    r = math.hypot(dx, dy)
+    r = math.hypot(dx, dy) if dz == 0.0 else math.hypot(dx, dy, dz)
     if r < 1e-9:  # on the leader: any direction, the range is 0
         return 0.0, np.array([[1.0, 0.0, 0.0, 0.0]])
     return r, np.array([[dx / r, dy / r, 0.0, 0.0]])
+
+
+def measurement_variance(
+    sigma: float, r: float, H: np.ndarray, P: np.ndarray, dz: float, dz_var: float
+) -> float:
+    """Variance [m^2] of one slant range ``r`` [m] (Jacobian ``H``, prior ``P``) with the
+    vertical offset ``dz`` [m] known to ``dz_var`` [m^2]: ``sigma^2`` (the range's own
+    noise, ``sigma`` [m]) + ``(dz / r)^2 dz_var`` + the second-order term of the curvature
+    ``k = dz^2 / r^3`` along the horizontal direction ``u`` of ``H``, ``(k u' P u)^2 / 2``
+    (a Gaussian second-order filter's, for that direction only: 0 at the surface, where
+    the filter is the plain EKF it was). ``sigma^2`` exactly when ``dz == 0``."""
+    if dz == 0.0:
+        return sigma**2
+    hx, hy = float(H[0, 0]), float(H[0, 1])
+    n2 = hx * hx + hy * hy  # (h / r)^2
+    if n2 > 0.0:
+        puu = (hx * hx * float(P[0, 0]) + 2.0 * hx * hy * float(P[0, 1])
+               + hy * hy * float(P[1, 1])) / n2
+    else:  # straight under the leader: no direction, the trace bounds them all
+        puu = float(P[0, 0] + P[1, 1])
+    k = dz * dz / r**3
+    return sigma**2 + (dz / r) ** 2 * dz_var + 0.5 * (k * puu) ** 2
 
 
 @dataclass
@@ -388,11 +433,19 @@ class JointRangeFilter:
         return kf.x, kf.P
 
     # -- measurements ---------------------------------------------------------------------
-    def update(self, leader: int, t: float, z: float) -> RangeDecision:
-        """Fuse (or reject) the range ``z`` [m] to ``leader`` measured at ``t`` [s] (the
-        exchange midpoint): the state at ``t`` from the history, the gate, the update, then
-        the later states re-propagated. A ``t`` after the head extrapolates the head to it
-        with the held inputs; one older than the history is fused at its oldest state."""
+    def update(
+        self, leader: int, t: float, z: float, dz: float = 0.0, dz_var: float = 0.0
+    ) -> RangeDecision:
+        """Fuse (or reject) the slant range ``z`` [m] to ``leader`` measured at ``t`` [s]
+        (the exchange midpoint), ``dz`` [m] the follower's transducer depth minus the
+        leader's and ``dz_var`` [m^2] its variance (0, 0 at the surface): the state at ``t``
+        from the history, the gate, the update, then the later states re-propagated. A
+        ``t`` after the head extrapolates the head to it with the held inputs; one older
+        than the history is fused at its oldest state. ValueError for a ``dz`` or ``dz_var``
+        that is not finite or a negative ``dz_var``."""
+        if not (math.isfinite(dz) and math.isfinite(dz_var)) or dz_var < 0.0:
+            raise ValueError(f"slant range: dz = {dz} m, dz_var = {dz_var} m^2 must be finite "
+                             "(dz_var >= 0)")
         if not self.started:
             raise ValueError("start() the filter before fusing ranges")
         ls = self._leader[leader]
@@ -408,7 +461,7 @@ class JointRangeFilter:
             x, P = self._propagate(base.x, base.P, base.inputs, t - base.t)
         else:
             x, P = base.x, base.P
-        decision, x, P = self._decide(ls, t, z, x, P)
+        decision, x, P = self._decide(ls, t, z, x, P, dz, dz_var)
         self.last_decision = decision
         if not decision.accepted:
             return decision
@@ -424,11 +477,13 @@ class JointRangeFilter:
         return decision
 
     def _decide(
-        self, ls: _LeaderState, t: float, z: float, x: np.ndarray, P: np.ndarray
+        self, ls: _LeaderState, t: float, z: float, x: np.ndarray, P: np.ndarray,
+        dz: float = 0.0, dz_var: float = 0.0,
     ) -> tuple[RangeDecision, np.ndarray, np.ndarray]:
         cfg = self.cfg
-        r, H = range_and_jacobian(x, ls.anchor)
-        s = float((H @ P @ H.T)[0, 0]) + cfg.range_sigma**2
+        r, H = range_and_jacobian(x, ls.anchor, dz)
+        rv = measurement_variance(cfg.range_sigma, r, H, P, dz, dz_var)
+        s = float((H @ P @ H.T)[0, 0]) + rv
         y = z - r
         gate = cfg.gate_sigmas * math.sqrt(s)
         iterate = self.stats.fused < cfg.iterated_first or (
@@ -451,14 +506,14 @@ class JointRangeFilter:
             kind, inflate = "short", True
         else:
             kind = "gated"
+        hph = s - rv
         if inflate:
-            P = self._inflated(P, s, y)
+            P, rv = self._inflated(P, s, y, H, rv, dz)
             iterate = True
             self.stats.inflated += 1
             ls.stats.inflated += 1
         steps = cfg.iterations if iterate else 1
-        R = self._R
-        hph = s - cfg.range_sigma**2
+        R = self._R if dz == 0.0 else np.array([[rv]])
         long_run = 0
         if bounded and kind == "gated" and y * hph / s > cfg.long_step_max:
             # the range-space step hph y / (hph + R) held to long_step_max
@@ -467,37 +522,49 @@ class JointRangeFilter:
             self.stats.bounded += 1
             ls.stats.bounded += 1
             long_run = ls.rejections + 1  # counts with the rejections toward "forced"
-        x, P = self._fuse(x, P, ls.anchor, z, steps, R)
+        x, P = self._fuse(x, P, ls.anchor, z, steps, R, dz)
         ls.rejections = long_run
         ls.t_fused = t if ls.t_fused is None else max(ls.t_fused, t)
         self.stats.fused += 1
         ls.stats.fused += 1
         return RangeDecision(True, kind, y, s, steps > 1), x, P
 
-    def _inflated(self, P: np.ndarray, s: float, y: float) -> np.ndarray:
-        """``P`` with ``beta`` added to both position variances so that the innovation
-        variance becomes ``(y / inflate_sigmas)^2`` (``|H_q| = 1``, so ``S`` grows by
-        exactly ``beta``)."""
-        beta = (y / self.cfg.inflate_sigmas) ** 2 - s
-        if beta <= 0.0:
-            return P
+    def _inflated(
+        self, P: np.ndarray, s: float, y: float, H: np.ndarray, rv: float, dz: float
+    ) -> tuple[np.ndarray, float]:
+        """``P`` and the range variance ``rv`` [m^2] raised so that the innovation variance
+        becomes ``(y / inflate_sigmas)^2``: ``beta`` added to both position variances grows
+        ``S`` by ``beta |H_q|^2`` (``|H_q| = h / r``, exactly 1 at the surface, where all of
+        it goes on ``P``). ``beta`` is at most the target itself (what the surface would
+        add): near the vertical a horizontal move hardly changes the range, and the rest of
+        the excess goes on ``rv`` rather than metres of invented position variance."""
+        target = (y / self.cfg.inflate_sigmas) ** 2
+        excess = target - s
+        if excess <= 0.0:
+            return P, rv
+        if dz == 0.0:
+            hq2, beta = 1.0, excess
+        else:
+            hq2 = float(H[0, 0] ** 2 + H[0, 1] ** 2)
+            beta = min(excess / hq2, target) if hq2 > 0.0 else 0.0
         P = P.copy()
         P[0, 0] += beta
         P[1, 1] += beta
-        return P
+        return P, rv + max(excess - beta * hq2, 0.0)
 
     def _fuse(
         self, x0: np.ndarray, P0: np.ndarray, anchor: tuple[float, float], z: float, n: int,
-        R: np.ndarray,
+        R: np.ndarray, dz: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(Iterated) EKF update, Joseph form (filterpy). Each step linearises at the last
-        iterate ``xi`` and updates the prior with the pseudo-measurement
-        ``z - h(xi) + H xi``, so the innovation is ``z - h(xi) - H (x0 - xi)``; ``n = 1`` is
-        the plain EKF. The bias is clamped to ``+-bias_max``."""
+        """(Iterated) EKF update of the slant range ``z`` [m] (offset ``dz`` [m]), Joseph
+        form (filterpy). Each step linearises at the last iterate ``xi`` and updates the
+        prior with the pseudo-measurement ``z - h(xi) + H xi``, so the innovation is
+        ``z - h(xi) - H (x0 - xi)``; ``n = 1`` is the plain EKF. The bias is clamped to
+        ``+-bias_max``."""
         kf = self._kf
         xi = x0
         for _ in range(n):
-            h, H = range_and_jacobian(xi, anchor)
+            h, H = range_and_jacobian(xi, anchor, dz)
             kf.x, kf.P = x0, P0
             kf.update(np.array([[z - h + float((H @ xi)[0, 0])]]), R=R, H=H)
             xi = kf.x
