@@ -61,3 +61,21 @@ def test_std_grows_between_updates():
     f.update(0.0, 1.0)
     f.update(4.0, 1.0)
     assert f.std(8.0) > f.std(4.0)
+
+
+def test_a_measurement_sigma_per_update_weighs_it_and_the_default_is_unchanged():
+    """The follower under water passes each projected range's sigma (amplified by r / h):
+    a second measurement with sigma 3 moves the estimate by P / (P + 9) of its innovation
+    (P the predicted variance, by hand); passing measurement_sigma itself gives the default's
+    numbers exactly."""
+    cfg = CVFilterConfig(measurement_sigma=0.3, process_noise=0.02, initial_rate_sigma=0.5)
+    plain, same, wide = (HybridCVFilter(cfg) for _ in range(3))
+    for f, s in ((plain, None), (same, 0.3), (wide, 3.0)):
+        f.update(0.0, 10.0, s)
+        f.update(2.0, 11.0, s)
+    assert plain.estimate(2.0) == same.estimate(2.0) and plain.std(5.0) == same.std(5.0)
+    # the first update's variance is sigma^2: predicted over 2 s, then the gain
+    p = 9.0 + 4.0 * 0.25 + 0.02 * 8.0 / 3.0
+    assert wide.estimate(2.0)[0] == pytest.approx(10.0 + p / (p + 9.0) * 1.0)
+    with pytest.raises(ValueError, match="sigma"):
+        wide.update(4.0, 11.0, math.nan)

@@ -34,3 +34,17 @@ def test_unknown_ranges_and_sigmas() -> None:
     assert trilaterate(math.nan, 13.0, D) is None
     assert math.isnan(trilaterate(13.0, 13.0, D)[2])  # no sigmas: no figure
     assert trilaterate(6.5, 6.5, D, 0.2, 0.2)[2] == math.inf  # on the baseline
+
+
+def test_slant_ranges_with_their_depth_offsets_give_the_horizontal_position() -> None:
+    """10 m below the leaders' transducers, at the goal: the slant ranges sqrt(d^2 + dz^2)
+    with dz give the goal, with a sigma larger than the surface's by about r / h (1.26);
+    without dz they put the follower 3.8 m too far behind."""
+    r = math.hypot(D, 10.0)
+    qx, qy, sd = trilaterate(r, r, D, 0.3, 0.3, dz2=10.0, dz3=10.0, s_dz=0.05)
+    assert (qx, qy) == pytest.approx((-math.sqrt(3) / 2 * D, 0.0))
+    surface = trilaterate(D, D, D, 0.3, 0.3)[2]
+    assert sd == pytest.approx(surface * r / D, rel=0.02)
+    flat = trilaterate(r, r, D, 0.3, 0.3)
+    assert flat[0] == pytest.approx(-math.sqrt(r * r - D * D / 4)) and flat[0] < qx - 3.5
+    assert trilaterate(r, r, D, dz2=math.nan) is None

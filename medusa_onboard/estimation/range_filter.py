@@ -11,6 +11,10 @@ filterpy (which imports scipy, about 1 s) is imported where the first filter is 
 reading a configuration (``CVFilterConfig``) does not pay for it.
 
 The same filter serves for ranges [m] and, with the innovation wrapped, for headings [rad].
+Under water the follower gives it each slant range projected to the horizontal
+(:func:`~medusa_onboard.estimation.slant.horizontal`) with that projection's sigma
+(:func:`~medusa_onboard.estimation.slant.horizontal_sigma`, amplified by r / h) as the
+measurement's; without a sigma an update uses ``measurement_sigma``, as in the paper.
 """
 
 from __future__ import annotations
@@ -66,16 +70,21 @@ class HybridCVFilter:
     def initialized(self) -> bool:
         return self.t_last is not None
 
-    def update(self, t: float, z: float) -> float:
-        """Fuse measurement ``z`` taken at time ``t`` [s]; return the innovation.
+    def update(self, t: float, z: float, sigma: float | None = None) -> float:
+        """Fuse measurement ``z`` taken at time ``t`` [s] with std ``sigma`` [q] (None:
+        ``measurement_sigma``); return the innovation.
 
         Updates must come in time order; an older one than the state is refused with
-        ``ValueError`` (the caller decides what to do with it).
+        ``ValueError`` (the caller decides what to do with it), as is a ``sigma`` that is
+        not finite and positive.
         """
+        if sigma is not None and not (math.isfinite(sigma) and sigma > 0.0):
+            raise ValueError(f"measurement sigma {sigma} must be finite and positive")
         kf = self._kf
         if self.t_last is None:
+            s = self.cfg.measurement_sigma if sigma is None else sigma
             kf.x = np.array([[z], [0.0]])
-            kf.P = np.diag([self.cfg.measurement_sigma**2, self.cfg.initial_rate_sigma**2])
+            kf.P = np.diag([s**2, self.cfg.initial_rate_sigma**2])
             self.t_last = t
             self._store()
             self.updates = 1
@@ -93,7 +102,10 @@ class HybridCVFilter:
             # pre-wrap the measurement next to the prediction: wraps the innovation
             z = float(kf.x[0, 0]) + wrap_pi(z - float(kf.x[0, 0]))
         innovation = z - float(kf.x[0, 0])
-        kf.update(z)
+        if sigma is None:
+            kf.update(z)
+        else:
+            kf.update(z, R=sigma**2)
         if self.angular:
             kf.x[0, 0] = wrap_pi(float(kf.x[0, 0]))
         self.t_last = t

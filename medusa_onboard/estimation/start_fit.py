@@ -19,7 +19,13 @@ Model: the follower's position ``q(t) = A(t) q0 + c(t)``, with ``q0`` its positi
 first range and ``A``, ``c`` the dead reckoning of the joint estimator's process model
 (:func:`~medusa_onboard.estimation.joint.transition`) with zero velocity bias: its own
 surge and heading, the formation heading and turn rate and the planned formation speed.
-A range ``z`` to leader ``p`` at ``t`` predicts ``|A(t) q0 + c(t) - p|``. The unknown is
+A range ``z`` to leader ``p`` at ``t`` predicts ``|A(t) q0 + c(t) - p|``, or under water the
+slant range ``sqrt(|A(t) q0 + c(t) - p|^2 + dz^2)`` with that range's vertical offset ``dz``
+(the follower's transducer depth minus the leader's, [m], positive down; the 2-D distance
+when ``dz == 0``, as at the surface): the position stays horizontal, and the residuals,
+the truncation and the inliers are in slant-range units. Near the vertical a range says
+little about the horizontal position; the covariance below shows it (its Jacobian rows are
+``(q - p)' / r``, short there). The unknown is
 ``q0`` (2 numbers); the bias is left out: over the ``window`` (40 s) a current of 0.1 m/s
 moves the dead reckoning by 4 m at most, which ``sigma`` and the truncation absorb.
 
@@ -52,6 +58,7 @@ from pydantic import Field
 
 from medusa_onboard.common.config import Model
 from medusa_onboard.estimation.joint import JointInputs, transition
+from medusa_onboard.estimation.slant import horizontal
 
 
 class StartConfig(Model):
@@ -149,9 +156,10 @@ class FitResult:
 @dataclass
 class _Range:
     leader: int
-    z: float  # [m]
+    z: float  # slant range [m]
     a: np.ndarray  # (2, 2): q(t) = a q0 + c
     c: np.ndarray  # (2,)
+    dz: float = 0.0  # vertical offset follower - leader transducers [m]
 
 
 def _affine_step(
@@ -211,15 +219,18 @@ class StartFit:
             self._t = t
         self._inputs = inputs
 
-    def add(self, leader: int, t: float, z: float) -> FitResult | None:
-        """A range ``z`` [m] to ``leader`` at ``t`` [s] (a midpoint at most a tick old:
-        dated at the head if older), then the fit; None while a leader has no range."""
+    def add(self, leader: int, t: float, z: float, dz: float = 0.0) -> FitResult | None:
+        """A slant range ``z`` [m] to ``leader`` at ``t`` [s] (a midpoint at most a tick
+        old: dated at the head if older) with the vertical offset ``dz`` [m] at that range
+        (0 at the surface), then the fit; None while a leader has no range."""
         if not self.started:
             raise ValueError("step() the start fit before adding ranges")
         if leader not in self.anchors:
             raise ValueError(f"leader {leader} is not one of {self.leaders}")
+        if not math.isfinite(dz):
+            raise ValueError(f"slant range: dz = {dz} m must be finite")
         a, c = self._head_at(t)
-        self._ranges.append((t, _Range(leader, z, a.copy(), c.copy())))
+        self._ranges.append((t, _Range(leader, z, a.copy(), c.copy(), dz)))
         self.t_last[leader] = max(t, self.t_last.get(leader, t))
         cutoff = t - self.cfg.window
         self._ranges = [(tr, r) for tr, r in self._ranges if tr >= cutoff]
@@ -238,10 +249,12 @@ class StartFit:
         return float(q[0]), float(q[1])
 
     def nearest(self, t: float, span: float = 8.0) -> float | None:
-        """The shortest range [m] of the last ``span`` s before ``t`` [s] (two ranging
-        cycles), None if none: multipath only lengthens a range, so this bounds the
-        distance to the nearer leader from above, robustly, before there is a fit."""
-        recent = [r.z for tr, r in self._ranges if tr >= t - span]
+        """The shortest horizontal distance [m] of the last ``span`` s before ``t`` [s]
+        (two ranging cycles; each slant range projected with its ``dz``,
+        :func:`~medusa_onboard.estimation.slant.horizontal`), None if none: multipath only
+        lengthens a range, so this bounds the horizontal distance to the nearer leader from
+        above, robustly, before there is a fit."""
+        recent = [horizontal(r.z, r.dz) for tr, r in self._ranges if tr >= t - span]
         return min(recent) if recent else None
 
     # -- the fit --------------------------------------------------------------------------
@@ -254,7 +267,8 @@ class StartFit:
             px, py = self.anchors[r.leader]
             x = r.a[0, 0] * qx + r.a[0, 1] * qy + r.c[0] - px
             y = r.a[1, 0] * qx + r.a[1, 1] * qy + r.c[1] - py
-            res.append(r.z - np.hypot(x, y))
+            pred = np.hypot(x, y) if r.dz == 0.0 else np.sqrt(x * x + y * y + r.dz * r.dz)
+            res.append(r.z - pred)
         e = np.stack(res)
         cap = np.where(e > 0.0, cfg.trunc**2, cfg.trunc_short**2)
         cost = np.minimum((e / cfg.sigma) ** 2, cap).sum(axis=0)
@@ -315,14 +329,14 @@ class StartFit:
                          per, n, cov, located, consistent)
 
     def _covariance(self, q0: np.ndarray, inliers: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """``A (H' H)^-1 A' sigma^2`` on the inliers (H the range Jacobians in q0); a
-        large diagonal when they leave a direction unobserved."""
+        """``A (H' H)^-1 A' sigma^2`` on the inliers (H the slant ranges' Jacobians in q0,
+        ``(q - p)' A / r``); a large diagonal when they leave a direction unobserved."""
         rows = []
         for (_, r), ok in zip(self._ranges, inliers, strict=True):
             if not ok:
                 continue
             v = r.a @ q0 + r.c - np.array(self.anchors[r.leader])
-            n = float(np.hypot(v[0], v[1]))
+            n = float(np.hypot(v[0], v[1])) if r.dz == 0.0 else math.hypot(v[0], v[1], r.dz)
             if n > 1e-9:
                 rows.append((v / n) @ r.a)
         if len(rows) < 2:

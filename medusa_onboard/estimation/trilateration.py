@@ -7,23 +7,33 @@ starboard one at ``(0, +d/2)``. Ranges ``z2`` (port) and ``z3`` (starboard) [m] 
 taken behind the baseline (``qx <= 0``), where it belongs (the ranges cannot tell it from
 the mirror in front). The 1-sigma [m] is that of the worst axis of ``J diag(s2^2, s3^2) J'``,
 ``J`` the Jacobian of ``(qx, qy)`` in ``(z2, z3)``, ``s2``, ``s3`` the ranges' sigmas: it
-grows without bound towards the baseline, where ``|qx|`` is badly conditioned. Pure.
+grows without bound towards the baseline, where ``|qx|`` is badly conditioned. Slant
+ranges (under water) with their vertical offsets ``dz2``, ``dz3`` [m] are first projected
+to the horizontal (:func:`~medusa_onboard.estimation.slant.horizontal`, their sigmas with
+:func:`~medusa_onboard.estimation.slant.horizontal_sigma`); ``dz = 0`` leaves them as they
+are. Pure.
 """
 
 from __future__ import annotations
 
 import math
 
+from medusa_onboard.estimation.slant import horizontal, horizontal_sigma
+
 
 def trilaterate(
-    z2: float, z3: float, d: float, s2: float = math.nan, s3: float = math.nan
+    z2: float, z3: float, d: float, s2: float = math.nan, s3: float = math.nan,
+    dz2: float = 0.0, dz3: float = 0.0, s_dz: float = 0.0,
 ) -> tuple[float, float, float] | None:
     """``(qx, qy, sigma)`` [m] behind the baseline from the ranges ``z2``, ``z3`` [m] with
     sigmas ``s2``, ``s3`` [m] (nan sigma when either is not finite; an inconsistent pair,
-    closer to each other than ``d`` allows, is put on the baseline); None for a range that
-    is not finite or ``d <= 0``."""
-    if not (math.isfinite(z2) and math.isfinite(z3)) or d <= 0:
+    closer to each other than ``d`` allows, is put on the baseline); slant ranges with the
+    vertical offsets ``dz2``, ``dz3`` [m] known to ``s_dz`` [m] are projected first; None
+    for a range or offset that is not finite or ``d <= 0``."""
+    if not all(math.isfinite(v) for v in (z2, z3, dz2, dz3)) or d <= 0:
         return None
+    s2, s3 = horizontal_sigma(z2, dz2, s2, s_dz), horizontal_sigma(z3, dz3, s3, s_dz)
+    z2, z3 = horizontal(z2, dz2), horizontal(z3, dz3)
     qy = (z2 * z2 - z3 * z3) / (2.0 * d)
     u = qy + 0.5 * d
     qx = -math.sqrt(max(0.0, z2 * z2 - u * u))
