@@ -19,7 +19,8 @@ Table 2, straight under leader 2 (h = 0) at dz = 10 m, the joint estimator start
 m off with 2 m per axis, 200 s, 4 x seeds runs: the mean and worst NEES of the final
 position (2 degrees of freedom: a consistent filter averages 2), the smallest qx sigma
 against the one leader 2's ranges justify (``horizontal_sigma`` of their mean), and NaNs;
-with and without the second-order term of ``joint.measurement_variance``.
+with and without the second-order term of ``slant.measurement_variance`` (as the joint
+estimator calls it).
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from medusa_onboard.estimation.slant import (
     horizontal,
     horizontal_sigma,
     impossible,
+    measurement_variance,
     slant,
 )
 
@@ -94,3 +95,18 @@ def test_a_slot_is_usable_while_the_amplification_is_within_bounds() -> None:
         check_slot(13.0, 10.0, 0.9)
     with pytest.raises(ValueError, match="finite"):
         check_slot(13.0, math.nan, 2.0)
+
+
+def test_the_measurement_variance_of_a_slant_range() -> None:
+    """sigma^2 exactly at dz = 0; beside the leader (h = 8, dz = 6, r = 10, u = x) by hand:
+    0.16 + 0.36 dz_var + (0.036 P_xx)^2 / 2; straight under it (H = 0), finite, the trace
+    standing for u'Pu."""
+    P = np.diag([4.0, 1.0, 0.01, 0.01])
+    H = np.array([[0.8, 0.0, 0.0, 0.0]])  # (q - p) / r = (8, 0) / 10
+    assert measurement_variance(0.4, 10.0, H, P, 0.0, 0.5) == 0.4**2
+    k = 36.0 / 1000.0
+    assert measurement_variance(0.4, 10.0, H, P, 6.0, 0.01) == pytest.approx(
+        0.16 + 0.36 * 0.01 + 0.5 * (k * 4.0) ** 2)
+    under = measurement_variance(0.4, 6.0, np.zeros((1, 4)), P, 6.0, 0.01)
+    assert under == pytest.approx(0.16 + 0.01 + 0.5 * (5.0 / 6.0) ** 2)
+    assert measurement_variance(0.4, 0.0, H, P, 1e-12, 0.0) == 0.4**2

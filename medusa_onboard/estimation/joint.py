@@ -48,7 +48,8 @@ update leaves the state and covariance as they were, no NaN). The offset's varia
 ``dz_var`` [m^2] enters the range's through ``dz / z_i`` (the slant range's derivative in
 dz), and near the vertical the slant range's curvature along the horizontal direction
 ``u`` (``dz^2 / z_i^3``, 0 at the surface) adds its second-order term
-``(dz^2 / z_i^3)^2 (u' P u)^2 / 2`` (:func:`measurement_variance`): where the horizontal
+``(dz^2 / z_i^3)^2 (u' P u)^2 / 2``
+(:func:`~medusa_onboard.estimation.slant.measurement_variance`): where the horizontal
 uncertainty is large against the geometry, a linearised range would claim information it
 does not hold. A range shorter than ``|dz|`` fits no horizontal position: it is a short
 range like any other (inflation below). The filter keeps a short history of states and
@@ -103,6 +104,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from medusa_onboard.common.config import Model
+from medusa_onboard.estimation.slant import measurement_variance
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
@@ -275,28 +277,6 @@ def range_and_jacobian(
     if r < 1e-9:  # on the leader: any direction, the range is 0
         return 0.0, np.array([[1.0, 0.0, 0.0, 0.0]])
     return r, np.array([[dx / r, dy / r, 0.0, 0.0]])
-
-
-def measurement_variance(
-    sigma: float, r: float, H: np.ndarray, P: np.ndarray, dz: float, dz_var: float
-) -> float:
-    """Variance [m^2] of one slant range ``r`` [m] (Jacobian ``H``, prior ``P``) with the
-    vertical offset ``dz`` [m] known to ``dz_var`` [m^2]: ``sigma^2`` (the range's own
-    noise, ``sigma`` [m]) + ``(dz / r)^2 dz_var`` + the second-order term of the curvature
-    ``k = dz^2 / r^3`` along the horizontal direction ``u`` of ``H``, ``(k u' P u)^2 / 2``
-    (a Gaussian second-order filter's, for that direction only: 0 at the surface, where
-    the filter is the plain EKF it was). ``sigma^2`` exactly when ``dz == 0``."""
-    if dz == 0.0:
-        return sigma**2
-    hx, hy = float(H[0, 0]), float(H[0, 1])
-    n2 = hx * hx + hy * hy  # (h / r)^2
-    if n2 > 0.0:
-        puu = (hx * hx * float(P[0, 0]) + 2.0 * hx * hy * float(P[0, 1])
-               + hy * hy * float(P[1, 1])) / n2
-    else:  # straight under the leader: no direction, the trace bounds them all
-        puu = float(P[0, 0] + P[1, 1])
-    k = dz * dz / r**3
-    return sigma**2 + (dz / r) ** 2 * dz_var + 0.5 * (k * puu) ** 2
 
 
 @dataclass

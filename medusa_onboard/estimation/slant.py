@@ -16,13 +16,16 @@ is impossible (noise, or a wrong depth): :func:`horizontal` clamps it to ``h = 0
 :func:`impossible` says so, for the caller to count.
 
 ``dz == 0`` returns the range itself (no arithmetic on it): a surface mission's numbers
-stay bit for bit. Pure.
+stay bit for bit. :func:`measurement_variance` is a slant range's variance in the joint
+estimator's EKF (:mod:`medusa_onboard.estimation.joint`). Pure.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 
 def impossible(r: float, dz: float) -> bool:
@@ -59,6 +62,29 @@ def horizontal_sigma(r: float, dz: float, sigma_r: float, sigma_dz: float) -> fl
     cap = math.sqrt(2.0 * m)
     h = horizontal(r, dz)
     return cap if h * cap <= m else m / h
+
+
+def measurement_variance(
+    sigma: float, r: float, H: np.ndarray, P: np.ndarray, dz: float, dz_var: float
+) -> float:
+    """Variance [m^2] of one slant range ``r`` [m] (Jacobian ``H``, prior ``P``) with the
+    vertical offset ``dz`` [m] known to ``dz_var`` [m^2]: ``sigma^2`` (the range's own
+    noise, ``sigma`` [m]) + ``(dz / r)^2 dz_var`` + the second-order term of the curvature
+    ``k = dz^2 / r^3`` along the horizontal direction ``u`` of ``H``, ``(k u' P u)^2 / 2``
+    (a Gaussian second-order filter's, for that direction only: 0 at the surface, where
+    the filter is the plain EKF it was). ``sigma^2`` exactly when ``dz == 0`` (or ``r``
+    is 0: a vanishing offset on the leader)."""
+    if dz == 0.0 or r <= 0.0:
+        return sigma**2
+    hx, hy = float(H[0, 0]), float(H[0, 1])
+    n2 = hx * hx + hy * hy  # (h / r)^2
+    if n2 > 0.0:
+        puu = (hx * hx * float(P[0, 0]) + 2.0 * hx * hy * float(P[0, 1])
+               + hy * hy * float(P[1, 1])) / n2
+    else:  # straight under the leader: no direction, the trace bounds them all
+        puu = float(P[0, 0] + P[1, 1])
+    k = dz * dz / r**3
+    return sigma**2 + (dz / r) ** 2 * dz_var + 0.5 * (k * puu) ** 2
 
 
 @dataclass(frozen=True)
