@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from medusa_onboard.estimation.slant import (
     check_slot,
@@ -110,3 +112,14 @@ def test_the_measurement_variance_of_a_slant_range() -> None:
     under = measurement_variance(0.4, 6.0, np.zeros((1, 4)), P, 6.0, 0.01)
     assert under == pytest.approx(0.16 + 0.01 + 0.5 * (5.0 / 6.0) ** 2)
     assert measurement_variance(0.4, 0.0, H, P, 1e-12, 0.0) == 0.4**2
+
+
+@settings(max_examples=300, deadline=None)
+@given(h=st.floats(0.0, 500.0), dz=st.floats(-100.0, 100.0))
+def test_horizontal_undoes_slant(h: float, dz: float) -> None:
+    """Round trip on any geometry the vehicles can have (max_depth 100 m), and the
+    first-order sigma never below the range's own (r / h >= 1)."""
+    r = slant(h, dz)
+    assert r >= abs(dz) and not impossible(r, dz)
+    assert horizontal(r, dz) == pytest.approx(h, abs=1e-6 * max(1.0, r))
+    assert horizontal_sigma(r, dz, 0.3, 0.0) >= 0.3 * (1.0 - 1e-9)

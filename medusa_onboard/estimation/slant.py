@@ -55,11 +55,12 @@ def horizontal_sigma(r: float, dz: float, sigma_r: float, sigma_dz: float) -> fl
     """1-sigma [m] of :func:`horizontal` from the range's ``sigma_r`` [m] and the offset's
     ``sigma_dz`` [m]: first order ``sqrt(r^2 sigma_r^2 + dz^2 sigma_dz^2) / h``, capped at
     ``sqrt(2 m)`` (``m`` that square root, see the module docstring) where ``h -> 0`` or
-    the range is impossible; ``sigma_r`` itself when ``dz == 0``."""
+    the range is impossible, never below ``m / r`` (>= ``sigma_r``: a projection adds
+    noise, at centimetre ranges too); ``sigma_r`` itself when ``dz == 0``."""
     if dz == 0.0:
         return sigma_r
     m = math.hypot(r * sigma_r, dz * sigma_dz)
-    cap = math.sqrt(2.0 * m)
+    cap = max(math.sqrt(2.0 * m), m / r) if r > 0.0 else math.sqrt(2.0 * m)
     h = horizontal(r, dz)
     return cap if h * cap <= m else m / h
 
