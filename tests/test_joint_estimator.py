@@ -622,3 +622,20 @@ def test_bad_depth_offsets_are_refused() -> None:
         with pytest.raises(ValueError, match="dz"):
             f.update(2, 0.0, D, dz=dz, dz_var=var)
     assert f.stats.fused == 0
+
+
+def test_at_depth_the_gate_still_rejects_a_multipath_burst() -> None:
+    """The losses-then-burst scenario 10 m deep: multipath lengthens the slant range, and
+    the gate works in slant-range units, so the four outliers (+3 to +6 m) are rejected
+    and no true range; the estimate stays near the truth (the geometry's r / h costs a
+    little: 0.9 m at worst, against 0.43 m at the surface)."""
+    sc = scenario((-L + 1.0, -1.5))
+    sc.dz, sc.dz_sigma = 10.0, 0.05
+    sc.run(60.0)
+    f = sc.f
+    before = f.stats.rejected
+    k0 = sc.k
+    burst = {k0 + 4 + i: 3.0 + i for i in range(4)}
+    errors = sc.run(100.0, extra=burst, lost=set(range(k0, k0 + 4)))
+    assert f.stats.rejected - before == 4 and f.stats.rejected == 4
+    assert max(errors) < 1.2 and errors[-1] < 0.6
