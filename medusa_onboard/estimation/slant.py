@@ -62,7 +62,7 @@ def horizontal_sigma(r: float, dz: float, sigma_r: float, sigma_dz: float) -> fl
     m = math.hypot(r * sigma_r, dz * sigma_dz)
     cap = max(math.sqrt(2.0 * m), m / r) if r > 0.0 else math.sqrt(2.0 * m)
     h = horizontal(r, dz)
-    return cap if h * cap <= m else m / h
+    return max(sigma_r, cap if h * cap <= m else m / h)  # floor: m / r underflows at r ~ 0
 
 
 def measurement_variance(

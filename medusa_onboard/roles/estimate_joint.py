@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 from medusa_onboard.acoustics.ranging import RangeMeasurement
 from medusa_onboard.estimation.joint import JointConfig, JointInputs, JointRangeFilter
+from medusa_onboard.estimation.slant import slant
 from medusa_onboard.estimation.start_fit import StartConfig, StartFit
 from medusa_onboard.roles.estimate import FormationEstimate, Fused, Vertical
 
@@ -58,7 +59,7 @@ class JointEstimate(FormationEstimate):
             joint.start(min(m.t_mid, t), inputs)
         if not joint.started:
             return Fused(False, False)
-        decision = joint.update(m.leader, m.t_mid, m.range)
+        decision = joint.update(m.leader, m.t_mid, m.range, vertical.dz, vertical.var)
         return Fused(decision.accepted, decision.accepted or decision.innovation > 0.0)
 
     def _fuse_start(self, t: float, m: RangeMeasurement, inputs: JointInputs,
@@ -70,14 +71,14 @@ class JointEstimate(FormationEstimate):
         assert fit is not None
         if not fit.started:
             fit.step(min(m.t_mid, t), inputs)
-        res = fit.add(m.leader, m.t_mid, m.range)
+        res = fit.add(m.leader, m.t_mid, m.range, vertical.dz)
         if res is None:
             return True
         if res.consistent and res.q[0] < -fit.cfg.handover_behind:
             self.joint.start(m.t_mid, inputs, res.q, res.cov, fit.t_last)
             self.start_fit = None
-        return abs(m.range - math.dist(res.q, fit.anchors[m.leader])) <= (
-            fit.cfg.trunc * fit.cfg.sigma)
+        predicted = slant(math.dist(res.q, fit.anchors[m.leader]), vertical.dz)
+        return abs(m.range - predicted) <= fit.cfg.trunc * fit.cfg.sigma
 
     def step(self, t: float, inputs: JointInputs) -> None:
         if self.joint.started:

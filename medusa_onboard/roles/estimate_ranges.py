@@ -5,27 +5,25 @@ Slant ranges (``depth.slant_projection``, on by default, a switch: off is the pa
 which flew on the surface): each range is projected to the horizontal,
 ``h = sqrt(r^2 - dz^2)`` (:func:`~medusa_onboard.estimation.slant.horizontal`), before the
 outlier filter and the range filter, so that both work on the horizontal distances the
-formation is defined in. With ``dz = 0`` the range goes through untouched.
+formation is defined in, each with its amplified noise as the range filter's measurement
+sigma (:func:`~medusa_onboard.estimation.slant.horizontal_sigma`). With ``dz = 0`` the
+range goes through untouched.
 """
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 from medusa_onboard.acoustics.ranging import RangeMeasurement
 from medusa_onboard.estimation.joint import JointInputs
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.estimation.slant import horizontal, horizontal_sigma
 from medusa_onboard.estimation.trilateration import trilaterate
 from medusa_onboard.roles.estimate import FormationEstimate, Fused, Vertical
 
 if TYPE_CHECKING:
     from medusa_onboard.roles.follower import FollowerConfig
-
-
-def horizontal(r: float, dz: float) -> float:  # MERGE: estimation.slant.horizontal
-    return math.sqrt(max(r * r - dz * dz, 0.0))
 
 
 class RangeFiltersEstimate(FormationEstimate):
@@ -44,14 +42,17 @@ class RangeFiltersEstimate(FormationEstimate):
     def fuse(self, t: float, m: RangeMeasurement, inputs: JointInputs | None,
              vertical: Vertical) -> Fused:
         t_range = m.t_mid if self.latency_compensation else t
-        z = m.range
+        z, sigma = m.range, None
+        f = self.range_filters[m.leader]
         if self.project and vertical.dz != 0.0:
-            z = horizontal(z, vertical.dz)
+            z = horizontal(m.range, vertical.dz)
+            sigma = horizontal_sigma(m.range, vertical.dz, f.cfg.measurement_sigma,
+                                     vertical.var ** 0.5)
         accepted = self.outliers[m.leader].check(t_range, z)
-        longer = z > self.range_filters[m.leader].estimate(t_range)[0]  # False for nan
+        longer = z > f.estimate(t_range)[0]  # False for nan
         if accepted:
             try:
-                self.range_filters[m.leader].update(t_range, z)
+                f.update(t_range, z, sigma)
             except ValueError:
                 self.out_of_order += 1
         return Fused(accepted, accepted or longer)
