@@ -4,7 +4,7 @@ The acoustic link carries two messages of the ``medusa`` dialect (``dialect/medu
 ``MEDUSA_RANGE_PING`` (follower -> one leader) and ``MEDUSA_RANGE_REPLY`` (leader -> pinger,
 with the leader's heading in one byte). The application sees them as the frozen dataclasses
 :class:`RangePing` and :class:`RangeReply`; :class:`AcousticCodec` turns them into unsigned
-MAVLink 2 frames (14 or 15 bytes, the reply 16 with a crab angle) and parses received
+MAVLink 2 frames (14 or 15 bytes, 16 with a ping's depth or a reply's crab) and parses received
 modem *packets*.
 
 Parsing is packet-oriented. A modem hands over one packet at a time; each packet is parsed
@@ -34,6 +34,7 @@ import struct
 from collections.abc import Collection
 from dataclasses import dataclass, fields
 
+from medusa_onboard.acoustics.depth_byte import byte_to_depth, depth_to_byte
 from medusa_onboard.common.angles import wrap_pi
 
 try:  # Rust CRC shipped as an optional pymavlink dependency; ~10x faster than pure Python
@@ -125,13 +126,16 @@ class RangePing:
     ``seq`` (0..255) is the ranging sequence number, echoed by the reply; it is independent
     of the MAVLink packet sequence of the frame that carries the message. ``status`` (0..15)
     is the pinger's mode (MEDUSA_FOLLOWER_MODE; 0 = not reported): the submerged
-    follower's mode reaches the surface on its pings, at no extra transmission.
+    follower's mode reaches the surface on its pings, at no extra transmission. ``depth``
+    [m, positive down] is its depth as the byte carries it (0.25 m steps, 0 .. 63.5 m:
+    :mod:`~medusa_onboard.acoustics.depth_byte`); None = not sent (the ping of today).
     """
 
     src: int
     target: int
     seq: int
     status: int = 0
+    depth: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,7 +208,7 @@ def _load_dialect() -> None:
     PING_MSGID = _PING.id
     REPLY_MSGID = _REPLY.id
     _PING_IDX = tuple(_PING.ordered_fieldnames.index(n)
-                      for n in ("target_system", "seq", "status"))
+                      for n in ("target_system", "seq", "status", "depth"))
     _REPLY_IDX = tuple(_REPLY.ordered_fieldnames.index(n)
                        for n in ("target_system", "seq", "heading", "crab"))
     _PING_SIZE = _PING.unpacker.size
@@ -247,8 +251,8 @@ class AcousticCodec:
 
     # ------------------------------------------------------------------ encoding
     def encode(self, msg: RangePing | RangeReply) -> bytes:
-        """One unsigned MAVLink 2 frame for ``msg`` (at most 15 bytes for a ping, 16 for a
-        reply; zero trailing fields cost nothing: 14 and 15 without status and crab).
+        """One unsigned MAVLink 2 frame for ``msg`` (at most 16 bytes; zero trailing fields
+        cost nothing: a ping is 14 bytes without status and depth, a reply 15 without crab).
 
         ``msg.src`` must be our sysid. Each call uses the next MAVLink packet sequence number
         (0, 1, ... 255, 0, ...). Raises ValueError for out-of-range fields.
@@ -259,7 +263,7 @@ class AcousticCodec:
             cls, size, idx = _PING, _PING_SIZE, _PING_IDX
             if not 0 <= msg.status <= 15:
                 raise ValueError(f"RangePing status out of 0..15: {msg.status!r}")
-            values = [msg.target, msg.seq, msg.status]
+            values = [msg.target, msg.seq, msg.status, depth_to_byte(msg.depth)]
         elif type(msg) is RangeReply:
             cls, size, idx = _REPLY, _REPLY_SIZE, _REPLY_IDX
             values = [msg.target, msg.seq, heading_to_byte(msg.heading)]
@@ -362,8 +366,8 @@ class AcousticCodec:
             payload += bytes(size - len(payload))
         v = cls.unpacker.unpack_from(payload)
         if cls is _PING:
-            a, b, c = _PING_IDX
-            out.append(RangePing(src, v[a], v[b], v[c] & 0x0F))
+            a, b, c, e = _PING_IDX
+            out.append(RangePing(src, v[a], v[b], v[c] & 0x0F, byte_to_depth(v[e])))
         else:
             a, b, c, e = _REPLY_IDX
             out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c]), v[e] * CRAB_STEP))

@@ -6595,22 +6595,22 @@ class MAVLink_medusa_range_ping_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MEDUSA_RANGE_PING
     msgname = "MEDUSA_RANGE_PING"
-    fieldnames = ["target_system", "seq", "status"]
-    ordered_fieldnames = ["target_system", "seq", "status"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t"]
+    fieldnames = ["target_system", "seq", "status", "depth"]
+    ordered_fieldnames = ["target_system", "seq", "status", "depth"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"status": "MEDUSA_FOLLOWER_MODE"}
-    fieldunits_by_name: Dict[str, str] = {}
-    native_format = bytearray(b"<BBB")
-    orders = [0, 1, 2]
-    lengths = [1, 1, 1]
-    array_lengths = [0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"depth": "m"}
+    native_format = bytearray(b"<BBBB")
+    orders = [0, 1, 2, 3]
+    lengths = [1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0]
     crc_extra = 141
-    unpacker = struct.Struct("<BBB")
+    unpacker = struct.Struct("<BBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, seq: int, status: int = 0):
+    def __init__(self, target_system: int, seq: int, status: int = 0, depth: int = 0):
         MAVLink_message.__init__(self, MAVLink_medusa_range_ping_message.id, MAVLink_medusa_range_ping_message.msgname)
         self._fieldnames = MAVLink_medusa_range_ping_message.fieldnames
         self._instance_field = MAVLink_medusa_range_ping_message.instance_field
@@ -6618,9 +6618,10 @@ class MAVLink_medusa_range_ping_message(MAVLink_message):
         self.target_system = target_system
         self.seq = seq
         self.status = status
+        self.depth = depth
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.status), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.status, self.depth), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17397,7 +17398,7 @@ class MAVLink(object):
         m._header = MAVLink_header(msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
         return m
 
-    def medusa_range_ping_encode(self, target_system: int, seq: int, status: int = 0) -> MAVLink_medusa_range_ping_message:
+    def medusa_range_ping_encode(self, target_system: int, seq: int, status: int = 0, depth: int = 0) -> MAVLink_medusa_range_ping_message:
         """
         Acoustic two-way ranging request from the follower (AUV) to one
         leader. The follower time-stamps the start of its
@@ -17410,11 +17411,12 @@ class MAVLink(object):
         target_system             : System ID of the leader that must reply. (type:uint8_t)
         seq                       : Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence. (type:uint8_t)
         status                    : Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface. (type:uint8_t, values:MEDUSA_FOLLOWER_MODE)
+        depth                     : Pinging follower's depth (pressure sensor, positive down) in 0.25 m steps: 0 = not sent (a surface vehicle, or no valid reading; costs no byte), else 1 + round(depth / 0.25), saturated at 255: 0 .. 63.5 m, resolution 0.25 m (within 0.125 m), a depth above the surface sent as 0 m. [m] (type:uint8_t)
 
         """
-        return MAVLink_medusa_range_ping_message(target_system, seq, status)
+        return MAVLink_medusa_range_ping_message(target_system, seq, status, depth)
 
-    def medusa_range_ping_send(self, target_system: int, seq: int, status: int = 0, force_mavlink1: bool = False) -> None:
+    def medusa_range_ping_send(self, target_system: int, seq: int, status: int = 0, depth: int = 0, force_mavlink1: bool = False) -> None:
         """
         Acoustic two-way ranging request from the follower (AUV) to one
         leader. The follower time-stamps the start of its
@@ -17427,9 +17429,10 @@ class MAVLink(object):
         target_system             : System ID of the leader that must reply. (type:uint8_t)
         seq                       : Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence. (type:uint8_t)
         status                    : Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface. (type:uint8_t, values:MEDUSA_FOLLOWER_MODE)
+        depth                     : Pinging follower's depth (pressure sensor, positive down) in 0.25 m steps: 0 = not sent (a surface vehicle, or no valid reading; costs no byte), else 1 + round(depth / 0.25), saturated at 255: 0 .. 63.5 m, resolution 0.25 m (within 0.125 m), a depth above the surface sent as 0 m. [m] (type:uint8_t)
 
         """
-        self.send(self.medusa_range_ping_encode(target_system, seq, status), force_mavlink1=force_mavlink1)
+        self.send(self.medusa_range_ping_encode(target_system, seq, status, depth), force_mavlink1=force_mavlink1)
 
     def medusa_range_reply_encode(self, target_system: int, seq: int, heading: int, crab: int = 0) -> MAVLink_medusa_range_reply_message:
         """

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <mavlink>
   <!-- MEDUSA range-only formation control: messages carried by the acoustic modems.
-       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab)
+       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab, the ping 16 with its depth)
        (10 header + payload with trailing zeros truncated + 2 CRC): a frame costs
        8 * bytes / bit_rate seconds of airtime on a link of a few hundred bit/s.
        New fields go behind <extensions/>: CRC_EXTRA and old readers stay valid, and a
@@ -49,6 +49,7 @@
       <field type="uint8_t" name="seq">Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence.</field>
       <extensions/>
       <field type="uint8_t" name="status" enum="MEDUSA_FOLLOWER_MODE">Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface.</field>
+      <field type="uint8_t" name="depth" units="m">Pinging follower's depth (pressure sensor, positive down) in 0.25 m steps: 0 = not sent (a surface vehicle, or no valid reading; costs no byte), else 1 + round(depth / 0.25), saturated at 255: 0 .. 63.5 m, resolution 0.25 m (within 0.125 m), a depth above the surface sent as 0 m.</field>
     </message>
     <message id="43001" name="MEDUSA_RANGE_REPLY">
       <description>Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a fixed turnaround time after the ping was received. Carries the leader's heading piggybacked in one byte, so that the follower can estimate the formation heading without extra transmissions.</description>

@@ -758,9 +758,16 @@ class Follower:
         def build(t_tx: float) -> bytes:
             self.ranging.on_transmitted(ping.seq, t_tx)
             status = MODE_CODES[self.modes.mode]
-            return self.codec.encode(dataclasses.replace(ping, status=status))
+            return self.codec.encode(dataclasses.replace(ping, status=status,
+                                                         depth=self.depth_to_send()))
 
         return build
+
+    def depth_to_send(self) -> float | None:
+        """The depth [m, positive down] the next ping carries (its ``depth`` byte), None =
+        none: not sent on the surface missions, whose pings stay byte for byte as they were.
+        """
+        return None
 
     def _formation_heading(self, t: float, nav: NavSample, z: list[tuple[float, float]]) -> float:
         if self.cfg.heading_source == "piggyback" or len(z) < 2 or math.isnan(z[0][0] + z[1][0]):
