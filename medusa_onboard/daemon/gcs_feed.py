@@ -14,6 +14,10 @@ the vehicle config's ``gcs.rates``, Hz of vehicle time):
   the formation (the plan's centre path at its modelled progress) + R(psi_f_hat) q, with
   q its position in the formation frame (x along the formation heading, y to starboard)
   and the estimate's 1-sigma (``Follower.position_estimate``); none until both are known;
+- the depth of the vehicle's pressure sensor (``NavSample.depth``; None on the
+  leaders, and when there is no valid reading): GLOBAL_POSITION_INT ``alt`` and
+  ``relative_alt``, VFR_HUD ``alt`` (minus the depth) and SCALED_PRESSURE
+  (:mod:`medusa_onboard.links.gcs.stream`);
 - the acoustic failure rate (SYS_STATUS drop_rate_comm): the follower's failed ranging
   exchanges (1 - ok / requested), a leader's modem errors per packet;
 - the progress along the path mission (MISSION_CURRENT): a leader's gamma, the follower's
@@ -27,7 +31,9 @@ the vehicle config's ``gcs.rates``, Hz of vehicle time):
   - leaders: ``gamma`` [m], ``v_c`` [m/s], ``xtrack`` [m], ``pings_ans``, ``radio_rx``,
     ``radio_tx``, and the follower's mode as its pings report it, ``f_mode``
     (MEDUSA_FOLLOWER_MODE, 0 = not heard) and ``f_heard`` (vehicle time of its last ping
-    heard [s]): how the submerged vehicle's mode reaches the shore;
+    heard [s]): how the submerged vehicle's mode reaches the shore; once a ping carried
+    its depth, ``f_depth`` [m, positive down, 0.25 m steps] and ``f_depth_t`` (vehicle
+    time of that ping [s]);
   - both: the acoustic counts ``ac_rx``, ``ac_tx``, ``ac_err`` and ``late_tx``.
 """
 
@@ -150,7 +156,8 @@ class GcsFeed:
             throttle=0.5 * (abs(out.cmd_port) + abs(out.cmd_stbd)),
             link_ok=runner.links.states.get("vehicle", False),
             comm_fail_rate=fail, comm_errors=rep.errors,
-            mission_seq=seq, mission_total=total, mission_state=state, values=values)
+            mission_seq=seq, mission_total=total, mission_state=state, values=values,
+            depth=nav.depth)
 
     def _follower_position(self, t: float, values: dict[str, float]
                            ) -> tuple[tuple[float, float] | None, float | None, float | None]:
@@ -191,6 +198,9 @@ class GcsFeed:
             vals["f_mode"] = core.follower_code  # the submerged follower's mode, relayed
             if core.follower_heard is not None:
                 vals["f_heard"] = core.follower_heard
+            if core.follower_depth is not None and core.follower_depth_heard is not None:
+                vals["f_depth"] = core.follower_depth  # relayed like its mode
+                vals["f_depth_t"] = core.follower_depth_heard
         vals["ac_rx"] = rep.packets_in
         vals["ac_tx"] = rep.packets_out
         vals["ac_err"] = rep.errors

@@ -127,6 +127,8 @@ class GcsRates(Model):
     sys_status: float = Field(1.0, ge=0, le=50, description="SYS_STATUS [Hz]")
     mission_current: float = Field(1.0, ge=0, le=50, description="MISSION_CURRENT [Hz]")
     named_values: float = Field(2.0, ge=0, le=50, description="NAMED_VALUE_FLOAT [Hz]")
+    pressure: float = Field(1.0, ge=0, le=50,
+                            description="SCALED_PRESSURE [Hz], sent only with a depth reading")
 
 
 class GcsConfig(Model):

@@ -2,9 +2,10 @@
 
 Layout, top to bottom: a status line (source, .tlog, command target, keys), a table with a
 row per vehicle (id, type, mode, armed, north / east of the mission origin [m], lat / lon,
-heading [deg], speed [m/s], link: messages/s and the acoustic drop rate, last heard [s
-ago]), the formation panel (eps, delta, range success rate, position sigma, the follower's
-mode as the leaders relay it, its position reconstructed on the leaders' fixes, the
+heading [deg], speed [m/s], depth [m] and its age (``r2``: relayed by leader 2), link:
+messages/s and the acoustic drop rate, last heard [s ago]), the formation panel (eps,
+delta, range success rate, position sigma, the follower's mode and depth as the leaders
+relay them, its position reconstructed on the leaders' fixes, the
 alerts), the log (STATUSTEXT, COMMAND_ACK and the commands sent).
 
 Keys: the commands of :data:`~medusa_onboard.monitor.commands.COMMANDS` (h hold, c resume,
@@ -30,13 +31,15 @@ from textual.widgets import Footer, Input, Label, RichLog, Static
 
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.monitor.commands import COMMANDS, CommandSigner, CommandUnavailable
+from medusa_onboard.monitor.depth import DepthReading, depth_cell
 from medusa_onboard.monitor.fleet import FleetModel, Formation, VehicleState
 
 POLL_PERIOD = 0.05  # s between reads of the source
 VIEW_PERIOD = 0.5  # s between redraws (benchmarks/monitor_cost.py: the redraw is the cost)
 
 COLUMNS = {"id": 3, "type": 8, "mode": 12, "armed": 5, "north [m]": 9, "east [m]": 9,
-           "lat": 10, "lon": 10, "hdg [deg]": 9, "speed [m/s]": 11, "link": 16,
+           "lat": 10, "lon": 10, "hdg [deg]": 9, "speed [m/s]": 11, "depth [m]": 13,
+           "link": 16,
            "heard [s]": 9, "trust": 14}
 """The vehicle table's columns and their widths [characters]."""
 
@@ -78,19 +81,22 @@ def _num(v: float | None, fmt: str) -> str:
     return "-" if v is None or not math.isfinite(v) else format(v, fmt)
 
 
-def vehicle_row(v: VehicleState, now: float, window: float) -> tuple[str, ...]:
-    """The table cells of one vehicle at ``now``."""
+def vehicle_row(v: VehicleState, now: float, window: float,
+                depth: DepthReading | None = None) -> tuple[str, ...]:
+    """The table cells of one vehicle at ``now`` (``depth``: its newest,
+    :meth:`FleetModel.depth_of`)."""
     link = f"{v.rate(now, window):.1f}/s"
     if v.drop_rate is not None:
         link += f" drop {100 * v.drop_rate:.0f}%"
     hdg = None if v.heading is None else math.degrees(v.heading) % 360.0
     return (str(v.sysid), v.role, v.mode, "yes" if v.armed else "no", _num(v.x, ".1f"),
             _num(v.y, ".1f"), _num(v.lat, ".6f"), _num(v.lon, ".6f"), _num(hdg, ".0f"),
-            _num(v.speed, ".2f"), link, _num(now - v.last_heard, ".1f"), v.trust)
+            _num(v.speed, ".2f"), depth_cell(depth, now, v.sysid), link,
+            _num(now - v.last_heard, ".1f"), v.trust)
 
 
-def formation_text(f: Formation, alerts: list) -> Text:
-    """The formation panel's text."""
+def formation_text(f: Formation, alerts: list, now: float = math.nan) -> Text:
+    """The formation panel's text (``now``: the receive time the depth's age is from)."""
     t = Text()
     rs = "-" if f.range_success is None else (
         f"{100 * f.range_success:.0f}% ({f.ranges_ok} ok, {f.ranges_timeout} timed out)")
@@ -99,7 +105,8 @@ def formation_text(f: Formation, alerts: list) -> Text:
     rec = "-" if f.reconstructed is None else (
         f"N {f.reconstructed[0]:.1f} E {f.reconstructed[1]:.1f} m")
     t.append(f"follower on the leaders' fixes: {rec}   "
-             f"follower mode relayed by the leaders: {f.relayed_mode or '-'}\n")
+             f"follower mode relayed by the leaders: {f.relayed_mode or '-'}   "
+             f"depth relayed: {depth_cell(f.relayed_depth, now, -1)}\n")
     if alerts:
         for a in alerts:
             t.append(f"ALERT {a.text}\n", style="bold red")
@@ -218,11 +225,11 @@ class MonitorApp(App):
         now = self.source.now()
         window = model.thresholds.rate_window
         vehicles = [model.vehicles[i] for i in sorted(model.vehicles)]
-        rows = [vehicle_row(v, now, window) for v in vehicles]
+        rows = [vehicle_row(v, now, window, model.depth_of(v)) for v in vehicles]
         stale = {i for i, v in enumerate(vehicles)
                  if now - v.last_heard > model.thresholds.stale_after}
         self._show("#vehicles", table_text(rows, self._selected if rows else None, stale))
-        self._show("#formation", formation_text(model.formation(), model.alerts(now)))
+        self._show("#formation", formation_text(model.formation(), model.alerts(now), now))
         self._write_log()
         self._show("#status", self.status_line())
 

@@ -13,11 +13,15 @@ id whose component 1 sent a HEARTBEAT that is not a ground station's):
   (VFR_HUD.groundspeed, else GLOBAL_POSITION_INT's vx, vy);
 - link quality: SYS_STATUS.drop_rate_comm (the acoustic link's failure rate, 0.01 % units)
   and the rate of messages received over the last :attr:`Thresholds.rate_window` s;
-- every NAMED_VALUE_FLOAT's latest value, MISSION_CURRENT's seq, last heard.
+- every NAMED_VALUE_FLOAT's latest value, MISSION_CURRENT's seq, last heard;
+- depth (:mod:`medusa_onboard.monitor.depth`): its own (SCALED_PRESSURE), and on a leader
+  the follower's depth it relays (``f_depth``, ``f_depth_t``); :meth:`FleetModel.depth_of`
+  gives the newest for a vehicle (the follower's: its own or relayed).
 
 :meth:`FleetModel.formation` derives the formation panel (Contract 3 of issue 10): the
 follower's eps_hat, delta_hat [m], range success rate rng_ok / (rng_ok + rng_tout), pos_sd
-[m], its mode as the leaders relay it (``f_mode``), and its position reconstructed on the
+[m], its mode as the leaders relay it (``f_mode``), its depth (own or relayed, the newest;
+and the newest relayed), and its position reconstructed on the
 leaders' GNSS fixes: the midpoint of the two leaders' latest positions + R(psi_f_hat)
 (q_x, q_y), with q in the formation frame (x along psi_f_hat, y to starboard).
 :meth:`FleetModel.alerts` lists what needs the operator's eye at a given time: a vehicle
@@ -34,6 +38,7 @@ from dataclasses import dataclass, field
 
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.monitor.depth import DepthReading, from_pressure, newest, relayed
 
 FOLLOWER, LEADER = "follower", "leader"
 ALERT_MODES = frozenset({"lost", "abort"})
@@ -104,6 +109,8 @@ class VehicleState:
     drop_rate: float | None = None  # acoustic failure rate [0..1] (SYS_STATUS)
     mission_seq: int | None = None
     values: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT, latest
+    depth: DepthReading | None = None  # its own (SCALED_PRESSURE)
+    relayed_depth: DepthReading | None = None  # a leader's: the follower's, from its pings
     messages: int = 0
     trust: str = "-"  # the telemetry gate's mark: signed, unsigned, +addr (monitor.trust)
     _stamps: deque[float] = field(default_factory=deque, repr=False)
@@ -165,6 +172,8 @@ class Formation:
     pos_sd: float | None  # [m]
     relayed_mode: str | None  # the follower's mode as the leaders last heard it
     reconstructed: tuple[float, float] | None  # follower (x north, y east) [m]
+    depth: DepthReading | None = None  # the follower's, own or relayed (the newest)
+    relayed_depth: DepthReading | None = None  # the newest a leader relayed
 
 
 @dataclass(frozen=True)
@@ -266,6 +275,12 @@ class FleetModel:
             if self._rng_ok is None or m.value > self._rng_ok:
                 self._ranges_grew = t
             self._rng_ok = float(m.value)
+        elif name == "f_depth_t" and v.role == LEADER:  # after f_depth in each burst
+            v.relayed_depth = relayed(v.values.get("f_depth"), float(m.value),
+                                      m.time_boot_ms, t, v.sysid) or v.relayed_depth
+
+    def _scaled_pressure(self, v: VehicleState, m, t: float) -> None:
+        v.depth = from_pressure(float(m.press_abs), t, v.sysid) or v.depth
 
     def _statustext(self, v: VehicleState, m, t: float) -> None:
         self._append(LogEntry(t, v.sysid, "status", m.severity, text_field(m.text)))
@@ -314,7 +329,16 @@ class FleetModel:
             ranges_timeout=int(tout) if tout is not None else None,
             pos_sd=vals.get("pos_sd"), relayed_mode=relayed,
             reconstructed=self.reconstructed(),
+            depth=self.depth_of(f) if f is not None else None,
+            relayed_depth=newest(ld.relayed_depth for ld in leaders),
         )
+
+    def depth_of(self, v: VehicleState) -> DepthReading | None:
+        """The newest depth of ``v``: the follower's own or relayed by a leader, another
+        vehicle's own."""
+        if v.role != FOLLOWER:
+            return v.depth
+        return newest([v.depth, *(ld.relayed_depth for ld in self.leaders())])
 
     def reconstructed(self) -> tuple[float, float] | None:
         """The follower's (x north, y east) [m] on the leaders' latest fixes: their midpoint
@@ -361,6 +385,7 @@ _HANDLERS = {
     "SYS_STATUS": FleetModel._sys_status,
     "MISSION_CURRENT": FleetModel._mission_current,
     "NAMED_VALUE_FLOAT": FleetModel._named_value,
+    "SCALED_PRESSURE": FleetModel._scaled_pressure,
     "STATUSTEXT": FleetModel._statustext,
     "COMMAND_ACK": FleetModel._command_ack,
 }

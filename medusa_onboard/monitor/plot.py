@@ -9,7 +9,10 @@ What the shore saw, not ground truth (``medusa-sitl`` draws that from a run's fo
 - ``fig_errors.png`` (Fig. 5): the follower's eps_hat and delta_hat over time, with the
   paper's 4 m;
 - ``fig_speed_heading.png`` (Fig. 6): every vehicle's speed over ground and the follower's
-  v_ref and xi; every vehicle's heading (unwrapped).
+  v_ref and xi; every vehicle's heading (unwrapped);
+- ``fig_depth.png``, only when the log holds a depth: each vehicle's own (SCALED_PRESSURE)
+  and the follower's as the leaders relay it (0.25 m steps, at the time of its ping),
+  depth down.
 
 Time is the log's receive time, in s since its first record. The messages go through the
 same :class:`~medusa_onboard.monitor.fleet.FleetModel` as the dashboard's.
@@ -28,6 +31,7 @@ from medusa_onboard.monitor.sources import messages
 
 FIGURES = ("fig_paths.png", "fig_errors.png", "fig_speed_heading.png")
 FOLLOWER_SERIES = ("eps_hat", "delta_hat", "v_ref", "xi")
+DEPTH_FIGURE = "fig_depth.png"
 
 
 @dataclass
@@ -43,6 +47,10 @@ class LogSeries:
     values: dict[str, list[tuple[float, float]]] = field(
         default_factory=lambda: defaultdict(list))  # follower NAMED_VALUE_FLOATs
     reconstructed: list[tuple[float, float, float]] = field(default_factory=list)
+    depths: dict[int, list[tuple[float, float]]] = field(
+        default_factory=lambda: defaultdict(list))  # sysid -> (t, own depth [m])
+    relayed_depths: dict[int, list[tuple[float, float]]] = field(
+        default_factory=lambda: defaultdict(list))  # leader -> (t of the ping, depth [m])
     roles: dict[int, str] = field(default_factory=dict)
 
 
@@ -69,6 +77,12 @@ def series(path: Path) -> LogSeries:
             out.speeds[v.sysid].append((ts, v.speed))
         elif kind == "ATTITUDE":
             out.headings[v.sysid].append((ts, v.heading))
+        elif kind == "SCALED_PRESSURE" and v.depth is not None:
+            out.depths[v.sysid].append((ts, v.depth.depth))
+        elif (kind == "NAMED_VALUE_FLOAT" and text_field(m.name) == "f_depth_t"
+              and v.relayed_depth is not None):
+            out.relayed_depths[v.sysid].append((v.relayed_depth.t - out.t0,
+                                                v.relayed_depth.depth))
         elif kind == "NAMED_VALUE_FLOAT" and v.role == FOLLOWER:
             name = text_field(m.name)
             if name in FOLLOWER_SERIES:
@@ -177,4 +191,31 @@ def write_figures(path: Path, out: Path, title: str | None = None) -> list[Path]
     written.append(out / FIGURES[2])
     fig.savefig(written[-1], dpi=DPI)
     plt.close(fig)
+    if s.depths or s.relayed_depths:
+        written.append(_depth_figure(s, out / DEPTH_FIGURE, title))
     return written
+
+
+def _depth_figure(s: LogSeries, path: Path, title: str) -> Path:
+    """The depths of ``s`` over time, depth growing downwards, saved at ``path``."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(10.5, 3.5), layout="constrained")
+    for sysid in sorted(s.depths):
+        pts = np.array(s.depths[sysid])
+        ax.plot(pts[:, 0], pts[:, 1], color=_color(sysid), lw=1.0,
+                label=f"{_name(sysid, s.roles[sysid])}: its own")
+    for leader in sorted(s.relayed_depths):
+        pts = np.array(s.relayed_depths[leader])
+        ax.plot(pts[:, 0], pts[:, 1], ".", ms=3, color=_color(leader),
+                label=f"follower relayed by {_name(leader, s.roles[leader])}")
+    ax.invert_yaxis()
+    ax.set_ylabel("depth [m]")
+    ax.set_xlabel("t [s since the log's start]")
+    ax.grid(alpha=0.3)
+    legend_right(ax)
+    ax.set_title(f"{title}: depth")
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path

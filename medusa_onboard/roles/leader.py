@@ -33,7 +33,9 @@ together or not at all: each sends its vote on every coordination message (force
 it changes) and pauses only while the other votes too, or has not been heard for
 ``partner_vote_timeout`` s.
 :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
-follower's mode to the shore (the leader's telemetry).
+follower's mode to the shore (the leader's telemetry), :attr:`Leader.follower_depth` and
+:attr:`Leader.follower_depth_heard` its depth, the last one a ping of it carried (kept when
+later pings carry none: their time tells its age).
 
 Clock: the vehicle clock and the common clock are each read through a
 :class:`~medusa_onboard.roles.clock_steps.SteadyClock`: a step of either (a resync) is
@@ -179,6 +181,8 @@ class Leader:
         self._transitions: list[Transition] = []
         self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]
+        self.follower_depth: float | None = None  # its last depth heard on a ping [m, down]
+        self.follower_depth_heard: float | None = None  # when that ping was heard [s]
         self._votes: dict[int, tuple[bool, float]] = {}  # leader -> (pause vote, stamp [s])
         self.clock = SteadyClock()  # the vehicle clock, steps absorbed
         self.common_clock = SteadyClock()  # the common clock (t + common_offset), likewise
@@ -212,6 +216,8 @@ class Leader:
                 self.follower_heard = t
                 if msg.status:
                     self.follower_code = msg.status
+                if msg.depth is not None:
+                    self.follower_depth, self.follower_depth_heard = msg.depth, t
                 sched = self.responder.on_ping(t_rx, msg)
                 if sched is not None:
                     out.append(Transmission(self.clock.raw(sched.t_send),

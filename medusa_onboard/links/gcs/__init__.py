@@ -2,6 +2,7 @@
 
 - ``link``: :class:`GcsLink`, the UDP socket, what is received and answered;
 - ``stream``: the periodic messages and their rates;
+- ``sea_pressure``: depth <-> absolute pressure of sea water (SCALED_PRESSURE);
 - ``commands``: MAVLink commands -> the role cores' commands, results -> MAV_RESULT;
 - ``mission``: the centre path served as a read-only mission, the progress along it;
 - ``peers``: where the telemetry goes (configured ground stations, learnt ones).

@@ -9,11 +9,14 @@ time, 0 = off):
 - ``GLOBAL_POSITION_INT``: the position (leaders: GNSS; the follower: its estimate, the
   midpoint of its model of the formation + R(psi_f_hat) q) as lat/lon by
   :mod:`medusa_onboard.common.geo`, never 0/0; vx/vy from the surge speed along the
-  heading [cm/s]; hdg [cdeg]; alt 0;
+  heading [cm/s]; hdg [cdeg]; ``alt`` (above mean sea level, the surface) and
+  ``relative_alt`` [mm] both minus the depth, 0 without one (the leaders, or no reading);
 - ``GPS_RAW_INT``: the leaders' fix (fix type 3D); the follower, which has no GNSS under
   water, fix type NO_GPS with its estimated position and its 1-sigma as ``h_acc`` [mm];
 - ``VFR_HUD``: airspeed = speed through the water, groundspeed, heading [deg], throttle
-  (mean thruster command [%, 0..100]);
+  (mean thruster command [%, 0..100]), alt = minus the depth [m] (0 without one);
+- ``SCALED_PRESSURE``: only with a depth reading: press_abs [hPa] of sea water at that
+  depth (:mod:`.sea_pressure`), press_diff 0, temperature 0 (not measured);
 - ``SYS_STATUS``: sensors (compass, gyro, water speed, motors; the leaders' GNSS) present,
   enabled and healthy while the vehicle link is up; battery unknown; ``drop_rate_comm`` =
   the acoustic failure rate [0.01 %] (follower: failed ranging exchanges; leaders: bad
@@ -32,6 +35,7 @@ from dataclasses import dataclass, field
 from medusa_onboard.common.angles import wrap_pi
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.gcs.sea_pressure import pressure_of_depth
 
 NAME_LEN = 10  # NAMED_VALUE_FLOAT.name
 _UINT32 = 0xFFFFFFFF
@@ -54,6 +58,7 @@ class StreamRates:
     sys_status: float = 1.0
     mission_current: float = 1.0
     named_values: float = 2.0  # NAMED_VALUE_FLOAT
+    pressure: float = 1.0  # SCALED_PRESSURE (only with a depth)
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,7 @@ class VehicleStatus:
     mission_total: int = 0
     mission_state: int = mavlink.MISSION_STATE_UNKNOWN
     values: Mapping[str, float] = field(default_factory=dict)
+    depth: float | None = None  # [m, positive down] of the pressure sensor; None: none
 
 
 def _int16(v: float) -> int:
@@ -123,20 +129,24 @@ def stream_messages(mav: mavlink.MAVLink, st: VehicleStatus, groups: list[str],
         latlon = frame.to_latlon_e7(*st.position)
         if latlon == (0, 0):
             latlon = None
+    depth = st.depth if st.depth is not None and math.isfinite(st.depth) else None
+    alt_mm = 0 if depth is None else max(-2**31, min(2**31 - 1, round(-1000.0 * depth)))
     out: list[mavlink.MAVLink_message] = []
     for g in groups:
         if g == "attitude":
             out.append(mav.attitude_encode(ms, 0.0, 0.0, psi, 0.0, 0.0, st.yaw_rate))
         elif g == "position" and latlon is not None:
             out.append(mav.global_position_int_encode(
-                ms, latlon[0], latlon[1], 0, 0, _int16(100.0 * vx), _int16(100.0 * vy), 0,
-                hdg_cdeg))
+                ms, latlon[0], latlon[1], alt_mm, alt_mm, _int16(100.0 * vx),
+                _int16(100.0 * vy), 0, hdg_cdeg))
         elif g == "gps_raw":
             out.append(_gps_raw(mav, st, latlon, hdg_cdeg))
         elif g == "vfr_hud":
             out.append(mav.vfr_hud_encode(
                 st.surge, abs(st.surge), round(math.degrees(psi) % 360.0) % 360,
-                _uint16(max(0.0, min(100.0, st.throttle))), 0.0, 0.0))
+                _uint16(max(0.0, min(100.0, st.throttle))), alt_mm / 1000.0, 0.0))
+        elif g == "pressure" and depth is not None:
+            out.append(mav.scaled_pressure_encode(ms, pressure_of_depth(depth), 0.0, 0))
         elif g == "sys_status":
             out.append(_sys_status(mav, st))
         elif g == "mission_current" and st.mission_total > 0:
