@@ -1,7 +1,7 @@
 """Depth <-> absolute pressure of sea water, for the ground station's SCALED_PRESSURE.
 
 p = P_SURFACE + RHO_SEA * G * depth, with depth [m, positive down] and p [hPa]: 1 dbar
-(100 hPa) is 0.9945 m at these constants. Private to the GCS telemetry and the monitor for
+(100 hPa) is 0.9948 m at these constants. Private to the GCS telemetry and the monitor for
 now; the vehicle link's pressure sensor conversion is to share these numbers.
 """
 
