@@ -17,12 +17,13 @@ import pymavlink
 import pytest
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
+from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.guidance.paths import Line, Path as CentrePath
-from medusa_onboard.links.gcs import ACTIVE, GcsLink, StreamRates, VehicleStatus
+from medusa_onboard.guidance.paths import Line
+from medusa_onboard.guidance.paths import Path as CentrePath
+from medusa_onboard.links.gcs import ACTIVE, GcsLink, VehicleStatus
 from medusa_onboard.links.gcs.sea_pressure import depth_of_pressure, pressure_of_depth
 from medusa_onboard.links.gcs.stream import stream_messages
-from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.links.tlog import TlogWriter
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.monitor.app import vehicle_row
