@@ -410,6 +410,9 @@ def test_gcs_traffic_does_not_disturb_the_daemon_and_gets_telemetry(
     if sysid == 1:
         assert {"xi", "v_ref", "rng_ok", "ac_tx"} <= names
         assert "GLOBAL_POSITION_INT" not in by_type  # the AUV has no position
+        # a surface mission: no depth, so no SCALED_PRESSURE and altitude 0 as before
+        assert "SCALED_PRESSURE" not in by_type
+        assert {m.alt for m in by_type["VFR_HUD"]} == {0.0}
     else:
         assert {"gamma", "pings_ans", "radio_tx"} <= names
         pos = by_type["GLOBAL_POSITION_INT"][-1]

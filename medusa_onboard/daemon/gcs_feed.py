@@ -14,10 +14,11 @@ the vehicle config's ``gcs.rates``, Hz of vehicle time):
   the formation (the plan's centre path at its modelled progress) + R(psi_f_hat) q, with
   q its position in the formation frame (x along the formation heading, y to starboard)
   and the estimate's 1-sigma (``Follower.position_estimate``); none until both are known;
-- the depth of the vehicle's pressure sensor (``NavSample.depth``; None on the
-  leaders, and when there is no valid reading): GLOBAL_POSITION_INT ``alt`` and
-  ``relative_alt``, VFR_HUD ``alt`` (minus the depth) and SCALED_PRESSURE
-  (:mod:`medusa_onboard.links.gcs.stream`);
+- the follower's depth, the one its pings carry (``Follower.depth_to_send``: its
+  pressure sensor's reading with a depth plan; None on the surface missions, whose
+  telemetry stays as it was, on the leaders, and without a valid reading):
+  GLOBAL_POSITION_INT ``alt`` and ``relative_alt``, VFR_HUD ``alt`` (minus the depth) and
+  SCALED_PRESSURE (:mod:`medusa_onboard.links.gcs.stream`);
 - the acoustic failure rate (SYS_STATUS drop_rate_comm): the follower's failed ranging
   exchanges (1 - ok / requested), a leader's modem errors per packet;
 - the progress along the path mission (MISSION_CURRENT): a leader's gamma, the follower's
@@ -131,12 +132,13 @@ class GcsFeed:
             rs = core.ranging.stats
             fail = 1.0 - rs.ok / rs.requested if rs.requested else None
             gnss = False
+            depth = core.depth_to_send()
             mode: object = core.modes.mode
             waiting = mode is Mode.WAITING
         else:
             has_fix = nav.x is not None and nav.y is not None
             position = (nav.x, nav.y) if has_fix else None  # type: ignore[assignment]
-            sd, s, gnss = None, core.gamma, True
+            sd, s, gnss, depth = None, core.gamma, True, None
             n = rep.packets_in + rep.errors
             fail = rep.errors / n if n else None
             mode = core.modes.mode
@@ -157,7 +159,7 @@ class GcsFeed:
             link_ok=runner.links.states.get("vehicle", False),
             comm_fail_rate=fail, comm_errors=rep.errors,
             mission_seq=seq, mission_total=total, mission_state=state, values=values,
-            depth=nav.depth)
+            depth=depth)
 
     def _follower_position(self, t: float, values: dict[str, float]
                            ) -> tuple[tuple[float, float] | None, float | None, float | None]:
