@@ -30,8 +30,10 @@ def main() -> None:
     p.add_argument("--sound-speed", type=float, default=1500.0)
     a = p.parse_args()
     f, l2 = AcousticCodec(1, (2,)), AcousticCodec(2, (1,))
-    ping = max(len(f.encode(RangePing(1, 2, s))) for s in range(256))
-    reply = max(len(l2.encode(RangeReply(2, 1, s, 3.0))) for s in range(256))
+    # the longest frames: every extension field sent (the ping's mode and depth, the
+    # reply's crab); a surface mission's ping has no depth byte (one byte shorter)
+    ping = max(len(f.encode(RangePing(1, 2, s, status=15, depth=63.5))) for s in range(256))
+    reply = max(len(l2.encode(RangeReply(2, 1, s, 3.0, crab=0.1))) for s in range(256))
     prop = a.range / a.sound_speed
     print(f"# ping {ping} bytes, reply {reply} bytes (longest), range {a.range:.0f} m "
           f"({prop * 1e3:.0f} ms one way), processing latency {a.latency} s, "
