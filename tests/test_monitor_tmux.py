@@ -95,6 +95,7 @@ def test_sitl_run_monitor_shows_the_vehicles_and_the_run_goes_on_when_closed(
         screen = tmux.wait_for("the three vehicles", three_vehicles, timeout=60)
         assert f"udpin:127.0.0.1:{argv[argv.index('--gcs-port') + 1]}" in screen
         assert "commands" in screen
+        assert "depth [m]" in screen  # the column (a surface mission: "-" in it)
         tmux.keys("q")  # close the monitor: the run goes on and prints its results at the end
         screen = tmux.wait_for("the run's exit", lambda s: "EXIT=" in s, timeout=110)
         assert "EXIT=0" in screen and "outputs in" in screen, screen
