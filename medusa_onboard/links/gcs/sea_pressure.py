@@ -1,14 +1,15 @@
 """Depth <-> absolute pressure of sea water, for the ground station's SCALED_PRESSURE.
 
-p = P_SURFACE + RHO_SEA * G * depth, with depth [m, positive down] and p [hPa]: 1 dbar
+p = P_SURFACE + RHO_SEA * G * depth, with depth [m, positive down] and p [hPa], RHO_SEA
+the HIL link's sea-water density (1025 kg/m^3): 1 dbar
 (100 hPa) is 0.9948 m at these constants. Private to the GCS telemetry and the monitor for
 now; the vehicle link's pressure sensor conversion is to share these numbers.
 """
 
 from __future__ import annotations
 
-RHO_SEA = 1025.0
-"""Density of sea water [kg/m^3]."""
+from medusa_onboard.links.vehicle.hil import RHO_WATER as RHO_SEA  # sea water [kg/m^3]
+
 G = 9.80665
 """Standard gravity [m/s^2]."""
 P_SURFACE = 1013.25
