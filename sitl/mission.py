@@ -21,7 +21,7 @@ from pathlib import Path
 from pydantic import Field, model_validator
 
 from medusa_onboard.acoustics.ranging import RangingConfig
-from medusa_onboard.common.config import Model, validate
+from medusa_onboard.common.config import ConfigError, Model, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import PathConfig
 from medusa_onboard.roles.plan import (
@@ -34,7 +34,10 @@ from medusa_onboard.roles.plan import (
 from sitl.faults import Fault
 from sitl.physics.channel import ChannelConfig
 
-PING_FRAME_BYTES = 14  # the longest MEDUSA_RANGE_PING frame (tests/test_dialect.py)
+PING_FRAME_BYTES = 15
+"""The longest MEDUSA_RANGE_PING frame at the surface: with the mode byte [bytes]."""
+PING_DEPTH_FRAME_BYTES = 16
+"""With the depth byte too (a diving follower, tests/test_depth_ping.py) [bytes]."""
 
 
 class FollowerStart(Model):
@@ -154,8 +157,7 @@ class Mission(Model):
         steps = 1.0 / (self.sensors.rate * self.dt)
         if abs(steps - round(steps)) > 1e-9:
             raise ValueError("1/sensors.rate must be a whole number of physics steps dt")
-        need = (8 * PING_FRAME_BYTES / self.channel.bit_rate + self.channel.processing_latency
-                + 1.0 / self.sensors.rate)
+        need = self.shortest_turnaround(PING_FRAME_BYTES)
         if self.ranging.turnaround < need:
             raise ValueError(
                 f"ranging.turnaround = {self.ranging.turnaround} s is shorter than ping airtime "
@@ -163,6 +165,12 @@ class Mission(Model):
                 "would start late"
             )
         return self
+
+    def shortest_turnaround(self, ping_bytes: int) -> float:
+        """Ping airtime + processing latency + one control period [s]: the shortest
+        turnaround with which no reply starts late, for pings of ``ping_bytes``."""
+        return (8 * ping_bytes / self.channel.bit_rate + self.channel.processing_latency
+                + 1.0 / self.sensors.rate)
 
 
 class LoadedMission:
@@ -175,6 +183,12 @@ class LoadedMission:
         self.plan = plan_from_tables(data, file)
         self.follower = self.plan.follower
         self.leader = self.plan.leader
+        need = mission.shortest_turnaround(PING_DEPTH_FRAME_BYTES)
+        if self.follower.depth.dives and mission.ranging.turnaround < need:
+            raise ConfigError(self.file, "ranging.turnaround", (
+                f"{mission.ranging.turnaround} s is shorter than the airtime of a ping with "
+                f"the depth byte + processing latency + one control period = {need:.3f} s "
+                "(the follower dives): replies would start late"))
 
     def leader_offsets(self) -> tuple[float, float]:
         """Lateral offsets [m] of leaders 2 (port, -d/2) and 3 (starboard, +d/2)."""

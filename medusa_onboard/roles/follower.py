@@ -702,9 +702,9 @@ class Follower:
 
     def depth_to_send(self) -> float | None:
         """The depth [m, positive down] the next ping carries (its ``depth`` byte), None =
-        none: not sent on the surface missions, whose pings stay byte for byte as they were.
-        """
-        return None
+        none: not sent on the surface missions, whose pings stay byte for byte as they were
+        (:meth:`FollowerDepth.depth_to_send`)."""
+        return self.depth.depth_to_send()
 
     def _formation_heading(self, t: float, nav: NavSample, z: list[tuple[float, float]]) -> float:
         if self.cfg.heading_source == "piggyback" or len(z) < 2 or math.isnan(z[0][0] + z[1][0]):
