@@ -84,15 +84,6 @@ class Sensors(Model):
         "between readings (at most one new reading per sensor period)")
 
 
-class Transducers(Model):
-    """``[transducers]``: depths of the acoustic transducers [m, positive down]. Without
-    the table every transducer sits at its vehicle's depth (the 2-D surface world)."""
-
-    leaders: float = Field(0.5, ge=0, le=100, description="leaders' transducer depth [m]")
-    follower: float = Field(
-        0.0, ge=-5, le=5, description="follower's transducer below its pressure sensor [m]")
-
-
 class Radio(Model):
     latency: float = Field(0.05, ge=0, description="surface radio delivery delay [s]")
     loss_prob: float = Field(0.0, ge=0, lt=1, description="independent loss per message")
@@ -158,8 +149,6 @@ class Mission(Model):
     leaders: LeadersSection = LeadersSection()
     ranging: RangingConfig = RangingConfig()
     channel: ChannelConfig = ChannelConfig()
-    transducers: Transducers | None = Field(
-        None, description="[transducers]; none = every transducer at its vehicle's depth")
     current: Current = Current()
     sensors: Sensors = Sensors()
     radio: Radio = Radio()

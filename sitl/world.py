@@ -13,8 +13,8 @@ stepped with the vertical command, the third entry of :attr:`World.cmds`; a
 ``vertical_thruster`` fault scales its thrust) and a pressure-depth sensor
 (:mod:`sitl.depth_sensor`); the leaders stay at the surface. The channel gets every
 transducer's (x, y, z): z is the leaders' ``[transducers] leaders`` depth and the
-follower's depth plus ``[transducers] follower`` (without the table, each vehicle's own
-depth: 0 for a surface vehicle, so a surface mission is the 2-D world bit for bit).
+follower's depth plus ``[transducers] follower`` (both 0 by default: a surface mission is
+the 2-D world bit for bit).
 """
 
 from __future__ import annotations
@@ -89,9 +89,8 @@ class World:
         self.depth_sensor = DepthSensor(mission.sensors, self.faults,
                                         Noise(np.random.default_rng(seeds.depth)))
         self._vertical_faults = bool(self.faults.of("vertical_thruster"))
-        tr = mission.transducers
-        self._tr_leaders = 0.0 if tr is None else tr.leaders
-        self._tr_follower = 0.0 if tr is None else tr.follower
+        self._tr_leaders = mission.transducers.leaders
+        self._tr_follower = mission.transducers.follower
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
                                        faults=self.faults)
         self._noise = Noise(np.random.default_rng(seeds.sensors))

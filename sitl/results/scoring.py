@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from medusa_onboard.roles.follower import RANGE_LOG_COLUMNS
-from sitl.mission import LoadedMission, Transducers
+from medusa_onboard.roles.plan import Transducers
+from sitl.mission import LoadedMission
 from sitl.physics.channel import OutlierLeg
 from sitl.results.metrics import compute_metrics, estimator_errors
 from sitl.world import FOLLOWER, LEADERS
@@ -50,10 +51,10 @@ def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray,
     """True slant range and horizontal distance at each measurement's midpoint time,
     interpolated from the truth log. The vertical offset between the transducers is the
     follower's depth ``z1`` plus ``transducers.follower`` minus ``transducers.leaders``
-    (without the table: ``z1``, the world's convention; a truth log without ``z1``, 0);
+    (``[transducers]``, its defaults 0 when None; a truth log without ``z1``: depth 0);
     where it is 0 the range is the horizontal distance itself (the 2-D arithmetic)."""
-    f_off, l_depth = ((0.0, 0.0) if transducers is None
-                      else (transducers.follower, transducers.leaders))
+    tr = transducers if transducers is not None else Transducers()
+    f_off, l_depth = tr.follower, tr.leaders
     z1 = truth["z1"] if "z1" in (truth.dtype.names or ()) else np.zeros(len(truth))
     if len(z1) and np.isnan(z1).all():
         z1 = np.zeros(len(truth))
