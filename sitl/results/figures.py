@@ -21,6 +21,7 @@ from medusa_onboard.common.figure_style import (  # noqa: E402
     paths_figsize,
 )
 from medusa_onboard.common.figure_style import legend_right as _legend_right  # noqa: E402
+from sitl.results.depth_figures import write_depth_figures  # noqa: E402
 from sitl.results.metrics import true_errors  # noqa: E402
 
 TRIANGLE_EVERY = 100.0
@@ -156,3 +157,4 @@ def write_figures(res, d: float, settle: float, out: Path, title: str) -> None:
     fig_errors(res.truth, res.estimates, d, settle, out, title)
     fig_speed_heading(res.truth, res.estimates, res.headings, out, title)
     fig_ranges(res.truth, res.estimates, res.ranges, out, title)
+    write_depth_figures(res, out, title)  # a run under water: depth, slant vs horizontal

@@ -12,6 +12,8 @@ from medusa_onboard.roles.follower import RANGE_LOG_COLUMNS
 from medusa_onboard.roles.plan import Transducers
 from sitl.mission import LoadedMission
 from sitl.physics.channel import OutlierLeg
+from sitl.results.depth_figures import dived
+from sitl.results.depth_scores import depth_error
 from sitl.results.metrics import compute_metrics, estimator_errors
 from sitl.world import FOLLOWER, LEADERS
 
@@ -142,4 +144,6 @@ def score(res: RunResult, lm: LoadedMission, wall: float, **counters: float) -> 
         real_time_factor=sim_s / wall if wall > 0 else math.inf,
         **counters,
     )
+    if dived(res.truth) and "depth_ref" in (res.estimates.dtype.names or ()):
+        out.update(depth_error(res.truth, res.estimates))  # the depth plan's tracking
     return out
