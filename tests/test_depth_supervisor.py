@@ -29,6 +29,12 @@ TICK = 0.1
 DIVE = DepthPlanConfig(plan=[{"at": 0, "depth": 5}, {"at": 100, "depth": 15}])
 
 Sensor = Callable[[float, float], float | None]
+_RNG = random.Random(5)
+
+
+def noisy(z: float) -> float:
+    """A live pressure sensor's reading: 2 cm of noise (a frozen one is a fault itself)."""
+    return z + _RNG.gauss(0.0, 0.02)
 
 
 class Run:
@@ -143,7 +149,7 @@ def test_abort_and_end_are_a_final_controlled_ascent(how: str) -> None:
 
 
 def test_sensor_lost_turns_the_thrusters_off() -> None:
-    r = Run(sensor=lambda t, z: None if t >= 60.0 else z).run(61.9)
+    r = Run(sensor=lambda t, z: None if t >= 60.0 else noisy(z)).run(61.9)
     assert r.last.state is DepthState.DIVE  # 1.9 s without a reading: the last command
     r.run(0.1)
     assert r.reasons[-1] == pytest.approx((61.9, "float_up", "depth sensor lost: no valid "
@@ -155,22 +161,34 @@ def test_sensor_lost_turns_the_thrusters_off() -> None:
 
 
 def test_sensor_stuck_while_commanded_to_move() -> None:
-    # The reading freezes at 5 m; the plan's 15 m step (plan time 100 s) commands a dive.
-    r = Run(sensor=lambda t, z: min(z, 5.0) if t >= 60.0 else z).run(100.0)
+    # The reading sticks near 5 m, still with 1 cm of noise (not frozen); the plan's 15 m
+    # step (plan time 100 s) commands a dive: a reading that does not follow is stuck.
+    r = Run(sensor=lambda t, z: 5.0 + _RNG.gauss(0.0, 0.01) if t >= 60.0 else noisy(z))
+    r.run(100.0)
     assert r.last.state is DepthState.DIVE  # holding 5 m: a still reading is no fault
     r.run(20.0)
     t, state, reason = r.reasons[-1]
-    assert state == "float_up" and reason.startswith("depth sensor stuck: 5.00 m within 0.05 m")
-    assert 105.0 <= t <= 115.0 and r.cmd == 0.0
+    assert state == "float_up" and reason.startswith("depth sensor stuck: 5.0")
+    assert "within 0.05 m" in reason and 105.0 <= t <= 115.0 and r.cmd == 0.0
+
+
+def test_a_frozen_reading_is_stuck_even_on_a_held_depth() -> None:
+    """A reading that does not move at all (within 1 mm for 10 s) while the loop flies:
+    no live sensor does that; left alone, the loop's integrator would take the vehicle
+    down on it unseen."""
+    r = Run(sensor=lambda t, z: 4.97 if t >= 60.0 else noisy(z)).run(80.0)
+    t, state, reason = r.reasons[-1]
+    assert state == "float_up" and reason.startswith("depth sensor stuck: 4.970 m, within 1 mm")
+    assert 69.0 <= t <= 71.0 and r.cmd == 0.0
 
 
 @pytest.mark.parametrize(
     "bad, text",
-    [(lambda t, z: z + 7.0 if t >= 60 else z, "depth sensor implausible: 5.00 -> 12.00 m in 0.1 s"),
-     (lambda t, z: 150.0 if t >= 60 else z, "5.00 -> 150.00 m in 0.1 s"),
+    [(lambda t, z: z + 7.0 if t >= 60 else noisy(z), "depth sensor implausible: "),
+     (lambda t, z: 150.0 if t >= 60 else noisy(z), " -> 150.00 m in 0.1 s"),
      (lambda t, z: 150.0, "150.00 m is outside 0..100 m (the hull's rated depth)"),
-     (lambda t, z: -1.0 if t >= 60 else z, "-1.00 m is outside 0..100 m"),
-     (lambda t, z: float("nan") if t >= 60 else z, "depth sensor lost")],
+     (lambda t, z: -1.0 if t >= 60 else noisy(z), "-1.00 m is outside 0..100 m"),
+     (lambda t, z: float("nan") if t >= 60 else noisy(z), "depth sensor lost")],
 )
 def test_sensor_implausible(bad: Sensor, text: str) -> None:
     r = Run(sensor=bad).run(63.0)

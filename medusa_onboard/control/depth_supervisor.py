@@ -123,6 +123,12 @@ class DepthSupervisorConfig(Model):
         "stuck (at stuck_rate_min the vehicle moves 1 m in that time)")
     stuck_band: float = Field(
         0.05, gt=0, description="the sensor's noise band [m] (a few cm)")
+    frozen_band: float = Field(
+        0.001, ge=0,
+        description="readings all within this [m] for stuck_after while the loop flies = "
+        "stuck, commanded to move or not: a live pressure sensor's noise (2 cm), the waves "
+        "and the vehicle's own motion move it by more (a frozen reading on a held depth "
+        "would let the loop's integrator take the vehicle down unseen)")
     stuck_rate_min: float = Field(
         0.1, gt=0,
         description="commanded vertical speed (the reference model's w_d) from which a "
@@ -169,6 +175,7 @@ class DepthSupervisor:
         self._t_valid: float | None = None  # time of the last valid reading
         self._z_valid: float | None = None
         self._stuck_anchor: tuple[float, float] | None = None  # (t, z)
+        self._frozen_anchor: tuple[float, float] | None = None  # (t, z)
         self._sat_since: float | None = None
         self._last: tuple[DepthState, bool] = (DepthState.SURFACE, False)
 
@@ -190,8 +197,15 @@ class DepthSupervisor:
             if step > allowed:
                 return (f"depth sensor implausible: {self._z_valid:.2f} -> {z:.2f} m in "
                         f"{t - self._t_valid:.1f} s, faster than {c.jump_rate_max:g} m/s")
-        moving = (self.state in (DepthState.DIVE, DepthState.HOLD, DepthState.ASCEND)
-                  and loop is not None and abs(loop.w_d) >= c.stuck_rate_min)
+        flying = self.state in (DepthState.DIVE, DepthState.HOLD, DepthState.ASCEND)
+        if not flying or loop is None:
+            self._frozen_anchor = None
+        elif self._frozen_anchor is None or abs(z - self._frozen_anchor[1]) > c.frozen_band:
+            self._frozen_anchor = (t, z)
+        elif t - self._frozen_anchor[0] >= c.stuck_after:
+            return (f"depth sensor stuck: {z:.3f} m, within {c.frozen_band * 1000:g} mm for "
+                    f"{t - self._frozen_anchor[0]:.1f} s (a live sensor's noise moves it)")
+        moving = flying and loop is not None and abs(loop.w_d) >= c.stuck_rate_min
         if not moving:
             self._stuck_anchor = None
         elif self._stuck_anchor is None or abs(z - self._stuck_anchor[1]) > c.stuck_band:
