@@ -301,6 +301,18 @@ def test_long_ranges_are_rejected_then_forced_after_three() -> None:
     assert errors[-1] < 0.6
 
 
+def widened(**cfg: object) -> JointRangeFilter:
+    """A filter that fused four exact ranges at the goal (0-6 s), then heard nothing until
+    36 s: its covariance has grown over 30 s of losses."""
+    f = make(**cfg)
+    f.start(0.0, STILL)
+    for k in range(4):
+        f.step(2.0 * k, STILL)
+        f.update(2 if k % 2 == 0 else 3, 2.0 * k, D)
+    f.step(36.0, STILL)
+    return f
+
+
 def test_the_long_gate_does_not_open_with_the_covariance() -> None:
     """After 30 s without ranges the covariance allows a 3.5 m longer range inside
     3 sqrt(S). Without the bounded step (long_step_max inf) gate_max_excess (3 m) rejects
@@ -308,12 +320,7 @@ def test_the_long_gate_does_not_open_with_the_covariance() -> None:
     the predicted range by long_step_max only."""
     for cap, bound, kind in ((3.0, math.inf, "rejected"), (1e6, math.inf, "gated"),
                              (3.0, 0.8, "bounded")):  # no cap: 1e6 m (inf is refused)
-        f = make(gate_max_excess=cap, long_step_max=bound)
-        f.start(0.0, STILL)
-        for k in range(4):
-            f.step(2.0 * k, STILL)
-            f.update(2 if k % 2 == 0 else 3, 2.0 * k, D)
-        f.step(36.0, STILL)
+        f = widened(gate_max_excess=cap, long_step_max=bound)
         before = f.ranges(36.0)[0]
         dec = f.update(2, 36.0, D + 3.5)
         assert 3.0 * math.sqrt(dec.s) > 3.5  # the plain gate would let it in
@@ -332,12 +339,7 @@ def test_a_long_range_in_a_wide_covariance_moves_the_estimate_a_bounded_step() -
     2 m; a run of long ranges (a real drift of 2 m) is followed within a few of them."""
     steps = {}
     for cap in (0.8, math.inf):
-        f = make(long_step_max=cap)
-        f.start(0.0, STILL)
-        for k in range(4):
-            f.step(2.0 * k, STILL)
-            f.update(2 if k % 2 == 0 else 3, 2.0 * k, D)
-        f.step(36.0, STILL)
+        f = widened(long_step_max=cap)
         before = f.ranges(36.0)[0]
         dec = f.update(2, 36.0, D + 2.0)
         assert dec.accepted and dec.kind == ("bounded" if cap < math.inf else "gated")
