@@ -81,7 +81,10 @@ direction unobserved), rejecting the true ranges that say so only lets it grow f
 while an outlier there moves the estimate by ``long_step_max`` at most
 (``long_step_max = inf``: the cap rejects, as before). Bounded steps count with the
 rejections toward ``max_rejections``: a run of long ranges from one leader says the state
-is wrong, and the next long one is forced.
+is wrong, and the next long one is forced, if its excess agrees with the previous long
+one's within ``force_agreement`` (a wrong state gives the same excess again; multipath
+gives a random one, and forcing a +10 m multipath range in wrecked the estimate); a long
+range inside the gate that agrees so with such a run takes the plain update.
 
 The prior is the goal (behind the leaders): ranges alone cannot tell it from its mirror in
 front of them, the prior picks the right one when the follower does start near it. The
@@ -161,6 +164,12 @@ class JointConfig(Model):
         "and fuse the next long range",
     )
     ungated_first: int = Field(2, ge=0, description="the first this many ranges skip the gate")
+    force_agreement: float = Field(
+        1.5, gt=0,
+        description="a long range is forced (after max_rejections) only if its excess is "
+        "within this of the previous long one's [m]: a drift of the estimate repeats, "
+        "multipath (2-10 m) does not",
+    )
     long_step_max: float = Field(
         0.8, gt=0, allow_inf_nan=True,
         description="a long range inside the gate moves the predicted range by at most this "
@@ -284,6 +293,7 @@ class _LeaderState:
     anchor: tuple[float, float]  # position in the formation frame [m]
     t_fused: float | None = None  # midpoint time of its last fused range [s]
     rejections: int = 0  # rejected (or fused with a bounded step) in a row
+    y_long: float = math.nan  # innovation of the last of those [m]
     stats: JointStats = field(default_factory=JointStats)
 
 
@@ -476,8 +486,10 @@ class JointRangeFilter:
         elif ls.rejections < cfg.max_rejections and bounded and cfg.gate_max_excess < y <= gate:
             kind = "gated"  # inside the filter's own gate, beyond the cap: a bounded step
         elif y > min(max(gate, cfg.gate_min_excess), cfg.gate_max_excess):
-            if ls.rejections < cfg.max_rejections:
+            agree = abs(y - ls.y_long) <= cfg.force_agreement  # False for nan
+            if ls.rejections < cfg.max_rejections or not agree:
                 ls.rejections += 1
+                ls.y_long = y
                 self.stats.rejected += 1
                 ls.stats.rejected += 1
                 return RangeDecision(False, "rejected", y, s, False), x, P
@@ -495,13 +507,16 @@ class JointRangeFilter:
         steps = cfg.iterations if iterate else 1
         R = self._R if dz == 0.0 else np.array([[rv]])
         long_run = 0
-        if bounded and kind == "gated" and y * hph / s > cfg.long_step_max:
+        confirmed = (ls.rejections >= cfg.max_rejections  # a run of long ones that agree:
+                     and abs(y - ls.y_long) <= cfg.force_agreement)  # the state is wrong
+        if bounded and kind == "gated" and not confirmed and y * hph / s > cfg.long_step_max:
             # the range-space step hph y / (hph + R) held to long_step_max
             R = np.array([[hph * (y / cfg.long_step_max - 1.0)]])
             kind = "bounded"
             self.stats.bounded += 1
             ls.stats.bounded += 1
             long_run = ls.rejections + 1  # counts with the rejections toward "forced"
+            ls.y_long = y
         x, P = self._fuse(x, P, ls.anchor, z, steps, R, dz)
         ls.rejections = long_run
         ls.t_fused = t if ls.t_fused is None else max(ls.t_fused, t)
