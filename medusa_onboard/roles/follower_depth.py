@@ -28,7 +28,6 @@ from medusa_onboard.common.config import Model
 from medusa_onboard.control.depth_checks import DepthLimits
 from medusa_onboard.control.depth_control import DepthControl, DepthControlGains
 from medusa_onboard.control.depth_supervisor import (
-    DepthState,
     DepthSupervisor,
     DepthSupervisorConfig,
 )
@@ -88,10 +87,6 @@ class FollowerDepth:
         self.cmd = 0.0  # vertical command [%]
         self._t: float | None = None
         self._flying = False
-
-    @property
-    def state(self) -> DepthState:
-        return self.supervisor.state
 
     def vertical(self, leader: int) -> Vertical:
         """The vertical offset of a range to ``leader`` now: the plane (0) for a surface
