@@ -3,7 +3,7 @@
 For a sensor sample ``nav`` at vehicle time ``t`` [s] (SITL: one per lockstep frame, the
 clock already advanced to ``t``), :meth:`FrameRunner.frame` does:
 
-a. ``modem.drain()`` (SITL); every packet of ``modem.ready()`` goes to
+a. ``modem.drain()`` (lockstep SITL); every packet of ``modem.ready()`` goes to
    ``core.on_packet(t, p.t_rx_start, p.data)``;
 b. leaders: every radio message waiting goes to ``core.on_radio``;
 c. ``core.on_sensors(nav)``; ``out = core.tick(t)``;
@@ -64,8 +64,8 @@ class FrameRunner:
         self.stats = DaemonStats()
         self.armed = False  # the last frame commanded the thrusters (no zero() since)
         s = links.s
-        modem = links.simulated_modem
-        self._drain: Callable[[], int] | None = None if modem is None else modem.drain
+        # lockstep: the modem's socket is read at fixed points of the frame (ModemDriver.drain)
+        self._drain: Callable[[], int] | None = links.modem.drain if s.lockstep else None
         # SITL: hand a transmission over in the frame before it starts [s]; hardware: at once
         self._lead = s.modem.frame_period if s.lockstep else math.inf
         self._tlog = tlog

@@ -103,11 +103,6 @@ class Links:
         """The plan's centre path as the GCS link's read-only mission."""
         return PathMission(plan.centre_path(), LocalFrame(self.s.origin))
 
-    @property
-    def simulated_modem(self) -> SimulatedModem | None:
-        """The modem when it is the SITL one (the control frame drains it)."""
-        return self.modem if isinstance(self.modem, SimulatedModem) else None
-
     # ------------------------------------------------------------------ open / close
     async def open(self, stopping: Callable[[], bool]) -> None:
         """Open every link; raises LinkError naming the one that failed. ``stopping()``

@@ -13,11 +13,20 @@ modem. The ranging protocol on top needs two things from it, both on the vehicle
 Errors inside a driver never propagate to the daemon: they are logged (stdlib
 ``logging``), counted in the :class:`LinkReport` and the driver keeps going.
 
-Configuration is a pydantic discriminated union over ``kind``: :data:`ModemConfig` is one
-of :class:`SimulatedModemConfig`, :class:`SerialModemConfig`, :class:`CanModemConfig`.
-The vehicle's MAVLink system id is not part of a modem config (it is a vehicle setting,
-kept in one place); the package's factory, :func:`medusa_onboard.links.modem.make_driver`,
-takes it as an argument. This module sits below the drivers and imports none of them.
+Modems with a clock of their own (EvoLogics S2C: microsecond stamps of every send and
+receive) do better than the host's clock, and say so with :attr:`ModemDriver.modem_clock`:
+
+* a received packet also carries its reception start in the modem's clock
+  (``ReceivedPacket.t_rx_modem``, seconds);
+* :meth:`ModemDriver.send` takes ``t_send_modem``: the transmission starts at exactly that
+  modem time (a synchronous instant message), and the driver calls
+  ``build(t_tx, t_tx_modem)`` with both instants;
+
+so a two-way range can be measured on one modem's clock, with no host latency in it.
+Drivers without a clock call ``build(t_tx)`` and leave ``t_rx_modem`` None.
+
+Configuration lives in :mod:`medusa_onboard.links.modem.configs` and the name -> driver
+table in :mod:`medusa_onboard.links.modem.registry`; this module imports no driver.
 """
 
 from __future__ import annotations
@@ -27,157 +36,17 @@ import logging
 from abc import ABC, abstractmethod
 from collections.abc import AsyncIterator, Callable, Coroutine
 from dataclasses import dataclass, replace
-from typing import Annotated, Any, Literal
+from typing import Any
 
-from pydantic import Field, TypeAdapter, model_validator
-
-from medusa_onboard.common.backoff import ReopenConfig
 from medusa_onboard.common.clock import Clock
-from medusa_onboard.common.config import Model
+from medusa_onboard.links.modem.configs import ModemConfigBase
 
 log = logging.getLogger(__name__)
 
-BuildFn = Callable[[float], bytes]
-"""``build(t_tx)``: the packet to send, given the actual transmit start time [s]."""
-
-
-# ---------------------------------------------------------------------- configuration
-class ModemConfigBase(Model):
-    """Settings shared by every driver."""
-
-    rx_queue: int = Field(
-        64, ge=1, le=100_000, description="received packets buffered for the consumer; "
-        "when full the oldest is dropped (counted in LinkReport.rx_dropped)"
-    )
-
-
-class SimulatedModemConfig(ModemConfigBase):
-    """SITL modem: UDP on loopback to the world's acoustic channel (see ``simulated.py``)."""
-
-    kind: Literal["simulated"] = "simulated"
-    world_host: Literal["127.0.0.1"] = Field(
-        "127.0.0.1", description="the world's acoustic endpoint: loopback only"
-    )
-    world_port: int = Field(
-        ..., ge=1, le=65535, description="UDP port of the world's AcousticLinkServer "
-        "(no default: derived from the run's base port)"
-    )
-    local_port: int = Field(0, ge=0, le=65535, description="our UDP port; 0 = ephemeral")
-    frame_period: float = Field(
-        0.1, gt=0.0, description="lockstep sensor period [s]: a transmission is handed to "
-        "the world at the last step not after its start time"
-    )
-    hello_interval: float = Field(
-        0.5, gt=0.0, description="real seconds between hellos until the world answers"
-    )
-
-
-class SerialModemConfig(ModemConfigBase, ReopenConfig):
-    """Transparent acoustic modem on a serial port (see ``serial.py``)."""
-
-    kind: Literal["serial"] = "serial"
-    port: str = Field("/dev/ttyUSB0", min_length=1, description="serial device path")
-    baudrate: int = Field(9600, gt=0, description="serial line rate [bit/s]")
-    bit_rate: float = Field(
-        500.0, gt=0.0, description="acoustic bit rate [bit/s] (default: the simulated "
-        "channel's); transmit pacing and the default inter-byte gap follow from it"
-    )
-    inter_byte_gap: float | None = Field(
-        None, gt=0.0, description="silence that ends a received packet [s]; default "
-        "max(20 ms, 3 byte-times at bit_rate)"
-    )
-    rx_latency: float = Field(
-        0.0, ge=0.0, le=10.0, description="modem delay from acoustic reception start to "
-        "its first byte on the serial line [s]; t_rx_start = t_first_byte - rx_latency"
-    )
-    tx_latency: float = Field(
-        0.0, ge=0.0, le=10.0, description="modem delay from the first byte written to "
-        "the acoustic transmission start [s]; writing starts this much before t_send"
-    )
-    tx_buffer: int = Field(
-        1, ge=1, le=4096, description="bytes the driver may write ahead of the modem's "
-        "acoustic output (the modem's input buffer)"
-    )
-
-    @property
-    def byte_time(self) -> float:
-        """Acoustic airtime of one byte [s]."""
-        return 8.0 / self.bit_rate
-
-    @property
-    def gap(self) -> float:
-        """Effective inter-byte gap that ends a received packet [s]."""
-        if self.inter_byte_gap is not None:
-            return self.inter_byte_gap
-        return max(0.02, 3.0 * self.byte_time)
-
-
-BusKwarg = str | int | float | bool
-
-
-class CanModemConfig(ModemConfigBase, ReopenConfig):
-    """Modem behind a CAN bus, packets carried with ISO-TP (see ``can.py``)."""
-
-    kind: Literal["can"] = "can"
-    interface: str = Field("socketcan", min_length=1, description="python-can interface")
-    channel: str = Field("can0", min_length=1, description="python-can channel")
-    bus_kwargs: dict[str, BusKwarg] = Field(
-        default_factory=dict, description="extra keyword arguments for can.Bus"
-    )
-    txid: int = Field(0x100, ge=0, le=0x7FF, description="ISO-TP id we send on (11-bit)")
-    rxid: int = Field(0x101, ge=0, le=0x7FF, description="ISO-TP id we receive (11-bit)")
-    stmin: int = Field(
-        0, ge=0, le=127, description="ISO-TP separation time we ask of the sender [ms]"
-    )
-    blocksize: int = Field(8, ge=0, le=255, description="ISO-TP block size we ask for")
-    tx_padding: int | None = Field(None, ge=0, le=255, description="pad CAN frames to 8")
-    isotp_timeout: float = Field(
-        1.0, gt=0.0, le=60.0, description="ISO-TP flow-control and consecutive-frame timeout [s]"
-    )
-    rx_latency: float = Field(
-        0.0, ge=0.0, le=10.0, description="modem delay from acoustic reception start to "
-        "the first CAN frame of the packet [s]"
-    )
-    tx_latency: float = Field(
-        0.0, ge=0.0, le=10.0, description="modem delay from handing over a packet to the "
-        "acoustic transmission start [s]"
-    )
-    use_bus_timestamps: bool = Field(
-        True, description="date frames by the interface's timestamp (else by arrival in "
-        "the driver)"
-    )
-    max_timestamp_age: float = Field(
-        1.0, gt=0.0, description="bus timestamps older than this (or in the future) are "
-        "distrusted and the arrival time is used [s]"
-    )
-    @model_validator(mode="after")
-    def _check(self) -> CanModemConfig:
-        if self.txid == self.rxid:
-            raise ValueError("txid and rxid must differ")
-        if self.interface == "udp_multicast" and self.bus_kwargs.get("hop_limit", 0) != 0:
-            raise ValueError(
-                "udp_multicast is for tests on one machine: hop_limit must be 0 so that no "
-                "frame leaves the host"
-            )
-        return self
-
-
-ModemConfig = Annotated[
-    SimulatedModemConfig | SerialModemConfig | CanModemConfig, Field(discriminator="kind")
-]
-"""Any modem config, chosen by its ``kind`` field (use as a pydantic field type)."""
-
-_MODEM_CONFIG_ADAPTER: TypeAdapter[Any] = TypeAdapter(ModemConfig)
-
-
-def parse_modem_config(
-    data: dict[str, Any],
-) -> SimulatedModemConfig | SerialModemConfig | CanModemConfig:
-    """Validate a modem config dict (e.g. a TOML table) into the model its ``kind`` names.
-
-    Raises pydantic.ValidationError (wrap with ``config.validate`` for file/key messages).
-    """
-    return _MODEM_CONFIG_ADAPTER.validate_python(data)
+BuildFn = Callable[..., bytes]
+"""``build(t_tx)`` or ``build(t_tx, t_tx_modem)``: the packet to send, given the actual
+transmit start on the vehicle clock [s] (and on the modem's own clock [s], when the driver
+has one: :attr:`ModemDriver.modem_clock`)."""
 
 
 # ---------------------------------------------------------------------- data
@@ -188,11 +57,14 @@ class ReceivedPacket:
     t_rx_start   vehicle time [s] the acoustic reception started (what ranging uses)
     t_available  vehicle time [s] the driver had the whole packet
     data         the bytes (any content: garbage is passed on for the codec to count)
+    t_rx_modem   the reception start on the receiving modem's own clock [s] (modem
+                 microseconds / 1e6), or None for a modem without a clock of its own
     """
 
     t_rx_start: float
     t_available: float
     data: bytes
+    t_rx_modem: float | None = None
 
 
 @dataclass
@@ -225,6 +97,10 @@ class ModemDriver(ABC):
     packets to :meth:`_received`. One consumer reads :meth:`packets` (or :meth:`ready`).
     """
 
+    modem_clock: bool = False
+    """True for a driver whose modem stamps sends and receives on its own clock (see the
+    module docstring): ``send(..., t_send_modem=T)`` is honoured exactly."""
+
     def __init__(self, cfg: ModemConfigBase, clock: Clock) -> None:
         self.cfg = cfg
         self.clock = clock
@@ -243,13 +119,25 @@ class ModemDriver(ABC):
         """Stop the driver and release its resources; idempotent. Ends :meth:`packets`."""
 
     @abstractmethod
-    async def send(self, t_send: float, build: BuildFn) -> None:
-        """Schedule a transmission that must START at vehicle time ``t_send`` [s].
+    async def send(self, t_send: float, build: BuildFn, *,
+                   t_send_modem: float | None = None) -> None:
+        """Schedule a transmission that must START at vehicle time ``t_send`` [s], or, on
+        a driver with :attr:`modem_clock`, at modem time ``t_send_modem`` [s] when given
+        (drivers without a clock ignore it).
 
-        ``build(t_tx)`` is called at the moment of transmission with the actual start time
-        and returns the bytes. Returns once handed over to the driver (not necessarily
-        sent); a transmission the driver cannot make is dropped and counted.
+        ``build(t_tx)`` (``build(t_tx, t_tx_modem)`` on a modem clock) is called at the
+        moment of transmission with the actual start time and returns the bytes. Returns
+        once handed over to the driver (not necessarily sent); a transmission the driver
+        cannot make is dropped and counted.
         """
+
+    def drain(self) -> int:
+        """Lockstep SITL: read everything already waiting in the driver's socket now,
+        without waiting, and send what is due; returns the number of reads. The daemon
+        calls it at the start of each frame and after its transmissions, so that what a
+        frame sees does not depend on the order the event loop runs tasks in. The base
+        has nothing to read (hardware drivers are read by the event loop)."""
+        return 0
 
     def packets(self) -> AsyncIterator[ReceivedPacket]:
         """Async stream of received packets, in arrival order; ends when the driver closes."""
@@ -280,8 +168,10 @@ class ModemDriver(ABC):
                 return
             yield pkt
 
-    def _received(self, t_rx_start: float, data: bytes, t_available: float | None = None) -> None:
-        """Queue a received packet (``t_available`` defaults to now)."""
+    def _received(self, t_rx_start: float, data: bytes, t_available: float | None = None,
+                  t_rx_modem: float | None = None) -> None:
+        """Queue a received packet (``t_available`` defaults to now; ``t_rx_modem``: the
+        reception start on the modem's clock, drivers with :attr:`modem_clock` only)."""
         if self._closed:
             return
         if t_available is None:
@@ -293,7 +183,7 @@ class ModemDriver(ABC):
             self._rxq.get_nowait()
             rep.rx_dropped += 1
             self._error("receive queue full: oldest packet dropped", level=logging.DEBUG)
-        self._rxq.put_nowait(ReceivedPacket(t_rx_start, t_available, bytes(data)))
+        self._rxq.put_nowait(ReceivedPacket(t_rx_start, t_available, bytes(data), t_rx_modem))
 
     def _sent(self, n_bytes: int) -> None:
         self._report.packets_out += 1

@@ -46,7 +46,8 @@ import can
 import isotp
 
 from medusa_onboard.common.clock import Clock
-from medusa_onboard.links.modem.base import BuildFn, CanModemConfig, ReopeningDriver
+from medusa_onboard.links.modem.base import BuildFn, ReopeningDriver
+from medusa_onboard.links.modem.configs import CanModemConfig
 
 log = logging.getLogger(__name__)
 
@@ -284,7 +285,8 @@ class CanModem(ReopeningDriver):
                     await asyncio.wait_for(self._wake.wait(), wait)
 
     # ------------------------------------------------------------------ transmit
-    async def send(self, t_send: float, build: BuildFn) -> None:
+    async def send(self, t_send: float, build: BuildFn, *,
+                   t_send_modem: float | None = None) -> None:
         """Schedule a transmission starting at ``t_send`` [s, vehicle clock]; returns at
         once. Dropped (and counted) if the bus is down when it is due."""
         if self._closed:

@@ -33,7 +33,8 @@ import serial_asyncio_fast
 
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.dialect import medusa as _dialect
-from medusa_onboard.links.modem.base import BuildFn, ReopeningDriver, SerialModemConfig
+from medusa_onboard.links.modem.base import BuildFn, ReopeningDriver
+from medusa_onboard.links.modem.configs import SerialModemConfig
 
 log = logging.getLogger(__name__)
 
@@ -248,7 +249,8 @@ class SerialModem(ReopeningDriver):
             self._received(t_first - lat, data)
 
     # ------------------------------------------------------------------ transmit
-    async def send(self, t_send: float, build: BuildFn) -> None:
+    async def send(self, t_send: float, build: BuildFn, *,
+                   t_send_modem: float | None = None) -> None:
         """Schedule a transmission starting at ``t_send`` [s, vehicle clock]; returns at
         once. Dropped (and counted) if the port is down when it is due."""
         if self._closed:

@@ -37,7 +37,8 @@ import struct
 
 from medusa_onboard.common.clock import Clock
 from medusa_onboard.links.datagram import DatagramEndpoint
-from medusa_onboard.links.modem.base import BuildFn, ModemDriver, SimulatedModemConfig
+from medusa_onboard.links.modem.base import BuildFn, ModemDriver
+from medusa_onboard.links.modem.configs import SimulatedModemConfig
 from medusa_onboard.links.run_token import TOKEN_LEN, run_token
 
 log = logging.getLogger(__name__)
@@ -167,7 +168,8 @@ class SimulatedModem(ModemDriver):
     def _due(self, t_send: float, now: float) -> bool:
         return now > t_send + _SLACK - self.cfg.frame_period
 
-    async def send(self, t_send: float, build: BuildFn) -> None:
+    async def send(self, t_send: float, build: BuildFn, *,
+                   t_send_modem: float | None = None) -> None:
         """Hand over a transmission starting at ``t_send`` [s, simulated time]: sent at
         once if due (see module doc), else when the clock gets there."""
         if self._closed or self._udp is None:

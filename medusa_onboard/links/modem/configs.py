@@ -1,0 +1,156 @@
+"""Configuration of every modem driver: one pydantic model per ``kind``.
+
+:data:`ModemConfig` is the discriminated union over ``kind`` (use it as a field type; a
+TOML table ``modem = { kind = "serial", ... }`` becomes the model its kind names). A new
+modem adds its model here and one line to :data:`medusa_onboard.links.modem.registry.BACKENDS`.
+The vehicle's MAVLink system id is not part of a modem config (it is a vehicle setting,
+kept in one place); :func:`medusa_onboard.links.modem.registry.make_driver` takes it as an
+argument. Pure data: importing this module imports no driver and no transport library.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, TypeAdapter, model_validator
+
+from medusa_onboard.common.backoff import ReopenConfig
+from medusa_onboard.common.config import Model
+
+
+class ModemConfigBase(Model):
+    """Settings shared by every driver."""
+
+    rx_queue: int = Field(
+        64, ge=1, le=100_000, description="received packets buffered for the consumer; "
+        "when full the oldest is dropped (counted in LinkReport.rx_dropped)"
+    )
+
+
+class SimulatedModemConfig(ModemConfigBase):
+    """SITL modem: UDP on loopback to the world's acoustic channel (see ``simulated.py``)."""
+
+    kind: Literal["simulated"] = "simulated"
+    world_host: Literal["127.0.0.1"] = Field(
+        "127.0.0.1", description="the world's acoustic endpoint: loopback only"
+    )
+    world_port: int = Field(
+        ..., ge=1, le=65535, description="UDP port of the world's AcousticLinkServer "
+        "(no default: derived from the run's base port)"
+    )
+    local_port: int = Field(0, ge=0, le=65535, description="our UDP port; 0 = ephemeral")
+    frame_period: float = Field(
+        0.1, gt=0.0, description="lockstep sensor period [s]: a transmission is handed to "
+        "the world at the last step not after its start time"
+    )
+    hello_interval: float = Field(
+        0.5, gt=0.0, description="real seconds between hellos until the world answers"
+    )
+
+
+class SerialModemConfig(ModemConfigBase, ReopenConfig):
+    """Transparent acoustic modem on a serial port (see ``serial.py``)."""
+
+    kind: Literal["serial"] = "serial"
+    port: str = Field("/dev/ttyUSB0", min_length=1, description="serial device path")
+    baudrate: int = Field(9600, gt=0, description="serial line rate [bit/s]")
+    bit_rate: float = Field(
+        500.0, gt=0.0, description="acoustic bit rate [bit/s] (default: the simulated "
+        "channel's); transmit pacing and the default inter-byte gap follow from it"
+    )
+    inter_byte_gap: float | None = Field(
+        None, gt=0.0, description="silence that ends a received packet [s]; default "
+        "max(20 ms, 3 byte-times at bit_rate)"
+    )
+    rx_latency: float = Field(
+        0.0, ge=0.0, le=10.0, description="modem delay from acoustic reception start to "
+        "its first byte on the serial line [s]; t_rx_start = t_first_byte - rx_latency"
+    )
+    tx_latency: float = Field(
+        0.0, ge=0.0, le=10.0, description="modem delay from the first byte written to "
+        "the acoustic transmission start [s]; writing starts this much before t_send"
+    )
+    tx_buffer: int = Field(
+        1, ge=1, le=4096, description="bytes the driver may write ahead of the modem's "
+        "acoustic output (the modem's input buffer)"
+    )
+
+    @property
+    def byte_time(self) -> float:
+        """Acoustic airtime of one byte [s]."""
+        return 8.0 / self.bit_rate
+
+    @property
+    def gap(self) -> float:
+        """Effective inter-byte gap that ends a received packet [s]."""
+        if self.inter_byte_gap is not None:
+            return self.inter_byte_gap
+        return max(0.02, 3.0 * self.byte_time)
+
+
+BusKwarg = str | int | float | bool
+
+
+class CanModemConfig(ModemConfigBase, ReopenConfig):
+    """Modem behind a CAN bus, packets carried with ISO-TP (see ``can.py``)."""
+
+    kind: Literal["can"] = "can"
+    interface: str = Field("socketcan", min_length=1, description="python-can interface")
+    channel: str = Field("can0", min_length=1, description="python-can channel")
+    bus_kwargs: dict[str, BusKwarg] = Field(
+        default_factory=dict, description="extra keyword arguments for can.Bus"
+    )
+    txid: int = Field(0x100, ge=0, le=0x7FF, description="ISO-TP id we send on (11-bit)")
+    rxid: int = Field(0x101, ge=0, le=0x7FF, description="ISO-TP id we receive (11-bit)")
+    stmin: int = Field(
+        0, ge=0, le=127, description="ISO-TP separation time we ask of the sender [ms]"
+    )
+    blocksize: int = Field(8, ge=0, le=255, description="ISO-TP block size we ask for")
+    tx_padding: int | None = Field(None, ge=0, le=255, description="pad CAN frames to 8")
+    isotp_timeout: float = Field(
+        1.0, gt=0.0, le=60.0, description="ISO-TP flow-control and consecutive-frame timeout [s]"
+    )
+    rx_latency: float = Field(
+        0.0, ge=0.0, le=10.0, description="modem delay from acoustic reception start to "
+        "the first CAN frame of the packet [s]"
+    )
+    tx_latency: float = Field(
+        0.0, ge=0.0, le=10.0, description="modem delay from handing over a packet to the "
+        "acoustic transmission start [s]"
+    )
+    use_bus_timestamps: bool = Field(
+        True, description="date frames by the interface's timestamp (else by arrival in "
+        "the driver)"
+    )
+    max_timestamp_age: float = Field(
+        1.0, gt=0.0, description="bus timestamps older than this (or in the future) are "
+        "distrusted and the arrival time is used [s]"
+    )
+    @model_validator(mode="after")
+    def _check(self) -> CanModemConfig:
+        if self.txid == self.rxid:
+            raise ValueError("txid and rxid must differ")
+        if self.interface == "udp_multicast" and self.bus_kwargs.get("hop_limit", 0) != 0:
+            raise ValueError(
+                "udp_multicast is for tests on one machine: hop_limit must be 0 so that no "
+                "frame leaves the host"
+            )
+        return self
+
+
+ModemConfig = Annotated[
+    SimulatedModemConfig | SerialModemConfig | CanModemConfig, Field(discriminator="kind")
+]
+"""Any modem config, chosen by its ``kind`` field (use as a pydantic field type)."""
+
+_MODEM_CONFIG_ADAPTER: TypeAdapter[Any] = TypeAdapter(ModemConfig)
+
+
+def parse_modem_config(
+    data: dict[str, Any],
+) -> SimulatedModemConfig | SerialModemConfig | CanModemConfig:
+    """Validate a modem config dict (e.g. a TOML table) into the model its ``kind`` names.
+
+    Raises pydantic.ValidationError (wrap with ``config.validate`` for file/key messages).
+    """
+    return _MODEM_CONFIG_ADAPTER.validate_python(data)
