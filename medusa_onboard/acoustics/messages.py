@@ -4,8 +4,8 @@ The acoustic link carries two messages of the ``medusa`` dialect (``dialect/medu
 ``MEDUSA_RANGE_PING`` (follower -> one leader) and ``MEDUSA_RANGE_REPLY`` (leader -> pinger,
 with the leader's heading in one byte). The application sees them as the frozen dataclasses
 :class:`RangePing` and :class:`RangeReply`; :class:`AcousticCodec` turns them into unsigned
-MAVLink 2 frames (14 or 15 bytes, 16 with a ping's depth or a reply's crab) and parses received
-modem *packets*.
+MAVLink 2 frames (14 or 15 bytes, 16 with a ping's depth or a reply's crab, 18 with a
+reply's lateness) and parses received modem *packets*.
 
 Parsing is packet-oriented. A modem hands over one packet at a time; each packet is parsed
 on its own, from a fresh state, so garbage costs only the packet it arrived in (a
@@ -47,6 +47,12 @@ HEADING_STEP = 2.0 * math.pi / 256.0
 
 CRAB_STEP = 0.25 * math.pi / 180.0
 """Resolution of the reply's crab byte (signed): 0.25 deg, in radians; +-127 steps."""
+
+LATE_STEP = 1e-5
+"""Resolution of the reply's lateness field [s]: 10 us."""
+
+LATE_UNKNOWN = 0xFFFF
+"""The lateness field's value for 655.35 ms or more, or unknown."""
 
 _STX = 0xFD  # MAVLink 2 start-of-frame marker
 _HEADER_LEN = 10  # STX, len, incompat, compat, seq, sysid, compid, msgid (3 bytes LE)
@@ -112,6 +118,21 @@ def crab_to_byte(crab: float) -> int:
     return max(-127, min(127, math.floor(crab / CRAB_STEP + 0.5)))
 
 
+def late_to_steps(late: float) -> int:
+    """A reply's lateness [s] -> its 16-bit field: nearest 10 us step (7.5 mm of range at
+    1500 m/s, so the rounding costs at most 3.75 mm); negative (the reply cannot leave
+    early: a driver's rounding) is 0; 655.35 ms or more, or not finite, is
+    :data:`LATE_UNKNOWN`."""
+    if not math.isfinite(late):
+        return LATE_UNKNOWN
+    return max(0, min(LATE_UNKNOWN, math.floor(late / LATE_STEP + 0.5)))
+
+
+def steps_to_late(steps: int) -> float:
+    """The 16-bit lateness field -> seconds; :data:`LATE_UNKNOWN` -> ``math.inf``."""
+    return math.inf if steps >= LATE_UNKNOWN else steps * LATE_STEP
+
+
 def byte_to_heading(b: int) -> float:
     """Heading byte 0..255 -> heading in rad, NED, wrapped to [-pi, pi) (128 -> -pi)."""
     if not 0 <= b <= 255:
@@ -146,6 +167,10 @@ class RangeReply:
     within half a step (0.703 deg) of the sender's heading, wrapped to [-pi, pi). ``crab``
     [rad] is the sender's crab angle (heading minus path tangent, low-passed; + =
     clockwise), in 0.25 deg steps within +-31.75 deg; 0 when the sender does not send it.
+    ``late`` [s] is how late the reply started after its nominal instant (the ping's
+    reception start plus the turnaround), as the sender's modem driver measured it, in
+    10 us steps (:func:`late_to_steps`); ``math.inf`` when it was 655.35 ms or more or
+    unknown (the range is then discarded); 0 on a modem that starts replies exactly.
     """
 
     src: int
@@ -153,6 +178,7 @@ class RangeReply:
     seq: int
     heading: float
     crab: float = 0.0
+    late: float = 0.0
 
 
 AcousticMessage = RangePing | RangeReply
@@ -210,7 +236,7 @@ def _load_dialect() -> None:
     _PING_IDX = tuple(_PING.ordered_fieldnames.index(n)
                       for n in ("target_system", "seq", "status", "depth"))
     _REPLY_IDX = tuple(_REPLY.ordered_fieldnames.index(n)
-                       for n in ("target_system", "seq", "heading", "crab"))
+                       for n in ("target_system", "seq", "heading", "crab", "late"))
     _PING_SIZE = _PING.unpacker.size
     _REPLY_SIZE = _REPLY.unpacker.size
     _CRC_EXTRA = {mid: bytes((cls.crc_extra,)) for mid, cls in dialect.mavlink_map.items()}
@@ -251,8 +277,9 @@ class AcousticCodec:
 
     # ------------------------------------------------------------------ encoding
     def encode(self, msg: RangePing | RangeReply) -> bytes:
-        """One unsigned MAVLink 2 frame for ``msg`` (at most 16 bytes; zero trailing fields
-        cost nothing: a ping is 14 bytes without status and depth, a reply 15 without crab).
+        """One unsigned MAVLink 2 frame for ``msg`` (at most 18 bytes; zero trailing fields
+        cost nothing: a ping is 14 bytes without status and depth, a reply 15 without crab
+        and lateness, 16 with a crab, 18 with a lateness).
 
         ``msg.src`` must be our sysid. Each call uses the next MAVLink packet sequence number
         (0, 1, ... 255, 0, ...). Raises ValueError for out-of-range fields.
@@ -260,22 +287,23 @@ class AcousticCodec:
         if msg.src != self.sysid:
             raise ValueError(f"message src {msg.src} is not this codec's sysid {self.sysid}")
         if type(msg) is RangePing:
-            cls, size, idx = _PING, _PING_SIZE, _PING_IDX
+            cls, idx = _PING, _PING_IDX
             if not 0 <= msg.status <= 15:
                 raise ValueError(f"RangePing status out of 0..15: {msg.status!r}")
             values = [msg.target, msg.seq, msg.status, depth_to_byte(msg.depth)]
         elif type(msg) is RangeReply:
-            cls, size, idx = _REPLY, _REPLY_SIZE, _REPLY_IDX
+            cls, idx = _REPLY, _REPLY_IDX
             values = [msg.target, msg.seq, heading_to_byte(msg.heading)]
         else:
             raise TypeError(f"cannot encode {type(msg).__name__}")
-        ordered = [0] * size
+        ordered = [0] * len(cls.ordered_fieldnames)  # one value per field (the lateness is 2 bytes)
         for i, v in zip(idx, values, strict=False):
             if not 0 <= v <= 255:
                 raise ValueError(f"{type(msg).__name__} field out of 0..255: {v!r}")
             ordered[i] = v
         if cls is _REPLY:
             ordered[idx[3]] = crab_to_byte(msg.crab)
+            ordered[idx[4]] = late_to_steps(msg.late)
         payload = cls.unpacker.pack(*ordered)
         plen = len(payload)
         while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 trailing-zero truncation
@@ -369,8 +397,9 @@ class AcousticCodec:
             a, b, c, e = _PING_IDX
             out.append(RangePing(src, v[a], v[b], v[c] & 0x0F, byte_to_depth(v[e])))
         else:
-            a, b, c, e = _REPLY_IDX
-            out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c]), v[e] * CRAB_STEP))
+            a, b, c, e, f = _REPLY_IDX
+            out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c]), v[e] * CRAB_STEP,
+                                  steps_to_late(v[f])))
         st.frames_ok += 1
 
     def _account_gap(self, buf: bytes, start: int, stop: int) -> None:

@@ -6,8 +6,21 @@ addressed leader (responder) starts its reply exactly ``turnaround`` seconds aft
 
     r = c * ((t_rx - t_tx) - turnaround) / 2
 
-from its own transmit-start and receive-start timestamps (REFERENCE.md section 5) and dates
-the range at the midpoint of the exchange. No reply within ``reply_timeout`` is a loss;
+from its own transmit-start and receive-start timestamps and dates the range at the
+midpoint of the exchange. Two clocks can time the round trip:
+
+* the *modem's own* (EvoLogics S2C: synchronous instant messages stamped in microseconds
+  by the modem): the ping leaves at a modem time, the reply arrives stamped on the same
+  modem's clock, and the leader's reply is sent at its modem's receive instant plus the
+  turnaround in modem time; no host latency enters the range. Used whenever both of the
+  pinger's instants are modem times (``t_tx_modem``, ``t_rx_modem``);
+* otherwise the *vehicle clock* of the driver's send and receive instants; then a reply
+  that left late (a busy host, a half-duplex modem still sending) says how late
+  (``RangeReply.late``, the leader driver's own measure) and the follower takes it off:
+
+    r = c * ((t_rx - t_tx) - turnaround - late) / 2
+
+No reply within ``reply_timeout`` is a loss;
 a reply that does not match the outstanding ping (source, target, sequence) or arrives
 after the timeout is stale and never becomes a range.
 """
@@ -76,6 +89,7 @@ class _Pending:
     seq: int
     t_sched: float
     t_tx: float | None = None
+    t_tx_modem: float | None = None  # the ping's start on our modem's own clock [s]
 
 
 class RangingMaster:
@@ -112,11 +126,13 @@ class RangingMaster:
         self.stats.requested += 1
         return RangePing(src=self.own_id, target=target, seq=self._seq)
 
-    def on_transmitted(self, seq: int, t_tx: float) -> None:
-        """The modem started sending the ping ``seq`` at ``t_tx`` [s]."""
+    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
+        """The modem started sending the ping ``seq`` at ``t_tx`` [s, vehicle clock] (and
+        ``t_tx_modem`` [s] on its own clock, when it has one)."""
         p = self._pending
         if p is not None and p.seq == seq:
             p.t_tx = t_tx
+            p.t_tx_modem = t_tx_modem
 
     def expire(self, t: float) -> None:
         p = self._pending
@@ -125,8 +141,10 @@ class RangingMaster:
             self.stats.timeouts += 1
             self._pending = None
 
-    def on_reply(self, t_rx: float, reply: RangeReply) -> RangeMeasurement | None:
-        """Turn a reply received (reception start ``t_rx``) into a range, or reject it."""
+    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
+                 ) -> RangeMeasurement | None:
+        """Turn a reply received (reception start ``t_rx`` [s, vehicle clock]; ``t_rx_modem``
+        on our modem's own clock when it has one) into a range, or reject it."""
         p = self._pending
         if (
             p is None
@@ -139,7 +157,11 @@ class RangingMaster:
             self.stats.stale += 1
             return None
         self._pending = None
-        r = two_way_range(p.t_tx, t_rx, self.cfg.turnaround, self.cfg.sound_speed)
+        delay = self.cfg.turnaround + reply.late
+        if p.t_tx_modem is not None and t_rx_modem is not None:  # the modem timed it
+            r = two_way_range(p.t_tx_modem, t_rx_modem, delay, self.cfg.sound_speed)
+        else:
+            r = two_way_range(p.t_tx, t_rx, delay, self.cfg.sound_speed)
         if not (0.0 <= r <= self.cfg.max_range) or math.isnan(r):
             self.stats.invalid += 1
             return None
@@ -153,9 +175,17 @@ class RangingMaster:
 
 @dataclass(frozen=True)
 class ScheduledReply:
-    t_send: float  # when the reply transmission must start [s]
+    t_send: float  # when the reply transmission must start [s, vehicle clock]
     target: int
     seq: int
+    t_send_modem: float | None = None  # the same on the modem's own clock [s], if it has one
+
+    def lateness(self, t_tx: float, t_tx_modem: float | None = None) -> float:
+        """How late [s] a reply that started at ``t_tx`` (``t_tx_modem``) left: on the
+        modem's clock when both instants are modem times, else on the vehicle clock."""
+        if self.t_send_modem is not None and t_tx_modem is not None:
+            return t_tx_modem - self.t_send_modem
+        return t_tx - self.t_send
 
 
 class RangingResponder:
@@ -168,9 +198,15 @@ class RangingResponder:
         self.pings_answered = 0
         self.pings_ignored = 0
 
-    def on_ping(self, t_rx: float, ping: RangePing) -> ScheduledReply | None:
+    def on_ping(self, t_rx: float, ping: RangePing, t_rx_modem: float | None = None
+                ) -> ScheduledReply | None:
+        """The reply to a ping whose reception started at ``t_rx`` [s, vehicle clock]
+        (``t_rx_modem`` on the modem's own clock: the reply is then due at that plus the
+        turnaround in modem time), or None for a ping not ours to answer."""
         if ping.target != self.own_id or ping.src not in self.masters:
             self.pings_ignored += 1
             return None
         self.pings_answered += 1
-        return ScheduledReply(t_send=t_rx + self.cfg.turnaround, target=ping.src, seq=ping.seq)
+        tm = None if t_rx_modem is None else t_rx_modem + self.cfg.turnaround
+        return ScheduledReply(t_send=t_rx + self.cfg.turnaround, target=ping.src, seq=ping.seq,
+                              t_send_modem=tm)

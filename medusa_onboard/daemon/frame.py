@@ -4,7 +4,7 @@ For a sensor sample ``nav`` at vehicle time ``t`` [s] (SITL: one per lockstep fr
 clock already advanced to ``t``), :meth:`FrameRunner.frame` does:
 
 a. ``modem.drain()`` (lockstep SITL); every packet of ``modem.ready()`` goes to
-   ``core.on_packet(t, p.t_rx_start, p.data)``;
+   ``core.on_packet(t, p.t_rx_start, p.data, p.t_rx_modem)``;
 b. leaders: every radio message waiting goes to ``core.on_radio``;
 c. ``core.on_sensors(nav)``; ``out = core.tick(t)``;
 d. the transmissions from (a) and (c) are handed to the modem. In SITL one is handed over
@@ -78,9 +78,9 @@ class FrameRunner:
         for m in self._parser.parse_packet(data):
             self._tlog(m.get_msgbuf())
 
-    def _tapped(self, build: Callable[[float], bytes]) -> Callable[[float], bytes]:
-        def tapped(t_tx: float) -> bytes:
-            data = build(t_tx)
+    def _tapped(self, build: Callable[..., bytes]) -> Callable[..., bytes]:
+        def tapped(t_tx: float, *modem: float | None) -> bytes:
+            data = build(t_tx, *modem)
             self.tap_packet(data)
             return data
 
@@ -97,7 +97,7 @@ class FrameRunner:
         for p in self.links.modem.ready():
             st.packets += 1
             self.tap_packet(p.data)
-            txs += core.on_packet(t, p.t_rx_start, p.data)
+            txs += core.on_packet(t, p.t_rx_start, p.data, p.t_rx_modem)
         radio = self.links.radio
         if radio is not None:
             msgs = radio.ready()
@@ -132,6 +132,7 @@ class FrameRunner:
             if t_send < t - _SLACK:
                 st.late_transmissions += 1
             st.transmissions += 1
-            await self.links.modem.send(t_send, self._tapped(tx.build))
+            await self.links.modem.send(t_send, self._tapped(tx.build),
+                                        t_send_modem=tx.t_send_modem)
         if self._drain is not None:
             self._drain()

@@ -6639,22 +6639,22 @@ class MAVLink_medusa_range_reply_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MEDUSA_RANGE_REPLY
     msgname = "MEDUSA_RANGE_REPLY"
-    fieldnames = ["target_system", "seq", "heading", "crab"]
-    ordered_fieldnames = ["target_system", "seq", "heading", "crab"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "int8_t"]
+    fieldnames = ["target_system", "seq", "heading", "crab", "late"]
+    ordered_fieldnames = ["target_system", "seq", "heading", "crab", "late"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "int8_t", "uint16_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
-    fieldunits_by_name: Dict[str, str] = {}
-    native_format = bytearray(b"<BBBb")
-    orders = [0, 1, 2, 3]
-    lengths = [1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"late": "10us"}
+    native_format = bytearray(b"<BBBbH")
+    orders = [0, 1, 2, 3, 4]
+    lengths = [1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0]
     crc_extra = 190
-    unpacker = struct.Struct("<BBBb")
+    unpacker = struct.Struct("<BBBbH")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, seq: int, heading: int, crab: int = 0):
+    def __init__(self, target_system: int, seq: int, heading: int, crab: int = 0, late: int = 0):
         MAVLink_message.__init__(self, MAVLink_medusa_range_reply_message.id, MAVLink_medusa_range_reply_message.msgname)
         self._fieldnames = MAVLink_medusa_range_reply_message.fieldnames
         self._instance_field = MAVLink_medusa_range_reply_message.instance_field
@@ -6663,9 +6663,10 @@ class MAVLink_medusa_range_reply_message(MAVLink_message):
         self.seq = seq
         self.heading = heading
         self.crab = crab
+        self.late = late
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.heading, self.crab), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.target_system, self.seq, self.heading, self.crab, self.late), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17434,7 +17435,7 @@ class MAVLink(object):
         """
         self.send(self.medusa_range_ping_encode(target_system, seq, status, depth), force_mavlink1=force_mavlink1)
 
-    def medusa_range_reply_encode(self, target_system: int, seq: int, heading: int, crab: int = 0) -> MAVLink_medusa_range_reply_message:
+    def medusa_range_reply_encode(self, target_system: int, seq: int, heading: int, crab: int = 0, late: int = 0) -> MAVLink_medusa_range_reply_message:
         """
         Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a
         fixed turnaround time after the ping was received. Carries the
@@ -17446,11 +17447,12 @@ class MAVLink(object):
         seq                       : Ranging sequence number copied from the ping being answered. (type:uint8_t)
         heading                   : Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255. (type:uint8_t)
         crab                      : Leader's crab angle, its heading minus its path's tangent heading low-passed, in steps of 0.25 deg (+ = heading clockwise of the path), saturated at +-127 steps; 0 when not sent. (type:int8_t)
+        late                      : How late the reply started after its nominal instant (the ping's reception start plus the turnaround), in 10 us steps, as the leader's modem driver measured it at the transmission: the follower subtracts it from the round trip. 0 on modems that start the reply exactly (the simulated channel; synchronous instant messages on the modem's own clock; costs no byte). 65535 = 655.35 ms or later, or unknown: the range is discarded. [10us] (type:uint16_t)
 
         """
-        return MAVLink_medusa_range_reply_message(target_system, seq, heading, crab)
+        return MAVLink_medusa_range_reply_message(target_system, seq, heading, crab, late)
 
-    def medusa_range_reply_send(self, target_system: int, seq: int, heading: int, crab: int = 0, force_mavlink1: bool = False) -> None:
+    def medusa_range_reply_send(self, target_system: int, seq: int, heading: int, crab: int = 0, late: int = 0, force_mavlink1: bool = False) -> None:
         """
         Answer of a leader to a MEDUSA_RANGE_PING addressed to it, sent a
         fixed turnaround time after the ping was received. Carries the
@@ -17462,9 +17464,10 @@ class MAVLink(object):
         seq                       : Ranging sequence number copied from the ping being answered. (type:uint8_t)
         heading                   : Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255. (type:uint8_t)
         crab                      : Leader's crab angle, its heading minus its path's tangent heading low-passed, in steps of 0.25 deg (+ = heading clockwise of the path), saturated at +-127 steps; 0 when not sent. (type:int8_t)
+        late                      : How late the reply started after its nominal instant (the ping's reception start plus the turnaround), in 10 us steps, as the leader's modem driver measured it at the transmission: the follower subtracts it from the round trip. 0 on modems that start the reply exactly (the simulated channel; synchronous instant messages on the modem's own clock; costs no byte). 65535 = 655.35 ms or later, or unknown: the range is discarded. [10us] (type:uint16_t)
 
         """
-        self.send(self.medusa_range_reply_encode(target_system, seq, heading, crab), force_mavlink1=force_mavlink1)
+        self.send(self.medusa_range_reply_encode(target_system, seq, heading, crab, late), force_mavlink1=force_mavlink1)
 
     def medusa_coordination_encode(self, time_usec: int, gamma: float, pause_vote: int = 0) -> MAVLink_medusa_coordination_message:
         """

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <mavlink>
   <!-- MEDUSA range-only formation control: messages carried by the acoustic modems.
-       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab, the ping 16 with its depth)
+       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab, 18 with its lateness; the ping 16 with its depth)
        (10 header + payload with trailing zeros truncated + 2 CRC): a frame costs
        8 * bytes / bit_rate seconds of airtime on a link of a few hundred bit/s.
        New fields go behind <extensions/>: CRC_EXTRA and old readers stay valid, and a
@@ -58,6 +58,7 @@
       <field type="uint8_t" name="heading">Heading of the replying leader in steps of 360/256 deg (1.40625 deg): 0 = north, increasing clockwise seen from above (64 = east), rounded to the nearest step and wrapped to 0..255.</field>
       <extensions/>
       <field type="int8_t" name="crab">Leader's crab angle, its heading minus its path's tangent heading low-passed, in steps of 0.25 deg (+ = heading clockwise of the path), saturated at +-127 steps; 0 when not sent.</field>
+      <field type="uint16_t" name="late" units="10us">How late the reply started after its nominal instant (the ping's reception start plus the turnaround), in 10 us steps, as the leader's modem driver measured it at the transmission: the follower subtracts it from the round trip. 0 on modems that start the reply exactly (the simulated channel; synchronous instant messages on the modem's own clock; costs no byte). 65535 = 655.35 ms or later, or unknown: the range is discarded.</field>
     </message>
     <message id="43002" name="MEDUSA_COORDINATION">
       <description>Coordination state of a leader on the surface radio (not the acoustic link): the sender's centre-path parameter gamma at its vehicle time, broadcast to the other leader(s) for event-triggered coordinated path following. The sender is the frame's system id.</description>

@@ -48,14 +48,18 @@ class NavSample:
 class Transmission:
     """A frame the core wants on the acoustic channel.
 
-    ``t_send`` is when the transmission must start. ``build(t_tx)`` is called by the shell
-    at the moment the modem starts sending, with the actual start time, and returns the
-    frame: so the payload (e.g. the heading byte) is fresh, and the core learns the
-    real transmit time of its pings.
+    ``t_send`` [s, vehicle clock] is when the transmission must start; ``t_send_modem``
+    [s], when given, the same on the modem's own clock, which a modem with a clock
+    honours exactly (a reply due at its ping's modem receive instant plus the turnaround).
+    ``build(t_tx, t_tx_modem=None)`` is called by the shell at the moment the modem starts
+    sending, with the actual start time (and on the modem's clock, when it has one), and
+    returns the frame: so the payload (e.g. the heading byte) is fresh, and the core
+    learns the real transmit time of its pings.
     """
 
     t_send: float
-    build: Callable[[float], bytes]
+    build: Callable[..., bytes]
+    t_send_modem: float | None = None
 
 
 @dataclass(frozen=True)

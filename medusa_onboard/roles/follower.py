@@ -274,11 +274,13 @@ class Follower:
     def on_sensors(self, nav: NavSample) -> None:
         self.nav = nav
 
-    def on_packet(self, t: float, t_rx: float, packet: bytes) -> list[Transmission]:
-        """A packet delivered at ``t`` whose reception started at ``t_rx``."""
+    def on_packet(self, t: float, t_rx: float, packet: bytes,
+                  t_rx_modem: float | None = None) -> list[Transmission]:
+        """A packet delivered at ``t`` whose reception started at ``t_rx`` [s, vehicle
+        clock] (``t_rx_modem`` [s] on the modem's own clock, if it has one)."""
         for msg in self.codec.decode(packet):
             if isinstance(msg, RangeReply):
-                m = self.ranging.on_reply(t_rx, msg)
+                m = self.ranging.on_reply(t_rx, msg, t_rx_modem)
                 if m is not None:
                     self._fuse(t, m)
         return []
@@ -692,8 +694,8 @@ class Follower:
         return self._psi_f_and_rate(t)[1]
 
     def _ping_builder(self, ping: RangePing):
-        def build(t_tx: float) -> bytes:
-            self.ranging.on_transmitted(ping.seq, t_tx)
+        def build(t_tx: float, t_tx_modem: float | None = None) -> bytes:
+            self.ranging.on_transmitted(ping.seq, t_tx, t_tx_modem)
             status = MODE_CODES[self.modes.mode]
             return self.codec.encode(dataclasses.replace(ping, status=status,
                                                          depth=self.depth_to_send()))

@@ -205,9 +205,11 @@ class Leader:
         offset as sampled: :meth:`_tick` reads the common clock from the raw time)."""
         self.nav = dataclasses.replace(nav, t=self._read_clock(nav.t))
 
-    def on_packet(self, t: float, t_rx: float, packet: bytes) -> list[Transmission]:
+    def on_packet(self, t: float, t_rx: float, packet: bytes,
+                  t_rx_modem: float | None = None) -> list[Transmission]:
         """A packet delivered at ``t`` whose reception started at ``t_rx`` [s, vehicle
-        clock]; the replies it schedules are on the vehicle clock too."""
+        clock] (``t_rx_modem`` [s] on the modem's own clock, if it has one); the replies it
+        schedules are on the vehicle clock too, and on the modem's when it has one."""
         t = self._read_clock(t)
         t_rx = self.clock.core(t_rx)
         out = []
@@ -218,17 +220,18 @@ class Leader:
                     self.follower_code = msg.status
                 if msg.depth is not None:
                     self.follower_depth, self.follower_depth_heard = msg.depth, t
-                sched = self.responder.on_ping(t_rx, msg)
+                sched = self.responder.on_ping(t_rx, msg, t_rx_modem)
                 if sched is not None:
                     out.append(Transmission(self.clock.raw(sched.t_send),
-                                            self._reply_builder(sched)))
+                                            self._reply_builder(sched), sched.t_send_modem))
         return out
 
     def _reply_builder(self, sched: ScheduledReply):
-        def build(t_tx: float) -> bytes:
+        def build(t_tx: float, t_tx_modem: float | None = None) -> bytes:
+            late = sched.lateness(self.clock.core(t_tx), t_tx_modem)
             return self.codec.encode(
                 RangeReply(src=self.sysid, target=sched.target, seq=sched.seq,
-                           heading=self._piggyback_heading(), crab=self.crab())
+                           heading=self._piggyback_heading(), crab=self.crab(), late=late)
             )
 
         return build
