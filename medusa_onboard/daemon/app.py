@@ -46,6 +46,7 @@ from medusa_onboard.daemon.link_set import LinkError, Links
 from medusa_onboard.daemon.logs import DAEMON_LOGGER, RunLogs
 from medusa_onboard.daemon.loop import ControlLoop, StopRequest
 from medusa_onboard.daemon.role_core import RunSetup, plan_summary, role_report
+from medusa_onboard.links.modem.evologics.settings import ModemSettingsError
 from medusa_onboard.links.signing import FrameVerifier, rx_state_path, tx_state_path
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
@@ -126,6 +127,10 @@ class Daemon:
             log.error("%s", e, extra={"event": "error", "what": "link failure at start"})
             self.stop.reason = str(e)
             code = EXIT_LINK_START
+        except ModemSettingsError as e:  # the modem read back other settings than asked
+            log.error("%s", e, extra={"event": "error", "what": "modem settings"})
+            self.stop.reason = str(e)
+            code = EXIT_CONFIG
         except Exception as e:
             log.exception("internal error: %s", e, extra={"event": "error"})
             self.stop.reason = f"internal error: {type(e).__name__}: {e}"

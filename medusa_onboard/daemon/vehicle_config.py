@@ -58,6 +58,7 @@ from medusa_onboard.common.geo import GeoOrigin
 from medusa_onboard.daemon.profiles import HARDWARE, PROFILES, SIM
 from medusa_onboard.links.modem import (
     CanModemConfig,
+    EvologicsModemConfig,
     SerialModemConfig,
     SimulatedModemConfig,
     parse_modem_config,
@@ -336,7 +337,7 @@ class DaemonSettings:
     mission: Path
     origin: GeoOrigin
     vehicle: HilConfig | HardwareConfig
-    modem: SimulatedModemConfig | SerialModemConfig | CanModemConfig
+    modem: SimulatedModemConfig | SerialModemConfig | CanModemConfig | EvologicsModemConfig
     radio: RadioEndpoints | None
     gcs: GcsEndpoints | None
     link_timeout: float
@@ -478,7 +479,7 @@ class _Links(NamedTuple):
     """One profile's links, resolved."""
 
     vehicle: HilConfig | HardwareConfig
-    modem: SimulatedModemConfig | SerialModemConfig | CanModemConfig
+    modem: SimulatedModemConfig | SerialModemConfig | CanModemConfig | EvologicsModemConfig
     radio: RadioEndpoints | None
     gcs: GcsEndpoints | None
     ports: SimPorts | None
@@ -514,9 +515,9 @@ def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | No
 def _resolve_hardware(p: HardwareProfile, file: Path, gcs_port: int | None) -> _Links:
     key = "profile.hardware"
     modem = _modem(p.modem, file, f"{key}.modem")
-    if not isinstance(modem, SerialModemConfig | CanModemConfig):
+    if not isinstance(modem, SerialModemConfig | CanModemConfig | EvologicsModemConfig):
         raise ConfigError(file, f"{key}.modem.kind", "the hardware profile needs kind "
-                          "'serial' or 'can'")
+                          "'serial', 'can' or 'evologics'")
     radio = None
     if p.radio is not None:
         peers = tuple(parse_endpoint(s) for s in p.radio.peers)

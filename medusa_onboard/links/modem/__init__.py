@@ -17,6 +17,7 @@ from medusa_onboard.links.modem.base import (
 )
 from medusa_onboard.links.modem.configs import (
     CanModemConfig,
+    EvologicsModemConfig,
     ModemConfig,
     ModemConfigBase,
     SerialModemConfig,
@@ -29,6 +30,7 @@ __all__ = [
     "BACKENDS",
     "BuildFn",
     "CanModemConfig",
+    "EvologicsModemConfig",
     "LinkReport",
     "ModemConfig",
     "ModemConfigBase",

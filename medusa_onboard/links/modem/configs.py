@@ -138,8 +138,79 @@ class CanModemConfig(ModemConfigBase, ReopenConfig):
         return self
 
 
+class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
+    """EvoLogics S2C modem spoken to in its AT command set (see ``evologics/driver.py``)."""
+
+    kind: Literal["evologics"] = "evologics"
+    transport: Literal["tcp", "serial"] = Field(
+        "tcp", description="the modem's Ethernet port (TCP) or its RS-232 line"
+    )
+    host: str = Field(
+        "192.168.0.209", min_length=1, description="modem IP address (transport tcp)"
+    )
+    port: int = Field(9200, ge=1, le=65535, description="modem TCP port (transport tcp)")
+    serial_port: str = Field(
+        "/dev/ttyUSB0", min_length=1, description="serial device (transport serial)"
+    )
+    baudrate: int = Field(19200, gt=0, description="serial line rate [bit/s]")
+    local_address: int = Field(
+        ..., ge=1, le=254, description="the modem's acoustic address (AT!AL), set and "
+        "read back at start"
+    )
+    destination: int = Field(
+        255, ge=1, le=255, description="acoustic address every packet is sent to (255: "
+        "broadcast; the MAVLink frames inside carry their own target)"
+    )
+    sound_speed: int = Field(
+        1500, ge=1300, le=1700, description="sound speed the modem uses (AT!CA) [m/s]"
+    )
+    source_level: int = Field(
+        3, ge=0, le=3, description="source level (AT!L): 0 the loudest, 3 the quietest"
+    )
+    mode: Literal["command", "data"] = Field(
+        "command", description="the interface's mode: command (plain AT lines) or data "
+        "(commands escaped with +++AT, answers in back escapes)"
+    )
+    timing: Literal["modem", "host"] = Field(
+        "modem", description="modem: synchronous IMs and the modem's microsecond stamps "
+        "(modem_clock); host: plain IMs dated by the host on arrival (for comparison)"
+    )
+    ims_lead: float = Field(
+        0.2, ge=0.1, le=10.0, description="how far ahead of its start a synchronous IM "
+        "is handed to the modem, and the earliest it may start after now [s] (at least "
+        "the lockstep frame, 0.1 s)"
+    )
+    command_timeout: float = Field(
+        1.0, gt=0.0, le=30.0, description="wait for a command's answer [s]"
+    )
+    busy_retries: int = Field(
+        3, ge=0, le=20, description="retries of a command answered BUSY, then dropped"
+    )
+    busy_delay: float = Field(0.1, gt=0.0, le=5.0, description="wait before a retry [s]")
+    guard_time: float = Field(
+        1.0, gt=0.0, le=10.0, description="silence around a bare +++ escape (data mode) [s]"
+    )
+    clock_period: float = Field(
+        5.0, gt=0.0, le=3600.0, description="period of the modem clock reads (AT?CLOCK) "
+        "that keep the host <-> modem clock map [s]"
+    )
+    connect_timeout: float = Field(3.0, gt=0.0, le=60.0, description="TCP connect [s]")
+
+    @property
+    def eol(self) -> bytes:
+        """End of a command line: LF on the Ethernet port, CR on the serial line."""
+        return b"\n" if self.transport == "tcp" else b"\r"
+
+    @property
+    def where(self) -> str:
+        """Where the modem is, for messages."""
+        return (f"{self.host}:{self.port}" if self.transport == "tcp"
+                else self.serial_port)
+
+
 ModemConfig = Annotated[
-    SimulatedModemConfig | SerialModemConfig | CanModemConfig, Field(discriminator="kind")
+    SimulatedModemConfig | SerialModemConfig | CanModemConfig | EvologicsModemConfig,
+    Field(discriminator="kind"),
 ]
 """Any modem config, chosen by its ``kind`` field (use as a pydantic field type)."""
 
@@ -148,7 +219,7 @@ _MODEM_CONFIG_ADAPTER: TypeAdapter[Any] = TypeAdapter(ModemConfig)
 
 def parse_modem_config(
     data: dict[str, Any],
-) -> SimulatedModemConfig | SerialModemConfig | CanModemConfig:
+) -> SimulatedModemConfig | SerialModemConfig | CanModemConfig | EvologicsModemConfig:
     """Validate a modem config dict (e.g. a TOML table) into the model its ``kind`` names.
 
     Raises pydantic.ValidationError (wrap with ``config.validate`` for file/key messages).

@@ -19,6 +19,7 @@ BACKENDS: dict[str, tuple[str, str]] = {
     "simulated": ("medusa_onboard.links.modem.simulated", "SimulatedModem"),
     "serial": ("medusa_onboard.links.modem.serial", "SerialModem"),
     "can": ("medusa_onboard.links.modem.can", "CanModem"),
+    "evologics": ("medusa_onboard.links.modem.evologics.driver", "EvologicsModem"),
 }
 """kind -> (module, class) of its driver."""
 
