@@ -8,10 +8,12 @@ round trip bounds it best (NTP's rule, the lower envelope of the round trips). T
 
     modem(t) = t + offset + drift * (t - t_ref)
 
-with ``t_ref``, ``offset`` the midpoint of the best recent sample, and ``drift`` [s/s]
-the slope between the best sample of the older half of the window and that of the newer
-half, once they are :attr:`ClockMap.min_span` seconds apart (0 before: a quartz drifts by
-tens of ppm, 1 ms in a minute at worst, well below the IMS lead).
+with ``t_ref``, ``offset`` the midpoint of the best (shortest round trip) sample of the
+newer half of the window, and ``drift`` [s/s] the slope of ``modem - host`` over the
+window's midpoints, weighted by 1 / rtt^2, once the window spans
+:attr:`ClockMap.min_span` seconds (0 before: a quartz drifts by tens of ppm, a few
+milliseconds a minute at worst, and the reads re-anchor the offset every
+``clock_period``).
 """
 
 from __future__ import annotations
@@ -75,9 +77,17 @@ class ClockMap:
     def _fit(self) -> None:
         s = list(self.samples)
         best = min(s[len(s) // 2 :], key=lambda c: c.rtt)
-        old = min(s[: len(s) // 2], key=lambda c: c.rtt) if len(s) > 1 else best
-        if best.mid - old.mid >= self.min_span:
-            self.drift = (best.modem - old.modem) / (best.mid - old.mid) - 1.0
+        if s[-1].mid - s[0].mid >= self.min_span:
+            # weighted least squares of (modem - host) against host time, weights 1/rtt^2:
+            # a read with a short round trip pins its instant better (error <= rtt / 2)
+            w = [1.0 / max(c.rtt, 1e-4) ** 2 for c in s]
+            sw = sum(w)
+            mx = sum(wi * c.mid for wi, c in zip(w, s, strict=True)) / sw
+            my = sum(wi * (c.modem - c.mid) for wi, c in zip(w, s, strict=True)) / sw
+            sxx = sum(wi * (c.mid - mx) ** 2 for wi, c in zip(w, s, strict=True))
+            if sxx > 0.0:
+                self.drift = sum(wi * (c.mid - mx) * (c.modem - c.mid - my)
+                                 for wi, c in zip(w, s, strict=True)) / sxx
         self.t_ref = best.mid
         self.offset = best.modem - best.mid
 
