@@ -20,9 +20,11 @@ own item and is not counted, so "false" counts what the FRAMING invented or swal
 * binary truncations: a ``RECV*`` line cut inside its payload;
 * wrong length: a ``RECV*`` line whose length field is off by 1..8.
 
-The last two are corruptions an AT stream cannot detect when the stated end of the payload
-happens to fall on a ``\\r\\n`` (the protocol has no checksum): their false messages are
-such coincidences, and they cost the valid line swallowed.
+The last two are corruptions an AT stream cannot always detect (the protocol has no
+checksum): a line whose payload is not where its header says can only be resynchronised
+at a line end, and one inside the payload gives the rest of the payload to the line
+parser (the planted ``OK`` lines come out), or the stated end may fall on a later line's
+``\\r\\n`` and swallow it. The ``plain`` rows repeat them with plain random payloads.
 """
 
 from __future__ import annotations
@@ -41,10 +43,15 @@ from medusa_onboard.links.modem.evologics import at  # noqa: E402
 BINARY = (at.RecvIm, at.RecvIms, at.RecvPbm, at.RecvBurst)
 
 
+PLANTED = [True]
+"""Whether payloads get ``\\r\\n``, commas and whole ``\\r\\nOK\\r\\n`` lines planted in them
+(half of them; the adversarial case) or are plain random bytes."""
+
+
 def payload(rng: random.Random, n_max: int = 64) -> bytes:
-    """Random payload bytes, with ``\\r\\n`` and commas in it half of the time."""
+    """Random payload bytes, with ``\\r\\n`` and commas in half of them (see :data:`PLANTED`)."""
     data = bytearray(rng.randbytes(rng.randint(0, n_max)))
-    if data and rng.random() < 0.5:
+    if data and PLANTED[0] and rng.random() < 0.5:
         for _ in range(rng.randint(1, 3)):
             i = rng.randrange(len(data))
             data[i : i + 2] = rng.choice([b"\r\n", b",", b"\r\nOK\r\n", b"\n"])
@@ -208,8 +215,10 @@ def _score(out: list, valid: list, allowed: list) -> dict[str, int]:
     return {"false": false, "lost": len(remaining)}
 
 
-def fuzz(kind: str, n_bad: int, seed: int, data_mode: bool = False) -> dict[str, float]:
+def fuzz(kind: str, n_bad: int, seed: int, data_mode: bool = False,
+         planted: bool = True) -> dict[str, float]:
     """Feed ``n_bad`` bad lines of ``kind`` between valid items; count what went wrong."""
+    PLANTED[0] = planted
     rng = random.Random(seed)
     make_bad = bad_lines(rng)[kind]
     mode = "data" if data_mode else "command"
@@ -243,15 +252,17 @@ def main() -> None:
     args = p.parse_args()
     kinds = list(bad_lines(random.Random(0)))
     per = args.lines // len(kinds)
-    print(f"{'bad line kind':<22}{'lines':>8}{'escaped':>9}{'false':>7}{'lost':>6}"
+    print(f"{'bad line kind':<26}{'lines':>8}{'escaped':>9}{'false':>7}{'lost':>6}"
           f"{'time s':>8}{'lines/s':>10}")
-    print("-" * 70)
+    print("-" * 74)
     rows = [(k, fuzz(k, per, args.seed + i)) for i, k in enumerate(kinds)]
+    for k in ("binary truncations", "wrong length"):
+        rows.append((f"{k}, plain", fuzz(k, per, args.seed, planted=False)))
     rows.append(("random bytes, data mode", fuzz("random bytes", per, args.seed, True)))
     rows.append(("commands, random bytes", fuzz_commands(per, args.seed)))
     for name, r in rows:
         rate = 2 * r["lines"] / r["time"] if r["time"] else 0.0
-        print(f"{name:<22}{r['lines']:>8}{r['escaped']:>9}{r['false']:>7}{r['lost']:>6}"
+        print(f"{name:<26}{r['lines']:>8}{r['escaped']:>9}{r['false']:>7}{r['lost']:>6}"
               f"{r['time']:>8.3f}{rate:>10.0f}")
 
 
