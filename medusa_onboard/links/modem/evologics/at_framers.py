@@ -166,16 +166,25 @@ def parse_output(
 ) -> OutputItem | str:
     """One complete modem item (no terminator; a binary payload must end exactly at the
     end of ``body``), or the reason it is not one."""
-    head = frame_binary(body, 0, at_output.BINARY_FIELDS, at_output.BINARY_LIMITS)
-    if head is None:
-        return "bad_header"
+    head = _whole_binary(body, at_output.BINARY_FIELDS, at_output.BINARY_LIMITS)
+    if head is False:
+        return at_output.parse_text(body, request, expect_value)
     if isinstance(head, str):
         return head
-    if isinstance(head, BinaryHead):
-        if head.data_start + head.length != len(body):
-            return "payload_end"
-        return at_output.build_binary(head, body[head.data_start :])
-    return at_output.parse_text(body, request, expect_value)
+    return at_output.build_binary(head, body[head.data_start :])
+
+
+def _whole_binary(
+    body: bytes, table: dict[bytes, int], limits: dict[bytes, int]
+) -> BinaryHead | str | bool:
+    """The binary header of a complete item whose payload ends with ``body``; False for a
+    text line; a reason when it is neither."""
+    head = frame_binary(body, 0, table, limits)
+    if head is None:
+        return "bad_header"
+    if isinstance(head, BinaryHead) and head.data_start + head.length != len(body):
+        return "payload_end"
+    return head
 
 
 class InputFramer(_Framer):
@@ -250,15 +259,11 @@ class InputFramer(_Framer):
 
 def parse_command(body: bytes) -> CommandItem | str:
     """One complete command without its end-of-line (and without a data-mode ``+++``)."""
-    head = frame_binary(body, 0, at_commands.BINARY_FIELDS, at_commands.BINARY_LIMITS)
-    if head is None:
-        return "bad_header"
+    head = _whole_binary(body, at_commands.BINARY_FIELDS, at_commands.BINARY_LIMITS)
+    if head is False:
+        return at_commands.parse_text(body)
     if isinstance(head, str):
         return head
-    if isinstance(head, BinaryHead):
-        if head.data_start + head.length != len(body):
-            return "payload_end"
-        return at_commands.build_binary(head, body[head.data_start :])
-    return at_commands.parse_text(body)
+    return at_commands.build_binary(head, body[head.data_start :])
 
 
