@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import re
 from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
 from medusa_onboard.links.modem.evologics import at_commands, at_output
 from medusa_onboard.links.modem.evologics.at_fields import BinaryHead, frame_binary
@@ -59,6 +61,17 @@ class _Framer:
         self.dropped[reason] += 1
         del self._buf[: m.end()]
         return True
+
+    def _take(self, head: BinaryHead, end: int, consumed: int,
+              build: Callable[[BinaryHead, bytes], Any]) -> Any:
+        """A framed binary item: built from its payload ``[data_start, end)``, the first
+        ``consumed`` bytes dropped; a bad field drops the whole item (counted)."""
+        item = build(head, bytes(self._buf[head.data_start : end]))
+        del self._buf[:consumed]
+        if isinstance(item, str):
+            self.dropped[item] += 1
+            return True
+        return item
 
     def _raw_prefix(self) -> RawData | None:
         """Data mode: the bytes before the next ``+++AT`` (keeping a tail that may be the
@@ -114,12 +127,7 @@ class OutputFramer(_Framer):
                 return False
             if self._buf[end : end + 2] != b"\r\n":
                 return self._drop_through_eol("payload_end")
-            item = at_output.build_binary(head, bytes(self._buf[head.data_start : end]))
-            del self._buf[: end + 2]
-            if isinstance(item, str):  # framed, but a field is bad: drop the whole item
-                self.dropped[item] += 1
-                return True
-            return item
+            return self._take(head, end, end + 2, at_output.build_binary)
         nl = self._buf.find(b"\n")
         if nl < 0:
             return self._drop_through_eol("overlong")
@@ -237,12 +245,7 @@ class InputFramer(_Framer):
                 return False
             if self._buf[end] not in b"\r\n":
                 return self._drop_through_eol("payload_end", end)
-            item = at_commands.build_binary(head, bytes(self._buf[head.data_start : end]))
-            del self._buf[: end + 1]
-            if isinstance(item, str):  # framed, but a field is bad: drop the whole command
-                self.dropped[item] += 1
-                return True
-            return item
+            return self._take(head, end, end + 1, at_commands.build_binary)
         m = _EOL.search(self._buf, start)
         if m is None:
             return self._drop_through_eol("overlong", start)
