@@ -12,6 +12,7 @@ setting that reads back wrong, notifications and bad lines pushed at will, a reb
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import os
 import time
 import tty
@@ -38,7 +39,8 @@ def modem_now_us() -> int:
 class ScriptedModem:
     """An S2C modem's AT interface as the tests script it (see the module docstring)."""
 
-    def __init__(self) -> None:
+    def __init__(self, mode: str = "command") -> None:
+        self.data_mode = mode == "data"
         self.settings = {"AL": "0", "CA": "1500", "L": "0", "ZX": "0"}
         self.stubborn: dict[str, str] = {}  # key -> the value it always reads back
         self.script: list[bytes] = []  # answers for the next SEND commands, in order
@@ -46,7 +48,7 @@ class ScriptedModem:
         self.sent_ims: list[at.SendIms] = []
         self.sent_im: list[at.SendIm] = []
         self.ptime_us = 1333
-        self.framer = at.InputFramer()
+        self.framer = at.InputFramer(mode)
         self.out: Callable[[bytes], None] = lambda b: None
         self.connections = 0
         self.drop: Callable[[], None] = lambda: None
@@ -59,7 +61,12 @@ class ScriptedModem:
     def push(self, *items: at.OutputItem | bytes) -> None:
         """Write notifications (or raw bytes) now."""
         for i in items:
-            self.out(i if isinstance(i, bytes) else at.format_output(i))
+            self.out(i if isinstance(i, bytes) else at.format_output(i, data_mode=self.data_mode))
+
+    def reply(self, cmd: at.CommandItem, answer: at.AnswerItem) -> None:
+        """Answer ``cmd`` (in data mode the back escape names it)."""
+        self.push(dataclasses.replace(answer, request=at.request_tag(cmd))
+                  if self.data_mode else answer)
 
     def reboot(self) -> None:
         """Drop the connection; the settings come back at their power-on values."""
@@ -70,16 +77,16 @@ class ScriptedModem:
     def _answer(self, cmd: at.CommandItem) -> None:
         if isinstance(cmd, at.Write):
             self.settings[cmd.key] = cmd.value
-            self.push(at.Ok())
+            self.reply(cmd, at.Ok())
         elif isinstance(cmd, at.Read):
             value = {"CLOCK": str(modem_now_us()), "T": str(self.ptime_us)}.get(
                 cmd.key, self.stubborn.get(cmd.key, self.settings.get(cmd.key, "0")))
-            self.push(at.Value(value))
+            self.reply(cmd, at.Value(value))
         elif isinstance(cmd, at.SendIms | at.SendIm) and self.script:
             self.out(self.script.pop(0))
         elif isinstance(cmd, at.SendIms):
             self.sent_ims.append(cmd)
-            self.push(at.Ok())
+            self.reply(cmd, at.Ok())
             usec = modem_now_us() if cmd.usec is None else cmd.usec
             delay = max(0.0, at.us_to_s(usec - modem_now_us()))
             loop = asyncio.get_running_loop()
@@ -88,12 +95,12 @@ class ScriptedModem:
                             at.SendEnd(cmd.dst, "ims", usec, AIRTIME_US))
         elif isinstance(cmd, at.SendIm):
             self.sent_im.append(cmd)
-            self.push(at.Ok())
+            self.reply(cmd, at.Ok())
             if cmd.flag == "ack":
                 asyncio.get_running_loop().call_later(
                     0.05, self.push, at.ImReport("DELIVERED", "IM", cmd.dst))
         else:
-            self.push(at.Error("WRONG FORMAT"))
+            self.reply(cmd, at.Error("WRONG FORMAT"))
 
     async def serve_tcp(self) -> tuple[asyncio.Server, int]:
         async def client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
@@ -382,5 +389,24 @@ def test_the_serial_transport_over_a_real_pty() -> None:
             loop.remove_reader(master)
             os.close(master)
             os.close(slave)
+
+    run(body())
+
+
+def test_data_mode_commands_go_escaped_and_answers_come_in_back_escapes() -> None:
+    async def body() -> None:
+        modem = ScriptedModem("data")
+        drv, server = await started(modem, mode="data")
+        assert drv.report().up and modem.settings["CA"] == "1480"
+        modem.push(b"burst bytes", at.RecvIms(1, 2, modem_now_us(), 1000, -40, 10, 0.0, b"d"))
+        pkts: list = []
+        await until(lambda: pkts.extend(drv.ready()) or pkts)
+        assert pkts[0].data == b"d"
+        await drv.send(drv.clock.now(), lambda *a: b"x")
+        await until(lambda: len(modem.sent_ims) == 1)
+        c = drv.report().counters
+        assert c["raw_bytes"] == len(b"burst bytes") and c.get("unexpected_answers", 0) == 0
+        await drv.close()
+        server.close()
 
     run(body())

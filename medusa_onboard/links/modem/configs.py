@@ -187,9 +187,6 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
         3, ge=0, le=20, description="retries of a command answered BUSY, then dropped"
     )
     busy_delay: float = Field(0.1, gt=0.0, le=5.0, description="wait before a retry [s]")
-    guard_time: float = Field(
-        1.0, gt=0.0, le=10.0, description="silence around a bare +++ escape (data mode) [s]"
-    )
     clock_period: float = Field(
         5.0, gt=0.0, le=3600.0, description="period of the modem clock reads (AT?CLOCK) "
         "that keep the host <-> modem clock map [s]"
