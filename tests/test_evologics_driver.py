@@ -16,6 +16,7 @@ import dataclasses
 import os
 import time
 import tty
+from collections import deque
 from collections.abc import Callable, Coroutine
 from typing import Any
 
@@ -406,6 +407,27 @@ def test_data_mode_commands_go_escaped_and_answers_come_in_back_escapes() -> Non
         await until(lambda: len(modem.sent_ims) == 1)
         c = drv.report().counters
         assert c["raw_bytes"] == len(b"burst bytes") and c.get("unexpected_answers", 0) == 0
+        await drv.close()
+        server.close()
+
+    run(body())
+
+
+def test_a_due_transmission_is_built_and_written_before_send_returns() -> None:
+    """Lockstep SITL: the frame that hands a transmission over also puts its command on
+    the wire, whatever the event loop runs next."""
+    async def body() -> None:
+        modem = ScriptedModem()
+        drv, server = await started(modem)
+        built: list[float] = []
+        await drv.send(drv.clock.now(), lambda t, tm: built.append(tm) or b"now")
+        cur = drv.session._current  # what is on the wire, waiting for its answer
+        assert built and cur is not None and isinstance(cur.cmd, at.SendIms)
+        assert cur.cmd.data == b"now" and cur.cmd.usec == at.s_to_us(built[0])
+        later = drv.clock.now() + 5.0
+        await drv.send(later, lambda t, tm: b"later")  # not due: waits in a task
+        assert drv.session._queue == deque() and len(built) == 1
+        await until(lambda: len(modem.sent_ims) == 1)
         await drv.close()
         server.close()
 

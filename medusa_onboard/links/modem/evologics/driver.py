@@ -14,8 +14,10 @@ Timing ``modem`` (``modem_clock``). The host <-> modem clock map (:mod:`.clock_m
 kept by an ``AT?CLOCK`` read every ``clock_period`` s. ``send(t_send, build,
 t_send_modem=T)`` sends ``AT*SENDIMS`` for modem time ``T``: the modem starts the
 transmission at exactly ``T``; without ``T`` it is the modem time of ``t_send`` by the
-map, but never earlier than ``ims_lead`` after now. The command is written ``ims_lead``
-before ``T``, with the payload of ``build(t_tx, T)`` (``t_tx`` = ``T`` on the host clock).
+map, but never earlier than ``ims_lead`` after now. ``ims_lead`` before ``T`` (at once,
+inside ``send``, when that is already past: so in lockstep SITL the command leaves in the
+frame that handed it over) the payload is built, ``build(t_tx, T)`` with ``t_tx`` = ``T``
+on the host clock, and the command queued (written at once when no other is outstanding).
 A ``RECVIMS`` becomes a packet with ``t_rx_modem`` = its reception start (the timestamp,
 :func:`.at.reception_start_us`) and ``t_rx_start`` = the same on the host clock; a
 ``RECVIM`` uses the ``RECVEND`` that came just before it (same duration), or is dated
@@ -38,6 +40,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 from medusa_onboard.common.clock import Clock
@@ -45,7 +48,7 @@ from medusa_onboard.links.modem.base import BuildFn, LinkReport, ReopeningDriver
 from medusa_onboard.links.modem.configs import EvologicsModemConfig
 from medusa_onboard.links.modem.evologics import at
 from medusa_onboard.links.modem.evologics.clock_map import ClockMap
-from medusa_onboard.links.modem.evologics.session import AtSession, CommandFailed
+from medusa_onboard.links.modem.evologics.session import Answered, AtSession, CommandFailed
 from medusa_onboard.links.modem.evologics.settings import (
     ModemSettingsError,
     configure,
@@ -105,7 +108,7 @@ class EvologicsModem(ReopeningDriver):
         tr, self._transport = self._transport, None
         if tr is not None:
             tr.close()
-        self.session.fail_all("driver closed")
+        self.session.fail_all("driver closed", cancel=self._closed)
 
     def drain(self) -> int:
         tr = self._transport
@@ -198,46 +201,71 @@ class EvologicsModem(ReopeningDriver):
     # ------------------------------------------------------------------ transmit
     async def send(self, t_send: float, build: BuildFn, *,
                    t_send_modem: float | None = None) -> None:
-        """Schedule a transmission (see the module docstring); returns at once."""
+        """Schedule a transmission (see the module docstring). One that is due now is
+        built and its command queued before this returns (lockstep determinism); a later
+        one waits in a task."""
         if self._closed:
             self._drop_tx("driver closed")
             return
-        self._spawn(self._transmit(t_send, build, t_send_modem), "evologics-tx")
-
-    async def _transmit(self, t_send: float, build: BuildFn, t_modem: float | None) -> None:
-        cfg = self.cfg
         if not self.modem_clock:
-            await self.clock.sleep_until(t_send)
-            data = self._build(build, self.clock.now())
-            flag = "noack" if cfg.destination == 255 else "ack"
-            if data is not None and await self._command(at.SendIm(cfg.destination, data, flag)):
-                self.counts["im_sent"] += 1
-                self._sent(len(data))
+            if t_send <= self.clock.now():
+                self._hand_im(build)
+            else:
+                self._spawn(self._later(t_send, lambda: self._hand_im(build)), "evologics-tx")
             return
         cmap = self.clock_map
         if not cmap.known or self._transport is None:
-            self._drop_tx(f"the modem at {cfg.where} is down")
+            self._drop_tx(f"the modem at {self.cfg.where} is down")
             return
-        floor = cmap.to_modem(self.clock.now()) + cfg.ims_lead
-        t_ims = max(cmap.to_modem(t_send), floor) if t_modem is None else t_modem
-        await self.clock.sleep_until(cmap.to_host(t_ims) - cfg.ims_lead)
+        lead = self.cfg.ims_lead
+        floor = cmap.to_modem(self.clock.now()) + lead
+        t_ims = max(cmap.to_modem(t_send), floor) if t_send_modem is None else t_send_modem
+        t_hand = cmap.to_host(t_ims) - lead
+        if t_hand <= self.clock.now():
+            self._hand_ims(t_ims, build)
+        else:
+            self._spawn(self._later(t_hand, lambda: self._hand_ims(t_ims, build)),
+                        "evologics-tx")
+
+    async def _later(self, t: float, hand: Callable[[], None]) -> None:
+        await self.clock.sleep_until(t)
+        hand()
+
+    def _hand_ims(self, t_ims: float, build: BuildFn) -> None:
+        """Build now and queue ``AT*SENDIMS`` for modem time ``t_ims`` [s]."""
+        cmap = self.clock_map
         if t_ims <= cmap.to_modem(self.clock.now()):
             self._drop_tx(f"IMS for modem time {t_ims:.6f} s asked after that time")
             return
         data = self._build(lambda t: build(t, t_ims), cmap.to_host(t_ims))
+        if data is None:
+            return
         usec = at.s_to_us(t_ims)
-        if data is not None and await self._command(at.SendIms(cfg.destination, data, usec)):
-            self._ims_asked.append(usec)
-            self.counts["ims_sent"] += 1
-            self._sent(len(data))
+        cmd = at.SendIms(self.cfg.destination, data, usec)
+        first = self.session.submit(cmd)  # written now if the modem is idle
+        self._spawn(self._complete(cmd, first, "ims_sent", usec), "evologics-tx")
 
-    async def _command(self, cmd: at.CommandItem) -> bool:
+    def _hand_im(self, build: BuildFn) -> None:
+        """Build now and queue ``AT*SENDIM`` (host timing)."""
+        data = self._build(build, self.clock.now())
+        if data is None:
+            return
+        dst = self.cfg.destination
+        cmd = at.SendIm(dst, data, "noack" if dst == 255 else "ack")
+        first = self.session.submit(cmd)  # written now if the modem is idle
+        self._spawn(self._complete(cmd, first, "im_sent", None), "evologics-tx")
+
+    async def _complete(self, cmd: at.SendIm | at.SendIms, first: asyncio.Future[Answered],
+                        what: str, usec: int | None) -> None:
         try:
-            await self.session.request(cmd)
+            await self.session.request(cmd, first)
         except CommandFailed as e:
             self._drop_tx(str(e))
-            return False
-        return True
+            return
+        if usec is not None:
+            self._ims_asked.append(usec)
+        self.counts[what] += 1
+        self._sent(len(cmd.data))
 
     # ------------------------------------------------------------------ receive
     def _on_notification(self, item: at.OutputItem, t: float) -> None:
