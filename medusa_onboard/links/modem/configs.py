@@ -175,14 +175,10 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
         "modem", description="modem: synchronous IMs and the modem's microsecond stamps "
         "(modem_clock); host: plain IMs dated by the host on arrival (for comparison)"
     )
-    frame_period: float = Field(
-        0.1, gt=0.0, description="lockstep SITL only: the sensor period [s]; the daemon "
-        "hands a transmission over this much before its start"
-    )
     ims_lead: float = Field(
-        0.2, gt=0.0, le=10.0, description="how far ahead of its start a synchronous IM "
+        0.2, ge=0.1, le=10.0, description="how far ahead of its start a synchronous IM "
         "is handed to the modem, and the earliest it may start after now [s] (at least "
-        "frame_period)"
+        "the lockstep frame, 0.1 s)"
     )
     command_timeout: float = Field(
         1.0, gt=0.0, le=30.0, description="wait for a command's answer [s]"
@@ -196,14 +192,6 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
         "that keep the host <-> modem clock map [s]"
     )
     connect_timeout: float = Field(3.0, gt=0.0, le=60.0, description="TCP connect [s]")
-
-    @model_validator(mode="after")
-    def _check_lead(self) -> EvologicsModemConfig:
-        if self.ims_lead < self.frame_period:
-            raise ValueError(f"ims_lead ({self.ims_lead:g} s) must be at least frame_period "
-                             f"({self.frame_period:g} s): an IMS handed over in a frame must "
-                             "not start before the next one")
-        return self
 
     @property
     def eol(self) -> bytes:
