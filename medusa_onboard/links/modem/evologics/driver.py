@@ -234,7 +234,7 @@ class EvologicsModem(ReopeningDriver):
     def _hand_ims(self, t_ims: float, build: BuildFn) -> None:
         """Build now and queue ``AT*SENDIMS`` for modem time ``t_ims`` [s]."""
         cmap = self.clock_map
-        if t_ims <= cmap.to_modem(self.clock.now()):
+        if t_ims < cmap.to_modem(self.clock.now()) - cmap.uncertainty:  # past for certain
             self._drop_tx(f"IMS for modem time {t_ims:.6f} s asked after that time")
             return
         data = self._build(lambda t: build(t, t_ims), cmap.to_host(t_ims))
