@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import os
+import socket
 import time
 import tty
 from collections import deque
@@ -428,6 +429,35 @@ def test_a_due_transmission_is_built_and_written_before_send_returns() -> None:
         await drv.send(later, lambda t, tm: b"later")  # not due: waits in a task
         assert drv.session._queue == deque() and len(built) == 1
         await until(lambda: len(modem.sent_ims) == 1)
+        await drv.close()
+        server.close()
+
+    run(body())
+
+
+def test_a_modem_still_booting_at_start_is_waited_for_connect_timeout() -> None:
+    async def body() -> None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        modem = ScriptedModem()
+
+        async def boot_late() -> asyncio.Server:
+            await asyncio.sleep(0.3)
+
+            async def client(r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+                modem.out = w.write
+                while data := await r.read(4096):
+                    modem.feed(data)
+
+            return await asyncio.start_server(client, "127.0.0.1", port)
+
+        booting = asyncio.ensure_future(boot_late())
+        drv = EvologicsModem(cfg_for(port, connect_timeout=2.0), MonotonicClock())
+        await drv.open()
+        server = await booting
+        assert drv.report().up and modem.settings["AL"] == "2"
+        assert drv.report().errors >= 1  # the refused connects, counted
         await drv.close()
         server.close()
 

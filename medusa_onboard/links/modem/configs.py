@@ -191,7 +191,10 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
         5.0, gt=0.0, le=3600.0, description="period of the modem clock reads (AT?CLOCK) "
         "that keep the host <-> modem clock map [s]"
     )
-    connect_timeout: float = Field(3.0, gt=0.0, le=60.0, description="TCP connect [s]")
+    connect_timeout: float = Field(
+        3.0, gt=0.0, le=60.0, description="a TCP connect's timeout, and how long the first "
+        "connection is retried at start before the link counts as down [s]"
+    )
 
     @property
     def eol(self) -> bytes:

@@ -1,10 +1,11 @@
 """The EvoLogics S2C driver: packets as instant messages, timed on the modem's clock.
 
 Connection. TCP to the modem's Ethernet port (9200) or its serial line
-(:mod:`.transport`); at every (re)connection the driver writes and reads back the local
-address, sound speed, source level and extended notifications (:mod:`.settings`), then
-reads the modem clock (``AT?CLOCK``). A mismatch at the first connection is a
-configuration error: :meth:`EvologicsModem.open` raises
+(:mod:`.transport`), tried with the back-off for ``connect_timeout`` at start (a modem
+still booting) before ``open`` returns with the link down; at every (re)connection the
+driver writes and reads back the local address, sound speed, source level and extended
+notifications (:mod:`.settings`), then reads the modem clock (``AT?CLOCK``). A mismatch
+at the first connection is a configuration error: :meth:`EvologicsModem.open` raises
 :class:`~.settings.ModemSettingsError` (the daemon exits with the config code); on a
 later reconnection it is logged, counted and retried with the back-off. A lost connection
 (modem reboot, cable) is reopened with the back-off of ``reopen_initial``..``reopen_max``
@@ -120,6 +121,8 @@ class EvologicsModem(ReopeningDriver):
         attempted = self._first_attempt
         assert attempted is not None
         ever_up = False
+        loop = asyncio.get_running_loop()
+        give_up = loop.time() + cfg.connect_timeout  # the first attempt's patience
         while not self._closed:
             lost = asyncio.Event()
             try:
@@ -138,7 +141,8 @@ class EvologicsModem(ReopeningDriver):
             except (OSError, ValueError, CommandFailed) as e:
                 await self._release()
                 self._error(f"cannot open the modem at {cfg.where}: {e}")
-                attempted.set()
+                if ever_up or loop.time() >= give_up:  # (at start: a modem still booting)
+                    attempted.set()
                 await asyncio.sleep(backoff.next())
                 continue
             if ever_up:
