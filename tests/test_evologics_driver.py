@@ -12,13 +12,14 @@ setting that reads back wrong, notifications and bad lines pushed at will, a reb
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import os
 import socket
 import time
 import tty
 from collections import deque
-from collections.abc import Callable, Coroutine
+from collections.abc import AsyncIterator, Callable, Coroutine
 from typing import Any
 
 import pytest
@@ -135,29 +136,33 @@ async def until(cond: Callable[[], Any], timeout: float = 5.0) -> None:
         await asyncio.sleep(0.005)
 
 
-async def started(modem: ScriptedModem, **kw: Any) -> tuple[EvologicsModem, asyncio.Server]:
+@contextlib.asynccontextmanager
+async def connected(modem: ScriptedModem, **kw: Any) -> AsyncIterator[EvologicsModem]:
+    """A driver opened on ``modem`` (TCP on 127.0.0.1), closed after the block."""
     server, port = await modem.serve_tcp()
     drv = EvologicsModem(cfg_for(port, **kw), MonotonicClock())
-    await drv.open()
-    return drv, server
+    try:
+        await drv.open()
+        yield drv
+    finally:
+        await drv.close()
+        server.close()
 
 
 # ----------------------------------------------------------------------- set-up
 def test_the_driver_sets_and_reads_back_what_ranging_needs() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        assert drv.report().up
-        assert modem.settings == {"AL": "2", "CA": "1480", "L": "2", "ZX": "1"}
-        assert modem.commands[:8] == [
-            at.Write("AL", "2"), at.Read("AL"), at.Write("CA", "1480"), at.Read("CA"),
-            at.Write("L", "2"), at.Read("L"), at.Write("ZX", "1", "@"), at.Read("ZX")]
-        assert modem.commands[8] == at.Read("CLOCK")
-        rep = drv.report()
-        offset = rep.clock_offset
-        assert offset is not None and abs(offset - (MODEM_EPOCH + drv.clock._t0)) < 0.05  # type: ignore[attr-defined]
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            assert drv.report().up
+            assert modem.settings == {"AL": "2", "CA": "1480", "L": "2", "ZX": "1"}
+            assert modem.commands[:8] == [
+                at.Write("AL", "2"), at.Read("AL"), at.Write("CA", "1480"), at.Read("CA"),
+                at.Write("L", "2"), at.Read("L"), at.Write("ZX", "1", "@"), at.Read("ZX")]
+            assert modem.commands[8] == at.Read("CLOCK")
+            rep = drv.report()
+            offset = rep.clock_offset
+            assert offset is not None and abs(offset - (MODEM_EPOCH + drv.clock._t0)) < 0.05  # type: ignore[attr-defined]
 
     run(body())
 
@@ -167,7 +172,8 @@ def test_a_setting_read_back_wrong_is_refused_with_its_name_and_values() -> None
         modem = ScriptedModem()
         modem.stubborn["CA"] = "1450"
         with pytest.raises(ModemSettingsError) as e:
-            await started(modem)
+            async with connected(modem):
+                pass
         msg = str(e.value)
         assert "sound speed" in msg and "AT!CA1480" in msg and "'1450'" in msg
         assert "127.0.0.1" in msg
@@ -190,26 +196,24 @@ def test_config_keys_are_checked_and_the_registry_makes_the_driver() -> None:
 def test_an_ims_at_a_modem_time_starts_exactly_then() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        cmap = drv.clock_map
-        t_modem = cmap.to_modem(drv.clock.now()) + 0.3
-        built: list[tuple[float, ...]] = []
+        async with connected(modem) as drv:
+            cmap = drv.clock_map
+            t_modem = cmap.to_modem(drv.clock.now()) + 0.3
+            built: list[tuple[float, ...]] = []
 
-        def build(*t: float) -> bytes:
-            built.append(t)
-            return b"ping\r\n,1"
+            def build(*t: float) -> bytes:
+                built.append(t)
+                return b"ping\r\n,1"
 
-        await drv.send(0.0, build, t_send_modem=t_modem)
-        await until(lambda: drv.counts["ims_on_time"] == 1)
-        assert modem.sent_ims == [at.SendIms(255, b"ping\r\n,1", at.s_to_us(t_modem))]
-        ((t_tx, t_tx_modem),) = built
-        assert t_tx_modem == t_modem and t_tx == pytest.approx(cmap.to_host(t_modem), abs=5e-3)
-        # the command went out ims_lead before the start, not later
-        assert at.us_to_s(modem_now_us()) > t_modem
-        rep = drv.report()
-        assert rep.packets_out == 1 and rep.tx_dropped == 0
-        await drv.close()
-        server.close()
+            await drv.send(0.0, build, t_send_modem=t_modem)
+            await until(lambda: drv.counts["ims_on_time"] == 1)
+            assert modem.sent_ims == [at.SendIms(255, b"ping\r\n,1", at.s_to_us(t_modem))]
+            ((t_tx, t_tx_modem),) = built
+            assert t_tx_modem == t_modem and t_tx == pytest.approx(cmap.to_host(t_modem), abs=5e-3)
+            # the command went out ims_lead before the start, not later
+            assert at.us_to_s(modem_now_us()) > t_modem
+            rep = drv.report()
+            assert rep.packets_out == 1 and rep.tx_dropped == 0
 
     run(body())
 
@@ -217,18 +221,16 @@ def test_an_ims_at_a_modem_time_starts_exactly_then() -> None:
 def test_without_a_modem_time_the_ims_goes_at_t_send_but_not_before_now_plus_lead() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        now = drv.clock.now()
-        await drv.send(now + 0.25, lambda t, tm: b"a")
-        await drv.send(now - 1.0, lambda t, tm: b"b")  # already late: now + lead
-        await until(lambda: len(modem.sent_ims) == 2)
-        by_data = {c.data: c.usec for c in modem.sent_ims}
-        cmap = drv.clock_map
-        assert by_data[b"a"] == pytest.approx(at.s_to_us(cmap.to_modem(now + 0.25)), abs=2)
-        late = at.us_to_s(by_data[b"b"])
-        assert cmap.to_modem(now) + 0.1 <= late <= cmap.to_modem(now) + 0.3
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            now = drv.clock.now()
+            await drv.send(now + 0.25, lambda t, tm: b"a")
+            await drv.send(now - 1.0, lambda t, tm: b"b")  # already late: now + lead
+            await until(lambda: len(modem.sent_ims) == 2)
+            by_data = {c.data: c.usec for c in modem.sent_ims}
+            cmap = drv.clock_map
+            assert by_data[b"a"] == pytest.approx(at.s_to_us(cmap.to_modem(now + 0.25)), abs=2)
+            late = at.us_to_s(by_data[b"b"])
+            assert cmap.to_modem(now) + 0.1 <= late <= cmap.to_modem(now) + 0.3
 
     run(body())
 
@@ -236,19 +238,17 @@ def test_without_a_modem_time_the_ims_goes_at_t_send_but_not_before_now_plus_lea
 def test_a_busy_storm_is_retried_a_bounded_number_of_times_then_dropped() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem, busy_retries=2)
-        modem.script = [b"BUSY BACKOFF STATE\r\n"] * 3
-        t = drv.clock.now()
-        await drv.send(t, lambda *a: b"x")
-        await until(lambda: drv.report().tx_dropped == 1)
-        c = drv.report().counters
-        assert c["busy"] == 3 and c["busy_dropped"] == 1 and not modem.sent_ims
-        modem.script = [b"BUSY BACKOFF STATE\r\n"]  # one BUSY, then it goes through
-        await drv.send(drv.clock.now(), lambda *a: b"y")
-        await until(lambda: len(modem.sent_ims) == 1)
-        assert drv.report().counters["busy"] == 4 and drv.report().tx_dropped == 1
-        await drv.close()
-        server.close()
+        async with connected(modem, busy_retries=2) as drv:
+            modem.script = [b"BUSY BACKOFF STATE\r\n"] * 3
+            t = drv.clock.now()
+            await drv.send(t, lambda *a: b"x")
+            await until(lambda: drv.report().tx_dropped == 1)
+            c = drv.report().counters
+            assert c["busy"] == 3 and c["busy_dropped"] == 1 and not modem.sent_ims
+            modem.script = [b"BUSY BACKOFF STATE\r\n"]  # one BUSY, then it goes through
+            await drv.send(drv.clock.now(), lambda *a: b"y")
+            await until(lambda: len(modem.sent_ims) == 1)
+            assert drv.report().counters["busy"] == 4 and drv.report().tx_dropped == 1
 
     run(body())
 
@@ -256,16 +256,14 @@ def test_a_busy_storm_is_retried_a_bounded_number_of_times_then_dropped() -> Non
 def test_error_and_out_of_context_drop_the_transmission_and_are_counted() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        modem.script = [b"ERROR WRONG FORMAT\r\n", b"OUT OF CONTEXT\r\n"]
-        await drv.send(drv.clock.now(), lambda *a: b"1")
-        await drv.send(drv.clock.now(), lambda *a: b"2")
-        await until(lambda: drv.report().tx_dropped == 2)
-        c = drv.report().counters
-        assert c["errors"] == 1 and c["out_of_context"] == 1
-        assert "ERROR" in str(drv.report().last_error)
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            modem.script = [b"ERROR WRONG FORMAT\r\n", b"OUT OF CONTEXT\r\n"]
+            await drv.send(drv.clock.now(), lambda *a: b"1")
+            await drv.send(drv.clock.now(), lambda *a: b"2")
+            await until(lambda: drv.report().tx_dropped == 2)
+            c = drv.report().counters
+            assert c["errors"] == 1 and c["out_of_context"] == 1
+            assert "ERROR" in str(drv.report().last_error)
 
     run(body())
 
@@ -273,12 +271,10 @@ def test_error_and_out_of_context_drop_the_transmission_and_are_counted() -> Non
 def test_an_expired_ims_is_a_dropped_transmission() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        modem.push(at.ImReport("EXPIRED", "IMS", 255))
-        await until(lambda: drv.report().tx_dropped == 1)
-        assert drv.report().counters["expiredims"] == 1
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            modem.push(at.ImReport("EXPIRED", "IMS", 255))
+            await until(lambda: drv.report().tx_dropped == 1)
+            assert drv.report().counters["expiredims"] == 1
 
     run(body())
 
@@ -287,21 +283,19 @@ def test_an_expired_ims_is_a_dropped_transmission() -> None:
 def test_a_recvims_becomes_a_packet_dated_by_its_modem_reception_start() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        start_us = modem_now_us() - 80_000
-        modem.push(b"garbage line\r\n", b"RECVIMS,3,1,2\r\n",
-                   at.RecvIms(1, 2, start_us, 60_000, -48, 177, 0.1, b"a\r\n"))
-        pkts: list = []
-        await until(lambda: pkts.extend(drv.ready()) or pkts)
-        (p,) = pkts
-        assert p.data == b"a\r\n" and p.t_rx_modem == at.us_to_s(start_us)
-        assert p.t_rx_start == pytest.approx(drv.clock_map.to_host(p.t_rx_modem))
-        assert p.t_rx_start < p.t_available
-        rep = drv.report()
-        assert rep.rssi == -48 and rep.integrity == 177
-        assert rep.counters["bad_lines"] == 2 and rep.counters["bad_line_bad_header"] == 1
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            start_us = modem_now_us() - 80_000
+            modem.push(b"garbage line\r\n", b"RECVIMS,3,1,2\r\n",
+                       at.RecvIms(1, 2, start_us, 60_000, -48, 177, 0.1, b"a\r\n"))
+            pkts: list = []
+            await until(lambda: pkts.extend(drv.ready()) or pkts)
+            (p,) = pkts
+            assert p.data == b"a\r\n" and p.t_rx_modem == at.us_to_s(start_us)
+            assert p.t_rx_start == pytest.approx(drv.clock_map.to_host(p.t_rx_modem))
+            assert p.t_rx_start < p.t_available
+            rep = drv.report()
+            assert rep.rssi == -48 and rep.integrity == 177
+            assert rep.counters["bad_lines"] == 2 and rep.counters["bad_line_bad_header"] == 1
 
     run(body())
 
@@ -309,20 +303,18 @@ def test_a_recvims_becomes_a_packet_dated_by_its_modem_reception_start() -> None
 def test_host_timing_sends_plain_ims_and_cross_checks_the_propagation_time() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem, timing="host", destination=3)
-        assert drv.modem_clock is False and EvologicsModem.modem_clock is True
-        await drv.send(drv.clock.now(), lambda t: b"hello")
-        await until(lambda: drv.report().propagation_us == 1333)
-        assert modem.sent_im == [at.SendIm(3, b"hello", "ack")]
-        t_end = drv.clock.now()
-        modem.push(at.RecvIm(3, 2, "noack", 40_000, -50, 100, 0.0, b"p"))
-        pkts: list = []
-        await until(lambda: pkts.extend(drv.ready()) or pkts)
-        assert pkts[0].t_rx_modem is None
-        assert pkts[0].t_rx_start == pytest.approx(pkts[0].t_available - 0.04)
-        assert pkts[0].t_available >= t_end
-        await drv.close()
-        server.close()
+        async with connected(modem, timing="host", destination=3) as drv:
+            assert drv.modem_clock is False and EvologicsModem.modem_clock is True
+            await drv.send(drv.clock.now(), lambda t: b"hello")
+            await until(lambda: drv.report().propagation_us == 1333)
+            assert modem.sent_im == [at.SendIm(3, b"hello", "ack")]
+            t_end = drv.clock.now()
+            modem.push(at.RecvIm(3, 2, "noack", 40_000, -50, 100, 0.0, b"p"))
+            pkts: list = []
+            await until(lambda: pkts.extend(drv.ready()) or pkts)
+            assert pkts[0].t_rx_modem is None
+            assert pkts[0].t_rx_start == pytest.approx(pkts[0].t_available - 0.04)
+            assert pkts[0].t_available >= t_end
 
     run(body())
 
@@ -331,18 +323,16 @@ def test_host_timing_sends_plain_ims_and_cross_checks_the_propagation_time() -> 
 def test_a_modem_reboot_mid_run_is_reconnected_reconfigured_and_sent_to_again() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        modem.reboot()
-        await until(lambda: not drv.report().up)
-        await drv.send(drv.clock.now(), lambda *a: b"lost")  # while down: dropped
-        await until(lambda: drv.report().up and drv.report().reopens == 1)
-        assert modem.connections == 2
-        assert modem.settings == {"AL": "2", "CA": "1480", "L": "2", "ZX": "1"}
-        await drv.send(drv.clock.now(), lambda *a: b"again")
-        await until(lambda: any(c.data == b"again" for c in modem.sent_ims))
-        assert drv.report().tx_dropped == 1
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            modem.reboot()
+            await until(lambda: not drv.report().up)
+            await drv.send(drv.clock.now(), lambda *a: b"lost")  # while down: dropped
+            await until(lambda: drv.report().up and drv.report().reopens == 1)
+            assert modem.connections == 2
+            assert modem.settings == {"AL": "2", "CA": "1480", "L": "2", "ZX": "1"}
+            await drv.send(drv.clock.now(), lambda *a: b"again")
+            await until(lambda: any(c.data == b"again" for c in modem.sent_ims))
+            assert drv.report().tx_dropped == 1
 
     run(body())
 
@@ -350,17 +340,15 @@ def test_a_modem_reboot_mid_run_is_reconnected_reconfigured_and_sent_to_again() 
 def test_drain_reads_what_is_in_the_socket_without_the_event_loop() -> None:
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        tr = drv._transport
-        assert tr is not None
-        asyncio.get_running_loop().remove_reader(tr._sock.fileno())  # type: ignore[attr-defined]
-        modem.push(at.RecvIms(1, 2, modem_now_us(), 1000, -40, 10, 0.0, b"z"))
-        await asyncio.sleep(0.05)
-        assert drv.ready() == []
-        assert drv.drain() >= 1
-        assert [p.data for p in drv.ready()] == [b"z"]
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            tr = drv._transport
+            assert tr is not None
+            asyncio.get_running_loop().remove_reader(tr._sock.fileno())  # type: ignore[attr-defined]
+            modem.push(at.RecvIms(1, 2, modem_now_us(), 1000, -40, 10, 0.0, b"z"))
+            await asyncio.sleep(0.05)
+            assert drv.ready() == []
+            assert drv.drain() >= 1
+            assert [p.data for p in drv.ready()] == [b"z"]
 
     run(body())
 
@@ -398,18 +386,16 @@ def test_the_serial_transport_over_a_real_pty() -> None:
 def test_data_mode_commands_go_escaped_and_answers_come_in_back_escapes() -> None:
     async def body() -> None:
         modem = ScriptedModem("data")
-        drv, server = await started(modem, mode="data")
-        assert drv.report().up and modem.settings["CA"] == "1480"
-        modem.push(b"burst bytes", at.RecvIms(1, 2, modem_now_us(), 1000, -40, 10, 0.0, b"d"))
-        pkts: list = []
-        await until(lambda: pkts.extend(drv.ready()) or pkts)
-        assert pkts[0].data == b"d"
-        await drv.send(drv.clock.now(), lambda *a: b"x")
-        await until(lambda: len(modem.sent_ims) == 1)
-        c = drv.report().counters
-        assert c["raw_bytes"] == len(b"burst bytes") and c.get("unexpected_answers", 0) == 0
-        await drv.close()
-        server.close()
+        async with connected(modem, mode="data") as drv:
+            assert drv.report().up and modem.settings["CA"] == "1480"
+            modem.push(b"burst bytes", at.RecvIms(1, 2, modem_now_us(), 1000, -40, 10, 0.0, b"d"))
+            pkts: list = []
+            await until(lambda: pkts.extend(drv.ready()) or pkts)
+            assert pkts[0].data == b"d"
+            await drv.send(drv.clock.now(), lambda *a: b"x")
+            await until(lambda: len(modem.sent_ims) == 1)
+            c = drv.report().counters
+            assert c["raw_bytes"] == len(b"burst bytes") and c.get("unexpected_answers", 0) == 0
 
     run(body())
 
@@ -419,18 +405,16 @@ def test_a_due_transmission_is_built_and_written_before_send_returns() -> None:
     the wire, whatever the event loop runs next."""
     async def body() -> None:
         modem = ScriptedModem()
-        drv, server = await started(modem)
-        built: list[float] = []
-        await drv.send(drv.clock.now(), lambda t, tm: built.append(tm) or b"now")
-        cur = drv.session._current  # what is on the wire, waiting for its answer
-        assert built and cur is not None and isinstance(cur.cmd, at.SendIms)
-        assert cur.cmd.data == b"now" and cur.cmd.usec == at.s_to_us(built[0])
-        later = drv.clock.now() + 5.0
-        await drv.send(later, lambda t, tm: b"later")  # not due: waits in a task
-        assert drv.session._queue == deque() and len(built) == 1
-        await until(lambda: len(modem.sent_ims) == 1)
-        await drv.close()
-        server.close()
+        async with connected(modem) as drv:
+            built: list[float] = []
+            await drv.send(drv.clock.now(), lambda t, tm: built.append(tm) or b"now")
+            cur = drv.session._current  # what is on the wire, waiting for its answer
+            assert built and cur is not None and isinstance(cur.cmd, at.SendIms)
+            assert cur.cmd.data == b"now" and cur.cmd.usec == at.s_to_us(built[0])
+            later = drv.clock.now() + 5.0
+            await drv.send(later, lambda t, tm: b"later")  # not due: waits in a task
+            assert drv.session._queue == deque() and len(built) == 1
+            await until(lambda: len(modem.sent_ims) == 1)
 
     run(body())
 
