@@ -210,7 +210,7 @@ def test_an_ims_at_a_modem_time_starts_exactly_then() -> None:
             assert modem.sent_ims == [at.SendIms(255, b"ping\r\n,1", at.s_to_us(t_modem))]
             ((t_tx, t_tx_modem),) = built
             assert t_tx_modem == t_modem and t_tx == pytest.approx(cmap.to_host(t_modem), abs=5e-3)
-            # the command went out ims_lead before the start, not later
+            # the SENDEND came at T, and the modem clock is past it
             assert at.us_to_s(modem_now_us()) > t_modem
             rep = drv.report()
             assert rep.packets_out == 1 and rep.tx_dropped == 0
