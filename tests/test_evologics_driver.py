@@ -54,12 +54,14 @@ class ScriptedModem:
         self.framer = at.InputFramer(mode)
         self.out: Callable[[bytes], None] = lambda b: None
         self.connections = 0
+        self.silent = False  # hung: reads commands, answers none
         self.drop: Callable[[], None] = lambda: None
 
     def feed(self, data: bytes) -> None:
         for cmd in self.framer.feed(data):
             self.commands.append(cmd)
-            self._answer(cmd)
+            if not self.silent:
+                self._answer(cmd)
 
     def push(self, *items: at.OutputItem | bytes) -> None:
         """Write notifications (or raw bytes) now."""
@@ -444,5 +446,20 @@ def test_a_modem_still_booting_at_start_is_waited_for_connect_timeout() -> None:
         assert drv.report().errors >= 1  # the refused connects, counted
         await drv.close()
         server.close()
+
+    run(body())
+
+
+def test_a_modem_that_stops_answering_is_reconnected() -> None:
+    async def body() -> None:
+        modem = ScriptedModem()
+        async with connected(modem) as drv:
+            modem.silent = True  # the TCP connection stays open
+            await until(lambda: not drv.report().up, timeout=10.0)
+            modem.silent = False
+            await until(lambda: drv.report().up and drv.report().reopens == 1, timeout=10.0)
+            c = drv.report().counters
+            assert c["clock_read_failed"] >= 3 and c["timeouts"] >= 3
+            assert modem.connections == 2
 
     run(body())

@@ -8,8 +8,9 @@ notifications (:mod:`.settings`), then reads the modem clock (``AT?CLOCK``). A m
 at the first connection is a configuration error: :meth:`EvologicsModem.open` raises
 :class:`~.settings.ModemSettingsError` (the daemon exits with the config code); on a
 later reconnection it is logged, counted and retried with the back-off. A lost connection
-(modem reboot, cable) is reopened with the back-off of ``reopen_initial``..``reopen_max``
-and configured again; transmissions due meanwhile are dropped and counted.
+(modem reboot, cable), or a modem that fails three clock reads in a row on a connection
+still open, is reopened with the back-off of ``reopen_initial``..``reopen_max`` and
+configured again; transmissions due meanwhile are dropped and counted.
 
 Timing ``modem`` (``modem_clock``). The host <-> modem clock map (:mod:`.clock_map`) is
 kept by an ``AT?CLOCK`` read every ``clock_period`` s. ``send(t_send, build,
@@ -61,6 +62,8 @@ log = logging.getLogger(__name__)
 
 ON_TIME_US = 1000
 """A SENDEND within this of the IMS time asked is on time [µs]."""
+SILENT_READS = 3
+"""Clock reads failed in a row after which the connection is dropped and reopened."""
 
 
 @dataclass
@@ -194,13 +197,22 @@ class EvologicsModem(ReopeningDriver):
             self.counts["clock_reads"] += 1
 
     async def _poll_clock(self, lost: asyncio.Event) -> None:
+        """Read the clock every ``clock_period``; :data:`SILENT_READS` failed reads in a
+        row (a modem that stopped answering on a connection still open) drop the
+        connection, which the supervisor then reopens."""
+        failed = 0
         while not lost.is_set():
             await asyncio.sleep(self.cfg.clock_period)
             try:
                 await self._read_clock()
+                failed = 0
             except CommandFailed as e:
+                failed += 1
                 self.counts["clock_read_failed"] += 1
                 log.debug("EvoLogics clock read failed: %s", e)
+                tr = self._transport
+                if failed >= SILENT_READS and tr is not None:
+                    tr.fail(OSError(f"{failed} clock reads in a row failed ({e})"))
 
     # ------------------------------------------------------------------ transmit
     async def send(self, t_send: float, build: BuildFn, *,

@@ -46,6 +46,10 @@ class Transport(ABC):
         """Read what is waiting without blocking; returns the number of reads."""
         return 0
 
+    def fail(self, exc: Exception) -> None:
+        """Give the connection up (the modem stopped answering): closed, ``on_lost``."""
+        self._gone(exc)
+
     def _gone(self, exc: Exception | None) -> None:
         if not self._lost:
             self._lost = True
