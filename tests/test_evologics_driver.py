@@ -317,6 +317,9 @@ def test_host_timing_sends_plain_ims_and_cross_checks_the_propagation_time() -> 
             assert pkts[0].t_rx_modem is None
             assert pkts[0].t_rx_start == pytest.approx(pkts[0].t_available - 0.04)
             assert pkts[0].t_available >= t_end
+            modem.push(at.ImReport("FAILED", "IM", 3))  # an acknowledged IM not delivered
+            await until(lambda: drv.report().counters.get("failedim") == 1)
+            assert drv.report().counters["deliveredim"] == 1
 
     run(body())
 

@@ -1,7 +1,8 @@
 """The EvoLogics S2C AT grammar, both directions, shared by the driver and the emulator.
 
-Pure: no I/O, no asyncio, no clock. Two byte-stream framers turn bytes (any split:
-partial lines, several lines in one read) into typed items (:mod:`.at_items`):
+Pure: no I/O, no asyncio, no clock. Two byte-stream framers (:mod:`.at_framers`,
+re-exported here with every item) turn bytes (any split: partial lines, several lines in
+one read) into typed items (:mod:`.at_items`):
 
 * :class:`OutputFramer` reads what the MODEM writes (the driver's side): answers
   (``OK``, ``ERROR <reason>``, ``BUSY <reason>``, ``OUT OF CONTEXT``, read values) and
