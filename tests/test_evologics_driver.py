@@ -466,3 +466,22 @@ def test_a_modem_that_stops_answering_is_reconnected() -> None:
             assert modem.connections == 2
 
     run(body())
+
+
+def test_a_recvim_takes_the_recvend_before_it_and_a_late_sendend_is_counted() -> None:
+    async def body() -> None:
+        modem = ScriptedModem()
+        async with connected(modem) as drv:
+            start_us = modem_now_us() - 90_000
+            modem.push(at.RecvEnd(start_us, 70_000, -55, 150),
+                       at.RecvIm(1, 2, "noack", 70_000, -55, 150, 0.0, b"im"),
+                       at.RecvIm(1, 2, "noack", 30_000, -55, 150, 0.0, b"alone"))
+            pkts: list = []
+            await until(lambda: pkts.extend(drv.ready()) or len(pkts) == 2)
+            assert pkts[0].t_rx_modem == at.us_to_s(start_us)
+            assert pkts[1].t_rx_modem is None  # no RECVEND of its own: dated on arrival
+            assert pkts[1].t_rx_start == pytest.approx(pkts[1].t_available - 0.03)
+            modem.push(at.SendEnd(255, "ims", modem_now_us(), 1000))  # no IMS asked then
+            await until(lambda: drv.counts["ims_off_time"] == 1)
+
+    run(body())
