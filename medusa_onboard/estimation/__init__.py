@@ -5,7 +5,9 @@ continuous ones; also the angle-wrapped heading filter), ``outlier`` (the slidin
 outlier filter), ``heading_estimator`` (the range-only formation heading of paper II-D),
 ``joint`` (an EKF of the follower's position relative to the leaders from both leaders'
 ranges and its own motion, with a one-sided gate; the alternative to the first two),
-``slant`` (slant ranges under water: the horizontal side, its sigma, a slot's geometry).
+``slant`` (slant ranges under water: the horizontal side, its sigma, a slot's geometry),
+``owtt`` (an EKF of the position and the clock's offset and drift from one-way
+pseudo-ranges and two-way ranges).
 
 No I/O and no clock: time is an argument. Imports: ``medusa_onboard.common`` only.
 """
