@@ -219,3 +219,55 @@ def test_leader_reply_for_uses_its_own_delay_in_modem_time():
     tm = ReplyTiming()
     r = tm.reply_for(3, t_rx=10.0, src=1, seq=7, t_rx_modem=55.0)
     assert (r.t_send, r.t_send_modem, r.target, r.seq) == (10.75, 55.75, 1, 7)
+
+
+def _drive(scheme, t_end: float, r: dict[int, float], leader_frames=None):
+    """One follower through the scheme's interface on an ideal channel (no loss; replies
+    after each leader's delay): {leader: [range or pseudo-range, ...]}."""
+    got: dict[int, list[float]] = {2: [], 3: []}
+    delays = {2: 0.4, 3: 0.75}
+    due: list[tuple[float, object]] = []
+    for i in range(int(t_end * 10)):
+        t = i / 10
+        for when, what in sorted(due, key=lambda d: d[0]):
+            if when <= t:
+                due.remove((when, what))
+                m = (scheme.on_frame(when, what) if isinstance(what, LeaderFrame)
+                     else scheme.on_reply(when, what))
+                if m is not None:
+                    got[m.leader].append(m.range if hasattr(m, "range") else m.rho)
+        p = scheme.poll(t)
+        if p is not None:
+            scheme.on_transmitted(p.seq, p.t_slot)
+            for ld in p.targets:
+                dl = 0.4 if isinstance(scheme, TdmaScheme) else delays[ld]
+                due.append((p.t_slot + dl + 2 * r[ld] / C,
+                            RangeReply(src=ld, target=p.src, seq=p.seq, heading=0.0)))
+        for n, tn, ld in leader_frames(t) if leader_frames else ():
+            due.append((tn + r[ld] / C, LeaderFrame(src=ld, slot=n)))
+    return got
+
+
+def test_every_scheme_gives_the_ranges_its_period_promises():
+    r = {2: 12.0, 3: 14.0}
+    fleet = (1, 4, 5, 6)
+    tdma, bc, ow = RangingConfig(), BroadcastConfig(), OwttConfig(followers=fleet)
+
+    def frames(t):  # the leaders' side of owtt: every slot starting in [t, t + 0.1)
+        out = []
+        for ld in (2, 3):
+            n, tn = ow.next_leader_slot(t, ld)
+            if tn < t + 0.1 - 1e-9:
+                out.append((n, tn, ld))
+        return out
+
+    t_end = 240.0
+    for scheme, period, fr in (
+        (TdmaScheme(tdma, fleet, 5), tdma_period(tdma, 4), None),
+        (BroadcastScheme(bc, fleet, 5), broadcast_period(bc, 4), None),
+        (OwttFollower(ow, 5), owtt_period(ow, 4), frames),
+    ):
+        got = _drive(scheme, t_end, r, fr)
+        for ld in (2, 3):
+            assert len(got[ld]) == pytest.approx(t_end / period, abs=1.5), type(scheme)
+            assert got[ld] == pytest.approx([r[ld]] * len(got[ld]))

@@ -30,9 +30,8 @@ from dataclasses import dataclass
 
 from pydantic import Field, model_validator
 
-from medusa_onboard.acoustics.messages import RangeReply
-from medusa_onboard.acoustics.ranging import RangeMeasurement
 from medusa_onboard.acoustics.schemes import (
+    ExchangeScheme,
     LeaderFrame,
     Ping,
     PseudoRange,
@@ -128,7 +127,7 @@ class OwttStats:
     statuses: int = 0  # status frames sent (two-way pings included)
 
 
-class OwttFollower:
+class OwttFollower(ExchangeScheme):
     """Follower side of ``owtt``; ``t`` is the follower's own clock [s] (GNSS time plus its
     unknown offset), the schedule's instants are GNSS time."""
 
@@ -155,13 +154,6 @@ class OwttFollower:
         two_way = cfg.two_way_every > 0 and rnd % cfg.two_way_every == 0
         self.stats.statuses += 1
         return self.exchange.start(t_slot, cfg.timing.leaders if two_way else ())
-
-    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
-        self.exchange.on_transmitted(seq, t_tx, t_tx_modem)
-
-    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
-                 ) -> RangeMeasurement | None:
-        return self.exchange.on_reply(t_rx, reply, t_rx_modem)
 
     def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
         """A leader frame whose reception started at ``t_rx`` [s, our clock]."""

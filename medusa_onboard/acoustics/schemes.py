@@ -96,7 +96,24 @@ def follower_index(followers: tuple[int, ...], own_id: int) -> int:
     return followers.index(own_id)
 
 
-class TdmaScheme:
+class ExchangeScheme:
+    """A scheme whose pings the leaders answer: its ``exchange`` (a :class:`ReplyExchange`,
+    or tdma's :class:`~medusa_onboard.acoustics.ranging.RangingMaster`) times them."""
+
+    exchange: ReplyExchange | RangingMaster
+
+    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
+        self.exchange.on_transmitted(seq, t_tx, t_tx_modem)
+
+    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
+                 ) -> RangeMeasurement | None:
+        return self.exchange.on_reply(t_rx, reply, t_rx_modem)
+
+    def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
+        return None  # no scheduled leader frames (but in owtt)
+
+
+class TdmaScheme(ExchangeScheme):
     """``tdma``: follower ``own_id`` of ``followers`` on one schedule shared by all."""
 
     def __init__(self, cfg: RangingConfig, followers: tuple[int, ...], own_id: int,
@@ -104,6 +121,7 @@ class TdmaScheme:
         k = follower_index(followers, own_id)
         mine = cfg.model_copy(update={"slot": cfg.slot * len(followers)})
         self.master = RangingMaster(mine, own_id, t_start + k * cfg.slot)
+        self.exchange = self.master
         self.stats = self.master.stats
 
     def poll(self, t: float) -> Ping | None:
@@ -112,16 +130,6 @@ class TdmaScheme:
         if ping is None:
             return None
         return Ping(ping.src, (ping.target,), ping.seq, m.next_ping_time() - m.cfg.slot)
-
-    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
-        self.master.on_transmitted(seq, t_tx, t_tx_modem)
-
-    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
-                 ) -> RangeMeasurement | None:
-        return self.master.on_reply(t_rx, reply, t_rx_modem)
-
-    def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
-        return None  # no scheduled leader frames in tdma
 
 
 class ReplyTiming(Model):
@@ -260,7 +268,7 @@ class BroadcastConfig(Model):
         return self
 
 
-class BroadcastScheme:
+class BroadcastScheme(ExchangeScheme):
     """``broadcast``: follower ``own_id`` pings every ``K slot`` s, ``k slot`` s into the
     cycle; slots missed entirely are skipped, not sent in a burst."""
 
@@ -282,16 +290,6 @@ class BroadcastScheme:
         t_slot = self.t_first + self._n * self.period
         self._n += 1
         return self.exchange.start(t_slot, self.cfg.timing.leaders)
-
-    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
-        self.exchange.on_transmitted(seq, t_tx, t_tx_modem)
-
-    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
-                 ) -> RangeMeasurement | None:
-        return self.exchange.on_reply(t_rx, reply, t_rx_modem)
-
-    def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
-        return None  # no scheduled leader frames in broadcast
 
 
 def tdma_period(cfg: RangingConfig, k: int) -> float:
