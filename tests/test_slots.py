@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from medusa_onboard.control.formation import formation_errors
 from medusa_onboard.guidance.slots import (
     SlotBounds,
+    SlotSpec,
     check_slots,
     errors_at,
     gdop,
@@ -25,6 +26,7 @@ from medusa_onboard.guidance.slots import (
 )
 
 D = 13.0
+L_PAPER = math.sqrt(3) / 2 * D
 
 
 def test_paper_slot_is_the_triangle_behind_the_midpoint():
@@ -137,3 +139,22 @@ def test_bounds_are_validated():
         SlotBounds(min_sight_angle_deg=95)
     with pytest.raises(ValueError):
         SlotBounds(min_separation=0)
+
+
+def test_sight_angle_is_the_angle_between_the_lines_of_sight_anywhere():
+    assert sight_angle_deg(-L_PAPER, 0.0, D) == pytest.approx(60.0)
+    assert sight_angle_deg(L_PAPER, 0.0, D) == pytest.approx(60.0)  # the mirror in front
+    assert sight_angle_deg(0.0, 0.0, D) == pytest.approx(180.0)
+    assert sight_angle_deg(0.0, 10.0, D) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_slot_spec_from_a_mission_takes_ranges_or_offset():
+    a = SlotSpec(name="f1", ranges=(D, D)).to_slot(D)
+    b = SlotSpec(name="f2", offset=(L_PAPER, 0.0)).to_slot(D)
+    assert a.position == pytest.approx(b.position)
+    with pytest.raises(ValueError, match="slot 'f3': give exactly one of ranges, offset"):
+        SlotSpec(name="f3", ranges=(D, D), offset=(5.0, 0.0))
+    with pytest.raises(ValueError, match="exactly one"):
+        SlotSpec(name="f4")
+    with pytest.raises(ValueError, match="slot 'f5'.*triangle"):
+        SlotSpec(name="f5", ranges=(1.0, 30.0)).to_slot(D)

@@ -47,7 +47,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from medusa_onboard.common.config import Model
 
@@ -135,15 +135,36 @@ def errors_at(x: float, y: float, slot: Slot) -> SlotErrors:
 
 def sight_angle_deg(x: float, y: float, d: float) -> float:
     """Angle [deg] at ``(x, y)`` between the lines of sight to the two leaders."""
-    a2 = math.atan2(-0.5 * d - y, -x)
-    a3 = math.atan2(0.5 * d - y, -x)
-    return math.degrees(abs(a3 - a2))
+    ux, uy, vx, vy = -x, -0.5 * d - y, -x, 0.5 * d - y
+    return math.degrees(abs(math.atan2(ux * vy - uy * vx, ux * vx + uy * vy)))
 
 
 def gdop(x: float, y: float, d: float) -> float:
     """2-D position GDOP of the two ranges at ``(x, y)``: ``sqrt(2)/|sin theta|``."""
     s = abs(math.sin(math.radians(sight_angle_deg(x, y, d))))
     return math.inf if s == 0.0 else math.sqrt(2.0) / s
+
+
+class SlotSpec(Model):
+    """A slot as a mission gives it: ``ranges = [r2, r3]`` or ``offset = [behind,
+    lateral]`` [m], exactly one."""
+
+    name: str = Field(min_length=1, description="the follower's slot name")
+    ranges: tuple[float, float] | None = Field(None, description="desired ranges to "
+                                               "leaders 2 and 3 [m]")
+    offset: tuple[float, float] | None = Field(None, description="behind the leaders' "
+                                               "midpoint and to starboard [m]")
+
+    @model_validator(mode="after")
+    def _one(self) -> SlotSpec:
+        if (self.ranges is None) == (self.offset is None):
+            raise ValueError(f"slot {self.name!r}: give exactly one of ranges, offset")
+        return self
+
+    def to_slot(self, d: float) -> Slot:
+        if self.ranges is not None:
+            return slot_from_ranges(self.name, *self.ranges, d)
+        return slot_from_offset(self.name, *self.offset, d)
 
 
 class SlotBounds(Model):
