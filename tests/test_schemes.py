@@ -83,8 +83,9 @@ def test_reply_delays_that_could_overlap_are_refused():
         ReplyTiming(delays=(0.2, 0.75))
     with pytest.raises(ValueError, match="one per leader"):
         ReplyTiming(delays=(0.4,))
-    with pytest.raises(ValueError, match="reply_timeout"):
-        BroadcastConfig(slot=1.5)
+    with pytest.raises(ValueError, match="slot = 1.4 s is shorter.*1.440 s.*next follower"):
+        BroadcastConfig(slot=1.4)
+    BroadcastConfig(slot=1.44)
 
 
 @given(st.floats(-40, -2), st.floats(-30, 30), st.floats(0, 0.2))

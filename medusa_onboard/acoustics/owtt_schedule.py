@@ -45,7 +45,7 @@ _EPS = 1e-9  # [slots]: an instant on a slot's start is that slot's
 
 
 class OwttConfig(Model):
-    timing: ReplyTiming = Field(default_factory=lambda: ReplyTiming(reply_timeout=1.2))
+    timing: ReplyTiming = Field(default_factory=ReplyTiming)
     followers: tuple[int, ...] = Field((1,), min_length=1, description="system ids, status "
                                        "slot order")
     slot: float = Field(1.0, gt=0, description="a leader frame's slot [s]")

@@ -152,7 +152,8 @@ class ReplyTiming(Model):
     latency: float = Field(0.05, ge=0, description="modem processing latency [s]")
     guard: float = Field(0.05, ge=0, description="kept between two replies [s]")
     baseline: float = Field(13.0, gt=0, description="largest distance between leaders [m]")
-    reply_timeout: float = Field(1.9, gt=0, description="after ping tx start [s]")
+    reply_timeout: float = Field(1.2, gt=0, description="a reply must start by then after "
+                                 "the ping's tx start [s]")
     sound_speed: float = Field(1500.0, ge=1400, le=1600, description="[m/s]")
     max_range: float = Field(500.0, gt=0, description="longer computed ranges are invalid [m]")
 
@@ -262,9 +263,11 @@ class BroadcastConfig(Model):
 
     @model_validator(mode="after")
     def _fits(self) -> BroadcastConfig:
-        if self.timing.reply_timeout > self.slot:
-            raise ValueError(f"reply_timeout = {self.timing.reply_timeout} s must not exceed "
-                             f"the slot = {self.slot} s")
+        end = self.timing.reply_timeout + self.timing.reply_airtime
+        if end > self.slot:
+            raise ValueError(f"slot = {self.slot} s is shorter than reply_timeout + "
+                             f"reply_airtime = {end:.3f} s: the last reply would overlap "
+                             "the next follower's ping")
         return self
 
 
