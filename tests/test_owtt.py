@@ -113,3 +113,36 @@ def test_bad_calls_are_refused():
         OwttFilter(OwttFilterConfig(), D, (-L, 0.0), 0.0, leaders=(2, 2))
     with pytest.raises(ValueError):
         OwttFilterConfig(drift_ppm=0.0)
+
+
+def _nees_run(seed, ppm, two_way_every, duration=300, q0_sigma=0.0):
+    rng = np.random.default_rng(seed)
+    q = np.array([-L, 0.0])
+    drift = ppm * 1e-6 * rng.choice((-1.0, 1.0))
+    q0 = (q[0] + rng.normal(0, q0_sigma), q[1] + rng.normal(0, q0_sigma))
+    f = OwttFilter(OwttFilterConfig(drift_ppm=ppm), D, q0, 0.0)
+    for k in range(1, duration + 1):
+        t = float(k)
+        q = q + rng.normal(0, 0.05, 2)  # the filter's own-motion noise, 0.0025 m^2/s
+        r = _true_ranges(q)
+        f.update_one_way((2, 3)[k % 2], t, r[k % 2] + C * drift * t + rng.normal(0, 0.28))
+        if two_way_every and k % two_way_every == 0:
+            for j in (0, 1):
+                f.update_two_way((2, 3)[j], t, r[j] + rng.normal(0, 0.2))
+    e = np.array(f.position) - q
+    return float(e @ np.linalg.solve(f.P[:2, :2], e)), f
+
+
+def test_covariance_is_consistent_with_its_errors():
+    # NEES of the position, 2 degrees of freedom: a consistent filter averages 2
+    for ppm, every in ((10.0, 20), (1e-4, 0)):
+        nees = [_nees_run(seed, ppm, every)[0] for seed in range(20)]
+        assert 1.0 < float(np.mean(nees)) < 3.5, (ppm, np.mean(nees))
+
+
+def test_a_filter_started_beside_the_leader_reacquires():
+    # started 13 m off, beside the port leader: the first update jumps, the gate then locks
+    # out the starboard leader's ranges; after 10 in a row the position listens again
+    nees, f = _nees_run(6, 10.0, 20, duration=600, q0_sigma=5.0)
+    assert f.reacquisitions >= 1
+    assert nees < 13.8  # chi2(2) at 0.999

@@ -31,7 +31,12 @@ same way, and while the follower holds its slot (the gradients' sum fixed) only 
 on the clock, its drift model, or a two-way range separates them: either the clock is good
 enough (a chip-scale atomic clock, 1e-4 ppm: 0.27 mm in 30 min) or an occasional two-way
 exchange calibrates it (benchmarks/owtt_feasibility.py). Updates are Joseph-form EKF
-updates; an innovation beyond ``gate`` sqrt(S) is rejected and counted.
+updates; an innovation beyond ``gate`` sqrt(S) is rejected and counted, and after
+``reacquire_after`` rejections in a row of one leader's ranges the position's covariance
+is reset to its prior (a filter started far off, e.g. 13 m beside its slot, otherwise
+stays locked out of that leader's ranges while the other's hold it wrong). The
+filter is started near the truth (the slot, or a batch fit as the joint estimator's
+robust start): from the wrong side of the baseline it converges to the mirror.
 """
 
 from __future__ import annotations
@@ -61,6 +66,9 @@ class OwttFilterConfig(Model):
     two_way_sigma: float = Field(0.2, gt=0, description="two-way range sigma [m]")
     gate: float = Field(5.0, gt=0, description="innovations beyond gate sqrt(S) are "
                         "rejected")
+    reacquire_after: int = Field(10, ge=1, description="after this many rejections in a "
+                                 "row from one leader the position's covariance is reset "
+                                 "to its prior")
 
 
 class OwttFilter:
@@ -81,6 +89,18 @@ class OwttFilter:
         self.t = t0
         self.rejected = 0
         self.fused = 0
+        self.reacquisitions = 0
+        self._in_a_row = dict.fromkeys(self.p, 0)  # rejections in a row, per leader
+
+    def _reacquire(self) -> None:
+        """The position's covariance back to its prior (correlations with the clock
+        dropped): a state the gate has locked out of its measurements listens again."""
+        s2 = self.cfg.pos_sigma0 ** 2
+        self.P[:2, :] = 0.0
+        self.P[:, :2] = 0.0
+        self.P[0, 0] = self.P[1, 1] = s2
+        self.reacquisitions += 1
+        self._in_a_row = dict.fromkeys(self.p, 0)
 
     @property
     def position(self) -> tuple[float, float]:
@@ -150,7 +170,11 @@ class OwttFilter:
         S = float(H @ PH) + sigma * sigma
         if abs(nu) > self.cfg.gate * math.sqrt(S):
             self.rejected += 1
+            self._in_a_row[leader] += 1
+            if self._in_a_row[leader] >= self.cfg.reacquire_after:
+                self._reacquire()
             return False
+        self._in_a_row[leader] = 0
         K = PH / S
         self.x = self.x + K * nu
         A = np.eye(4) - np.outer(K, H)
