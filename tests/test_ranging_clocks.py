@@ -108,3 +108,22 @@ def test_leader_core_schedules_on_the_modem_clock_and_reports_its_lateness() -> 
     (tx2,) = leader.on_packet(2.3, 2.2, follower.encode(RangePing(src=1, target=2, seq=4)))
     (late,) = follower.decode(tx2.build(2.6 + 0.0051))  # a host-timed modem, 5.1 ms late
     assert abs(late.late - 0.0051) <= LATE_STEP / 2
+
+
+def test_a_ping_lead_asks_for_the_ping_before_its_slot_and_sends_it_at_the_start() -> None:
+    """A modem that needs a transmission ahead (a synchronous IM) gets the ping ``lead``
+    before its slot, to start exactly at the slot's start; without a lead, as always."""
+    plain = RangingMaster(CFG, 1)
+    assert plain.poll(-0.05) is None and plain.poll(0.0) is not None
+    assert plain.send_time(0.0) == 0.0
+    led = RangingMaster(CFG, 1, lead=0.3)
+    assert led.poll(-0.31) is None
+    first = led.poll(-0.3)
+    assert first is not None and led.send_time(-0.3) == 0.0
+    led.on_transmitted(first.seq, 0.0)
+    assert led.poll(1.6) is None
+    second = led.poll(1.7)  # the 2 s slot, 0.3 s ahead
+    assert second is not None and second.target != first.target
+    assert led.send_time(1.7) == pytest.approx(2.0)
+    with pytest.raises(ValueError):
+        RangingMaster(CFG, 1, lead=-0.1)

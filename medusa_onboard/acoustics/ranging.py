@@ -95,10 +95,18 @@ class _Pending:
 class RangingMaster:
     """Follower side of the TDMA protocol. Pure: every method takes the time."""
 
-    def __init__(self, cfg: RangingConfig, own_id: int, t_start: float = 0.0) -> None:
+    def __init__(self, cfg: RangingConfig, own_id: int, t_start: float = 0.0,
+                 lead: float = 0.0) -> None:
+        """``lead`` [s]: a slot's ping is asked for this long before the slot starts, to
+        leave exactly at its start (:meth:`send_time`) on a modem that needs a
+        transmission ahead of its time (an EvoLogics synchronous IM); 0: at the first
+        poll at or after the start, sent then (the simulated modem, the paper)."""
+        if not (math.isfinite(lead) and lead >= 0.0):
+            raise ValueError(f"lead must be >= 0 s, got {lead!r}")
         self.cfg = cfg
         self.own_id = own_id
         self.t_start = t_start
+        self.lead = lead
         self._slot_index = 0
         self._seq = 0
         self._pending: _Pending | None = None
@@ -114,9 +122,10 @@ class RangingMaster:
         more than a slot) are skipped, not sent in a burst.
         """
         self.expire(t)
-        if t < self.next_ping_time():
+        t_ask = t + self.lead
+        if t_ask < self.next_ping_time():
             return None
-        missed = int((t - self.next_ping_time()) // self.cfg.slot)
+        missed = int((t_ask - self.next_ping_time()) // self.cfg.slot)
         self._slot_index += missed
         t_slot = self.next_ping_time()
         target = self.cfg.leaders[self._slot_index % len(self.cfg.leaders)]
@@ -125,6 +134,14 @@ class RangingMaster:
         self._pending = _Pending(target=target, seq=self._seq, t_sched=t_slot)
         self.stats.requested += 1
         return RangePing(src=self.own_id, target=target, seq=self._seq)
+
+    def send_time(self, t: float) -> float:
+        """When the ping :meth:`poll` just gave at ``t`` must start [s]: ``t`` without a
+        lead (as always), else its slot's start (or ``t``, if that has passed)."""
+        p = self._pending
+        if self.lead == 0.0 or p is None:
+            return t
+        return max(t, p.t_sched)
 
     def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
         """The modem started sending the ping ``seq`` at ``t_tx`` [s, vehicle clock] (and

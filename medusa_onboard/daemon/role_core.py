@@ -58,7 +58,8 @@ def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None 
             raise ConfigError(plan.file, "follower.core.sysid",
                               f"is {plan.follower.sysid}, the vehicle config says "
                               f"{settings.sysid}")
-        return Follower(plan.follower, model, plan.centre_path())
+        return Follower(plan.follower, model, plan.centre_path(),
+                        ping_lead=settings.modem.ping_lead)
     sysid = settings.sysid
     if sysid not in plan.follower.ranging.leaders:
         raise ConfigError(plan.file, "ranging.leaders",

@@ -228,13 +228,16 @@ class Follower:
     """Deterministic follower core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
 
     def __init__(
-        self, cfg: FollowerConfig, model: VehicleModel | None = None, path: Path | None = None
+        self, cfg: FollowerConfig, model: VehicleModel | None = None, path: Path | None = None,
+        ping_lead: float = 0.0,
     ) -> None:
-        """``path``: the formation's centre path (needed by ``formation_heading = "path"``)."""
+        """``path``: the formation's centre path (needed by ``formation_heading = "path"``);
+        ``ping_lead`` [s]: how long before its slot a ping is asked for, the modem's need
+        (``ModemConfigBase.ping_lead``: 0 but for a modem-clock EvoLogics)."""
         self.cfg = cfg
         model = model or VehicleModel()
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
-        self.ranging = RangingMaster(cfg.ranging, cfg.sysid)
+        self.ranging = RangingMaster(cfg.ranging, cfg.sysid, lead=ping_lead)
         self.estimate = self._new_estimate(cfg)
         self.depth = FollowerDepth(cfg.depth, model)
         self._acquired = False  # in_formation once: the dive may start
@@ -406,7 +409,8 @@ class Follower:
         out = TickOutput(0.0, 0.0)
         ping = self.ranging.poll(t)
         if ping is not None:
-            out.acoustic.append(Transmission(t_send=t, build=self._ping_builder(ping)))
+            out.acoustic.append(Transmission(t_send=self.ranging.send_time(t),
+                                             build=self._ping_builder(ping)))
         nav = self.nav
         if nav is None or dt <= 0.0:  # no sensors yet, or first tick: no time step to act on
             return out

@@ -17,6 +17,10 @@ from pydantic import Field, TypeAdapter, model_validator
 from medusa_onboard.common.backoff import ReopenConfig
 from medusa_onboard.common.config import Model
 
+LOCKSTEP_FRAME = 0.1
+"""The lockstep SITL's sensor frame [s] (the world's 10 Hz): a transmission is handed to
+the driver in the frame before it starts."""
+
 
 class ModemConfigBase(Model):
     """Settings shared by every driver."""
@@ -25,6 +29,12 @@ class ModemConfigBase(Model):
         64, ge=1, le=100_000, description="received packets buffered for the consumer; "
         "when full the oldest is dropped (counted in LinkReport.rx_dropped)"
     )
+
+    @property
+    def ping_lead(self) -> float:
+        """How long before its slot the follower asks for a ping [s] so that it leaves at
+        exactly the slot's start: 0 for a driver that sends when asked."""
+        return 0.0
 
 
 class SimulatedModemConfig(ModemConfigBase):
@@ -40,8 +50,8 @@ class SimulatedModemConfig(ModemConfigBase):
     )
     local_port: int = Field(0, ge=0, le=65535, description="our UDP port; 0 = ephemeral")
     frame_period: float = Field(
-        0.1, gt=0.0, description="lockstep sensor period [s]: a transmission is handed to "
-        "the world at the last step not after its start time"
+        LOCKSTEP_FRAME, gt=0.0, description="lockstep sensor period [s]: a transmission "
+        "is handed to the world at the last step not after its start time"
     )
     hello_interval: float = Field(
         0.5, gt=0.0, description="real seconds between hellos until the world answers"
@@ -176,9 +186,9 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
         "(modem_clock); host: plain IMs dated by the host on arrival (for comparison)"
     )
     ims_lead: float = Field(
-        0.2, ge=0.1, le=10.0, description="how far ahead of its start a synchronous IM "
-        "is handed to the modem, and the earliest it may start after now [s] (at least "
-        "the lockstep frame, 0.1 s)"
+        0.2, ge=LOCKSTEP_FRAME, le=10.0, description="how far ahead of its start a "
+        "synchronous IM is handed to the modem, and the earliest it may start after now "
+        "[s] (at least the lockstep frame, 0.1 s)"
     )
     command_timeout: float = Field(
         1.0, gt=0.0, le=30.0, description="wait for a command's answer [s]"
@@ -206,6 +216,14 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
         """Where the modem is, for messages."""
         return (f"{self.host}:{self.port}" if self.transport == "tcp"
                 else self.serial_port)
+
+    @property
+    def ping_lead(self) -> float:
+        """On the modem's clock a ping is a synchronous IM handed over ``ims_lead`` before
+        its start (in lockstep SITL one frame earlier still): asked for that long before
+        its slot, it leaves at the slot's start, as on the simulated modem; host timing
+        sends when asked."""
+        return self.ims_lead + LOCKSTEP_FRAME if self.timing == "modem" else 0.0
 
 
 ModemConfig = Annotated[
