@@ -17,8 +17,9 @@ import math
 import re
 import tomllib
 from pathlib import Path
+from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from medusa_onboard.acoustics.ranging import RangingConfig
 from medusa_onboard.common.config import ConfigError, Model, validate
@@ -103,6 +104,39 @@ class Criteria(Model):
     converge_window: float = Field(60.0, gt=0, description="over the last this many s [s]")
 
 
+class EvologicsSection(Model):
+    """``[sitl.evologics]``: the emulated EvoLogics S2C modems of a run with ``[sitl]
+    modem = "evologics"`` (one per vehicle, :mod:`sitl.emulator`), by vehicle sysid."""
+
+    clock_offset: dict[int, float] = Field(
+        default_factory=dict, description="each modem's clock reading at the run's start "
+        "[s] (its time since power-up; missing: 0)")
+    clock_drift_ppm: dict[int, float] = Field(
+        default_factory=dict, description="each modem clock's rate error [ppm] (+ = fast; "
+        "missing: 0)")
+    boot_time: float = Field(
+        3.0, ge=0, le=120, description="an emulated reboot (ATZ0) keeps the modem away "
+        "this long [s, mission time]")
+    ack_timeout: float = Field(
+        3.0, gt=0, le=60, description="an acknowledged IM without its ack this long "
+        "after its end is FAILEDIM [s]")
+
+    @field_validator("clock_offset", "clock_drift_ppm")
+    @classmethod
+    def _sysids(cls, v: dict[int, float]) -> dict[int, float]:
+        bad = [k for k, x in v.items() if not 1 <= k <= 255 or not math.isfinite(x)]
+        if bad:
+            raise ValueError(f"keys are vehicle sysids 1..255 with finite values: {bad}")
+        return v
+
+    @field_validator("clock_offset")
+    @classmethod
+    def _not_before_boot(cls, v: dict[int, float]) -> dict[int, float]:
+        if any(x < 0 for x in v.values()):
+            raise ValueError("a modem's clock cannot read less than 0 (its power-up)")
+        return v
+
+
 class SitlSection(Model):
     """``[sitl]``: how ``medusa-sitl run`` watches its processes (``simulate`` ignores it).
 
@@ -127,6 +161,10 @@ class SitlSection(Model):
     restart_delay: float = Field(
         5.0, ge=0, le=600, description="restart_on_death: the restart comes this long after "
         "the death [s, mission time]")
+    modem: Literal["simulated", "evologics"] = Field(
+        "simulated", description="the vehicles' acoustic modems in `medusa-sitl run`: the "
+        "simulated modem, or an emulated EvoLogics S2C per vehicle (AT commands over TCP)")
+    evologics: EvologicsSection = EvologicsSection()
 
 
 def daemon_link_timeout(s: SitlSection) -> float:

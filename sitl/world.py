@@ -134,13 +134,15 @@ class World:
                             depth=self.depth_sensor.read(self.t, self.heave.z))
         return nav
 
-    def transmit_acoustic(self, t_start: float, src: int, frame: bytes) -> None:
+    def transmit_acoustic(self, t_start: float, src: int, frame: bytes,
+                          header: int = 0) -> None:
         """Put ``src``'s frame on the channel at world time ``t_start`` [s] (a
-        ``heading_corrupt`` in force rewrites a reply's heading byte first)."""
+        ``heading_corrupt`` in force rewrites a reply's heading byte first); ``header``:
+        bytes of modem framing before the payload (``AcousticChannel.transmit``)."""
         offset = self.faults.heading_offset(t_start, src)
         if offset:
-            frame = corrupt_reply_heading(frame, offset)
-        self.channel.transmit(t_start, src, frame, self.positions())
+            frame = frame[:header] + corrupt_reply_heading(frame[header:], offset)
+        self.channel.transmit(t_start, src, frame, self.positions(), header=header)
 
     def clock_offset(self, i: int) -> float:
         """How far [s] vehicle ``i``'s clock is ahead of world time now (``clock_jump``)."""

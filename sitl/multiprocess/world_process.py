@@ -69,6 +69,7 @@ from medusa_onboard.links.run_token import run_token
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.links.vehicle.base import MavParser
 from medusa_onboard.roles.core_io import NavSample
+from sitl.emulator import air, wire
 from sitl.mission import load_mission
 from sitl.multiprocess import protocol
 from sitl.multiprocess.acoustic_link import AcousticLinkServer
@@ -149,6 +150,10 @@ class WorldRun:
                                            sim_ports(base, FOLLOWER).acoustic_world,
                                            token=token)
         self.radio = RadioRelay(base)
+        # [sitl] modem = "evologics": every vehicle's modem is an emulator, a lockstep
+        # participant (sitl.emulator.wire); none with simulated modems
+        self.emulated = set(VEHICLES) if m.sitl.modem == "evologics" else set()
+        self.phase_seq = 0
         self.ctl = OrchestratorLink()
         self.plan = FaultPlan(m.faults)
         self.truth = CsvAppender(self.out / "truth.csv", TRUTH_COLUMNS)
@@ -173,6 +178,8 @@ class WorldRun:
         self.ctl.say("ready")
         pace0 = time.perf_counter()
         try:
+            if not self._emulators_joined():
+                return self.status
             for k in range(n_frames + 1):
                 t = self.t = k * self.period
                 if self.args.speed > 0 and k > 0:
@@ -218,6 +225,8 @@ class WorldRun:
                 self.lost_down += 1  # a dead modem hears nothing
             else:
                 self.acoustic.deliver(d, clock[d.dst])
+        if not self._phase(wire.TICK, t):
+            return False
         for dst, frame in w.poll_radio():
             self.radio.forward(dst, frame)
         navs = {i: w.sense(i) for i in VEHICLES}  # every vehicle: the same noise draws
@@ -234,15 +243,56 @@ class WorldRun:
             self.answered_at[i].append(time.perf_counter())
         for i in self.plan.down:
             w.cmds[i] = (0.0, 0.0, 0.0)  # a dead computer commands nothing: the vehicle drifts
+        if not self._phase(wire.COLLECT, t):
+            return False
         for sysid, t_send, frame in self.acoustic.submissions():
-            t_send -= clock[sysid]  # its clock -> world time
+            header = 0
+            if self.acoustic.is_emulator(sysid):  # world time, its own frames
+                header = air.HEADER.size
+                own = air.decode(frame)
+                if own is None:
+                    self.acoustic.stats.malformed += 1
+                    continue
+                ping = own.kind != air.ACK
+            else:
+                t_send -= clock[sysid]  # its clock -> world time
+                ping = True
             if t_send < t - 1e-9:
                 self.late += 1
                 t_send = t
-            self.pings += sysid == FOLLOWER
-            w.transmit_acoustic(t_send, sysid, frame)
+            self.pings += sysid == FOLLOWER and ping
+            w.transmit_acoustic(t_send, sysid, frame, header=header)
         for src, frame in self.radio.received():
             w.send_radio(frame, tuple(j for j in LEADERS if j != src))
+        return True
+
+    # ------------------------------------------------------------------ emulated modems
+    def _emulators_joined(self) -> bool:
+        """Before the first frame: every emulated modem said hello (else the world stops,
+        naming them, status 4)."""
+        if not self.emulated:
+            return True
+        missing = self.acoustic.wait_emulators(self.emulated, self.startup_timeout,
+                                               idle=lambda: self.ctl.alive(self.t))
+        if missing:
+            self._stop(protocol.progress(self.t), f"modem emulator(s) of vehicle(s) "
+                       f"{sorted(missing)} did not join within {self.startup_timeout:g} s")
+            return False
+        return True
+
+    def _phase(self, which: bytes, t: float) -> bool:
+        """TICK or COLLECT of the frame at ``t`` to the emulated modems, waiting for every
+        ack (the answer timeout); False (status 4, named) if one did not ack."""
+        if not self.emulated:
+            return True
+        self.phase_seq += 1
+        missing = self.acoustic.phase(which, self.phase_seq, t, t + self.period, self.emulated,
+                                      self.answer_timeout, idle=lambda: self.ctl.alive(t))
+        if missing:
+            self._stop(protocol.progress(t), f"modem emulator(s) of vehicle(s) "
+                       f"{sorted(missing)} did not ack {which.decode()} at t = {t:.1f} s "
+                       f"within {self.answer_timeout:g} s")
+            return False
         return True
 
     # ------------------------------------------------------------------ vehicles

@@ -303,14 +303,18 @@ class AcousticChannel:
         src: int,
         frame: bytes,
         positions: Mapping[int, tuple[float, ...]],
+        header: int = 0,
     ) -> None:
         """Node src starts sending frame at t_start (simulated s); positions (x, y[, z]) [m,
-        NED, z positive down] of all nodes' transducers now. Raises ValueError for an
-        unknown node, an empty frame, a missing position or a start time more than
-        processing_latency before the latest poll."""
+        NED, z positive down] of all nodes' transducers now. ``header``: the first this
+        many bytes are the sending modem's own framing (an emulated modem's,
+        :mod:`sitl.emulator.air`): they take no airtime and are never corrupted, so the
+        frame draws what its payload alone would. Raises ValueError for an unknown node,
+        an empty payload, a missing position or a start time more than processing_latency
+        before the latest poll."""
         if src not in self._rx_active:
             raise ValueError(f"unknown source node {src}")
-        if not frame:
+        if len(frame) <= header:
             raise ValueError("cannot transmit an empty frame")
         if t_start < self._t_floor:
             raise ValueError(
@@ -323,7 +327,7 @@ class AcousticChannel:
         xs, ys, zs = _xyz(positions[src])
         cfg = self.cfg
         frame = bytes(frame)
-        airtime = self.airtime(len(frame))
+        airtime = self.airtime(len(frame) - header)
         t_end = t_start + airtime
         self._prune(self._t_floor)
         self.stats.sent += 1
@@ -334,7 +338,7 @@ class AcousticChannel:
                 a.half_duplex = True
         self._tx_active[src].append((t_start, t_end))
 
-        n_bits = 8 * len(frame)
+        n_bits = 8 * (len(frame) - header)
         k_bits = min(cfg.corrupt_max_bits, n_bits)
         rng = self._rng
         faults = self.faults
@@ -386,7 +390,7 @@ class AcousticChannel:
                 n_flip = 1 + min(int(u[5] * k_bits), k_bits - 1)
                 buf = bytearray(frame)
                 for bit in flip_bits[:n_flip]:
-                    buf[int(bit) >> 3] ^= 1 << (int(bit) & 7)
+                    buf[header + (int(bit) >> 3)] ^= 1 << (int(bit) & 7)
                 data = bytes(buf)
             arr = _Arrival(dst, src, rx_start, rx_start + airtime, data, fate)
             for ts, te in self._tx_active[dst]:
