@@ -121,6 +121,19 @@ class EvologicsSection(Model):
         3.0, gt=0, le=60, description="an acknowledged IM without its ack this long "
         "after its end is FAILEDIM [s]")
 
+    reboot_at: dict[int, list[float]] = Field(
+        default_factory=dict, description="a fault: each modem reboots at these mission "
+        "times [s] (its host's connection drops, its clock starts again from 0)")
+
+    @field_validator("reboot_at")
+    @classmethod
+    def _reboot_sysids(cls, v: dict[int, list[float]]) -> dict[int, list[float]]:
+        bad = [k for k, ts in v.items() if not 1 <= k <= 255
+               or not all(math.isfinite(x) and x >= 0 for x in ts)]
+        if bad:
+            raise ValueError(f"keys are vehicle sysids 1..255, times finite and >= 0: {bad}")
+        return v
+
     @field_validator("clock_offset", "clock_drift_ppm")
     @classmethod
     def _sysids(cls, v: dict[int, float]) -> dict[int, float]:

@@ -14,6 +14,8 @@ B + 10 s              world                  HIL link, world end (``hil_ports``)
 B + 10 s + 1          vehicle s              HIL link, vehicle end
 B + 10 s + 3          vehicle s (leaders)    surface radio
 B + 10 s + 4          vehicle s              GCS link, our end, when ``gcs.follow_port_base``
+B + 10 s + 5 (TCP)    modem emulator s       emulated EvoLogics S2C's AT server (``[sitl]
+                                             modem = "evologics"``)
 ====================  =====================  ==========================================
 
 The simulated modem binds an ephemeral port (the world learns it from the modem's hello).
@@ -31,6 +33,7 @@ RADIO_RELAY_OFFSET = 3
 GCS_MONITOR_OFFSET = 4
 VEHICLE_RADIO_OFFSET = 3
 VEHICLE_GCS_OFFSET = 4
+VEHICLE_MODEM_OFFSET = 5
 
 
 @dataclass(frozen=True)
@@ -46,11 +49,12 @@ class SimPorts:
     radio: int
     gcs_monitor: int
     gcs_local: int
+    modem_tcp: int  # TCP: the emulated S2C of this vehicle (its AT server)
 
     def all(self) -> tuple[int, ...]:
         """Every port of this vehicle and of the world's block it talks to."""
         return (self.hil_world, self.hil_vehicle, self.acoustic_world, self.radio_relay,
-                self.radio, self.gcs_monitor, self.gcs_local)
+                self.radio, self.gcs_monitor, self.gcs_local, self.modem_tcp)
 
 
 def sim_ports(base: int, sysid: int) -> SimPorts:
@@ -70,6 +74,7 @@ def sim_ports(base: int, sysid: int) -> SimPorts:
         radio=block + VEHICLE_RADIO_OFFSET,
         gcs_monitor=base + GCS_MONITOR_OFFSET,
         gcs_local=block + VEHICLE_GCS_OFFSET,
+        modem_tcp=block + VEHICLE_MODEM_OFFSET,
     )
     if not all(1 <= p <= 65535 for p in ports.all()):
         raise ValueError(f"base port {base} with sysid {sysid} gives ports outside 1..65535")

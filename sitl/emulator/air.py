@@ -1,11 +1,12 @@
 """The emulated modems' own frames on the SITL's acoustic channel.
 
 A frame an emulator puts on the channel is a header (:data:`HEADER`, little-endian) and
-the payload the host gave (an instant message's bytes; an acknowledgement carries
-:data:`ACK_BODY`)::
+the payload the host gave (an instant message's bytes; an acknowledgement carries how long
+the acknowledging modem held the IM, :mod:`sitl.emulator.modem`)::
 
     magic 0xE5 | kind (IM 1, IMS 2, ACK 3) | src address | dst address | flags (bit 0:
-    ack requested) | t_tx [s, world: the transmission start] | CRC-16 of the payload
+    ack requested, bits 1-2: source level) | t_tx [s, world: the transmission start] |
+    CRC-16 of the payload
 
 The header is the modem's own framing (preamble, addresses, FEC): the channel counts only
 the payload in the airtime (the mission's bit rate, as for a simulated modem) and flips
@@ -28,8 +29,6 @@ IM, IMS, ACK = 1, 2, 3
 KINDS = {IM: "im", IMS: "ims", ACK: "ack"}
 FLAG_ACK = 1
 BROADCAST = 255
-ACK_BODY = b"\x06"
-"""An acknowledgement's payload: one byte of airtime (a real ack is a short signal)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,11 +42,13 @@ class AirFrame:
     t_tx: float
     payload: bytes
     intact: bool = True  # False: the CRC failed (the channel flipped payload bits)
+    level: int = 0  # the sender's source level (0 loudest .. 3), for the RSSI
 
     def encode(self) -> bytes:
         crc = binascii.crc_hqx(self.payload, 0xFFFF)
-        return HEADER.pack(MAGIC, self.kind, self.src, self.dst, FLAG_ACK if self.ack else 0,
-                           self.t_tx, crc) + self.payload
+        flags = (FLAG_ACK if self.ack else 0) | (self.level & 3) << 1
+        return HEADER.pack(MAGIC, self.kind, self.src, self.dst, flags, self.t_tx,
+                           crc) + self.payload
 
 
 def decode(frame: bytes) -> AirFrame | None:
@@ -60,4 +61,4 @@ def decode(frame: bytes) -> AirFrame | None:
         return None
     payload = frame[HEADER.size:]
     return AirFrame(kind, src, dst, bool(flags & FLAG_ACK), t_tx, payload,
-                    binascii.crc_hqx(payload, 0xFFFF) == crc)
+                    binascii.crc_hqx(payload, 0xFFFF) == crc, flags >> 1 & 3)

@@ -33,8 +33,9 @@ class ModemClock:
 
     def us(self, t: float) -> int:
         """The modem's clock at world time ``t``, in whole microseconds (floor: what its
-        counter shows at that instant)."""
-        return math.floor(self.modem(t) * 1e6 + 1e-6)
+        counter shows at that instant; 1 ns of slack for the float round trip of
+        :meth:`world_of_us`)."""
+        return math.floor(self.modem(t) * 1e6 + 1e-3)
 
     def world(self, modem_s: float) -> float:
         """The world time [s] at which the modem's clock reads ``modem_s`` [s]."""

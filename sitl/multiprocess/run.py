@@ -9,6 +9,9 @@ the plan, GCS telemetry to ``127.0.0.1:P``, ``--link-timeout`` longer than the w
 the watchdog's bounds: :func:`sitl.mission.daemon_link_timeout`, and ``--keys DIR/keys``:
 fresh signing keys written for each run by :func:`write_run_keys`, so the leaders' radio is
 signed end to end through the world's relay, which forwards the frames unchanged).
+With ``[sitl] modem = "evologics"`` one emulated S2C modem per vehicle
+(``python -m sitl.emulator.lockstep``) is started between the world and the daemons, and
+each daemon's sim profile drives it over TCP (``sim_ports(...).modem_tcp``).
 Lockstep by default (as fast as the processes answer); ``--realtime`` / ``--speed X`` pace
 the world by the wall clock.
 
@@ -237,6 +240,14 @@ def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: P
     return argv if keys is None else [*argv, "--keys", str(keys)]
 
 
+def emulator_argv(mission: Path, port_base: int, sysid: int) -> list[str]:
+    """The command of vehicle ``sysid``'s emulated S2C modem in a run (``[sitl] modem =
+    "evologics"``): the world's acoustic link and its AT port from ``sim_ports``."""
+    p = sim_ports(port_base, sysid)
+    return [sys.executable, "-m", "sitl.emulator.lockstep", str(mission), "--sysid",
+            str(sysid), "--world-port", str(p.acoustic_world), "--tcp-port", str(p.modem_tcp)]
+
+
 def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                 vehicles_dir: Path, gcs_port: int,
                 progress: Callable[[float], None] | None = None,
@@ -271,9 +282,13 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
              for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)]
     world_argv = [sys.executable, "-m", "sitl.multiprocess.world_process", str(mission),
                   "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
+    modems = [DaemonSpec(f"{cfg.stem} modem", sysid, emulator_argv(mission, port_base, sysid),
+                         logs / f"{cfg.stem}.modem.log")
+              for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)
+              ] if lm.mission.sitl.modem == "evologics" else []
     wall0 = time.perf_counter()
     outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
-                         progress, tick=lambda: write_merged_modes(out)).run()
+                         progress, tick=lambda: write_merged_modes(out), modems=modems).run()
     res = collect(lm, out, time.perf_counter() - wall0)
     try:
         write_text(out / FAULTS_FILE, json.dumps(outcome.as_dict(), indent=2, default=str)

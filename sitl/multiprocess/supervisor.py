@@ -15,10 +15,14 @@ logs appended), ``stall`` (SIGSTOP now, SIGCONT after the stall's wall seconds) 
 - SIGINT / SIGTERM to the orchestrator: the run ends;
 - every :data:`TICK` s, ``tick()`` (the run's ``modes.csv``, merged as it goes).
 
+With emulated modems (``[sitl] modem = "evologics"``, :mod:`sitl.emulator.lockstep`) one
+emulator per vehicle is started after the world's ``ready`` and before the daemons (whose
+drivers connect to it); an emulator that dies ends the run, naming it.
+
 However the run ends, the daemons are stopped first (SIGTERM, and SIGCONT to a stopped
 one, so that each zeroes its thrust and flushes its logs; SIGKILL after a grace of
-:data:`~sitl.multiprocess.children.GRACE` s), then the world (which writes ``world.json``
-on SIGTERM). Every failure message names the process by its vehicle name and system id;
+:data:`~sitl.multiprocess.children.GRACE` s), then the emulated modems, then the world (which writes
+``world.json`` on SIGTERM). Every failure message names the process by its vehicle name and system id;
 :attr:`Outcome.events` records what was injected and what happened, with the simulated
 time last heard from the world and the wall time since the start [s].
 """
@@ -101,8 +105,11 @@ class Supervisor:
 
     def __init__(self, world_argv: list[str], world_log: Path, daemons: list[DaemonSpec],
                  cfg: SitlSection, progress: Callable[[float], None] | None = None,
-                 tick: Callable[[], None] | None = None) -> None:
+                 tick: Callable[[], None] | None = None,
+                 modems: list[DaemonSpec] | None = None) -> None:
         self.world_argv = world_argv
+        self.modem_specs = modems or []
+        self.modems: list[Child] = []
         self.world_log = world_log
         self.specs = {d.sysid: d for d in daemons}
         self.cfg = cfg
@@ -174,6 +181,10 @@ class Supervisor:
                 return False
             if line.strip() == "ready":
                 break
+        for spec in self.modem_specs:
+            child = Child(spec.name, spec.argv, spec.log, sysid=spec.sysid)
+            self.modems.append(child)
+            self._event("start", None, process=child.label, pid=child.pid)
         for sysid in sorted(self.specs):
             self._spawn(sysid)
         return True
@@ -280,6 +291,11 @@ class Supervisor:
                 self._event("continue", c.sysid, pid=c.pid)
 
     def _check_daemons(self) -> None:
+        for m in self.modems:
+            if not m.alive():
+                self._fail(f"{m.label} died: exit code {describe_exit(m.proc.returncode)} at "
+                           f"t = {self.out.t:.1f} s (see {m.log_path})", process=m.label)
+                return
         for i, child in self.daemons.items():
             if i in self.planned_down or child.alive():
                 continue
@@ -341,6 +357,7 @@ class Supervisor:
         """Daemons first (they zero thrust and flush), then the world."""
         daemons = [c for c in self.daemons.values() if c.alive() or not c.log.closed]
         codes = stop_all(daemons)
+        codes.update(stop_all([m for m in self.modems if m.alive() or not m.log.closed]))
         if self.world is not None:
             if self._said_why or self.out.failure is None:  # it is on its way out
                 with contextlib.suppress(Exception):
