@@ -13,6 +13,7 @@ from sitl.physics.channel import AcousticChannel, ChannelConfig
 
 C = 1500.0
 DT = 0.01  # [s] the bench's step
+WRONG = b"ERROR WRONG FORMAT\r\n"
 
 
 class Bench:
@@ -70,8 +71,8 @@ def test_settings_are_set_and_read_back() -> None:
                       (b"AT!CA1480\n", b"OK\r\n"), (b"AT?CA\n", b"1480\r\n"),
                       (b"AT!L2\n", b"OK\r\n"), (b"AT?L\n", b"2\r\n"),
                       (b"AT@ZX1\n", b"OK\r\n"), (b"AT?ZX\n", b"1\r\n"),
-                      (b"AT!L7\n", b"ERROR WRONG FORMAT\r\n"), (b"AT!CA99\n", b"ERROR WRONG FORMAT\r\n"),
-                      (b"AT?QQ\n", b"ERROR WRONG FORMAT\r\n"), (b"HELLO\n", b"ERROR WRONG FORMAT\r\n")]:
+                      (b"AT!L7\n", WRONG), (b"AT!CA99\n", WRONG), (b"AT?QQ\n", WRONG),
+                      (b"HELLO\n", WRONG)]:
         b.host(1, cmd)
         assert b.lines(1) == [want], cmd
 

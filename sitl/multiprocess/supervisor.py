@@ -21,8 +21,9 @@ drivers connect to it); an emulator that dies ends the run, naming it.
 
 However the run ends, the daemons are stopped first (SIGTERM, and SIGCONT to a stopped
 one, so that each zeroes its thrust and flushes its logs; SIGKILL after a grace of
-:data:`~sitl.multiprocess.children.GRACE` s), then the emulated modems, then the world (which writes
-``world.json`` on SIGTERM). Every failure message names the process by its vehicle name and system id;
+:data:`~sitl.multiprocess.children.GRACE` s), then the emulated modems, then the world
+(which writes ``world.json`` on SIGTERM). Every failure message names the process by its
+vehicle name and system id;
 :attr:`Outcome.events` records what was injected and what happened, with the simulated
 time last heard from the world and the wall time since the start [s].
 """
