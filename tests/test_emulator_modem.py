@@ -27,7 +27,8 @@ class Bench:
         clocks = clocks or {}
         self.modems = {i: S2CModem(ModemSettings(address=i), clocks.get(i, ModemClock()),
                                    self.channel.airtime, command_only=command_only,
-                                   ack_timeout=2.0, boot_time=3.0)
+                                   data_mode=not command_only, ack_timeout=2.0,
+                                   boot_time=3.0)
                        for i in positions}
         self.framers = {i: at.InputFramer() for i in positions}
         self.fleet = ModemFleet(self.channel, self.modems, positions)

@@ -33,7 +33,7 @@ class ModemFleet:
     def step(self, t: float, horizon: float) -> dict[int, list[it.OutputItem]]:
         """One step at ``t`` [s] (see the module docstring); each modem's output."""
         for d in self.channel.poll(t):
-            self.modems[d.dst].heard(d.t_deliver, d.t_rx_start, d.frame)
+            self.modems[d.dst].heard(t, d.t_rx_start, d.frame)
         out = {i: m.output(t) for i, m in self.modems.items()}
         for i, m in self.modems.items():
             for start, frame in m.transmissions(t + horizon):

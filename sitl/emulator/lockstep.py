@@ -7,8 +7,9 @@ It serves AT commands on ``127.0.0.1:Q`` (and on a pty linked at PATH) to the ve
 daemon, and joins the world's acoustic link at ``127.0.0.1:P`` as vehicle N's modem
 (:mod:`sitl.emulator.wire`: a hello with the run's token, then ticks and collects):
 
-* a delivery (world time) is heard by the modem;
-* TICK ``t``: the reboots of ``[sitl.evologics] reboot_at`` due by ``t`` happen, every line
+* TICK ``t``: the reboots of ``[sitl.evologics] reboot_at`` due by ``t`` happen, the
+  deliveries that came before it are heard (at ``t``: the modem learns of a reception
+  when the world delivers it, and an acknowledgement it owes starts then), every line
   due by ``t`` goes to the host, then the ack (the world then sends the daemons their
   sensors: their driver's ``drain()`` reads these lines first);
 * COLLECT ``t``: what the host wrote during its frame is read and answered (at ``t``), every
@@ -18,8 +19,9 @@ Before the first COLLECT (the daemons are starting and configure their modems) t
 commands are answered as they come, at the last tick's time, so that a driver that waits
 for its answers before its first frame is not stuck; from then on only at a COLLECT (what
 is read, and when, then depends only on the daemon's frames). A reboot drops the TCP
-connection and closes the port for the boot time (the driver reconnects). Exit: 0 on
-SIGTERM / SIGINT, 2 for a bad mission or argument. Counters on stderr at the end.
+connection and closes the port for the boot time (the driver reconnects). Prints ``ready
+<port>`` once listening (``--tcp-port 0``: an ephemeral port). Exit: 0 on SIGTERM /
+SIGINT, 2 for a bad mission or argument. Counters on stderr at the end.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ class LockstepModem:
         self.t = 0.0
         self.generation = modem.generation
         self.delivered = 0
+        self.heard: list[tuple[float, bytes]] = []  # deliveries of the coming TICK
 
     def run(self) -> None:
         while True:
@@ -102,11 +105,16 @@ class LockstepModem:
                 t_rx_start, t_deliver = RX_HEADER.unpack_from(data)
                 if math.isfinite(t_rx_start) and math.isfinite(t_deliver):
                     self.delivered += 1
-                    self.modem.heard(t_deliver, t_rx_start, data[RX_HEADER.size:])
+                    self.heard.append((t_rx_start, data[RX_HEADER.size:]))
 
     def _tick(self, t: float) -> None:
+        """The frame at ``t``: reboots due, the deliveries that came before the TICK
+        (heard now: an ack answers from this frame), then every line due."""
         while self.reboots and self.reboots[0] <= t:
             self.modem.reboot(self.reboots.pop(0))
+        for t_rx_start, frame in self.heard:
+            self.modem.heard(t, t_rx_start, frame)
+        self.heard.clear()
         self._write(t)
 
     def _collect(self, t: float, t_next: float) -> None:
@@ -161,8 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"modem emulator: configuration error: {e}", file=sys.stderr)
         return 2
-    modem = modem_for(m, args.sysid, command_only=False)
-    modem.data_mode = args.data_mode
+    modem = modem_for(m, args.sysid, data_mode=args.data_mode)
     try:
         host = HostPort(args.tcp_port, None if args.pty is None else Path(args.pty))
     except OSError as e:
@@ -173,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
                           m.sitl.evologics.reboot_at.get(args.sysid, []))
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
+    print(f"ready {host.port}", flush=True)
     try:
         shell.run()
     except Stop:

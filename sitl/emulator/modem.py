@@ -21,8 +21,8 @@ Modelled misuse: ``BUSY DELIVERING`` for a send while an acknowledged IM waits f
 WRONG FORMAT`` for a bad value (address, source level, sound speed, an unknown setting);
 ``ERROR IMS TIME PASSED`` for an ``AT*SENDIMS`` whose time has passed; ``ERROR OUT OF
 CONTEXT`` for ``AT?T`` before any acknowledged exchange and for ``ATO`` in command-only
-mode. Data mode (the modem's power-up mode unless ``command_only``): commands come
-escaped (the grammar frames them); ``ATC`` switches to command mode, ``ATO`` back; raw
+mode. Data mode (the power-up mode with ``data_mode``, as a real S2C ships; never with
+``command_only``): commands come escaped (the grammar frames them); ``ATC`` switches to command mode, ``ATO`` back; raw
 burst data is counted and dropped (bursts are not emulated). Resets: ``ATZ0`` reboots (the
 connection drops, the clock starts again from 0, nothing is heard or answered for
 ``boot_time``), ``ATZ1`` drops everything queued (IMs, a scheduled IMS, the propagation
@@ -84,7 +84,8 @@ class S2CModem:
 
     def __init__(self, settings: ModemSettings, clock: ModemClock,
                  airtime: Callable[[int], float], *, command_only: bool = True,
-                 boot_time: float = 3.0, ack_timeout: float = 3.0) -> None:
+                 data_mode: bool = False, boot_time: float = 3.0,
+                 ack_timeout: float = 3.0) -> None:
         self.defaults = ModemSettings(**vars(settings))
         self.s = settings
         self.clock = clock
@@ -94,7 +95,8 @@ class S2CModem:
         self.ack_timeout = ack_timeout
         self.stats = ModemStats()
         self.generation = 0  # +1 at every reboot: the shell drops the host's connection
-        self.data_mode = not command_only
+        self.power_up_data_mode = data_mode and not command_only
+        self.data_mode = self.power_up_data_mode
         self._out: list[tuple[float, int, it.OutputItem]] = []  # (due, n, item)
         self._tx: list[tuple[float, bytes]] = []  # (world start, frame) not yet taken
         self._events: list[_Event] = []
@@ -262,8 +264,10 @@ class S2CModem:
 
     # ------------------------------------------------------------------ receiving
     def heard(self, t: float, t_rx_start: float, frame: bytes) -> None:
-        """The channel delivered ``frame`` at world time ``t`` [s]; its reception started
-        at ``t_rx_start`` [s, world]. Frames of other kinds of sender are ignored."""
+        """The shell hands the modem ``frame`` at world time ``t`` [s] (when the channel
+        delivered it, or the first step after); its reception started at ``t_rx_start``
+        [s, world]. Its lines are due at ``t``, an ack it asks for starts at ``t``.
+        Frames of other kinds of sender are ignored."""
         self.advance(t)
         f = air.decode(frame)
         if f is None or self.booting(t):
@@ -325,7 +329,7 @@ class S2CModem:
         self._ims_at = self._awaiting = self._ptime_us = None
         self._on_air_until = -math.inf
         self.s = ModemSettings(**vars(self.defaults))
-        self.data_mode = not self.command_only
+        self.data_mode = self.power_up_data_mode
         self._booting_until = t + self.boot_time
         self.clock.reboot(t)
 
