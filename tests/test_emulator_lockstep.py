@@ -163,9 +163,9 @@ def test_same_commands_same_transcript(world) -> None:
         h1, h2 = Host(w.ports[1]), Host(w.ports[2])
         w.frame()
         for k in range(3):
-            w.frame(lambda k=k: h1.send(at.SendIm(2, b"im %d" % k, "ack")))
+            w.frame(lambda k=k, h=h1: h.send(at.SendIm(2, b"im %d" % k, "ack")))
             w.run_until(w.t + 1.0)
-        w.frame(lambda: h1.send(b"AT?T\n"))
+        w.frame(lambda h=h1: h.send(b"AT?T\n"))
         w.frame()
         transcripts.append((h1.read(0.5), h2.read(0.5)))
     assert transcripts[0] == transcripts[1]

@@ -22,8 +22,9 @@ WRONG FORMAT`` for a bad value (address, source level, sound speed, an unknown s
 ``ERROR IMS TIME PASSED`` for an ``AT*SENDIMS`` whose time has passed; ``ERROR OUT OF
 CONTEXT`` for ``AT?T`` before any acknowledged exchange and for ``ATO`` in command-only
 mode. Data mode (the power-up mode with ``data_mode``, as a real S2C ships; never with
-``command_only``): commands come escaped (the grammar frames them); ``ATC`` switches to command mode, ``ATO`` back; raw
-burst data is counted and dropped (bursts are not emulated). Resets: ``ATZ0`` reboots (the
+``command_only``): commands come escaped (the grammar frames them); ``ATC`` switches to
+command mode, ``ATO`` back; raw burst data is counted and dropped (bursts are not
+emulated). Resets: ``ATZ0`` reboots (the
 connection drops, the clock starts again from 0, nothing is heard or answered for
 ``boot_time``), ``ATZ1`` drops everything queued (IMs, a scheduled IMS, the propagation
 time), ``ATZ2``..``ATZ4`` drop the queued instant messages (bursts are not emulated).
