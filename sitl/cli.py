@@ -5,6 +5,8 @@
         [--gcs-port P] [--vehicles DIR] [--monitor] [--no-figures] [--quiet]
     medusa-sitl sweep MISSION.toml [MISSION.toml ...] --seeds N [--set KEY=V1,V2,...]...
         --out DIR [--workers K | --scheduler tcp://HOST:PORT] [--figures] [--quiet]
+    medusa-sitl emulate MISSION.toml --at N,E,D --at N,E,D [...] [--port 9200]
+        [--host-latency-ms X] [--seed S] [--data-mode] [--pty-dir DIR] [--duration S]
 
 Exit codes: 0 the mission's pass criteria hold (``sweep``: in every run), 1 they fail
 (``sweep``: a run failed them or could not run; the others are done and recorded), 2 bad
@@ -410,13 +412,70 @@ def build_parser() -> argparse.ArgumentParser:
                    help="draw each run's figures (off by default)")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=_sweep)
+    e = sub.add_parser(
+        "emulate", help="emulated EvoLogics S2C modems on TCP (9200, 9201, ...) over the "
+        "mission's acoustic channel, in real time: test a host against the AT protocol",
+        description="Modem k (address k) at the k-th --at position serves AT commands "
+        "on TCP 127.0.0.1:(port + k - 1); the modems share the mission's acoustic channel "
+        "and have its [sitl.evologics] clocks; world time is the wall clock. Prints "
+        "'ready PORT ...' when listening; stops on SIGINT / SIGTERM or after --duration.")
+    e.add_argument("mission", help="mission TOML file: its [channel] and [sitl.evologics]")
+    e.add_argument("--at", dest="positions", action="append", type=_position, default=[],
+                   metavar="N,E[,D]", help="a modem's position [m, NED]; one per modem (2+)")
+    e.add_argument("--port", type=_port, default=9200,
+                   help="TCP port of modem 1 on 127.0.0.1; modem k on port + k - 1 "
+                   "(default 9200, a real S2C's)")
+    e.add_argument("--host-latency-ms", type=_nonnegative, default=0.0,
+                   help="hold every line to a host a further U(0, X) ms (default 0)")
+    e.add_argument("--seed", type=_seed, default=1, help="the channel's and latency's seed")
+    e.add_argument("--data-mode", action="store_true",
+                   help="power up in data mode (commands escaped with +++), as a real S2C")
+    e.add_argument("--pty-dir", default=None,
+                   help="also serve modem k on a pty linked at DIR/modem<k>")
+    e.add_argument("--duration", type=_nonnegative, default=math.inf,
+                   help="stop after this many seconds (default: at SIGINT / SIGTERM)")
+    e.set_defaults(func=_emulate)
     return p
+
+
+def _position(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        xyz = [float(p) for p in parts]
+    except ValueError:
+        xyz = []
+    if len(xyz) not in (2, 3) or not all(math.isfinite(v) for v in xyz):
+        raise argparse.ArgumentTypeError(f"a position is N,E[,D] in metres, got {text!r}")
+    return (xyz[0], xyz[1], xyz[2] if len(xyz) == 3 else 0.0)
+
+
+def _nonnegative(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not x >= 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return x
+
+
+def _emulate(args: argparse.Namespace) -> int:
+    if len(args.positions) < 2:
+        raise FlagError("emulate: give at least two modems (--at N,E[,D] each)")
+    from sitl.emulator.realtime import serve
+    from sitl.mission import load_mission
+
+    lm = load_mission(args.mission)
+    return serve(lm.mission, args.positions, args.port, args.host_latency_ms, args.seed,
+                 args.data_mode, None if args.pty_dir is None else Path(args.pty_dir),
+                 args.duration)
 
 
 def _check_paths(args: argparse.Namespace) -> None:
     for mission in args.missions if args.command == "sweep" else [args.mission]:
         check_mission_file(mission)
-    check_out(args.out)
+    if args.command != "emulate":
+        check_out(args.out)
 
 
 def main(argv: list[str] | None = None) -> int:

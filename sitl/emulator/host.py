@@ -214,9 +214,13 @@ class HostPort:
     def write(self, items: list[it.OutputItem], data_mode: bool) -> None:
         """Send ``items`` to the host (formatted, wrapped for data mode); without a host
         they are lost (a modem with nobody connected prints to nobody)."""
-        if not items or not self.connected:
+        self.write_bytes(b"".join(at.format_output(i, data_mode=data_mode) for i in items))
+
+    def write_bytes(self, data: bytes) -> None:
+        """Send bytes already formatted (lost without a host)."""
+        if not data or not self.connected:
             return
-        self._out += b"".join(at.format_output(i, data_mode=data_mode) for i in items)
+        self._out += data
         self.flush()
 
     def flush(self) -> None:
