@@ -34,6 +34,10 @@ The SITL port layout is :mod:`medusa_onboard.links.sim_ports`: a run uses the bl
 ``--gcs-port`` are checked against, taken from the config models so they have one place.
 
 The simulated modem binds an ephemeral port (the world learns it from the modem's hello).
+A mission with ``[sitl] modem = "evologics"`` gives the sim profile an EvoLogics S2C driver
+instead (``EvologicsModemConfig``: TCP to the run's emulated modem at
+``sim_ports(B, sysid).modem_tcp``, acoustic address = sysid, the mission's sound speed;
+other driver keys from ``[profile.sim] evologics = { ... }``).
 
 ``[security]`` paths are relative to the config file; ``keys`` (the daemon's ``--keys DIR``)
 replaces both key paths by ``DIR/vehicle-<sysid>.key`` and ``DIR/fleet.key``. The keys are
@@ -65,7 +69,7 @@ from medusa_onboard.links.modem import (
 from medusa_onboard.links.signing import fleet_key_path, read_key_file, vehicle_key_path
 from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
 from medusa_onboard.links.vehicle.config import PORT_STRIDE, HardwareConfig, HilConfig
-from medusa_onboard.roles.plan import FOLLOWER, LEADERS
+from medusa_onboard.roles.plan import FOLLOWER, LEADERS, read_with_extends
 
 Endpoint = tuple[str, int]
 
@@ -178,6 +182,30 @@ class SimProfile(Model):
     )
     radio: RelayRadioConfig | None = None
     gcs: GcsConfig = GcsConfig()
+    evologics: dict[str, Any] = Field(
+        default_factory=dict, description="EvologicsModemConfig keys for a mission with "
+        "[sitl] modem = \"evologics\" (timing, mode, ims_lead, ...); host, port, "
+        "local_address and sound_speed are derived")
+
+
+SIM_EVOLOGICS_DERIVED = ("kind", "transport", "host", "port", "local_address", "sound_speed")
+"""EvologicsModemConfig keys the sim profile derives (the emulator's port from the base
+port, the vehicle's sysid as its acoustic address, the mission's nominal sound speed)."""
+
+
+def mission_modem(mission: Path) -> tuple[str, float]:
+    """The mission's ``[sitl] modem`` (``simulated``, the default, or ``evologics``) and
+    its nominal ``[channel] sound_speed`` [m/s]; ConfigError naming a bad one (a mission
+    that cannot be read is left to the plan's loader, which names it)."""
+    try:
+        data = read_with_extends(mission)
+    except (ConfigError, OSError, ValueError):
+        return "simulated", 1500.0
+    kind = data.get("sitl", {}).get("modem", "simulated")
+    if kind not in ("simulated", "evologics"):
+        raise ConfigError(mission, "sitl.modem", f"{kind!r}: 'simulated' or 'evologics'")
+    speed = data.get("channel", {}).get("sound_speed", 1500.0)
+    return kind, float(speed)
 
 
 class HardwareProfile(Model):
@@ -485,7 +513,7 @@ class _Links(NamedTuple):
 
 
 def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | None,
-                 gcs_port: int | None) -> _Links:
+                 gcs_port: int | None, mission: Path | None = None) -> _Links:
     key = "profile.sim"
     base = p.vehicle.base_port if port_base is None else port_base
     vehicle = p.vehicle
@@ -505,6 +533,16 @@ def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | No
         raise ConfigError(file, f"{key}.modem.kind", "the sim profile needs kind 'simulated'")
     data["world_port"] = ports.acoustic_world
     modem = _modem(data, file, f"{key}.modem")
+    kind, sound_speed = ("simulated", 0.0) if mission is None else mission_modem(mission)
+    if kind == "evologics":  # the run's emulated S2C (sitl.emulator) at its TCP port
+        given = [k for k in SIM_EVOLOGICS_DERIVED if k in p.evologics]
+        if given:
+            raise ConfigError(file, f"{key}.evologics.{given[0]}", "is derived in the sim "
+                              "profile; do not set it")
+        modem = _modem({**p.evologics, "kind": "evologics", "transport": "tcp",
+                        "host": "127.0.0.1", "port": ports.modem_tcp,
+                        "local_address": vf.sysid, "sound_speed": round(sound_speed)},
+                       file, f"{key}.evologics")
     radio = None
     if p.radio is not None:
         radio = RadioEndpoints(("127.0.0.1", ports.radio), (("127.0.0.1", ports.radio_relay),))
@@ -547,10 +585,11 @@ def load_vehicle_config(
         raise ConfigError(file, "profile", f"unknown profile {profile!r} (sim or hardware)")
     # resolve every profile present, so that errors in the other one surface now too
     resolved: dict[str, _Links] = {}
+    mission_path = Path(mission) if mission is not None else file.parent / vf.mission
     if vf.profile.sim is not None:
         mine = profile == SIM
         resolved[SIM] = _resolve_sim(vf, vf.profile.sim, file, port_base if mine else None,
-                                     gcs_port if mine else None)
+                                     gcs_port if mine else None, mission_path if mine else None)
     if vf.profile.hardware is not None:
         resolved[HARDWARE] = _resolve_hardware(vf.profile.hardware, file,
                                                gcs_port if profile == HARDWARE else None)
@@ -566,7 +605,6 @@ def load_vehicle_config(
             raise ConfigError(file, f"profile.{name}.radio", "the follower has no surface radio")
     links = resolved[profile]
     hw = vf.profile.hardware if profile == HARDWARE else None
-    mission_path = Path(mission) if mission is not None else file.parent / vf.mission
     ks = _keys(vf, file, None if keys is None else Path(keys))
     state = vf.security.state_dir
     return DaemonSettings(
