@@ -11,8 +11,8 @@ losses, multipath as the mission's ``[channel]`` says) and have the mission's cl
 (``[sitl.evologics]``). World time is wall seconds since the start. With
 ``--host-latency-ms X`` every line to a host is held back a further U(0, X) ms (order
 kept, as on a TCP link), the host-side latency that ranging on the modems' clocks is
-immune to and host-time ranging is not. The loop wakes every :data:`STEP` s (or sooner
-for a host's bytes). Prints ``ready <port> ...`` once every port listens; stops on
+immune to and host-time ranging is not. The loop wakes when something is due (a
+delivery, a modem's event, a held line, a host's bytes), at least every :data:`STEP` s. Prints ``ready <port> ...`` once every port listens; stops on
 SIGINT / SIGTERM or after ``--duration``.
 """
 
@@ -86,7 +86,12 @@ class RealtimeEmulator:
             self.step(self.now())
 
     def _timeout(self) -> float:
+        """Until the next thing due (a held line, a delivery, a modem's event), at most
+        :data:`STEP`."""
         nxt = [self._held[0][0]] if self._held else []
+        due = self.fleet.next_due()
+        if due is not None:
+            nxt.append(due)
         return max(0.0, min([STEP, *(x - self.now() for x in nxt)]))
 
     def step(self, t: float) -> None:
