@@ -24,6 +24,7 @@ largest) for both, per latency.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import select
 import socket
 import statistics
@@ -93,10 +94,8 @@ def _drain_oks(*hosts: Host) -> None:
     time.sleep(0.3)
     for h in hosts:
         h.sock.setblocking(False)
-        try:
+        with contextlib.suppress(BlockingIOError):
             h.framer.feed(h.sock.recv(65536))
-        except BlockingIOError:
-            pass
         h.sock.setblocking(True)
 
 

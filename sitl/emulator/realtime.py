@@ -12,8 +12,9 @@ losses, multipath as the mission's ``[channel]`` says) and have the mission's cl
 ``--host-latency-ms X`` every line to a host is held back a further U(0, X) ms (order
 kept, as on a TCP link), the host-side latency that ranging on the modems' clocks is
 immune to and host-time ranging is not. The loop wakes when something is due (a
-delivery, a modem's event, a held line, a host's bytes), at least every :data:`STEP` s. Prints ``ready <port> ...`` once every port listens; stops on
-SIGINT / SIGTERM or after ``--duration``.
+delivery, a modem's event, a held line, a host's bytes), at least every :data:`STEP` s.
+Prints ``ready <port> ...`` once every port listens; stops on SIGINT / SIGTERM or after
+``--duration``.
 """
 
 from __future__ import annotations
