@@ -24,6 +24,7 @@ into its MAVLink frames); :class:`DaemonStats` counts what happened.
 
 from __future__ import annotations
 
+import asyncio
 import heapq
 import math
 import time
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 
 from medusa_onboard.daemon.link_set import Links
 from medusa_onboard.daemon.role_core import Core
+from medusa_onboard.links.modem.configs import SimulatedModemConfig
 from medusa_onboard.links.vehicle.base import MavParser
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 
@@ -66,8 +68,19 @@ class FrameRunner:
         s = links.s
         # lockstep: the modem's socket is read at fixed points of the frame (ModemDriver.drain)
         self._drain: Callable[[], int] | None = links.modem.drain if s.lockstep else None
-        # SITL: hand a transmission over in the frame before it starts [s]; hardware: at once
-        self._lead = s.modem.frame_period if s.lockstep else math.inf
+        # SITL: hand a transmission over this long before it starts [s]: the simulated
+        # modem's frame period (built in the frame before its start, as sitl.simulate
+        # does); a modem with its own clock (EvoLogics) its IMS lead plus one frame, so
+        # that its driver schedules the start at exactly the time asked; hardware: at once
+        sim_frame = SimulatedModemConfig.model_fields["frame_period"].default
+        lead = getattr(s.modem, "frame_period", None)
+        if lead is None and getattr(s.modem, "ims_lead", None) is not None:
+            lead = s.modem.ims_lead + sim_frame
+        self._lead = lead if s.lockstep and lead is not None else math.inf
+        # a driver that writes from a task of its own (EvoLogics) gets to run it before
+        # the frame answers the world: its command is then in the emulator's socket when
+        # the world asks the emulator to collect (sitl.emulator.lockstep)
+        self._yield = s.lockstep and links.modem.modem_clock
         self._tlog = tlog
         self._parser = MavParser()  # splits acoustic packets into frames for the tlog
         self._tx: list[tuple[float, int, Transmission]] = []  # (t_send, order, tx) heap
@@ -134,5 +147,7 @@ class FrameRunner:
             st.transmissions += 1
             await self.links.modem.send(t_send, self._tapped(tx.build),
                                         t_send_modem=tx.t_send_modem)
+        if self._yield:
+            await asyncio.sleep(0)
         if self._drain is not None:
             self._drain()
