@@ -12,13 +12,19 @@ daemon, and joins the world's acoustic link at ``127.0.0.1:P`` as vehicle N's mo
   when the world delivers it, and an acknowledgement it owes starts then), every line
   due by ``t`` goes to the host, then the ack (the world then sends the daemons their
   sensors: their driver's ``drain()`` reads these lines first);
-* COLLECT ``t``: what the host wrote during its frame is read and answered (at ``t``), every
-  transmission starting before ``t_next`` goes to the world, then the ack.
+* COLLECT ``t``: what the host wrote during its frame and is still unread is read and
+  answered (at ``t``), every transmission starting before ``t_next`` goes to the world,
+  then the ack.
 
-Before the first COLLECT (the daemons are starting and configure their modems) the host's
-commands are answered as they come, at the last tick's time, so that a driver that waits
-for its answers before its first frame is not stuck; from then on only at a COLLECT (what
-is read, and when, then depends only on the daemon's frames). A reboot drops the TCP
+Between a COLLECT at ``t`` and the next TICK the host's commands are also answered as they
+come, at ``t``: the daemon's clock reads ``t`` until its next sensors, which come after
+the next TICK, so a clock read answered at once is exact to the host. Between a TICK and
+its COLLECT a command waits for the COLLECT (the daemon may have written it just before
+or just after its clock moved on: at the COLLECT it reads its answer on the new time
+either way, so no read the host sees as instantaneous is stamped off). Before the first
+COLLECT commands are answered as they come, at 0 (the daemons configure their modems
+before their first answer, and their clocks read 0 until then). A transmission leaves
+only at a COLLECT. A reboot drops the TCP
 connection and closes the port for the boot time (the driver reconnects). Prints ``ready
 <port>`` once listening (``--tcp-port 0``: an ephemeral port). Exit: 0 on SIGTERM /
 SIGINT, 2 for a bad mission or argument. Counters on stderr at the end.
@@ -64,7 +70,8 @@ class LockstepModem:
                                     peer=("127.0.0.1", world_port)).open()
         self.hello = wire.emu_hello(sysid, run_token())
         self.welcomed = False
-        self.collected = False  # a first COLLECT came: commands only at COLLECTs now
+        self.in_frame = False  # between a TICK and its COLLECT (from the second frame on)
+        self.started = False  # a first COLLECT came
         self.t = 0.0
         self.generation = modem.generation
         self.delivered = 0
@@ -73,8 +80,8 @@ class LockstepModem:
     def run(self) -> None:
         while True:
             readers = [self.udp.fileno()]
-            # before the first COLLECT everything the host writes; then only connections
-            readers += self.host.readers() if not self.collected else self.host.listener()
+            # in a frame (TICK to COLLECT) the host's bytes wait for the COLLECT
+            readers += self.host.listener() if self.in_frame else self.host.readers()
             ready, writable, _ = select.select(readers, self.host.writers(), [],
                                                None if self.welcomed else HELLO_PERIOD)
             if not self.welcomed:
@@ -83,10 +90,11 @@ class LockstepModem:
                 self.host.flush()
             if self.udp.fileno() in ready:
                 self._from_world()
-            if not self.collected and any(fd != self.udp.fileno() for fd in ready):
-                self._host(self.t)
-            elif self.collected:
-                self.host.accept()
+            if any(fd != self.udp.fileno() for fd in ready):
+                if self.in_frame:
+                    self.host.accept()
+                else:
+                    self._host(self.t)
 
     def _from_world(self) -> None:
         for data, _ in self.udp.datagrams():
@@ -98,6 +106,10 @@ class LockstepModem:
                     self._tick(t)
                 else:
                     self._collect(t, t_next)
+                # the first frame is not waited for: the daemons configure their modems
+                # before their first answer (their clocks read 0, the first TICK's time)
+                self.started |= which == wire.COLLECT
+                self.in_frame = which == wire.TICK and self.started
                 self.udp.send(wire.ack(self.sysid, which, seq))
             elif len(data) == RX_HEADER.size:
                 self.welcomed = True
@@ -119,7 +131,6 @@ class LockstepModem:
 
     def _collect(self, t: float, t_next: float) -> None:
         self._host(t)
-        self.collected = True
         for start, frame in self.modem.transmissions(t_next - 1e-9):
             self.udp.send(TX_HEADER.pack(self.sysid, start) + frame)
 
