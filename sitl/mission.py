@@ -19,7 +19,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from medusa_onboard.acoustics.ranging import RangingConfig
 from medusa_onboard.common.config import ConfigError, Model, validate
@@ -120,33 +120,19 @@ class EvologicsSection(Model):
     ack_timeout: float = Field(
         3.0, gt=0, le=60, description="an acknowledged IM without its ack this long "
         "after its end is FAILEDIM [s]")
-
     reboot_at: dict[int, list[float]] = Field(
         default_factory=dict, description="a fault: each modem reboots at these mission "
         "times [s] (its host's connection drops, its clock starts again from 0)")
 
-    @field_validator("reboot_at")
+    @field_validator("clock_offset", "clock_drift_ppm", "reboot_at")
     @classmethod
-    def _reboot_sysids(cls, v: dict[int, list[float]]) -> dict[int, list[float]]:
-        bad = [k for k, ts in v.items() if not 1 <= k <= 255
-               or not all(math.isfinite(x) and x >= 0 for x in ts)]
-        if bad:
-            raise ValueError(f"keys are vehicle sysids 1..255, times finite and >= 0: {bad}")
-        return v
-
-    @field_validator("clock_offset", "clock_drift_ppm")
-    @classmethod
-    def _sysids(cls, v: dict[int, float]) -> dict[int, float]:
-        bad = [k for k, x in v.items() if not 1 <= k <= 255 or not math.isfinite(x)]
-        if bad:
-            raise ValueError(f"keys are vehicle sysids 1..255 with finite values: {bad}")
-        return v
-
-    @field_validator("clock_offset")
-    @classmethod
-    def _not_before_boot(cls, v: dict[int, float]) -> dict[int, float]:
-        if any(x < 0 for x in v.values()):
-            raise ValueError("a modem's clock cannot read less than 0 (its power-up)")
+    def _by_sysid(cls, v: dict, info: ValidationInfo) -> dict:
+        for k, x in v.items():
+            xs = x if isinstance(x, list) else [x]
+            if not 1 <= k <= 255 or not all(math.isfinite(y) for y in xs):
+                raise ValueError(f"{k}: keys are vehicle sysids 1..255, values finite")
+            if info.field_name != "clock_drift_ppm" and any(y < 0 for y in xs):
+                raise ValueError(f"{k}: a clock reading or a time below 0 (the power-up)")
         return v
 
 

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from emulator_host import AtHost as Host
 
 from medusa_onboard.links.modem.evologics import at
 from sitl.emulator import air, wire
@@ -88,33 +89,6 @@ class World:
             assert p.returncode == 0, err
         self.link.close()
         return errs
-
-
-class Host:
-    """A TCP host of one emulator: bytes out, items in (the driver's framer)."""
-
-    def __init__(self, port: int) -> None:
-        self.sock = socket.create_connection(("127.0.0.1", port), timeout=2.0)
-        self.framer = at.OutputFramer()
-        self.framer.expect_value = True
-
-    def send(self, cmd) -> None:
-        self.sock.sendall(at.format_command(cmd) if not isinstance(cmd, bytes) else cmd)
-
-    def read(self, wait: float = 0.2) -> list:
-        """Everything the modem wrote within ``wait`` [s, wall]; [] if nothing."""
-        self.sock.settimeout(wait)
-        data = b""
-        try:
-            while True:
-                chunk = self.sock.recv(65536)
-                if not chunk:
-                    raise ConnectionResetError("closed by the modem")
-                data += chunk
-                self.sock.settimeout(0.05)
-        except (TimeoutError, BlockingIOError):
-            pass
-        return self.framer.feed(data)
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from emulator_host import AtHost as Host
 
 from medusa_onboard.links.modem.evologics import at
 
@@ -31,30 +32,6 @@ def _free_pair() -> int:
         except OSError:
             continue
     raise RuntimeError("no two consecutive free ports")
-
-
-class Host:
-    def __init__(self, port: int) -> None:
-        self.sock = socket.create_connection(("127.0.0.1", port), timeout=2.0)
-        self.framer = at.OutputFramer()
-        self.framer.expect_value = True
-
-    def send(self, cmd) -> None:
-        self.sock.sendall(cmd if isinstance(cmd, bytes) else at.format_command(cmd))
-
-    def until(self, pred, timeout: float = 5.0) -> list:
-        """Items read until ``pred(items)`` holds (fails after ``timeout`` [s, wall])."""
-        got: list = []
-        deadline = time.monotonic() + timeout
-        while not pred(got):
-            left = deadline - time.monotonic()
-            assert left > 0, f"timed out with {got}"
-            self.sock.settimeout(left)
-            data = self.sock.recv(65536)
-            if not data:
-                raise ConnectionResetError("closed by the modem")
-            got += self.framer.feed(data)
-        return got
 
 
 @pytest.fixture
