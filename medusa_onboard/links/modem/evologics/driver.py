@@ -188,7 +188,9 @@ class EvologicsModem(ReopeningDriver):
 
     async def _poll_clock(self, lost: asyncio.Event) -> None:
         while not lost.is_set():
-            await asyncio.sleep(self.cfg.clock_period)
+            # on the vehicle clock: in lockstep SITL a read then goes out inside a frame,
+            # as the driver's other commands do, and its round trip is one the host sees
+            await self.clock.sleep_until(self.clock.now() + self.cfg.clock_period)
             try:
                 await self._read_clock()
             except CommandFailed as e:
