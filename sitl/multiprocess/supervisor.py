@@ -16,8 +16,9 @@ logs appended), ``stall`` (SIGSTOP now, SIGCONT after the stall's wall seconds) 
 - every :data:`TICK` s, ``tick()`` (the run's ``modes.csv``, merged as it goes).
 
 With emulated modems (``[sitl] modem = "evologics"``, :mod:`sitl.emulator.lockstep`) one
-emulator per vehicle is started after the world's ``ready`` and before the daemons (whose
-drivers connect to it); an emulator that dies ends the run, naming it.
+emulator per vehicle is started after the world's ``ready``, and the daemons once every
+emulator said ``ready`` (its AT port listens: their drivers connect at once); an emulator
+that dies ends the run, naming it.
 
 However the run ends, the daemons are stopped first (SIGTERM, and SIGCONT to a stopped
 one, so that each zeroes its thrust and flushes its logs; SIGKILL after a grace of
@@ -33,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import math
 import queue
+import select
 import signal
 import threading
 import time
@@ -183,12 +185,35 @@ class Supervisor:
             if line.strip() == "ready":
                 break
         for spec in self.modem_specs:
-            child = Child(spec.name, spec.argv, spec.log, sysid=spec.sysid)
+            child = Child(spec.name, spec.argv, spec.log, sysid=spec.sysid, pipes=True)
             self.modems.append(child)
             self._event("start", None, process=child.label, pid=child.pid)
+        if not all(self._listening(m, deadline) for m in self.modems):
+            return False
         for sysid in sorted(self.specs):
             self._spawn(sysid)
         return True
+
+    def _listening(self, m: Child, deadline: float) -> bool:
+        """Wait for an emulated modem's ``ready`` (its AT port listens: the daemon's driver
+        connects at once); False (failure set) if it exits or the startup time runs out."""
+        assert m.proc.stdout is not None
+        while True:
+            if self._interrupted():
+                return False
+            ready, _, _ = select.select([m.proc.stdout], [], [], POLL)
+            if ready:
+                line = m.proc.stdout.readline().decode(errors="replace")
+                if line.startswith("ready"):
+                    return True
+                if not line:
+                    self._fail(f"{m.label} exited with code {describe_exit(m.proc.wait())} "
+                               f"before it listened (see {m.log_path})", process=m.label)
+                    return False
+            elif time.monotonic() > deadline:
+                self._fail(f"{m.label} did not listen within {self.cfg.startup_timeout:g} s "
+                           f"(see {m.log_path})", process=m.label)
+                return False
 
     def _spawn(self, sysid: int) -> Child:
         s = self.specs[sysid]
