@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import select
 import socket
 import subprocess
 import sys
 import time
+import tty
 from pathlib import Path
 
 import pytest
@@ -109,3 +112,24 @@ def test_reboot_drops_the_host_which_reconnects(emulator) -> None:
             time.sleep(0.2)
     h1.send(b"AT?AL\n")
     assert h1.until(lambda g: len(g) == 1) == [at.Value("1")]  # its power-up address
+
+
+def test_a_modem_also_on_a_pty(emulator, tmp_path) -> None:
+    """``--pty-dir``: modem k is also a serial device (a real pty) at DIR/modem<k>; a host
+    on it ends its lines with CR, as on the S2C's serial port."""
+    emulator("--pty-dir", str(tmp_path))
+    fd = os.open(tmp_path / "modem2", os.O_RDWR | os.O_NOCTTY)
+    try:
+        tty.setraw(fd)
+        os.write(fd, b"AT?AL\r")
+        framer = at.OutputFramer()
+        framer.expect_value = True
+        got: list = []
+        deadline = time.monotonic() + 5.0
+        while not got and time.monotonic() < deadline:
+            ready, _, _ = select.select([fd], [], [], 0.5)
+            if ready:
+                got += framer.feed(os.read(fd, 1024))
+        assert got == [at.Value("2")]
+    finally:
+        os.close(fd)
