@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import re
 from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
 from medusa_onboard.links.modem.evologics import at_commands, at_output
 from medusa_onboard.links.modem.evologics.at_fields import BinaryHead, frame_binary
@@ -59,6 +61,17 @@ class _Framer:
         self.dropped[reason] += 1
         del self._buf[: m.end()]
         return True
+
+    def _take(self, head: BinaryHead, end: int, consumed: int,
+              build: Callable[[BinaryHead, bytes], Any]) -> Any:
+        """A framed binary item: built from its payload ``[data_start, end)``, the first
+        ``consumed`` bytes dropped; a bad field drops the whole item (counted)."""
+        item = build(head, bytes(self._buf[head.data_start : end]))
+        del self._buf[:consumed]
+        if isinstance(item, str):
+            self.dropped[item] += 1
+            return True
+        return item
 
     def _raw_prefix(self) -> RawData | None:
         """Data mode: the bytes before the next ``+++AT`` (keeping a tail that may be the
@@ -114,12 +127,7 @@ class OutputFramer(_Framer):
                 return False
             if self._buf[end : end + 2] != b"\r\n":
                 return self._drop_through_eol("payload_end")
-            item = at_output.build_binary(head, bytes(self._buf[head.data_start : end]))
-            del self._buf[: end + 2]
-            if isinstance(item, str):  # framed, but a field is bad: drop the whole item
-                self.dropped[item] += 1
-                return True
-            return item
+            return self._take(head, end, end + 2, at_output.build_binary)
         nl = self._buf.find(b"\n")
         if nl < 0:
             return self._drop_through_eol("overlong")
@@ -166,16 +174,25 @@ def parse_output(
 ) -> OutputItem | str:
     """One complete modem item (no terminator; a binary payload must end exactly at the
     end of ``body``), or the reason it is not one."""
-    head = frame_binary(body, 0, at_output.BINARY_FIELDS, at_output.BINARY_LIMITS)
-    if head is None:
-        return "bad_header"
+    head = _whole_binary(body, at_output.BINARY_FIELDS, at_output.BINARY_LIMITS)
+    if head is False:
+        return at_output.parse_text(body, request, expect_value)
     if isinstance(head, str):
         return head
-    if isinstance(head, BinaryHead):
-        if head.data_start + head.length != len(body):
-            return "payload_end"
-        return at_output.build_binary(head, body[head.data_start :])
-    return at_output.parse_text(body, request, expect_value)
+    return at_output.build_binary(head, body[head.data_start :])
+
+
+def _whole_binary(
+    body: bytes, table: dict[bytes, int], limits: dict[bytes, int]
+) -> BinaryHead | str | bool:
+    """The binary header of a complete item whose payload ends with ``body``; False for a
+    text line; a reason when it is neither."""
+    head = frame_binary(body, 0, table, limits)
+    if head is None:
+        return "bad_header"
+    if isinstance(head, BinaryHead) and head.data_start + head.length != len(body):
+        return "payload_end"
+    return head
 
 
 class InputFramer(_Framer):
@@ -228,12 +245,7 @@ class InputFramer(_Framer):
                 return False
             if self._buf[end] not in b"\r\n":
                 return self._drop_through_eol("payload_end", end)
-            item = at_commands.build_binary(head, bytes(self._buf[head.data_start : end]))
-            del self._buf[: end + 1]
-            if isinstance(item, str):  # framed, but a field is bad: drop the whole command
-                self.dropped[item] += 1
-                return True
-            return item
+            return self._take(head, end, end + 1, at_commands.build_binary)
         m = _EOL.search(self._buf, start)
         if m is None:
             return self._drop_through_eol("overlong", start)
@@ -250,15 +262,11 @@ class InputFramer(_Framer):
 
 def parse_command(body: bytes) -> CommandItem | str:
     """One complete command without its end-of-line (and without a data-mode ``+++``)."""
-    head = frame_binary(body, 0, at_commands.BINARY_FIELDS, at_commands.BINARY_LIMITS)
-    if head is None:
-        return "bad_header"
+    head = _whole_binary(body, at_commands.BINARY_FIELDS, at_commands.BINARY_LIMITS)
+    if head is False:
+        return at_commands.parse_text(body)
     if isinstance(head, str):
         return head
-    if isinstance(head, BinaryHead):
-        if head.data_start + head.length != len(body):
-            return "payload_end"
-        return at_commands.build_binary(head, body[head.data_start :])
-    return at_commands.parse_text(body)
+    return at_commands.build_binary(head, body[head.data_start :])
 
 
