@@ -103,15 +103,18 @@ def test_reboot_drops_the_host_which_reconnects(emulator) -> None:
     with pytest.raises(ConnectionResetError):
         h1.until(lambda g: False, timeout=3.0)
     deadline = time.monotonic() + 10.0
-    while True:  # boot_time (3 s by default): refused until then
+    t_reboot = time.monotonic()
+    while True:  # boot_time (3 s by default): refused (or reset) until then, as a host sees
         try:
             h1 = Host(p1)
+            h1.send(b"AT?AL\n")
+            got = h1.until(lambda g: len(g) == 1)
             break
-        except ConnectionRefusedError:
+        except (ConnectionRefusedError, ConnectionResetError):
             assert time.monotonic() < deadline
             time.sleep(0.2)
-    h1.send(b"AT?AL\n")
-    assert h1.until(lambda g: len(g) == 1) == [at.Value("1")]  # its power-up address
+    assert got == [at.Value("1")]  # its power-up address
+    assert time.monotonic() - t_reboot > 2.5  # nobody answered during the boot
 
 
 def test_a_modem_also_on_a_pty(emulator, tmp_path) -> None:
