@@ -24,7 +24,6 @@ into its MAVLink frames); :class:`DaemonStats` counts what happened.
 
 from __future__ import annotations
 
-import asyncio
 import heapq
 import math
 import time
@@ -77,10 +76,6 @@ class FrameRunner:
         if lead is None and getattr(s.modem, "ims_lead", None) is not None:
             lead = s.modem.ims_lead + sim_frame
         self._lead = lead if s.lockstep and lead is not None else math.inf
-        # a driver that writes from a task of its own (EvoLogics) gets to run it before
-        # the frame answers the world: its command is then in the emulator's socket when
-        # the world asks the emulator to collect (sitl.emulator.lockstep)
-        self._yield = s.lockstep and links.modem.modem_clock
         self._tlog = tlog
         self._parser = MavParser()  # splits acoustic packets into frames for the tlog
         self._tx: list[tuple[float, int, Transmission]] = []  # (t_send, order, tx) heap
@@ -147,7 +142,5 @@ class FrameRunner:
             st.transmissions += 1
             await self.links.modem.send(t_send, self._tapped(tx.build),
                                         t_send_modem=tx.t_send_modem)
-        if self._yield:
-            await asyncio.sleep(0)
         if self._drain is not None:
             self._drain()

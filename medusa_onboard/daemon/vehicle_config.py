@@ -189,12 +189,6 @@ class SimProfile(Model):
         "local_address and sound_speed are derived")
 
 
-SIM_IMS_LEAD = 0.2
-"""[s] the sim profile's default ``ims_lead``: two lockstep frames. The driver writes an
-``AT*SENDIMS`` this long before its start and the emulator reads it at the COLLECT of that
-frame (or, were the write late, of the next): the start is still ahead. The clock map a
-lockstep host keeps is off by up to half a frame (a clock read's answer comes a frame
-after it is asked)."""
 SIM_EVOLOGICS_DERIVED = ("kind", "transport", "host", "port", "local_address", "sound_speed")
 """EvologicsModemConfig keys the sim profile derives (the emulator's port from the base
 port, the vehicle's sysid as its acoustic address, the mission's nominal sound speed)."""
@@ -546,7 +540,7 @@ def _resolve_sim(vf: VehicleFile, p: SimProfile, file: Path, port_base: int | No
         if given:
             raise ConfigError(file, f"{key}.evologics.{given[0]}", "is derived in the sim "
                               "profile; do not set it")
-        modem = _modem({"ims_lead": SIM_IMS_LEAD, **p.evologics, "kind": "evologics",
+        modem = _modem({**p.evologics, "kind": "evologics",
                         "transport": "tcp", "host": "127.0.0.1", "port": ports.modem_tcp,
                         "local_address": vf.sysid, "sound_speed": round(sound_speed)},
                        file, f"{key}.evologics")
