@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 from conftest import MISSIONS, VEHICLES, free_port_base
 
 SHORT = "duration = 150.0\nsettle_time = 60.0\n[criteria]\nrequire_converged = false\n"
@@ -18,13 +17,12 @@ def _run(medusa_sitl, tmp: Path, mission: str, name: str) -> dict:
     m.write_text(f'extends = "{MISSIONS / mission}"\n' + SHORT)
     out = tmp / name
     p = medusa_sitl("run", m, "--out", out, "--port-base", str(free_port_base()),
-                    "--vehicles", VEHICLES, "--no-figures", "--quiet", timeout=400)
+                    "--vehicles", VEHICLES, "--no-figures", "--quiet", timeout=85)
     assert p.returncode in (0, 1), p.stderr  # the criteria may fail on a short run
     return {"metrics": json.loads((out / "metrics.json").read_text()),
             "faults": json.loads((out / "faults.json").read_text()), "out": out}
 
 
-@pytest.mark.timeout(900)
 def test_paper_mission_through_the_emulator_matches_the_simulated_modem(medusa_sitl,
                                                                          tmp_path) -> None:
     sim = _run(medusa_sitl, tmp_path, "paper_lawnmower.toml", "sim")
