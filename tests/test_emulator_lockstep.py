@@ -107,18 +107,17 @@ def world(tmp_path):
 def test_ims_through_two_emulator_processes_in_lockstep(world) -> None:
     w = world()
     h1, h2 = Host(w.ports[1]), Host(w.ports[2])
-    h1.send(b"AT?AL\n")  # before the first frame: answered as it comes (start-up)
+    h1.send(b"AT?AL\n")  # before the first COLLECT: answered as it comes (start-up)
     assert h1.read(1.0) == [at.Value("1")]
     w.frame()
     w.frame()
-    h1.send(b"AT?CLOCK\n")  # between frames: at once, at the time of the last one, 0.1 s
-    (clock,) = h1.read(1.0)
-    c1, c2 = ModemClock(1000.0, 20.0), ModemClock(42.5, -10.0)
-    assert int(clock.text) == c1.us(0.1)
+    h1.send(b"AT?CLOCK\n")  # between frames: waits for the next COLLECT, at t = 0.2
+    assert h1.read(0.3) == []
     got = []  # in a frame: answered at its COLLECT, on that frame's time
-    w.frame(lambda: (h1.send(b"AT?CLOCK\n"), got.extend(h1.read(0.3))))
+    w.frame(lambda: got.extend(h1.read(0.3)))
     assert got == []
     (clock,) = h1.read(1.0)
+    c1, c2 = ModemClock(1000.0, 20.0), ModemClock(42.5, -10.0)
     assert int(clock.text) == c1.us(0.2)
     t_tx = c1.us(0.5) + 123  # a modem instant between two frames
     got: list = []

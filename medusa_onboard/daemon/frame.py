@@ -24,6 +24,7 @@ into its MAVLink frames); :class:`DaemonStats` counts what happened.
 
 from __future__ import annotations
 
+import asyncio
 import heapq
 import math
 import time
@@ -76,6 +77,10 @@ class FrameRunner:
         if lead is None and getattr(s.modem, "ims_lead", None) is not None:
             lead = s.modem.ims_lead + sim_frame
         self._lead = lead if s.lockstep and lead is not None else math.inf
+        # lockstep with a modem-clock driver: its tasks that this frame's clock woke (the
+        # EvoLogics clock read) write before the frame answers the world, so the emulated
+        # modem reads them at this frame's COLLECT (sitl.emulator.lockstep), not by chance
+        self._yield = s.lockstep and links.modem.modem_clock
         self._tlog = tlog
         self._parser = MavParser()  # splits acoustic packets into frames for the tlog
         self._tx: list[tuple[float, int, Transmission]] = []  # (t_send, order, tx) heap
@@ -142,5 +147,7 @@ class FrameRunner:
             st.transmissions += 1
             await self.links.modem.send(t_send, self._tapped(tx.build),
                                         t_send_modem=tx.t_send_modem)
+        if self._yield:
+            await asyncio.sleep(0)
         if self._drain is not None:
             self._drain()

@@ -16,15 +16,13 @@ daemon, and joins the world's acoustic link at ``127.0.0.1:P`` as vehicle N's mo
   answered (at ``t``), every transmission starting before ``t_next`` goes to the world,
   then the ack.
 
-Between a COLLECT at ``t`` and the next TICK the host's commands are also answered as they
-come, at ``t``: the daemon's clock reads ``t`` until its next sensors, which come after
-the next TICK, so a clock read answered at once is exact to the host. Between a TICK and
-its COLLECT a command waits for the COLLECT (the daemon may have written it just before
-or just after its clock moved on: at the COLLECT it reads its answer on the new time
-either way, so no read the host sees as instantaneous is stamped off). Before the first
-COLLECT commands are answered as they come, at 0 (the daemons configure their modems
-before their first answer, and their clocks read 0 until then). A transmission leaves
-only at a COLLECT. A reboot drops the TCP
+Before the first COLLECT (the daemons configure their modems before their first answer)
+the host's commands are answered as they come, at 0; from then on only at a COLLECT, on
+its frame's time, and the answers go out then: the daemon, waiting for its next sensors
+(which come after the next TICK), reads them on that frame's time too. What is read, and
+when, and what the host sees of it, then depend only on the frames: a command the daemon
+writes in its frame is the modem's at that frame; one it writes on reading an answer
+between two frames (a queued command) at the next. A reboot drops the TCP
 connection and closes the port for the boot time (the driver reconnects). Prints ``ready
 <port>`` once listening (``--tcp-port 0``: an ephemeral port). Exit: 0 on SIGTERM /
 SIGINT, 2 for a bad mission or argument. Counters on stderr at the end.
@@ -70,8 +68,7 @@ class LockstepModem:
                                     peer=("127.0.0.1", world_port)).open()
         self.hello = wire.emu_hello(sysid, run_token())
         self.welcomed = False
-        self.in_frame = False  # between a TICK and its COLLECT (from the second frame on)
-        self.started = False  # a first COLLECT came
+        self.started = False  # a first COLLECT came: commands at COLLECTs only from now
         self.t = 0.0
         self.generation = modem.generation
         self.delivered = 0
@@ -80,8 +77,8 @@ class LockstepModem:
     def run(self) -> None:
         while True:
             readers = [self.udp.fileno()]
-            # in a frame (TICK to COLLECT) the host's bytes wait for the COLLECT
-            readers += self.host.listener() if self.in_frame else self.host.readers()
+            # once started, the host's bytes wait for the next COLLECT
+            readers += self.host.listener() if self.started else self.host.readers()
             ready, writable, _ = select.select(readers, self.host.writers(), [],
                                                None if self.welcomed else HELLO_PERIOD)
             if not self.welcomed:
@@ -91,7 +88,7 @@ class LockstepModem:
             if self.udp.fileno() in ready:
                 self._from_world()
             if any(fd != self.udp.fileno() for fd in ready):
-                if self.in_frame:
+                if self.started:
                     self.host.accept()
                 else:
                     self._host(self.t)
@@ -106,10 +103,9 @@ class LockstepModem:
                     self._tick(t)
                 else:
                     self._collect(t, t_next)
-                # the first frame is not waited for: the daemons configure their modems
-                # before their first answer (their clocks read 0, the first TICK's time)
+                # before the first COLLECT commands are answered as they come: the
+                # daemons configure their modems before their first answer
                 self.started |= which == wire.COLLECT
-                self.in_frame = which == wire.TICK and self.started
                 self.udp.send(wire.ack(self.sysid, which, seq))
             elif len(data) == RX_HEADER.size:
                 self.welcomed = True
