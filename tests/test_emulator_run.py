@@ -29,14 +29,16 @@ def test_paper_mission_through_the_emulator_matches_the_simulated_modem(medusa_s
     evo = _run(medusa_sitl, tmp_path, "paper_lawnmower_evologics.toml", "evo")
     ms, me = sim["metrics"], evo["metrics"]
     # every ping answered and ranged on the modems' clocks, as with the simulated modem
-    assert me["ranges_requested"] >= ms["ranges_requested"] - 1
-    assert me["ranges_ok"] == me["ranges_requested"] and me["late_transmissions"] == 0
+    # (a ping is asked for ping_lead before its slot: the last one may be asked for, and
+    # not answered, as the run ends)
+    assert ms["ranges_ok"] - 1 <= me["ranges_ok"] <= me["ranges_requested"]
+    assert me["ranges_ok"] >= me["ranges_requested"] - 1 and me["late_transmissions"] == 0
     assert me["range_error_rms"] < 0.3  # the channel's 0.2 m noise and a few clock ppm
-    # the formation as good: on this short run the pings leave ims_lead (0.2 s) later than
-    # the simulated modem's, which moves eps and delta by about a decimetre (the full
+    # the formation as good: the pings leave at their slots' starts as on the simulated
+    # modem, the ranges differ by the modem clocks' microseconds and drift (the full
     # mission: benchmarks/README.md, "Modem emulator")
-    assert abs(me["eps_rms"] - ms["eps_rms"]) < 0.25
-    assert abs(me["delta_p95"] - ms["delta_p95"]) < 0.25
+    assert abs(me["eps_rms"] - ms["eps_rms"]) < 0.05, (me["eps_rms"], ms["eps_rms"])
+    assert abs(me["delta_p95"] - ms["delta_p95"]) < 0.1, (me["delta_p95"], ms["delta_p95"])
     codes = evo["faults"]["exit_codes"]
     assert {k: v for k, v in codes.items() if k.endswith("modem")} == {
         "follower modem": 0, "leader2 modem": 0, "leader3 modem": 0}

@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 from medusa_onboard.daemon.link_set import Links
 from medusa_onboard.daemon.role_core import Core
-from medusa_onboard.links.modem.configs import SimulatedModemConfig
 from medusa_onboard.links.vehicle.base import MavParser
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 
@@ -68,15 +67,10 @@ class FrameRunner:
         s = links.s
         # lockstep: the modem's socket is read at fixed points of the frame (ModemDriver.drain)
         self._drain: Callable[[], int] | None = links.modem.drain if s.lockstep else None
-        # SITL: hand a transmission over this long before it starts [s]: the simulated
-        # modem's frame period (built in the frame before its start, as sitl.simulate
-        # does); a modem with its own clock (EvoLogics) its IMS lead plus one frame, so
-        # that its driver schedules the start at exactly the time asked; hardware: at once
-        sim_frame = SimulatedModemConfig.model_fields["frame_period"].default
-        lead = getattr(s.modem, "frame_period", None)
-        if lead is None and getattr(s.modem, "ims_lead", None) is not None:
-            lead = s.modem.ims_lead + sim_frame
-        self._lead = lead if s.lockstep and lead is not None else math.inf
+        # SITL: hand a transmission over this long before it starts [s]
+        # (ModemConfigBase.handover: in the frame before, as sitl.simulate builds it; a
+        # modem-clock EvoLogics its IMS lead earlier still); hardware: at once
+        self._lead = s.modem.handover if s.lockstep else math.inf
         # lockstep with a modem-clock driver: its tasks that this frame's clock woke (the
         # EvoLogics clock read) write before the frame answers the world, so the emulated
         # modem reads them at this frame's COLLECT (sitl.emulator.lockstep), not by chance

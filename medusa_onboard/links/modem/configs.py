@@ -31,6 +31,12 @@ class ModemConfigBase(Model):
     )
 
     @property
+    def handover(self) -> float:
+        """Lockstep SITL: how long before its start a transmission is handed to the
+        driver [s] (the daemon's frame): in the frame before it starts."""
+        return LOCKSTEP_FRAME
+
+    @property
     def ping_lead(self) -> float:
         """How long before its slot the follower asks for a ping [s] so that it leaves at
         exactly the slot's start: 0 for a driver that sends when asked."""
@@ -56,6 +62,11 @@ class SimulatedModemConfig(ModemConfigBase):
     hello_interval: float = Field(
         0.5, gt=0.0, description="real seconds between hellos until the world answers"
     )
+
+    @property
+    def handover(self) -> float:
+        """Handed to the world at the last step not after its start."""
+        return self.frame_period
 
 
 class SerialModemConfig(ModemConfigBase, ReopenConfig):
@@ -218,12 +229,17 @@ class EvologicsModemConfig(ModemConfigBase, ReopenConfig):
                 else self.serial_port)
 
     @property
+    def handover(self) -> float:
+        """A synchronous IM is written ``ims_lead`` before its start; in lockstep SITL the
+        daemon hands it to the driver one frame before that."""
+        return self.ims_lead + LOCKSTEP_FRAME
+
+    @property
     def ping_lead(self) -> float:
-        """On the modem's clock a ping is a synchronous IM handed over ``ims_lead`` before
-        its start (in lockstep SITL one frame earlier still): asked for that long before
-        its slot, it leaves at the slot's start, as on the simulated modem; host timing
-        sends when asked."""
-        return self.ims_lead + LOCKSTEP_FRAME if self.timing == "modem" else 0.0
+        """On the modem's clock a ping asked for :attr:`handover` before its slot leaves
+        at exactly the slot's start, as on the simulated modem; host timing sends when
+        asked."""
+        return self.handover if self.timing == "modem" else 0.0
 
 
 ModemConfig = Annotated[
