@@ -119,7 +119,8 @@ def test_mavlogdump_decodes_our_messages_once_the_dialect_is_installed(tmp_path:
         "MEDUSA_RANGE_PING", "MEDUSA_RANGE_REPLY", "MEDUSA_COORDINATION", "HEARTBEAT",
         "NAMED_VALUE_FLOAT"]
     assert msgs[0]["meta"]["timestamp"] == pytest.approx(T0 / 1e6)
-    assert msgs[1]["data"] == {"target_system": 1, "seq": 7, "heading": 41, "crab": 0}
+    assert msgs[1]["data"] == {"target_system": 1, "seq": 7, "heading": 41, "crab": 0,
+                               "late": 0}
     assert msgs[2]["data"] == {"time_usec": 1_500_000, "gamma": 12.5, "pause_vote": 0}
     assert msgs[4]["data"]["name"] == "z2_hat"
 
