@@ -202,7 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(args, int):
         return args
     from medusa_onboard.common.config import ConfigError
+    from medusa_onboard.daemon.lazy_filterpy import install as lazy_filterpy
 
+    lazy_filterpy()  # before the role core builds its filters: no scipy.stats (-45 MB)
     try:
         from dataclasses import replace
 
