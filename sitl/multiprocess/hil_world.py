@@ -139,13 +139,16 @@ class HilWorldLink:
         heading [rad, NED], yaw_rate [rad/s], surge speed through water [m/s]; with x, y
         (north, east [m, local]) also a HIL_GPS fix (sent first) with ground velocity vn, ve
         [m/s]; ``depth`` [m, positive down]: a pressure-depth reading (None: no sensor).
-        The stamp is round(t * 1e6) us: wait for the answer with that value.
+        The stamp is round(t * 1e6) us: wait for the answer with that value. Both frames
+        go in one datagram (the vehicle's parser takes every frame of a datagram in order):
+        one send and one wake-up of the daemon per step instead of two.
         """
         stamp = round(t * 1e6)
         if self._auth is not None:
             self._auth.fresh()
+        gps = b""
         if x is not None and y is not None:
-            self._send(self.gps_frame(stamp, x, y, vn, ve))
+            gps = self.gps_frame(stamp, x, y, vn, ve)
             self.gps_frames += 1
         xmag, ymag, zmag = heading_to_mag(heading)
         abs_pressure, depth_bit = encode_depth(depth)
@@ -153,7 +156,7 @@ class HilWorldLink:
             stamp, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rate, xmag, ymag, zmag,
             abs_pressure, surge_to_pressure(surge), 0.0, 0.0, SENSOR_FIELDS | depth_bit,
         )  # fmt: skip
-        self._send(pack(self._mav, msg))
+        self._send(gps + pack(self._mav, msg))
         self.sensor_frames += 1
         self.stamp_sent = stamp
         return stamp
