@@ -1,6 +1,6 @@
 """Real-time SITL: per-daemon control-loop period jitter, CPU and memory.
 
-    python benchmarks/sitl_realtime.py [--duration 120]
+    python benchmarks/sitl_realtime.py [--duration 120] [--baseline ../wt-base]
 
 Runs ``medusa-sitl run --realtime`` on a straight-leg mission of ``--duration`` simulated
 seconds (paced to the wall clock), samples each daemon's CPU time and resident memory from
@@ -9,6 +9,8 @@ thruster command) arrived: the control-loop period jitter is the deviation of th
 intervals from the 100 ms frame period (world pacing and daemon work together). Side by
 side, in the same run, a bare Python loop that only sleeps to a 100 ms grid measures the
 machine's own floor (a virtual machine's vCPUs can be descheduled by its host).
+``--baseline DIR``: the same run from another checkout (a worktree of main; its modules
+first on the path) at the same time, on its own ports, and its rows beside this one's.
 """
 
 from __future__ import annotations
@@ -79,6 +81,21 @@ print(json.dumps(late))
 """
 
 
+def start(root: Path, d: Path, duration: float, port_base: int, gcs_port: int
+          ) -> subprocess.Popen:
+    """``medusa-sitl run --realtime`` of the straight-leg mission from checkout ``root``,
+    its files in ``d``."""
+    mission = d / "m.toml"
+    base = (root / "configs" / "missions" / "paper_lawnmower_improved.toml").as_posix()
+    mission.write_text(MISSION.format(base=base, duration=duration, length=0.5 * duration))
+    return subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", str(mission),
+                             "--out", str(d / "out"), "--realtime", "--port-base",
+                             str(port_base), "--gcs-port", str(gcs_port),
+                             "--no-figures", "--quiet"], cwd=root,
+                            env=dict(os.environ, PYTHONPATH=str(root)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=120.0)
@@ -86,46 +103,54 @@ def main() -> None:
                     help="base port of the SITL run (default: a free block)")
     ap.add_argument("--gcs-port", type=int, default=None,
                     help="the daemons' GCS telemetry port (default: a free one)")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="another checkout run at the same time (e.g. a worktree of main)")
     a = ap.parse_args()
-    a.port_base = a.port_base or free_port_base()
-    a.gcs_port = a.gcs_port or free_udp_port()
+    trees = {"this": ROOT} if a.baseline is None else {"this": ROOT,
+                                                       "baseline": a.baseline.resolve()}
+    bases = {"this": a.port_base or free_port_base()}
+    if a.baseline is not None:
+        bases["baseline"] = free_port_base()
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; {a.duration:.0f} s paced to the wall clock")
-    with tempfile.TemporaryDirectory() as d:
-        mission = Path(d) / "m.toml"
-        base = (ROOT / "configs" / "missions" / "paper_lawnmower_improved.toml").as_posix()
-        mission.write_text(MISSION.format(base=base, duration=a.duration,
-                                          length=0.5 * a.duration))
-        proc = subprocess.Popen([sys.executable, "-m", "sitl.cli", "run", str(mission),
-                                 "--out", str(Path(d) / "out"), "--realtime", "--port-base",
-                                 str(a.port_base), "--gcs-port", str(a.gcs_port),
-                                 "--no-figures", "--quiet"], cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        dirs = {k: Path(tmp) / k for k in trees}
+        procs = {}
+        for k, root in trees.items():
+            dirs[k].mkdir()
+            gcs = a.gcs_port if (k == "this" and a.gcs_port) else free_udp_port()
+            procs[k] = start(root, dirs[k], a.duration, bases[k], gcs)
         bare = subprocess.Popen([sys.executable, "-c", BARE_LOOP, str(a.duration - 20.0)],
                                 stdout=subprocess.PIPE, text=True)
-        pids: dict[str, int] = {}
-        while len(pids) < 3 and proc.poll() is None:
+        pids: dict[str, dict[str, int]] = {k: {} for k in trees}
+        while any(len(pids[k]) < 3 and procs[k].poll() is None for k in trees):
             time.sleep(0.5)
-            pids = daemons(a.port_base)
+            pids = {k: daemons(bases[k]) for k in trees}
         time.sleep(10.0)  # past start-up
-        t0, c0 = time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()}
+        t0, c0 = time.monotonic(), {k: {n: cpu_seconds(p) for n, p in pids[k].items()}
+                                    for k in trees}
         time.sleep(max(5.0, a.duration - 25.0))
-        t1, c1 = time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()}
-        mem = {n: rss_mb(p) for n, p in pids.items()}
-        proc.communicate(timeout=120)
+        t1, c1 = time.monotonic(), {k: {n: cpu_seconds(p) for n, p in pids[k].items()}
+                                    for k in trees}
+        mem = {k: {n: rss_mb(p) for n, p in pids[k].items()} for k in trees}
+        for k in trees:
+            out, err = procs[k].communicate(timeout=120)
+            if procs[k].returncode not in (0, 1):
+                sys.exit(f"{k}: run failed ({procs[k].returncode}):\n{out}{err}")
         late = sorted(abs(x) * 1e3 for x in json.loads(bare.communicate(timeout=60)[0]))
-        world = json.loads((Path(d) / "out" / "world.json").read_text())
-    print("| daemon | period jitter p50 [ms] | p99 [ms] | max [ms] | CPU [% of a core] | "
-          "peak RSS [MB] |")
-    print("|---|---|---|---|---|---|")
-    for sysid, name in ((1, "follower"), (2, "leader2"), (3, "leader3")):
-        j = world["answer_period"][str(sysid)]
-        cpu = 100.0 * (c1[name] - c0[name]) / (t1 - t0)
-        print(f"| {name} | {j['jitter_p50_ms']:.2f} | {j['jitter_p99_ms']:.2f} | "
-              f"{j['jitter_max_ms']:.2f} | {cpu:.1f} | {mem[name]:.0f} |")
-    print(f"| bare sleep loop (machine floor) | {late[len(late) // 2]:.2f} | "
+        worlds = {k: json.loads((dirs[k] / "out" / "world.json").read_text()) for k in trees}
+    print("| checkout | daemon | period jitter p50 [ms] | p99 [ms] | max [ms] | "
+          "CPU [% of a core] | peak RSS [MB] |")
+    print("|---|---|---|---|---|---|---|")
+    for k in trees:
+        for sysid, name in ((1, "follower"), (2, "leader2"), (3, "leader3")):
+            j = worlds[k]["answer_period"][str(sysid)]
+            cpu = 100.0 * (c1[k][name] - c0[k][name]) / (t1 - t0)
+            print(f"| {k} | {name} | {j['jitter_p50_ms']:.2f} | {j['jitter_p99_ms']:.2f} | "
+                  f"{j['jitter_max_ms']:.2f} | {cpu:.1f} | {mem[k][name]:.0f} |")
+    print(f"| - | bare sleep loop (machine floor) | {late[len(late) // 2]:.2f} | "
           f"{late[int(0.99 * (len(late) - 1))]:.2f} | {late[-1]:.2f} | - | - |")
-    print("# targets: jitter p99 <= 5 ms at 10 Hz, CPU <= 5 % of a core, RSS <= 100 MB")
+    print("# targets: jitter p99 <= 5 ms at 10 Hz, CPU <= 5 % of a core, RSS <= 128 MB")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,14 @@
 """Multi-process SITL speed: lockstep ``medusa-sitl run`` against ``simulate``, same run.
 
     python benchmarks/sitl_speed.py [--mission configs/missions/paper_lawnmower_improved.toml]
+        [--baseline ../wt-base] [--cpus 0] [--no-simulate]
 
 Runs the in-process simulator and the multi-process SITL (world + three daemons, lockstep,
 as fast as the processes answer) on the same mission and seed, one after the other, and
 prints each one's real-time factor and their ratio (wall time of the whole run, start-up
-of the processes included).
+of the processes included). ``--baseline DIR``: the same commands from another checkout
+(a worktree of main; its modules first on the path), interleaved with this one's, and the
+ratio of the two; ``--cpus 0``: every process pinned to those cores (a shared machine).
 """
 
 from __future__ import annotations
@@ -25,15 +28,21 @@ sys.path.insert(0, str(ROOT / "tests"))
 from conftest import free_port_base, free_udp_port  # noqa: E402  (free ports, as the tests)
 
 
-def timed(argv: list[str]) -> tuple[float, dict]:
+def timed(argv: list[str], root: Path = ROOT) -> tuple[float, dict]:
+    """Wall time [s] and metrics of one command run from checkout ``root``."""
+    env = dict(os.environ, PYTHONPATH=str(root))
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         p = subprocess.run([*argv, "--out", d, "--no-figures", "--quiet"], capture_output=True,
-                           text=True, cwd=ROOT)
+                           text=True, cwd=root, env=env)
         wall = time.perf_counter() - t0
         if p.returncode not in (0, 1):
             sys.exit(f"{argv} failed ({p.returncode}):\n{p.stdout}{p.stderr}")
         return wall, json.loads((Path(d) / "metrics.json").read_text())
+
+
+def median(rows: list[tuple[float, dict]]) -> tuple[float, dict]:
+    return sorted(rows, key=lambda r: r[0])[len(rows) // 2]
 
 
 def main() -> None:
@@ -45,26 +54,46 @@ def main() -> None:
     ap.add_argument("--gcs-port", type=int, default=None,
                     help="the daemons' GCS telemetry port (default: a free one)")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved runs of each; median")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="another checkout run side by side (e.g. a worktree of main)")
+    ap.add_argument("--cpus", default=None, help="pin every process to these cores: 0 or 0,1")
+    ap.add_argument("--no-simulate", action="store_true", help="only `medusa-sitl run`")
     a = ap.parse_args()
+    if a.cpus is not None:
+        os.sched_setaffinity(0, {int(c) for c in a.cpus.split(",")})  # children inherit it
     cli = [sys.executable, "-m", "sitl.cli"]
+    trees = {"this": ROOT} if a.baseline is None else {"baseline": a.baseline.resolve(),
+                                                       "this": ROOT}
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}; mission {Path(a.mission).name}")
-    sims, runs = [], []
+          f"{platform.python_version()}; mission {Path(a.mission).name}; pinned to cpus "
+          f"{sorted(os.sched_getaffinity(0))}")
+    sims: dict[str, list] = {k: [] for k in trees}
+    runs: dict[str, list] = {k: [] for k in trees}
     for _ in range(a.repeat):
-        sims.append(timed([*cli, "simulate", a.mission]))
-        runs.append(timed([*cli, "run", a.mission,
-                           "--port-base", str(a.port_base or free_port_base()),
-                           "--gcs-port", str(a.gcs_port or free_udp_port())]))
-    (w_sim, m_sim), (w_run, m_run) = (sorted(x, key=lambda r: r[0])[len(x) // 2]
-                                      for x in (sims, runs))
-    print(f"| shell | sim s | wall s (whole command, median of {a.repeat}) | real-time factor |"
-          " delta_max [m] |")
-    print("|---|---|---|---|---|")
-    for name, w, m in (("simulate (1 process)", w_sim, m_sim),
-                       ("run (world + 3 daemons, lockstep)", w_run, m_run)):
-        print(f"| {name} | {m['sim_seconds']:.0f} | {w:.1f} | {m['sim_seconds'] / w:.0f}x | "
-              f"{m['delta_max']:.2f} |")
-    print(f"# run / simulate wall-time ratio: {w_run / w_sim:.1f}; target for run: >= 50x")
+        for name, root in trees.items():
+            if not a.no_simulate:
+                sims[name].append(timed([*cli, "simulate", a.mission], root))
+            runs[name].append(timed([*cli, "run", a.mission,
+                                     "--port-base", str(a.port_base or free_port_base()),
+                                     "--gcs-port", str(a.gcs_port or free_udp_port())], root))
+    print(f"| checkout | shell | sim s | wall s (whole command, median of {a.repeat}) | "
+          "runs [s] | real-time factor | delta_max [m] |")
+    print("|---|---|---|---|---|---|---|")
+    for name in trees:
+        for shell, rows in (("simulate (1 process)", sims[name]),
+                            ("run (world + 3 daemons, lockstep)", runs[name])):
+            if not rows:
+                continue
+            w, m = median(rows)
+            each = ", ".join(f"{r[0]:.1f}" for r in rows)
+            print(f"| {name} | {shell} | {m['sim_seconds']:.0f} | {w:.1f} | {each} | "
+                  f"{m['sim_seconds'] / w:.0f}x | {m['delta_max']:.2f} |")
+    w_run = median(runs["this"])[0]
+    if sims["this"]:
+        print(f"# run / simulate wall-time ratio: {w_run / median(sims['this'])[0]:.1f}")
+    if a.baseline is not None:
+        print(f"# run: baseline / this wall-time ratio {median(runs['baseline'])[0] / w_run:.2f}"
+              " (the speed-up); target for run: >= 100x")
 
 
 if __name__ == "__main__":

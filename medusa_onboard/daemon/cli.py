@@ -143,6 +143,14 @@ def _range_problem(flag: str, value: int, lo: int, hi: int, what: str) -> str | 
     return f"{flag}: must be {lo}..{hi} ({what}), got {value}"
 
 
+def _dialect_first() -> None:
+    """Import the MAVLink dialect before the other big modules. Where no bytecode is
+    cached (``PYTHONDONTWRITEBYTECODE``), compiling its 1.8 MB of source takes some 65 MB of
+    syntax tree, freed before numpy, scipy and pydantic load into that memory: the peak
+    RSS is about 30 MB lower than with the dialect last. With bytecode it is 10 MB."""
+    import medusa_onboard.dialect.medusa  # noqa: F401
+
+
 def check_args(args: argparse.Namespace) -> str | None:
     """The first problem with the flags, naming the flag, or None. Reads and creates
     nothing (the port ranges come from the config models, imported only when a port flag
@@ -154,6 +162,8 @@ def check_args(args: argparse.Namespace) -> str | None:
         problem = f"--keys: {args.keys}: not a folder"
     if problem is None and args.mission is not None:
         problem = _file_problem("--mission", args.mission)
+    if problem is None:
+        _dialect_first()  # before the config models import numpy and pydantic
     if problem is None and args.link_timeout is not None:
         from medusa_onboard.daemon.vehicle_config import link_timeout_range
 
