@@ -162,7 +162,8 @@ def check_args(args: argparse.Namespace) -> str | None:
         problem = f"--keys: {args.keys}: not a folder"
     if problem is None and args.mission is not None:
         problem = _file_problem("--mission", args.mission)
-    if problem is None:
+    models = (args.link_timeout, args.port_base, args.gcs_port) != (None, None, None)
+    if problem is None and models:
         _dialect_first()  # before the config models import numpy and pydantic
     if problem is None and args.link_timeout is not None:
         from medusa_onboard.daemon.vehicle_config import link_timeout_range
@@ -211,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if isinstance(args, int):
         return args
+    _dialect_first()
     from medusa_onboard.common.config import ConfigError
     from medusa_onboard.daemon.lazy_filterpy import install as lazy_filterpy
 

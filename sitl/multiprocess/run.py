@@ -39,6 +39,7 @@ import math
 import os
 import secrets
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,7 +51,6 @@ from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
 from sitl.mission import LoadedMission, daemon_link_timeout
-from sitl.multiprocess.bytecode import bytecode_cache, python_argv
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
 from sitl.multiprocess.tables import read_modes, read_table
 from sitl.physics.channel import OutlierLeg
@@ -231,23 +231,20 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
 
 
 def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: Path,
-                link_timeout: float, keys: Path | None = None,
-                pyc: Path | None = None) -> list[str]:
-    """The command of one vehicle's daemon in a run (the same at a restart); ``pyc``: the
-    run's bytecode (:mod:`sitl.multiprocess.bytecode`)."""
-    argv = [*python_argv("medusa_onboard.daemon", pyc), "--config", str(cfg),
+                link_timeout: float, keys: Path | None = None) -> list[str]:
+    """The command of one vehicle's daemon in a run (the same at a restart)."""
+    argv = [sys.executable, "-m", "medusa_onboard.daemon", "--config", str(cfg),
             "--profile", "sim", "--mission", str(mission), "--port-base", str(port_base),
             "--gcs-port", str(gcs_port), "--log-dir", str(logs),
             "--link-timeout", f"{link_timeout:g}", "--parent-pid", str(os.getpid())]
     return argv if keys is None else [*argv, "--keys", str(keys)]
 
 
-def emulator_argv(mission: Path, port_base: int, sysid: int,
-                  pyc: Path | None = None) -> list[str]:
+def emulator_argv(mission: Path, port_base: int, sysid: int) -> list[str]:
     """The command of vehicle ``sysid``'s emulated S2C modem in a run (``[sitl] modem =
     "evologics"``): the world's acoustic link and its AT port from ``sim_ports``."""
     p = sim_ports(port_base, sysid)
-    return [*python_argv("sitl.emulator.lockstep", pyc), str(mission), "--sysid",
+    return [sys.executable, "-m", "sitl.emulator.lockstep", str(mission), "--sysid",
             str(sysid), "--world-port", str(p.acoustic_world), "--tcp-port", str(p.modem_tcp)]
 
 
@@ -279,22 +276,19 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     # the world and every daemon (restarts too) inherit it: the acoustic relay and the HIL
     # links take only them (medusa_onboard.links.run_token)
     os.environ[RUN_TOKEN_ENV] = secrets.token_hex(TOKEN_LEN)
+    specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
+                                                     link_timeout, keys),
+                        logs / f"{cfg.stem}.stderr.log")
+             for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)]
+    world_argv = [sys.executable, "-m", "sitl.multiprocess.world_process", str(mission),
+                  "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
+    modems = [DaemonSpec(f"{cfg.stem} modem", sysid, emulator_argv(mission, port_base, sysid),
+                         logs / f"{cfg.stem}.modem.log")
+              for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)
+              ] if lm.mission.sitl.modem == "evologics" else []
     wall0 = time.perf_counter()
-    with bytecode_cache() as pyc:  # compiled once for all the children (and restarts)
-        specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port,
-                                                         logs, link_timeout, keys, pyc),
-                            logs / f"{cfg.stem}.stderr.log")
-                 for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)]
-        world_argv = [*python_argv("sitl.multiprocess.world_process", pyc), str(mission),
-                      "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
-        modems = [DaemonSpec(f"{cfg.stem} modem", sysid,
-                             emulator_argv(mission, port_base, sysid, pyc),
-                             logs / f"{cfg.stem}.modem.log")
-                  for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)
-                  ] if lm.mission.sitl.modem == "evologics" else []
-        outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
-                             progress, tick=lambda: write_merged_modes(out),
-                             modems=modems).run()
+    outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
+                         progress, tick=lambda: write_merged_modes(out), modems=modems).run()
     res = collect(lm, out, time.perf_counter() - wall0)
     try:
         write_text(out / FAULTS_FILE, json.dumps(outcome.as_dict(), indent=2, default=str)
