@@ -168,7 +168,9 @@ class RadioLink:
         resolved, a broken state file)."""
         self._peer_addrs = frozenset(a for h, p in self.peers for a in resolve(h, p))
         if self.key is not None:
-            self.verifier = FrameVerifier(self.key, self.rx_state)
+            # rewritten from a thread: an fsync per accepted frame (milliseconds) would
+            # otherwise sit in the control frame (medusa_onboard.links.state_writer)
+            self.verifier = FrameVerifier(self.key, self.rx_state, background=True)
             setup_signing(self._mav, self.key, self.sysid, self.tx_state)
         self._udp.open()
 
@@ -182,6 +184,8 @@ class RadioLink:
 
     def close(self) -> None:
         self._udp.close()
+        if self.verifier is not None:
+            self.verifier.close()  # the last accepted stamps on disk before the daemon ends
 
     @property
     def is_open(self) -> bool:

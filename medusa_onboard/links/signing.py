@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from medusa_onboard.links.state_file import set_aside, write_atomic
+from medusa_onboard.links.state_writer import BackgroundWriter
 
 if TYPE_CHECKING:  # the vehicle config reads keys without importing pymavlink
     from medusa_onboard.dialect import medusa as mavlink
@@ -198,12 +199,14 @@ class FrameVerifier:
     it beyond the future window are dropped; None: in memory only).
     ``new_stream_window`` [s]: how far behind the clock, or behind the newest timestamp
     accepted, a stream not seen before may start. ``future_window`` [s]: how far ahead of
-    the clock a timestamp may be. ``clock``: Unix time [s].
+    the clock a timestamp may be. ``clock``: Unix time [s]. ``background``: the state file
+    is rewritten from a thread (:class:`~medusa_onboard.links.state_writer.
+    BackgroundWriter`: :meth:`check` does not wait for the disk; :meth:`close` at the end).
     """
 
     def __init__(self, key: bytes, state_file: Path | None = None, *,
                  new_stream_window: float = 60.0, future_window: float = FUTURE_WINDOW,
-                 clock: Callable[[], float] = time.time) -> None:
+                 clock: Callable[[], float] = time.time, background: bool = False) -> None:
         if len(key) != KEY_LEN:
             raise ValueError(f"a signing key is {KEY_LEN} bytes, got {len(key)}")
         if not new_stream_window >= 0:
@@ -222,6 +225,8 @@ class FrameVerifier:
         """Newest timestamp accepted on any stream."""
         self.save_errors = 0
         """State file rewrites that failed (the frame was accepted all the same)."""
+        self._writer = None if self.state_file is None or not background else (
+            BackgroundWriter(self.state_file, on_error=self._save_failed))
         self.set_aside_as: Path | None = None
         """Where a corrupt state file was moved at start (None: none was)."""
         if self.state_file is not None and self.state_file.exists():
@@ -305,10 +310,22 @@ class FrameVerifier:
         if self.state_file is None:
             return
         rows = [[*k, v] for k, v in sorted(self.streams.items())]
+        text = json.dumps({"streams": rows}) + "\n"
+        if self._writer is not None:
+            self._writer.submit(text)
+            return
         try:
-            write_atomic(self.state_file, json.dumps({"streams": rows}) + "\n")
-        except OSError:
-            self.save_errors += 1
+            write_atomic(self.state_file, text)
+        except OSError as e:
+            self._save_failed(e)
+
+    def _save_failed(self, _: OSError) -> None:
+        self.save_errors += 1
+
+    def close(self, timeout: float = 5.0) -> bool:
+        """Wait (at most ``timeout`` [s]) until the state file holds every accepted stamp
+        (a background writer's last rewrite); False if it did not finish."""
+        return True if self._writer is None else self._writer.close(timeout)
 
 
 # ---------------------------------------------------------------------- sending
