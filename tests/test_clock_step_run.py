@@ -181,14 +181,16 @@ def test_a_datagram_the_network_repeats_is_no_step(token):
     async def body(clock, veh, world, relay, it) -> None:
         for k in range(16):
             await step(40.0 + 0.1 * k, veh, world, relay, it)
-        first_sensor = 1  # relay.down: [HIL_GPS 40.0, HIL_SENSOR 40.0, ...]
+        first_sensor = 0  # relay.down: [HIL_GPS + HIL_SENSOR 40.0 (one datagram), ...]
         relay.repeat(first_sensor)
         await settle(relay)
         rep = veh.report()
         assert clock.now() == pytest.approx(41.5) and rep["samples"] == 16
         assert rep["clock_steps"] == 0
-        dropped = rep["refused"] if token is not None else rep["stale"]
-        assert dropped == 1, rep
+        if token is not None:  # both frames of the datagram refused as replays
+            assert rep["refused"] == 2, rep
+        else:  # the old fix is a fix; the old sensor frame is stale
+            assert rep["stale"] == 1, rep
         assert await step(41.6, veh, world, relay, it) == pytest.approx(41.6)
 
     with_relay(body, token)

@@ -316,6 +316,7 @@ class HilVehicle(VehicleInterface):
         msgs, malformed = self._parser.parse_datagram(data)
         if malformed:
             self.counters.malformed += 1
+        chained = True  # each frame of this datagram so far followed the one before it
         for m in msgs:
             if m.get_srcSystem() != WORLD_SYSID:
                 self.counters.foreign += 1
@@ -327,8 +328,11 @@ class HilVehicle(VehicleInterface):
                 self._auth.fresh()
             prev, seq = self._world_seq, m.get_seq()
             mid, self._world_seq = m.get_msgId(), seq
+            # in sequence: from the world's previous frame on, every seq the next one (a
+            # repeated HIL_GPS + HIL_SENSOR datagram is not, though its two frames are)
+            chained = chained and prev is not None and seq == (prev + 1) & 0xFF
             if mid == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
-                self._on_sensor(m, prev is not None and seq == (prev + 1) & 0xFF)
+                self._on_sensor(m, chained)
             elif mid == mavlink.MAVLINK_MSG_ID_HIL_GPS:
                 self._on_gps(m)
             else:
