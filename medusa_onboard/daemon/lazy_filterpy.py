@@ -5,14 +5,15 @@ only (``medusa_onboard.estimation``). ``import filterpy.kalman`` runs that packa
 ``__init__``, which imports every filter of the library (UKF, EnKF, IMM, ...); its
 ``kalman_filter`` module imports ``filterpy.stats``, whose ``__init__`` imports
 ``scipy.stats`` and ``scipy.sparse``, and ``KalmanFilter`` calls ``filterpy.stats.logpdf``
-only in its ``log_likelihood`` and ``likelihood`` properties. Together: about 45 MB of
-resident memory and a second of start-up that the daemon never uses. ``scipy.linalg``
+only in its ``log_likelihood`` and ``likelihood`` properties. Together: 49 MB of peak
+resident memory (a process that builds one range filter: 119 MB, 70 MB with
+:func:`install`) and a second of start-up that the daemon never uses. ``scipy.linalg``
 stays: ``filterpy.common`` imports it and ``Q_continuous_white_noise`` calls its
 ``block_diag`` at every prediction.
 
-:func:`install` puts both packages (and ``filterpy`` itself, whose ``__init__`` imports
-every subpackage) into ``sys.modules`` as the real packages (their own
-``__path__``, ``__file__`` and ``__spec__``) without running their ``__init__``: a submodule
+:func:`install` puts both packages, and ``filterpy`` itself (whose ``__init__`` imports
+every subpackage), into ``sys.modules`` as the real packages (their own ``__path__``,
+``__file__`` and ``__spec__``) without running their ``__init__``: a submodule
 (``filterpy.kalman.kalman_filter``) imports as usual, ``KalmanFilter`` is that module's
 class itself, and any other name of the package runs the real ``__init__`` into it first,
 so code asking for ``filterpy.kalman.UnscentedKalmanFilter`` gets what it always got.
