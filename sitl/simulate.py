@@ -149,8 +149,7 @@ class Simulation:
                 progress(t)
             if w.leaders_finished():
                 break
-            for _ in range(n_frame):
-                w.step()
+            w.step(n_frame)
         wall = time.perf_counter() - wall0
         res = SimulationResult(
             truth=as_table(truth, TRUTH_COLUMNS),

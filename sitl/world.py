@@ -167,15 +167,18 @@ class World:
             out.append((dst, msg))
         return out
 
-    def step(self) -> None:
-        """Advance every vehicle one physics step with the last thruster commands."""
+    def step(self, n: int = 1) -> None:
+        """Advance every vehicle ``n`` physics steps with the last thruster commands (held
+        over the ``n`` steps: one control frame)."""
         c = self.mission.current
         for i, v in self.vehicles.items():
             port, stbd, _ = self.cmds[i]
-            v.step(port, stbd, c.north, c.east)
-        eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
-        self.heave.step(self.cmds[FOLLOWER][2], eff)
-        self.step_index += 1
+            v.step(port, stbd, c.north, c.east, n)
+        vert = self.cmds[FOLLOWER][2]
+        for _ in range(n):
+            eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
+            self.heave.step(vert, eff)
+            self.step_index += 1
 
     def leaders_finished(self, margin: float = 0.5) -> bool:
         """Both leaders' true positions project within ``margin`` [m] of the centre path's

@@ -177,3 +177,37 @@ def test_integration_at_100_hz_matches_a_ten_times_finer_step() -> None:
 def test_invalid_dt_is_rejected() -> None:
     with pytest.raises(ValueError):
         MedusaDynamics(MODEL, 0.0, 0.0, 0.0, dt=0.0)
+
+
+def test_a_frame_of_n_steps_is_n_single_steps_bit_for_bit() -> None:
+    # the simulator steps a control frame in one call: it must be the very same arithmetic
+    rng = random.Random(11)
+    one = MedusaDynamics(MODEL, 3.0, -2.0, 2.9, u=0.4, r=0.3)
+    frame = MedusaDynamics(MODEL, 3.0, -2.0, 2.9, u=0.4, r=0.3)
+    for _ in range(300):
+        cmd = (rng.uniform(-130.0, 130.0), rng.uniform(-130.0, 130.0))
+        for _ in range(10):
+            one.step(*cmd, current_n=0.05, current_e=-0.02)
+        frame.step(*cmd, current_n=0.05, current_e=-0.02, n=10)
+    state = ("x", "y", "psi", "u", "v", "r", "thrust_port", "thrust_stbd", "tau_u", "tau_r",
+             "pct_port", "pct_stbd", "steps")
+    assert [getattr(one, k) for k in state] == [getattr(frame, k) for k in state]
+
+
+def test_thruster_drive_forces_are_the_static_curve_of_the_lagged_command() -> None:
+    # ThrusterDrive writes the curve out on its hot path: it must stay Thrusters.force
+    from medusa_onboard.control.vehicle_model import ThrusterDrive
+
+    for th in (MODEL.thrusters, Thrusters(delay=0.0, dead_zone_pct=0.0)):
+        drive = ThrusterDrive(th, DT)
+        rng = random.Random(5)
+        seen_dead = seen_clamped = 0
+        for k in range(4000):
+            if k % 40 == 0:
+                cmd = (rng.uniform(-140.0, 140.0), rng.uniform(-12.0, 12.0))
+            drive.step(*cmd)
+            assert drive.f_port == th.force(drive.pct_port)
+            assert drive.f_stbd == th.force(drive.pct_stbd)
+            seen_dead += -th.dead_zone_pct < drive.pct_stbd < th.dead_zone_pct
+            seen_clamped += abs(drive.pct_port) > 99.0
+        assert seen_clamped > 0 and (seen_dead > 0 or th.dead_zone_pct == 0.0)

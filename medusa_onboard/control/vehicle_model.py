@@ -148,26 +148,40 @@ class ThrusterDrive:
         self.f_stbd = 0.0
 
     def step(self, cmd_port: float, cmd_stbd: float) -> None:
-        """Advance one dt with commands [%] (clamped to +-max_pct)."""
+        """Advance one dt with commands [%] (clamped to +-max_pct).
+
+        The world's hot path (four drives, 100 steps per simulated second each), so the
+        clamps and :func:`_curve` are written out here, the same operations in the same
+        order (a test holds ``f_port == Thrusters.force(pct_port)``).
+        """
         mp = self._max_pct
-        cmd_port = _clamp(cmd_port, mp)
-        cmd_stbd = _clamp(cmd_stbd, mp)
-        if self.delay_steps:  # the command leaving the buffer was pushed n steps ago
+        cmd_port = mp if cmd_port > mp else -mp if cmd_port < -mp else cmd_port
+        cmd_stbd = mp if cmd_stbd > mp else -mp if cmd_stbd < -mp else cmd_stbd
+        n = self.delay_steps
+        if n:  # the command leaving the buffer was pushed n steps ago
             i = self._buf_i
-            d_port = self._buf_p[i]
-            d_stbd = self._buf_s[i]
-            self._buf_p[i] = cmd_port
-            self._buf_s[i] = cmd_stbd
+            buf_p = self._buf_p
+            buf_s = self._buf_s
+            d_port = buf_p[i]
+            d_stbd = buf_s[i]
+            buf_p[i] = cmd_port
+            buf_s[i] = cmd_stbd
             i += 1
-            self._buf_i = 0 if i == self.delay_steps else i
+            self._buf_i = 0 if i == n else i
         else:
             d_port = cmd_port
             d_stbd = cmd_stbd
         a = self._lag_a
-        self.pct_port += a * (d_port - self.pct_port)
-        self.pct_stbd += a * (d_stbd - self.pct_stbd)
-        self.f_port = _curve(self.pct_port, mp, self._dz, self._kf)
-        self.f_stbd = _curve(self.pct_stbd, mp, self._dz, self._kf)
+        p = self.pct_port + a * (d_port - self.pct_port)
+        s = self.pct_stbd + a * (d_stbd - self.pct_stbd)
+        self.pct_port = p
+        self.pct_stbd = s
+        dz = self._dz
+        kf = self._kf
+        p = mp if p > mp else -mp if p < -mp else p
+        s = mp if s > mp else -mp if s < -mp else s
+        self.f_port = 0.0 if -dz < p < dz else kf * p * abs(p)
+        self.f_stbd = 0.0 if -dz < s < dz else kf * s * abs(s)
 
 
 class Heave(Model):

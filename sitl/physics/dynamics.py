@@ -28,7 +28,8 @@ mode is the yaw damping, (-N_r + 2 |N_|r|r| |r|) / m_r, about 3.6 1/s at |r| = 1
 1.8 1/s at 1.6 m/s, sway below 2 1/s at the speeds reached), so lambda dt <= 0.04 at
 dt = 0.01 s: RK2 is well inside its stability region and its local error
 (lambda dt)^3 / 6 ~ 1e-5 is far below anything the controllers or sensors can see, at half the
-cost of RK4. Hot path is plain floats and the math module; one step() takes about 2.2 us.
+cost of RK4. Hot path is plain floats and the math module, a control frame's steps in one
+call (``step(..., n=10)``).
 """
 
 from __future__ import annotations
@@ -143,63 +144,68 @@ class MedusaDynamics:
         cmd_stbd: float,
         current_n: float = 0.0,
         current_e: float = 0.0,
+        n: int = 1,
     ) -> None:
-        """Advance one dt with thruster commands in % [-100, 100] (clamped).
+        """Advance ``n`` steps of dt with thruster commands in % [-100, 100] (clamped).
 
-        ``current_n``, ``current_e`` [m/s, NED]: water current, held over the step.
+        ``current_n``, ``current_e`` [m/s, NED]: water current; commands and current are
+        held over the ``n`` steps (a control frame: ``n`` calls with n = 1 give the same
+        bits).
         """
-        # Delay and motor lag; forces at both ends of the step for Heun.
-        fp0 = self.thrust_port
-        fs0 = self.thrust_stbd
         drive = self._drive
-        drive.step(cmd_port, cmd_stbd)
-        fp1 = drive.f_port
-        fs1 = drive.f_stbd
-        tu0, tr0 = self._generalised(fp0, fs0)
-        tu1, tr1 = self._generalised(fp1, fs1)
-
+        generalised = self._generalised
         m_u = self._m_u
         m_v = self._m_v
         m_r = self._m_r
         m_uv = self._m_uv
         xu, xuu, yv, yvv, nr, nrr = self._xu, self._xuu, self._yv, self._yvv, self._nr, self._nrr
         dt = self.dt
-        x, y, psi, u, v, r = self.x, self.y, self.psi, self.u, self.v, self.r
-
-        # Stage 1 (t).
-        c = math.cos(psi)
-        s = math.sin(psi)
-        k1x = u * c - v * s + current_n
-        k1y = u * s + v * c + current_e
-        k1u = (tu0 + m_v * v * r - (xu + xuu * abs(u)) * u) / m_u
-        k1v = (-m_u * u * r - (yv + yvv * abs(v)) * v) / m_v
-        k1r = (tr0 + m_uv * u * v - (nr + nrr * abs(r)) * r) / m_r
-
-        # Stage 2 (t + dt) on the Euler predictor.
-        u2 = u + dt * k1u
-        v2 = v + dt * k1v
-        r2 = r + dt * k1r
-        psi2 = psi + dt * r
-        c = math.cos(psi2)
-        s = math.sin(psi2)
-        k2x = u2 * c - v2 * s + current_n
-        k2y = u2 * s + v2 * c + current_e
-        k2u = (tu1 + m_v * v2 * r2 - (xu + xuu * abs(u2)) * u2) / m_u
-        k2v = (-m_u * u2 * r2 - (yv + yvv * abs(v2)) * v2) / m_v
-        k2r = (tr1 + m_uv * u2 * v2 - (nr + nrr * abs(r2)) * r2) / m_r
-
         h = 0.5 * dt
-        self.x = x + h * (k1x + k2x)
-        self.y = y + h * (k1y + k2y)
-        self.psi = wrap_pi(psi + h * (r + r2))
-        self.u = u + h * (k1u + k2u)
-        self.v = v + h * (k1v + k2v)
-        self.r = r + h * (k1r + k2r)
+        cos = math.cos
+        sin = math.sin
+        x, y, psi, u, v, r = self.x, self.y, self.psi, self.u, self.v, self.r
+        # The forces at the start of a step are those at the end of the one before.
+        tu0, tr0 = self.tau_u, self.tau_r
+        for _ in range(n):
+            # Delay and motor lag: the forces at the end of the step.
+            drive.step(cmd_port, cmd_stbd)
+            tu1, tr1 = generalised(drive.f_port, drive.f_stbd)
 
-        self.thrust_port = fp1
-        self.thrust_stbd = fs1
-        self.tau_u = tu1
-        self.tau_r = tr1
+            # Stage 1 (t).
+            c = cos(psi)
+            s = sin(psi)
+            k1x = u * c - v * s + current_n
+            k1y = u * s + v * c + current_e
+            k1u = (tu0 + m_v * v * r - (xu + xuu * abs(u)) * u) / m_u
+            k1v = (-m_u * u * r - (yv + yvv * abs(v)) * v) / m_v
+            k1r = (tr0 + m_uv * u * v - (nr + nrr * abs(r)) * r) / m_r
+
+            # Stage 2 (t + dt) on the Euler predictor.
+            u2 = u + dt * k1u
+            v2 = v + dt * k1v
+            r2 = r + dt * k1r
+            psi2 = psi + dt * r
+            c = cos(psi2)
+            s = sin(psi2)
+            k2x = u2 * c - v2 * s + current_n
+            k2y = u2 * s + v2 * c + current_e
+            k2u = (tu1 + m_v * v2 * r2 - (xu + xuu * abs(u2)) * u2) / m_u
+            k2v = (-m_u * u2 * r2 - (yv + yvv * abs(v2)) * v2) / m_v
+            k2r = (tr1 + m_uv * u2 * v2 - (nr + nrr * abs(r2)) * r2) / m_r
+
+            x = x + h * (k1x + k2x)
+            y = y + h * (k1y + k2y)
+            psi = wrap_pi(psi + h * (r + r2))
+            u = u + h * (k1u + k2u)
+            v = v + h * (k1v + k2v)
+            r = r + h * (k1r + k2r)
+            tu0, tr0 = tu1, tr1
+
+        self.x, self.y, self.psi, self.u, self.v, self.r = x, y, psi, u, v, r
+        self.thrust_port = drive.f_port
+        self.thrust_stbd = drive.f_stbd
+        self.tau_u = tu0
+        self.tau_r = tr0
         self.current_n = current_n
         self.current_e = current_e
-        self.steps += 1
+        self.steps += n
