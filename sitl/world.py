@@ -89,6 +89,7 @@ class World:
         self.depth_sensor = DepthSensor(mission.sensors, self.faults,
                                         Noise(np.random.default_rng(seeds.depth)))
         self._vertical_faults = bool(self.faults.of("vertical_thruster"))
+        self._clock_faults = bool(self.faults.of("clock_jump"))
         self._tr_leaders = mission.transducers.leaders
         self._tr_follower = mission.transducers.follower
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
@@ -117,22 +118,20 @@ class World:
         return {i: (v.x, v.y, self.transducer_depth(i)) for i, v in self.vehicles.items()}
 
     def sense(self, i: int) -> NavSample:
-        """Noisy sensors of vehicle ``i``; only the leaders get a GNSS position."""
+        """Noisy sensors of vehicle ``i``; only the leaders get a GNSS position.
+
+        The noise is drawn in this order: heading, yaw rate, surge, then a leader's x, y."""
         s = self.mission.sensors
         v, n = self.vehicles[i], self._noise
-        nav = NavSample(
-            t=self.t,
-            heading=wrap_pi(v.psi + s.heading_sigma_deg * DEG * n()),
-            yaw_rate=v.r + s.yaw_rate_sigma_deg * DEG * n(),
-            surge=v.u + s.speed_sigma * n(),
-        )
+        t = self.t
+        heading = wrap_pi(v.psi + s.heading_sigma_deg * DEG * n())
+        yaw_rate = v.r + s.yaw_rate_sigma_deg * DEG * n()
+        surge = v.u + s.speed_sigma * n()
         if i in LEADERS:
-            nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
-                            x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
-        else:
-            nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
-                            depth=self.depth_sensor.read(self.t, self.heave.z))
-        return nav
+            return NavSample(t, heading, yaw_rate, surge,
+                             x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
+        return NavSample(t, heading, yaw_rate, surge,
+                         depth=self.depth_sensor.read(t, self.heave.z))
 
     def transmit_acoustic(self, t_start: float, src: int, frame: bytes,
                           header: int = 0) -> None:
@@ -146,6 +145,8 @@ class World:
 
     def clock_offset(self, i: int) -> float:
         """How far [s] vehicle ``i``'s clock is ahead of world time now (``clock_jump``)."""
+        if not self._clock_faults:
+            return 0.0
         return self.faults.clock_offset(self.t, i)
 
     def send_radio(self, msg: RadioMessage | bytes, dsts: tuple[int, ...]) -> None:

@@ -203,7 +203,8 @@ class Leader:
     def on_sensors(self, nav: NavSample) -> None:
         """A sample on the vehicle clock; kept on the core's (steps absorbed, the common
         offset as sampled: :meth:`_tick` reads the common clock from the raw time)."""
-        self.nav = dataclasses.replace(nav, t=self._read_clock(nav.t))
+        t = self._read_clock(nav.t)
+        self.nav = nav if t == nav.t else dataclasses.replace(nav, t=t)  # frozen: shareable
 
     def on_packet(self, t: float, t_rx: float, packet: bytes,
                   t_rx_modem: float | None = None) -> list[Transmission]:
