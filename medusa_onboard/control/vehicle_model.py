@@ -148,40 +148,54 @@ class ThrusterDrive:
         self.f_stbd = 0.0
 
     def step(self, cmd_port: float, cmd_stbd: float) -> None:
-        """Advance one dt with commands [%] (clamped to +-max_pct).
+        """Advance one dt with commands [%] (clamped to +-max_pct)."""
+        self.run(cmd_port, cmd_stbd, 1)
 
-        The world's hot path (four drives, 100 steps per simulated second each), so the
-        clamps and :func:`_curve` are written out here, the same operations in the same
-        order (a test holds ``f_port == Thrusters.force(pct_port)``).
+    def run(self, cmd_port: float, cmd_stbd: float, n: int) -> list[tuple[float, float]]:
+        """Advance ``n`` steps of dt with the commands [%] (clamped to +-max_pct) held, and
+        return the forces (f_port, f_stbd) [N] at the end of each step.
+
+        The world's hot path (a control frame of every vehicle in one call), so the clamps
+        and :func:`_curve` are written out here, the same operations in the same order (a
+        test holds ``f_port == Thrusters.force(pct_port)``).
         """
         mp = self._max_pct
-        cmd_port = mp if cmd_port > mp else -mp if cmd_port < -mp else cmd_port
-        cmd_stbd = mp if cmd_stbd > mp else -mp if cmd_stbd < -mp else cmd_stbd
-        n = self.delay_steps
-        if n:  # the command leaving the buffer was pushed n steps ago
-            i = self._buf_i
-            buf_p = self._buf_p
-            buf_s = self._buf_s
-            d_port = buf_p[i]
-            d_stbd = buf_s[i]
-            buf_p[i] = cmd_port
-            buf_s[i] = cmd_stbd
-            i += 1
-            self._buf_i = 0 if i == n else i
-        else:
-            d_port = cmd_port
-            d_stbd = cmd_stbd
-        a = self._lag_a
-        p = self.pct_port + a * (d_port - self.pct_port)
-        s = self.pct_stbd + a * (d_stbd - self.pct_stbd)
-        self.pct_port = p
-        self.pct_stbd = s
         dz = self._dz
         kf = self._kf
-        p = mp if p > mp else -mp if p < -mp else p
-        s = mp if s > mp else -mp if s < -mp else s
-        self.f_port = 0.0 if -dz < p < dz else kf * p * abs(p)
-        self.f_stbd = 0.0 if -dz < s < dz else kf * s * abs(s)
+        a = self._lag_a
+        cmd_port = mp if cmd_port > mp else -mp if cmd_port < -mp else cmd_port
+        cmd_stbd = mp if cmd_stbd > mp else -mp if cmd_stbd < -mp else cmd_stbd
+        nd = self.delay_steps
+        buf_p = self._buf_p
+        buf_s = self._buf_s
+        i = self._buf_i
+        p = self.pct_port
+        s = self.pct_stbd
+        forces = []
+        for _ in range(n):
+            if nd:  # the command leaving the buffer was pushed nd steps ago
+                d_port = buf_p[i]
+                d_stbd = buf_s[i]
+                buf_p[i] = cmd_port
+                buf_s[i] = cmd_stbd
+                i += 1
+                if i == nd:
+                    i = 0
+            else:
+                d_port = cmd_port
+                d_stbd = cmd_stbd
+            p = p + a * (d_port - p)
+            s = s + a * (d_stbd - s)
+            cp = mp if p > mp else -mp if p < -mp else p
+            cs = mp if s > mp else -mp if s < -mp else s
+            forces.append((0.0 if -dz < cp < dz else kf * cp * abs(cp),
+                           0.0 if -dz < cs < dz else kf * cs * abs(cs)))
+        self._buf_i = i
+        self.pct_port = p
+        self.pct_stbd = s
+        if forces:
+            self.f_port, self.f_stbd = forces[-1]
+        return forces
 
 
 class Heave(Model):

@@ -166,10 +166,9 @@ class MedusaDynamics:
         x, y, psi, u, v, r = self.x, self.y, self.psi, self.u, self.v, self.r
         # The forces at the start of a step are those at the end of the one before.
         tu0, tr0 = self.tau_u, self.tau_r
-        for _ in range(n):
-            # Delay and motor lag: the forces at the end of the step.
-            drive.step(cmd_port, cmd_stbd)
-            tu1, tr1 = generalised(drive.f_port, drive.f_stbd)
+        # Delay and motor lag: the forces at the end of each step.
+        for fp1, fs1 in drive.run(cmd_port, cmd_stbd, n):
+            tu1, tr1 = generalised(fp1, fs1)
 
             # Stage 1 (t).
             c = cos(psi)
