@@ -3,7 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
+from medusa_onboard.estimation.range_filter import (
+    CVFilterConfig,
+    HybridCVFilter,
+    cv_process_noise,
+)
 
 
 def test_tracks_a_linearly_changing_range_and_its_rate():
@@ -79,3 +83,15 @@ def test_a_measurement_sigma_per_update_weighs_it_and_the_default_is_unchanged()
     assert wide.estimate(2.0)[0] == pytest.approx(10.0 + p / (p + 9.0) * 1.0)
     with pytest.raises(ValueError, match="sigma"):
         wide.update(4.0, 11.0, math.nan)
+
+
+def test_cv_process_noise_is_filterpys_bit_for_bit():
+    # the filter builds Q itself (cheaper): the numbers must stay filterpy's exactly
+    from filterpy.common import Q_continuous_white_noise
+
+    rng = np.random.default_rng(3)
+    for dt, q in [(4.0, 0.02), (0.1, 1e-4), (1e-9, 7.0), *rng.uniform(0.0, 9.0, (200, 2))]:
+        ours = cv_process_noise(float(dt), float(q))
+        ref = Q_continuous_white_noise(dim=2, dt=float(dt), spectral_density=float(q))
+        assert ours.dtype == ref.dtype and ours.shape == ref.shape == (2, 2)
+        assert ours.tobytes() == ref.tobytes()

@@ -43,6 +43,19 @@ class CVFilterConfig(Model):
     )
 
 
+def cv_process_noise(dt: float, spectral_density: float) -> np.ndarray:
+    """Process noise [q^2, q^2/s; q^2/s, q^2/s^2] of the constant-velocity model over ``dt``
+    [s] for white acceleration of ``spectral_density`` [q^2/s^3]::
+
+        Q = q [[dt^3 / 3, dt^2 / 2], [dt^2 / 2, dt]]
+
+    The very numbers of filterpy's ``Q_continuous_white_noise(dim=2, ...)`` (a test holds
+    them equal bit for bit) without its block-diagonal assembly, which cost as much as
+    the rest of an update.
+    """
+    return np.array([[(dt**3) / 3.0, (dt**2) / 2.0], [(dt**2) / 2.0, dt]]) * spectral_density
+
+
 class HybridCVFilter:
     """Constant-velocity hybrid Kalman filter on a scalar quantity.
 
@@ -51,12 +64,10 @@ class HybridCVFilter:
     """
 
     def __init__(self, cfg: CVFilterConfig, angular: bool = False) -> None:
-        from filterpy.common import Q_continuous_white_noise
         from filterpy.kalman import KalmanFilter
 
         self.cfg = cfg
         self.angular = angular
-        self._q_white = Q_continuous_white_noise
         self._kf = KalmanFilter(dim_x=2, dim_z=1)
         self._kf.H = np.array([[1.0, 0.0]])
         self._kf.R = np.array([[cfg.measurement_sigma**2]])
@@ -96,7 +107,7 @@ class HybridCVFilter:
             )
         if dt > 0.0:
             kf.F = np.array([[1.0, dt], [0.0, 1.0]])
-            kf.Q = self._q_white(dim=2, dt=dt, spectral_density=self.cfg.process_noise)
+            kf.Q = cv_process_noise(dt, self.cfg.process_noise)
             kf.predict()
         if self.angular:
             # pre-wrap the measurement next to the prediction: wraps the innovation
