@@ -155,17 +155,20 @@ class InnerLoopGains(Model):
         )
 
 
-def allocate(tau_u: float, tau_r: float, thrusters: Thrusters) -> tuple[float, float]:
+def allocate(tau_u: float, tau_r: float, thrusters: Thrusters,
+             f_max: float | None = None) -> tuple[float, float]:
     """Pseudo-inverse of the 2x2 allocation; if a thruster would exceed its max force the
     whole force vector is scaled down (REFERENCE.md); forces -> % via Thrusters.command().
 
     tau_u [N] surge force, tau_r [N m] yaw torque (positive clockwise). Returns
-    (cmd_port, cmd_stbd) in %.
+    (cmd_port, cmd_stbd) in %. ``f_max``: ``thrusters.max_force`` when the caller keeps it
+    (the inner loops, at 10 Hz), else computed here.
     """
     half_arm = 0.5 / thrusters.y_pos
     f_port = 0.5 * tau_u + half_arm * tau_r
     f_stbd = 0.5 * tau_u - half_arm * tau_r
-    f_max = thrusters.max_force
+    if f_max is None:
+        f_max = thrusters.max_force
     big = max(abs(f_port), abs(f_stbd))
     if big > f_max:
         k = f_max / big
@@ -190,7 +193,8 @@ class InnerLoops:
         h = model.hull
         th = model.thrusters
         self._thrusters = th
-        self._tau_u_max = 2.0 * th.max_force
+        self._f_max = th.max_force
+        self._tau_u_max = 2.0 * self._f_max
         self._m_u = h.m_u
         self._m_r = h.m_r
         # Hull damping coefficients for the feed-forwards (positive numbers).
@@ -348,4 +352,4 @@ class InnerLoops:
         self.tau_r_cmd = tau_r
         self.u_err = ur - u
         self.psi_err = wrap_pi(psi_ref - psi)
-        return allocate(tau_u, tau_r, self._thrusters)
+        return allocate(tau_u, tau_r, self._thrusters, self._f_max)
