@@ -94,6 +94,26 @@ def test_one_predict_step_by_hand() -> None:
     np.testing.assert_allclose(f.covariance(), F @ P0 @ F.T + Q, atol=1e-12)
 
 
+def test_the_prediction_is_filterpys_bit_for_bit() -> None:
+    # _propagate does KalmanFilter.predict's numpy operations itself: the same bits
+    from filterpy.kalman import KalmanFilter
+
+    f = make()
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        inp = JointInputs(*rng.uniform(-1.0, 1.0, 4))
+        x = rng.normal(0.0, 10.0, (4, 1))
+        a = rng.normal(0.0, 1.0, (4, 4))
+        P = a @ a.T
+        dt = float(rng.uniform(0.01, 4.0))
+        kf = KalmanFilter(dim_x=4, dim_z=1)
+        kf.x, kf.P = x, P
+        F, G = transition(inp, VF, dt)
+        kf.predict(u=G, B=np.eye(4), F=F, Q=process_noise(f.cfg, dt, (x[0, 0], x[1, 0])))
+        x1, P1 = f._propagate(x, P, inp, dt)
+        assert x1.tobytes() == kf.x.tobytes() and P1.tobytes() == kf.P.tobytes()
+
+
 def test_turn_rate_noise_acts_along_the_lever_arm() -> None:
     """A turn-rate error d_omega moves q by d_omega (qy, -qx) per second: at q = (3, 4) the
     added covariance is qw dt (4, -3)(4, -3)'."""

@@ -415,12 +415,11 @@ class JointRangeFilter:
     def _propagate(
         self, x: np.ndarray, P: np.ndarray, inputs: JointInputs, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
+        """The prior ``(F x + B G, F P F' + Q)`` over ``dt`` [s]: the numpy operations of
+        filterpy's ``KalmanFilter.predict`` (alpha 1), without its prior copies (10 Hz)."""
         F, G = transition(inputs, self.v_f, dt)
         Q = process_noise(self.cfg, dt, (float(x[0, 0]), float(x[1, 0])))
-        kf = self._kf
-        kf.x, kf.P = x, P
-        kf.predict(u=G, B=self._B, F=F, Q=Q)
-        return kf.x, kf.P
+        return np.dot(F, x) + np.dot(self._B, G), np.dot(np.dot(F, P), F.T) + Q
 
     # -- measurements ---------------------------------------------------------------------
     def update(
