@@ -192,6 +192,9 @@ def test_a_frame_of_n_steps_is_n_single_steps_bit_for_bit() -> None:
     state = ("x", "y", "psi", "u", "v", "r", "thrust_port", "thrust_stbd", "tau_u", "tau_r",
              "pct_port", "pct_stbd", "steps")
     assert [getattr(one, k) for k in state] == [getattr(frame, k) for k in state]
+    assert (frame.tau_u, frame.tau_r) == MODEL.thrusters.generalised(frame.thrust_port,
+                                                                     frame.thrust_stbd)
+    assert frame.tau_r != 0.0
 
 
 def test_thruster_drive_forces_are_the_static_curve_of_the_lagged_command() -> None:

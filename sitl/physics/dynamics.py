@@ -88,7 +88,7 @@ class MedusaDynamics:
         self._nr = -h.n_r
         self._nrr = -h.n_rr
         self._drive = ThrusterDrive(th, self.dt)
-        self._generalised = th.generalised
+        self._y_pos = th.y_pos
 
         # Actuator state: the forces at the end of the last step.
         self.thrust_port = 0.0
@@ -153,7 +153,7 @@ class MedusaDynamics:
         bits).
         """
         drive = self._drive
-        generalised = self._generalised
+        y_pos = self._y_pos
         m_u = self._m_u
         m_v = self._m_v
         m_r = self._m_r
@@ -168,7 +168,8 @@ class MedusaDynamics:
         tu0, tr0 = self.tau_u, self.tau_r
         # Delay and motor lag: the forces at the end of each step.
         for fp1, fs1 in drive.run(cmd_port, cmd_stbd, n):
-            tu1, tr1 = generalised(fp1, fs1)
+            tu1 = fp1 + fs1  # Thrusters.generalised, written out (a test holds them equal)
+            tr1 = y_pos * (fp1 - fs1)
 
             # Stage 1 (t).
             c = cos(psi)
