@@ -95,6 +95,9 @@ class World:
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
                                        faults=self.faults)
         self._noise = Noise(np.random.default_rng(seeds.sensors))
+        # sigma * DEG is the first product of sigma * DEG * noise: the same bits, kept
+        self._heading_sigma = mission.sensors.heading_sigma_deg * DEG  # [rad]
+        self._yaw_rate_sigma = mission.sensors.yaw_rate_sigma_deg * DEG  # [rad/s]
         self._radio_rng = np.random.default_rng(seeds.radio)
         self._radio: list[tuple[float, int, int, RadioMessage | bytes]] = []
         self._radio_n = 0
@@ -124,8 +127,8 @@ class World:
         s = self.mission.sensors
         v, n = self.vehicles[i], self._noise
         t = self.t
-        heading = wrap_pi(v.psi + s.heading_sigma_deg * DEG * n())
-        yaw_rate = v.r + s.yaw_rate_sigma_deg * DEG * n()
+        heading = wrap_pi(v.psi + self._heading_sigma * n())
+        yaw_rate = v.r + self._yaw_rate_sigma * n()
         surge = v.u + s.speed_sigma * n()
         if i in LEADERS:
             return NavSample(t, heading, yaw_rate, surge,
