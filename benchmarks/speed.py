@@ -93,17 +93,21 @@ def main() -> None:
                   f"{med('branch', m, 'cpu'):.0f}x |")
         return
     print(f"# main: {a.baseline}, branch: {ROOT}, {a.repeat} runs each, interleaved; "
-          "real-time factor on the wall clock (per CPU second in brackets)")
-    print("| mission | sim s | main median | branch median | ratio | main best | branch best "
-          "| ratio |")
-    print("|---|---|---|---|---|---|---|---|")
+          "real-time factor on the wall clock (per CPU second in brackets); paired: the "
+          "median of the ratios of the runs made one after the other")
+    print("| mission | sim s | main median | branch median | ratio | paired ratio | main best "
+          "| branch best | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for m in a.missions:
         sim_s = runs["branch", m][0]["sim_s"]
         mw, bw = med("main", m, "rtf"), med("branch", m, "rtf")
         mc, bc = med("main", m, "cpu"), med("branch", m, "cpu")
+        pairs = list(zip(runs["main", m], runs["branch", m], strict=True))
+        pw = statistics.median(b["rtf"] / r["rtf"] for r, b in pairs)
+        pc = statistics.median(b["cpu"] / r["cpu"] for r, b in pairs)
         print(f"| {m} | {sim_s:.0f} | {mw:.0f}x ({mc:.0f}x) | {bw:.0f}x ({bc:.0f}x) "
-              f"| {bw / mw:.2f} ({bc / mc:.2f}) | {best('main', m):.0f}x | "
-              f"{best('branch', m):.0f}x | {best('branch', m) / best('main', m):.2f} |")
+              f"| {bw / mw:.2f} ({bc / mc:.2f}) | {pw:.2f} ({pc:.2f}) | {best('main', m):.0f}x "
+              f"| {best('branch', m):.0f}x | {best('branch', m) / best('main', m):.2f} |")
 
 
 if __name__ == "__main__":
