@@ -89,11 +89,15 @@ class World:
         self.depth_sensor = DepthSensor(mission.sensors, self.faults,
                                         Noise(np.random.default_rng(seeds.depth)))
         self._vertical_faults = bool(self.faults.of("vertical_thruster"))
+        self._clock_faults = bool(self.faults.of("clock_jump"))
         self._tr_leaders = mission.transducers.leaders
         self._tr_follower = mission.transducers.follower
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
                                        faults=self.faults)
         self._noise = Noise(np.random.default_rng(seeds.sensors))
+        # sigma * DEG is the first product of sigma * DEG * noise: the same bits, kept
+        self._heading_sigma = mission.sensors.heading_sigma_deg * DEG  # [rad]
+        self._yaw_rate_sigma = mission.sensors.yaw_rate_sigma_deg * DEG  # [rad/s]
         self._radio_rng = np.random.default_rng(seeds.radio)
         self._radio: list[tuple[float, int, int, RadioMessage | bytes]] = []
         self._radio_n = 0
@@ -117,22 +121,20 @@ class World:
         return {i: (v.x, v.y, self.transducer_depth(i)) for i, v in self.vehicles.items()}
 
     def sense(self, i: int) -> NavSample:
-        """Noisy sensors of vehicle ``i``; only the leaders get a GNSS position."""
+        """Noisy sensors of vehicle ``i``; only the leaders get a GNSS position.
+
+        The noise is drawn in this order: heading, yaw rate, surge, then a leader's x, y."""
         s = self.mission.sensors
         v, n = self.vehicles[i], self._noise
-        nav = NavSample(
-            t=self.t,
-            heading=wrap_pi(v.psi + s.heading_sigma_deg * DEG * n()),
-            yaw_rate=v.r + s.yaw_rate_sigma_deg * DEG * n(),
-            surge=v.u + s.speed_sigma * n(),
-        )
+        t = self.t
+        heading = wrap_pi(v.psi + self._heading_sigma * n())
+        yaw_rate = v.r + self._yaw_rate_sigma * n()
+        surge = v.u + s.speed_sigma * n()
         if i in LEADERS:
-            nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
-                            x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
-        else:
-            nav = NavSample(nav.t, nav.heading, nav.yaw_rate, nav.surge,
-                            depth=self.depth_sensor.read(self.t, self.heave.z))
-        return nav
+            return NavSample(t, heading, yaw_rate, surge,
+                             x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
+        return NavSample(t, heading, yaw_rate, surge,
+                         depth=self.depth_sensor.read(t, self.heave.z))
 
     def transmit_acoustic(self, t_start: float, src: int, frame: bytes,
                           header: int = 0) -> None:
@@ -146,6 +148,8 @@ class World:
 
     def clock_offset(self, i: int) -> float:
         """How far [s] vehicle ``i``'s clock is ahead of world time now (``clock_jump``)."""
+        if not self._clock_faults:
+            return 0.0
         return self.faults.clock_offset(self.t, i)
 
     def send_radio(self, msg: RadioMessage | bytes, dsts: tuple[int, ...]) -> None:
@@ -167,15 +171,18 @@ class World:
             out.append((dst, msg))
         return out
 
-    def step(self) -> None:
-        """Advance every vehicle one physics step with the last thruster commands."""
+    def step(self, n: int = 1) -> None:
+        """Advance every vehicle ``n`` physics steps with the last thruster commands (held
+        over the ``n`` steps: one control frame)."""
         c = self.mission.current
         for i, v in self.vehicles.items():
             port, stbd, _ = self.cmds[i]
-            v.step(port, stbd, c.north, c.east)
-        eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
-        self.heave.step(self.cmds[FOLLOWER][2], eff)
-        self.step_index += 1
+            v.step(port, stbd, c.north, c.east, n)
+        vert = self.cmds[FOLLOWER][2]
+        for _ in range(n):
+            eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
+            self.heave.step(vert, eff)
+            self.step_index += 1
 
     def leaders_finished(self, margin: float = 0.5) -> bool:
         """Both leaders' true positions project within ``margin`` [m] of the centre path's
