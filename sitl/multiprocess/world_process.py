@@ -202,8 +202,7 @@ class WorldRun:
                     self.ctl.say(protocol.progress(t))
                 if w.leaders_finished():
                     break
-                for _ in range(n_frame):
-                    w.step()
+                w.step(n_frame)
         except Terminated:
             self.status, self.stopped = 143, "SIGTERM"
             return self.status
