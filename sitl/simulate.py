@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import path_from_config
 from medusa_onboard.roles.core_io import Transmission
-from medusa_onboard.roles.follower import ESTIMATE_COLUMNS, Follower
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_telemetry import ESTIMATE_COLUMNS
 from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.modes import Transition
 from sitl.faults import RUN_ONLY

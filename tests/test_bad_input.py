@@ -19,7 +19,7 @@ from conftest import MISSIONS, VEHICLES, free_port_base, free_udp_port, medusa_s
 
 from medusa_onboard.common.config import ConfigError, Model, inf_fields, validate
 from medusa_onboard.estimation.joint import JointConfig
-from medusa_onboard.roles.follower import FollowerConfig
+from medusa_onboard.roles.follower_config import FollowerConfig
 from sitl.mission import load_mission
 from sitl.multiprocess.run import run_ports
 

@@ -18,7 +18,8 @@ from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
 from medusa_onboard.guidance.paths import Arc, Line, Path
 from medusa_onboard.roles.commands import Command
 from medusa_onboard.roles.core_io import NavSample
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
 from medusa_onboard.roles.modes import (
     HOLD_COMMANDED,

@@ -24,7 +24,8 @@ from medusa_onboard.acoustics.messages import CRAB_STEP, AcousticCodec, RangePin
 from medusa_onboard.estimation.current import MAX_DT, CurrentEstimator, crab_angle, surge_for
 from medusa_onboard.guidance.paths import Arc, Line, Path
 from medusa_onboard.roles.core_io import NavSample
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
 from sitl.mission import load_mission
 from sitl.simulate import Simulation

@@ -299,7 +299,7 @@ def test_runs_whose_bases_differ_by_100_never_share_a_port(b1: int, gap: int) ->
 
 
 def test_estimate_columns_are_the_simulators() -> None:
-    from medusa_onboard.roles.follower import ESTIMATE_COLUMNS as CORE_COLUMNS
+    from medusa_onboard.roles.follower_telemetry import ESTIMATE_COLUMNS as CORE_COLUMNS
     from sitl.results.scoring import RANGE_COLUMNS as SIM_RANGE_COLUMNS
     from sitl.results.scoring import TRUTH_RANGE_COLUMNS
 

@@ -27,7 +27,8 @@ from medusa_onboard.acoustics.messages import HEADING_STEP, AcousticCodec, Range
 from medusa_onboard.guidance.paths import Arc, Line, Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 
 C = 1500.0  # RangingConfig.sound_speed default [m/s]
 TURN = 0.4  # RangingConfig.turnaround default [s]

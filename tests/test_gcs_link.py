@@ -30,7 +30,8 @@ from medusa_onboard.links.gcs import GcsLink, PathMission, StreamRates, VehicleS
 from medusa_onboard.links.signing import FrameVerifier, generate_key, setup_signing
 from medusa_onboard.links.vehicle.base import MavParser, pack
 from medusa_onboard.roles.commands import Command
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.modes import Mode
 
 WAIT = 2.0  # s of wall time an answer may take on loopback (it takes < 1 ms)

@@ -19,7 +19,8 @@ from medusa_onboard.daemon.gcs_control import GcsControl
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.gcs import GcsLink
 from medusa_onboard.links.vehicle.base import MavParser, pack
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 
 
 def _sock() -> socket.socket:

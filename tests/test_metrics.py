@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
+from medusa_onboard.roles.follower_telemetry import ESTIMATE_COLUMNS
 from sitl.mission import Criteria
 from sitl.physics.channel import OutlierLeg
 from sitl.results.metrics import (

@@ -9,7 +9,8 @@ import pathlib
 import pytest
 
 from medusa_onboard.guidance.paths import Line, Path
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
 from medusa_onboard.roles.params import (
     PARAMS,

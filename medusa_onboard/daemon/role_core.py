@@ -22,16 +22,16 @@ from typing import Any
 from medusa_onboard.common.config import ConfigError, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.daemon.vehicle_config import DaemonSettings, load_vehicle_config
-from medusa_onboard.roles import follower as follower_mod
+from medusa_onboard.roles import follower_telemetry
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.plan import LEADERS, Plan, load_plan, read_with_extends
 
 Core = Follower | Leader
 
-ESTIMATE_COLUMNS: list[str] = follower_mod.ESTIMATE_COLUMNS
+ESTIMATE_COLUMNS: list[str] = follower_telemetry.ESTIMATE_COLUMNS
 """Columns of the follower's ``estimates.csv`` (one row per tick; the simulator's too)."""
-RANGE_COLUMNS: list[str] = follower_mod.RANGE_LOG_COLUMNS
+RANGE_COLUMNS: list[str] = follower_telemetry.RANGE_LOG_COLUMNS
 """Columns of the follower's ``ranges.csv`` (one row per range, accepted or not)."""
 
 

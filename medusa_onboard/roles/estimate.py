@@ -26,7 +26,7 @@ from medusa_onboard.acoustics.ranging import RangeMeasurement
 from medusa_onboard.estimation.joint import JointInputs
 
 if TYPE_CHECKING:
-    from medusa_onboard.roles.follower import FollowerConfig
+    from medusa_onboard.roles.follower_config import FollowerConfig
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from medusa_onboard.estimation.start_fit import StartConfig, StartFit
 from medusa_onboard.roles.estimate import FormationEstimate, Fused, Vertical
 
 if TYPE_CHECKING:
-    from medusa_onboard.roles.follower import FollowerConfig
+    from medusa_onboard.roles.follower_config import FollowerConfig
 
 
 class JointEstimate(FormationEstimate):

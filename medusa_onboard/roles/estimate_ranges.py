@@ -23,7 +23,7 @@ from medusa_onboard.estimation.trilateration import trilaterate
 from medusa_onboard.roles.estimate import FormationEstimate, Fused, Vertical
 
 if TYPE_CHECKING:
-    from medusa_onboard.roles.follower import FollowerConfig
+    from medusa_onboard.roles.follower_config import FollowerConfig
 
 
 class RangeFiltersEstimate(FormationEstimate):

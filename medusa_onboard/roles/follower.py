@@ -5,32 +5,6 @@ filter -> hybrid range filters (continuous z2_hat, z3_hat) and heading filter on
 piggybacked headings (psi_f_hat) -> formation law (v_ref, psi_ref) -> inner loops ->
 thruster commands.
 
-Variants behind switches (the paper's choices are the defaults):
-- ``latency_compensation``: fuse a range at the midpoint of its exchange (back-dated)
-  instead of when it arrives; the heading at the reply's transmission.
-- ``heading_source = "ranges"``: the range-only estimator of II-D instead of the piggyback.
-- ``estimator = "joint"``: one EKF of the follower's position relative to the leaders
-  (:mod:`medusa_onboard.estimation.joint`) predicts z2_hat, z3_hat for the formation law,
-  instead of the outlier filter and the two range filters (which it then bypasses). It
-  always fuses a range at its exchange midpoint; its gate decides ``accepted`` in the range
-  log. Needs the piggybacked heading and ``speed_prior`` (the planned formation speed).
-  With ``robust_start`` (the default) the EKF starts at a robust batch fit of the first
-  ranges (:mod:`medusa_onboard.estimation.start_fit`; ``accepted``: an inlier of it) once
-  it is consistent and behind the baseline; until then the follower runs the start motion
-  (:mod:`medusa_onboard.estimation.start_motion`, also while lost and coasting) instead of
-  the law, and its mode cannot become in_formation.
-- ``formation_heading = "path"``: psi_f_hat and the turn rate from the formation's
-  progress along its planned centre path (:mod:`medusa_onboard.guidance.path_progress`,
-  corrected by the piggybacked headings) instead of the heading filter, which stays the
-  fallback while the progress is not synced. Needs the centre path (the plan gives it),
-  the piggybacked heading and ``speed_prior``; meant for leaders that piggyback their
-  path's heading (``piggyback = "path"``).
-- ``current_feedforward``: steer the formation heading plus a crab angle against the water
-  current: ``"joint"`` from the joint estimator's velocity bias, ``"leaders"`` the mean of
-  the crab angles the leaders piggyback on their replies (``piggyback = "path"``; each
-  used while younger than ``crab_max_age``), instead of holding a cross-current by a
-  standing delta error (``"off"``, the paper).
-
 Modes (:mod:`medusa_onboard.roles.modes`, ``modes`` in the config): updated every tick after
 the estimates; ``waiting`` keeps the thrusters off, ``degraded`` caps the law's speed
 reference, ``lost`` goes on a while on dead reckoning (or on the formation heading at a
@@ -41,190 +15,43 @@ leaders pause while the follower is lost) the path progress holds still while th
 has been lost longer than that; lost for ``reacquire_after`` the joint estimator starts
 afresh from the next range.
 
-Commands (:mod:`medusa_onboard.roles.commands`, :meth:`Follower.command`): arm / disarm
-(disarmed: thrusters at zero whatever the mode), hold / resume (mode ``hold``), abort,
-start (``start_on_command``), set d (the formation law's and the estimator's side).
-:meth:`Follower.position_estimate` is the follower's position in the formation frame and
-its 1-sigma, which the ground station places on the leaders' GNSS fixes.
+Its parts: the configuration and its switches (:mod:`~medusa_onboard.roles.follower_config`),
+the position estimators behind one interface (:mod:`~medusa_onboard.roles.estimate`), the
+vertical (:mod:`~medusa_onboard.roles.follower_depth`), the formation heading and crab angle
+(:mod:`~medusa_onboard.roles.follower_heading`), the operator's commands and parameter sets
+(:mod:`~medusa_onboard.roles.follower_commands`), and what it tells the shell and the ground
+station (:mod:`~medusa_onboard.roles.follower_telemetry`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Literal
-
-from pydantic import Field, field_validator, model_validator
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingConfig, RangingMaster
-from medusa_onboard.common.config import ConfigError, Model, with_value
-from medusa_onboard.control.formation import (
-    FormationController,
-    FormationGains,
-    formation_errors,
-)
-from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
+from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingMaster
+from medusa_onboard.control.formation import FormationController, formation_errors
+from medusa_onboard.control.inner_loops import InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
-from medusa_onboard.estimation.heading_estimator import range_only_heading
-from medusa_onboard.estimation.joint import JointConfig, JointInputs
-from medusa_onboard.estimation.outlier import OutlierConfig
-from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
-from medusa_onboard.estimation.start_fit import StartConfig
+from medusa_onboard.estimation.joint import JointInputs
+from medusa_onboard.estimation.range_filter import HybridCVFilter
 from medusa_onboard.estimation.start_motion import start_velocity, to_command
-from medusa_onboard.guidance.path_progress import PathProgress, PathProgressConfig
+from medusa_onboard.guidance.path_progress import PathProgress
 from medusa_onboard.guidance.paths import Path
-from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 from medusa_onboard.roles.estimate import FormationEstimate, Vertical
 from medusa_onboard.roles.estimate_joint import JointEstimate
 from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
-from medusa_onboard.roles.follower_depth import DepthConfig, FollowerDepth
-from medusa_onboard.roles.guard import GuardConfig, RangeGuard
-from medusa_onboard.roles.modes import (
-    MODE_CODES,
-    FollowerModeConfig,
-    FollowerModes,
-    Mode,
-    ModeInputs,
-    Transition,
-)
-
-DEG = math.pi / 180.0
-
-ESTIMATE_COLUMNS = [
-    "t", "z2_hat", "z3_hat", "psi_f_hat", "v_ref", "psi_ref", "eps_hat", "delta_hat", "xi",
-    "depth", "depth_ref",
-]
-"""Columns of a follower's estimate log (``estimates.csv``): time [s] and :meth:`Follower.
-estimates` [m, rad, m/s], in both shells."""
-RANGE_LOG_COLUMNS = ["t", "t_mid", "leader", "range", "accepted", "heading"]
-"""Columns of a follower's range log (``ranges.csv``): availability time and exchange
-midpoint [s], leader sysid, range [m], accepted by the outlier filter or the joint
-estimator's gate (1/0), piggybacked heading [rad]."""
+from medusa_onboard.roles.follower_commands import FollowerCommands
+from medusa_onboard.roles.follower_config import FollowerConfig
+from medusa_onboard.roles.follower_depth import FollowerDepth
+from medusa_onboard.roles.follower_heading import FollowerHeading
+from medusa_onboard.roles.follower_telemetry import FollowerTelemetry, RangeEvent
+from medusa_onboard.roles.guard import RangeGuard
+from medusa_onboard.roles.modes import MODE_CODES, FollowerModes, Mode, ModeInputs, Transition
 
 
-@dataclass(frozen=True)
-class RangeEvent:
-    """A range the follower received, and whether the outlier filter (or, with the joint
-    estimator, its gate) accepted it."""
-
-    t: float  # when the range became available to the follower [s]
-    measurement: RangeMeasurement
-    accepted: bool
-
-
-class FollowerConfig(Model):
-    sysid: int = Field(1, ge=1, le=255)
-    d: float = Field(13.0, gt=0, description="side of the triangle [m]")
-    heading_source: Literal["piggyback", "ranges"] = "piggyback"
-    estimator: Literal["ranges", "joint"] = Field(
-        "ranges",
-        description="what gives z2_hat, z3_hat: 'ranges' = outlier filter and one range "
-        "filter per leader (the paper), 'joint' = the joint EKF of the follower's position",
-    )
-    formation_heading: Literal["filter", "path"] = Field(
-        "filter",
-        description="what gives psi_f_hat and the turn rate: 'filter' = the heading filter "
-        "on the piggybacked headings (the paper), 'path' = the formation's progress along "
-        "the planned centre path, corrected by them",
-    )
-    current_feedforward: Literal["off", "joint", "leaders"] = Field(
-        "off",
-        description="steer the formation heading plus a crab angle against the water "
-        "current instead of leaving it to a standing delta error: 'off' (the paper), "
-        "'joint' = -asin(b_y / v_f) from the cross-formation velocity bias b_y of the joint "
-        "estimator (needs estimator 'joint'), 'leaders' = the mean of the crab angles the "
-        "leaders piggyback (piggyback 'path'; those younger than crab_max_age); true and "
-        "false are read as 'joint' and 'off'",
-    )
-    crab_max_age: float = Field(
-        30.0, gt=0,
-        description="current_feedforward 'leaders' uses a leader's last crab angle while "
-        "its reply is at most this old [s]; 0 crab when neither is",
-    )
-    current_time_constant: float = Field(
-        120.0, gt=0,
-        description="the current feed-forward uses the bias low-passed in NED with this "
-        "time constant [s] (a steady current; the estimator's noise averaged out)",
-    )
-    max_crab_deg: float = Field(
-        30.0, gt=0, lt=90, description="limit of the current feed-forward's crab angle [deg]"
-    )
-    latency_compensation: bool = False
-    speed_prior: float | None = Field(
-        None, gt=0, description="planned formation speed [m/s], set from the mission plan"
-    )
-    use_speed_prior: bool = Field(
-        False, description="start the speed integrator xi at speed_prior instead of xi_initial"
-    )
-    stale_after: float = Field(
-        math.inf, gt=0,
-        description="coast with the formation while a range is older than this [s] (joint "
-        "estimator: while the newest of both leaders is, or a leader's whose last ranges "
-        "were rejected); inf = always act on the filters' prediction (the paper)",
-    )
-    ranging: RangingConfig = RangingConfig()
-    range_filter: CVFilterConfig = CVFilterConfig()
-    heading_filter: CVFilterConfig = CVFilterConfig(
-        process_noise=(2.0 * DEG) ** 2, measurement_sigma=3.0 * DEG, initial_rate_sigma=2.0 * DEG
-    )
-    outlier: OutlierConfig = OutlierConfig()
-    joint: JointConfig = JointConfig()
-    robust_start: StartConfig = StartConfig()
-    path_progress: PathProgressConfig = PathProgressConfig()
-    formation: FormationGains = FormationGains()
-    inner_loops: InnerLoopGains = InnerLoopGains()
-    modes: FollowerModeConfig = FollowerModeConfig()
-    guard: GuardConfig = GuardConfig()
-    depth: DepthConfig = DepthConfig()
-    start_on_command: bool = Field(
-        False, description="stay in waiting until the ground station's start command "
-        "(false: leave it at the first range)",
-    )
-    leaders_pause_after: float | None = Field(
-        None, ge=0, description="the leaders pause on their path once the follower has "
-        "been lost this long [s]; None = they never pause (set by the plan from "
-        "leaders.core)",
-    )
-    leaders_pause_after_degraded: float | None = Field(
-        None, ge=0, description="the leaders pause once the follower has been degraded "
-        "this long [s], and the follower holds still; None = neither (set by the plan from "
-        "leaders.core.pause_after_degraded)",
-    )
-
-    @field_validator("current_feedforward", mode="before")
-    @classmethod
-    def _feedforward_of_bool(cls, v: object) -> object:
-        """The switch was a bool before 'leaders': true = 'joint', false = 'off'."""
-        if isinstance(v, bool):
-            return "joint" if v else "off"
-        return v
-
-    @model_validator(mode="after")
-    def _switch_needs(self) -> FollowerConfig:
-        for name, on in (("estimator 'joint'", self.estimator == "joint"),
-                         ("formation_heading 'path'", self.formation_heading == "path")):
-            if not on:
-                continue
-            if self.heading_source != "piggyback":
-                raise ValueError(f"{name} needs heading_source 'piggyback'")
-            if self.speed_prior is None:
-                raise ValueError(f"{name} needs speed_prior (the planned formation speed; a "
-                                 "mission plan sets it)")
-        if self.estimator == "joint" and len(self.ranging.leaders) < 2:
-            raise ValueError("estimator 'joint' needs two leaders")
-        if self.current_feedforward == "joint" and self.estimator != "joint":
-            raise ValueError("current_feedforward 'joint' needs estimator 'joint' (its "
-                             "velocity bias)")
-        if self.current_feedforward == "leaders" and self.heading_source != "piggyback":
-            raise ValueError("current_feedforward 'leaders' needs heading_source 'piggyback' "
-                             "(the crab angle rides on the replies whose heading it uses)")
-        return self
-
-
-class Follower:
+class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
     """Deterministic follower core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
 
     def __init__(
@@ -346,20 +173,6 @@ class Follower:
         speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
         self._ref = (speed, heading)
         return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
-
-    def _heading_update(self, t: float, heading: float) -> None:
-        """A piggybacked heading [rad] dated ``t`` [s] into the heading filter (ValueError
-        when older than its state) and the path progress."""
-        self.heading_filter.update(t, heading)
-        if self.progress is not None:
-            self.progress.update(t, heading)
-
-    def _psi_f_and_rate(self, t: float) -> tuple[float, float]:
-        """Formation heading [rad] and turn rate [rad/s] from the piggybacked headings: the
-        path progress when it is in use and synced, else the heading filter."""
-        if self.progress is not None and self.progress.synced:
-            return self.progress.heading(t)
-        return self.heading_filter.estimate(t)
 
     def _joint_inputs(self, t: float, nav: NavSample) -> JointInputs:
         psi_f, omega = self._psi_f_and_rate(t)
@@ -555,148 +368,6 @@ class Follower:
                 and self.modes.time_in_mode(t) > self.cfg.modes.reacquire_after):
             self.estimate.restart()
 
-    def abort(self, t: float, reason: str) -> None:
-        """External abort command at ``t`` [s]: thrusters off for good (ranging goes on)."""
-        self._log_initial_mode(t)
-        tr = self.modes.abort(t, reason)
-        if tr is not None:
-            self._record(tr, self.nav)
-
-    def command(self, t: float, cmd: Command, value: float = math.nan) -> CommandResult:
-        """Carry out an operator's command at ``t`` [s] (table of
-        :mod:`medusa_onboard.roles.commands`); ``value`` is SET_D's d [m]."""
-        self._log_initial_mode(t)
-        mode = self.modes.mode
-        if cmd is Command.ARM:
-            if mode is Mode.ABORT:
-                return ABORTED
-            was, self.armed = self.armed, True
-            return CommandResult.ok("already armed" if was else "armed")
-        if cmd is Command.DISARM:
-            was, self.armed = self.armed, False
-            return CommandResult.ok("disarmed: thrusters at zero" if was else "already disarmed")
-        if cmd is Command.ABORT:
-            self.abort(t, "abort commanded")
-            return CommandResult.ok("abort: thrusters off for good")
-        if mode is Mode.ABORT:
-            return ABORTED
-        if cmd is Command.HOLD:
-            tr = self.modes.hold(t, "hold commanded")
-            if tr is not None:
-                self._record(tr, self.nav)
-            return CommandResult.ok("hold: thrusters at zero" if tr else "already in hold")
-        if cmd is Command.RESUME:
-            tr = self.modes.resume(t, "resume commanded")
-            if tr is None:
-                return CommandResult.refused(f"not in hold (mode {mode.value})")
-            self._record(tr, self.nav)
-            return CommandResult.ok(f"resumed: {tr.new.value}")
-        if cmd is Command.START:
-            if not self.modes.start():
-                return CommandResult.refused("already started", retry=True)
-            return CommandResult.ok("started: waiting ends at the next range")
-        if cmd is Command.SET_D:
-            return self.set_d(value)
-        return CommandResult.refused(f"{cmd.value} is not a follower command")
-
-    def set_config(self, cfg: FollowerConfig) -> None:
-        """Tuning from now on (a parameter set; ``cfg`` validated): the formation law's
-        gains and side, the modes' timeouts and the joint estimator's noises in place
-        (their state kept); the inner loops rebuilt when their gains changed (their
-        reference model restarts at the measured speed and heading, the integrals at 0)."""
-        old, self.cfg = self.cfg, cfg
-        self.formation.g = cfg.formation
-        self.formation.d = cfg.d
-        self.modes.cfg = cfg.modes
-        self.guard.cfg = cfg.guard
-        self.guard.set_side(cfg.d)
-        self.estimate.set_config(cfg)
-        if cfg.inner_loops != old.inner_loops:
-            self.inner = InnerLoops(cfg.inner_loops, self.inner.model)
-
-    def set_d(self, d: float) -> CommandResult:
-        """The formation side ``d`` [m] for the law and the estimator, at once (bounds of
-        ``FollowerConfig.d``); refused, nothing changed, when out of them."""
-        try:
-            cfg = with_value(self.cfg, "d", d)
-        except ConfigError as e:
-            return CommandResult.refused(f"d = {d}: {e.reason}")
-        self.set_config(cfg)
-        return CommandResult.ok(f"d = {cfg.d:g} m")
-
-    def position_estimate(self, t: float) -> tuple[float, float, float] | None:
-        """The follower's position in the formation frame at ``t`` [s] (origin at the
-        leaders' midpoint, x along the formation heading, y to starboard) [m] and its
-        1-sigma [m], from whichever estimator runs (:meth:`FormationEstimate.position`);
-        None before it has one."""
-        return self.estimate.position(t, self.cfg.d)
-
-    def position_ned(self, t: float) -> tuple[float, float, float] | None:
-        """The follower's estimated position in the local NED frame at ``t`` [s] and its
-        1-sigma [m]: :meth:`formation_midpoint` + R(psi_f_hat) q, q from
-        :meth:`position_estimate` (x along the formation heading, y to starboard); None
-        while either is unknown (no path progress, or not synced; no estimate yet)."""
-        q = self.position_estimate(t)
-        mid = self.formation_midpoint(t)
-        psi = self.psi_f_hat
-        if q is None or mid is None or not math.isfinite(psi):
-            return None
-        qx, qy, sd = q
-        c, s = math.cos(psi), math.sin(psi)
-        return mid[0] + c * qx - s * qy, mid[1] + s * qx + c * qy, sd
-
-    def formation_midpoint(self, t: float) -> tuple[float, float] | None:
-        """Where the follower's model of the formation puts the leaders' midpoint at ``t``
-        [s]: the centre path at its modelled progress (local NED [m]); None before that is
-        synced. Without the path progress (``formation_heading = "filter"``): the centre
-        path at the plan's schedule, ``s = speed_prior t`` (None without path or speed)."""
-        if self.progress is None:
-            v = self.cfg.speed_prior
-            if self.path is None or v is None:
-                return None
-            p = self.path.point(max(0.0, min(v * t, self.path.length)))
-            return p[0], p[1]
-        if not self.progress.synced:
-            return None
-        p = self.progress.path.point(self.progress.s(t))
-        return p[0], p[1]
-
-    def _crab(self, dt: float, t: float, psi_f: float) -> float:
-        """Heading offset [rad] that cancels the water current across the formation
-        (``current_feedforward``; 0 when ``"off"``), at most ``max_crab_deg``. ``"leaders"``:
-        the mean of the leaders' last piggybacked crab angles at most ``crab_max_age`` old
-        at ``t`` [s] (0 if none is). ``"joint"``: the joint estimator's velocity bias turned
-        to NED and low-passed (``current_time_constant``) as the current ``c``, then
-        ``-asin(c_lateral / v_f)`` with ``c_lateral`` its component to starboard of
-        ``psi_f`` [rad]."""
-        cfg = self.cfg
-        if cfg.current_feedforward == "leaders":
-            fresh = [c for t_rx, c in self.leader_crabs.values() if t - t_rx <= cfg.crab_max_age]
-            lim = cfg.max_crab_deg * DEG
-            return max(-lim, min(lim, sum(fresh) / len(fresh))) if fresh else 0.0
-        bias = self.estimate.bias(t) if cfg.current_feedforward == "joint" else None
-        if bias is None:
-            return 0.0
-        assert cfg.speed_prior is not None  # the config's validator (joint)
-        bx, by = bias
-        c, s = math.cos(psi_f), math.sin(psi_f)
-        north, east = c * bx - s * by, s * bx + c * by
-        if self.current_ned is None:
-            self.current_ned = (north, east)
-        else:
-            a = min(1.0, dt / cfg.current_time_constant)
-            n0, e0 = self.current_ned
-            self.current_ned = (n0 + a * (north - n0), e0 + a * (east - e0))
-        lateral = -s * self.current_ned[0] + c * self.current_ned[1]
-        lim = math.sin(cfg.max_crab_deg * DEG)
-        return -math.asin(max(-lim, min(lim, lateral / cfg.speed_prior)))
-
-    def _psi_f_rate(self, t: float) -> float:
-        """Formation turn rate [rad/s] from the heading filter (0 for the range-only source)."""
-        if self.cfg.heading_source != "piggyback":
-            return 0.0
-        return self._psi_f_and_rate(t)[1]
-
     def _ping_builder(self, ping: RangePing):
         def build(t_tx: float, t_tx_modem: float | None = None) -> bytes:
             self.ranging.on_transmitted(ping.seq, t_tx, t_tx_modem)
@@ -712,43 +383,4 @@ class Follower:
         (:meth:`FollowerDepth.depth_to_send`)."""
         return self.depth.depth_to_send()
 
-    def _formation_heading(self, t: float, nav: NavSample, z: list[tuple[float, float]]) -> float:
-        if self.cfg.heading_source == "piggyback" or len(z) < 2 or math.isnan(z[0][0] + z[1][0]):
-            return self._psi_f_and_rate(t)[0]
-        est = range_only_heading(
-            z[0][0], z[1][0], z[0][1], z[1][1], self.cfg.d, nav.surge, nav.heading,
-            self.formation.xi,
-        )
-        if est is None:  # too slow for the formulas: fall back to the last estimate or own heading
-            return self.psi_f_hat if not math.isnan(self.psi_f_hat) else nav.heading
-        return est
 
-    # -- telemetry ------------------------------------------------------------------------
-    def drain_events(self) -> list[RangeEvent]:
-        """Ranges received since the last call (for logging by the shell)."""
-        ev, self._events = self._events, []
-        return ev
-
-    def drain_transitions(self) -> list[Transition]:
-        """Mode transitions since the last call (for logging by the shell); the first one,
-        from the first tick, is the initial mode (``old`` None)."""
-        tr, self._transitions = self._transitions, []
-        return tr
-
-    def estimates(self, t: float) -> dict[str, float]:
-        """Estimates [m, rad, m/s]; ``v_ref``, ``psi_ref`` are what went to the inner loops
-        (the law's, unless the mode changed them)."""
-        (z2, _), (z3, _) = self._range_estimates(t)
-        v_ref, psi_ref = self._ref or (self.formation.v_ref, self.formation.psi_ref)
-        return {
-            "z2_hat": z2,
-            "z3_hat": z3,
-            "psi_f_hat": self.psi_f_hat,
-            "eps_hat": self.formation.eps,
-            "delta_hat": self.formation.delta,
-            "v_ref": v_ref,
-            "psi_ref": psi_ref,
-            "xi": self.formation.xi,
-            "depth": math.nan if self.depth.reading is None else self.depth.reading,
-            "depth_ref": self.depth.depth_ref,
-        }

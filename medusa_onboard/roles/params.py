@@ -31,7 +31,8 @@ from pydantic.fields import FieldInfo
 
 from medusa_onboard.common.config import ConfigError, with_value
 from medusa_onboard.guidance.paths import Path as CentrePath
-from medusa_onboard.roles.follower import Follower, FollowerConfig
+from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
 
 ID_LEN = 16  # PARAM_VALUE.param_id

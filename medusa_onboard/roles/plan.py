@@ -19,7 +19,7 @@ from medusa_onboard.control.depth_checks import check_depth_plan
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import Path as CentrePath
 from medusa_onboard.guidance.paths import PathConfig, path_from_config
-from medusa_onboard.roles.follower import FollowerConfig
+from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import LeaderCoreConfig
 
 FOLLOWER = 1

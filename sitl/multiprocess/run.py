@@ -49,7 +49,7 @@ from medusa_onboard.common.udp_ports import in_use_message, port_in_use
 from medusa_onboard.links.run_token import RUN_TOKEN_ENV, TOKEN_LEN
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
-from medusa_onboard.roles.follower import ESTIMATE_COLUMNS
+from medusa_onboard.roles.follower_telemetry import ESTIMATE_COLUMNS
 from sitl.mission import LoadedMission, daemon_link_timeout
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
 from sitl.multiprocess.tables import read_modes, read_table

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from medusa_onboard.roles.follower import RANGE_LOG_COLUMNS
+from medusa_onboard.roles.follower_telemetry import RANGE_LOG_COLUMNS
 from medusa_onboard.roles.plan import Transducers
 from sitl.mission import LoadedMission
 from sitl.physics.channel import OutlierLeg
