@@ -1,7 +1,8 @@
 """Role cores: the follower and the leaders, deterministic, behind one event interface.
 
 ``core_io`` (the events and outputs: navigation samples, packets, radio messages, ticks),
-``follower`` (ranging master, range and outlier filters, formation law, inner loops),
+``follower`` (ranging master, range and outlier filters, formation law, inner loops;
+its configuration, heading, commands and telemetry in ``follower_*``),
 ``leader`` (ranging responder, path following, coordination, inner loops), ``plan`` (the
 onboard part of a mission: d, speed, path, ranging, core tuning; shared by simulator and
 daemon), ``modes`` (the state machines), ``commands`` (an operator's commands and the

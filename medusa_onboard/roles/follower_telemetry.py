@@ -44,7 +44,7 @@ class RangeEvent:
 
 class FollowerTelemetry:
     """The follower's telemetry, read from the state :class:`~medusa_onboard.roles.follower.
-    Follower` keeps (the attributes below)."""
+    Follower` keeps (the attributes below, and its estimated ranges ``_range_estimates``)."""
 
     cfg: FollowerConfig
     estimate: FormationEstimate
