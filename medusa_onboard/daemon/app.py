@@ -246,6 +246,12 @@ def _ignore_signals(loop: asyncio.AbstractEventLoop) -> None:
     (``PR_SET_PDEATHSIG``) once per thread of the orchestrator that dies after another
     (the kernel hands the child to the next live thread, and signals it each time), and
     SIGTERM's default action would kill the daemon before its stop line."""
-    for sig in _SIGNALS:
-        loop.remove_signal_handler(sig)  # back to SIG_DFL: ignore at once
-        signal.signal(sig, signal.SIG_IGN)
+    # remove_signal_handler puts SIG_DFL back: blocked meanwhile, a signal cannot find the
+    # default action between the two calls (it stays pending, and SIG_IGN discards it)
+    signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        for sig in _SIGNALS:
+            loop.remove_signal_handler(sig)
+            signal.signal(sig, signal.SIG_IGN)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)

@@ -17,6 +17,7 @@ the middle of the control frame.
 
 from __future__ import annotations
 
+import signal
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -68,6 +69,9 @@ class BackgroundWriter:
         return done
 
     def _run(self) -> None:
+        # SIGINT / SIGTERM go to the main thread only: delivered here while the daemon
+        # swaps its handlers (SIG_DFL for an instant) they would kill the process
+        signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM))
         while True:
             with self._cv:
                 self._cv.wait_for(lambda: self._pending is not None or self._closed)
