@@ -119,3 +119,31 @@ def test_without_keys_commands_are_unavailable_and_nothing_is_sent() -> None:
 
     asyncio.run(drive())
     assert source.sent == []
+
+
+def test_the_view_refreshes_while_a_confirmation_is_on_top(tmp_path: Path) -> None:
+    """The periodic refresh runs while the hold's confirmation is shown (it looked for its
+    widgets on the modal screen and crashed the app); the log still gets new entries."""
+    keys = tmp_path / "keys"
+    assert cli.main(["keygen", "--out", str(keys)]) == 0
+    source = FakeSource()
+    app = MonitorApp(source, FleetModel(), CommandSigner(keys))
+
+    async def drive() -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.pause(0.3)
+            await pilot.press("h")
+            await pilot.pause(0.1)
+            assert len(app.screen_stack) == 2  # the confirmation on top
+            seen = app._log_seen
+            mav = mavlink.MAVLink(None, 1, 1)
+            frame = mav.statustext_encode(mavlink.MAV_SEVERITY_INFO, b"while confirming").pack(mav)
+            app.model.update(mavlink.MAVLink(None).decode(bytearray(frame)), source.t)
+            app.refresh_view()
+            assert app._log_seen == seen + 1
+            await pilot.press("n")
+            await pilot.pause(0.1)
+            assert len(app.screen_stack) == 1
+
+    asyncio.run(drive())
+    assert source.sent == []

@@ -17,6 +17,7 @@ redrawn every :data:`VIEW_PERIOD` s.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ from rich.text import Text
 from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
+from textual.css.query import NoMatches
 from textual.screen import ModalScreen
 from textual.widgets import Footer, Input, Label, RichLog, Static
 
@@ -221,6 +223,11 @@ class MonitorApp(App):
                 self.model_errors += 1
 
     def refresh_view(self) -> None:
+        # closing: the screen's widgets go before the view's timer stops
+        with contextlib.suppress(NoMatches):
+            self._refresh_view()
+
+    def _refresh_view(self) -> None:
         model = self.model
         now = self.source.now()
         window = model.thresholds.rate_window
