@@ -26,6 +26,7 @@ serial line is physical); time stamps and transmit times use the vehicle clock.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 
@@ -139,6 +140,9 @@ class MavlinkPacketizer:
         return out
 
 
+
+_CLOSE_WAIT = 10.0  # [s] for the transport's close (its flush waits for the line)
+
 class _Protocol(asyncio.Protocol):
     def __init__(self, driver: SerialModem) -> None:
         self.driver = driver
@@ -177,11 +181,12 @@ class SerialModem(ReopeningDriver):
             self._gap_timer.cancel()
             self._gap_timer = None
         if tr is not None and proto is not None:
-            tr.close()
-            try:
-                await asyncio.wait_for(asyncio.shield(proto.lost), 2.0)
-            except (TimeoutError, asyncio.CancelledError):
-                tr.abort()
+            tr.close()  # flushes, then closes the port in an executor, then connection_lost
+            # no abort() after it: a second close of the same serial object would close its
+            # fd number again, by then perhaps a port opened since (seen under load: the
+            # next open failed with EBADF); a close slower than this goes on by itself
+            with contextlib.suppress(TimeoutError, asyncio.CancelledError):
+                await asyncio.wait_for(asyncio.shield(proto.lost), _CLOSE_WAIT)
         self._flush_rx()
 
     async def _supervise(self) -> None:
