@@ -21,11 +21,13 @@ from typing import Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from medusa_onboard.acoustics.ranging import RangingConfig
+from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import ConfigError, Model, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import PathConfig
+from medusa_onboard.guidance.slots import SlotBounds
 from medusa_onboard.roles.plan import (
+    FleetFollower,
     FormationSpec,
     Transducers,
     deep_merge,
@@ -60,6 +62,28 @@ class FollowerSection(Model):
     start_depth: float = Field(
         0.0, ge=0, le=1000, description="the follower's depth at the start [m, positive down]")
     core: dict = Field(default_factory=dict, description="FollowerConfig overrides")
+
+
+class FleetFollowerSection(FleetFollower):
+    """A ``[[fleet.followers]]`` entry: the plan's keys (id, slot, core) and the world's."""
+
+    start: FollowerStart | None = Field(None, description="start relative to its slot's "
+                                        "goal; none: [follower.start]")
+    start_depth: float | None = Field(None, ge=0, le=1000, description="depth at the start "
+                                      "[m, positive down]; none: [follower].start_depth")
+    clock_drift_ppm: float = Field(0.0, ge=-100, le=100, description="its clock's rate "
+                                   "error [ppm] (+ = fast), simulated by the world; set "
+                                   "at the surface at the start")
+
+
+class FleetSection(Model):
+    """``[fleet]`` (:class:`medusa_onboard.roles.plan.FleetSpec`, with the world's keys)."""
+
+    followers: tuple[FleetFollowerSection, ...] = Field(
+        (FleetFollowerSection(id=1),), min_length=1, description="the followers, in the "
+        "channel's order")
+    bounds: SlotBounds = Field(default_factory=SlotBounds, description="what the slots "
+                               "keep")
 
 
 class LeadersSection(Model):
@@ -184,7 +208,8 @@ class Mission(Model):
     formation: FormationSpec = FormationSpec()
     follower: FollowerSection = FollowerSection()
     leaders: LeadersSection = LeadersSection()
-    ranging: RangingConfig = RangingConfig()
+    ranging: RangingPlan = RangingPlan()
+    fleet: FleetSection = FleetSection()
     channel: ChannelConfig = ChannelConfig()
     current: Current = Current()
     sensors: Sensors = Sensors()

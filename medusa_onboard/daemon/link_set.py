@@ -41,7 +41,7 @@ from medusa_onboard.links.modem.simulated import SimulatedModem
 from medusa_onboard.links.radio import RadioLink
 from medusa_onboard.links.signing import rx_state_path, tx_state_path
 from medusa_onboard.links.vehicle import HardwareVehicle, make_vehicle
-from medusa_onboard.roles.plan import LEADERS, Plan
+from medusa_onboard.roles.plan import Plan
 
 log = logging.getLogger(DAEMON_LOGGER)
 
@@ -78,7 +78,7 @@ class Links:
         self.modem = make_driver(s.modem, clock, s.sysid)
         self.radio: RadioLink | None = None
         if s.radio is not None:
-            accept = tuple(j for j in LEADERS if j != s.sysid)
+            accept = tuple(j for j in plan.leader_ids if j != s.sysid)
             state = s.signing_state
             self.radio = RadioLink(
                 s.sysid, s.radio.local, s.radio.peers, accept=accept, tap=tap,

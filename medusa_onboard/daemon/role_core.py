@@ -25,7 +25,7 @@ from medusa_onboard.daemon.vehicle_config import DaemonSettings, load_vehicle_co
 from medusa_onboard.roles import follower_telemetry
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.leader import Leader
-from medusa_onboard.roles.plan import LEADERS, Plan, load_plan, read_with_extends
+from medusa_onboard.roles.plan import Plan, load_plan, read_with_extends
 
 Core = Follower | Leader
 
@@ -54,17 +54,17 @@ def mission_vehicle_model(mission: Path) -> VehicleModel:
 def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None = None) -> Core:
     """The role core of ``settings.sysid`` for ``plan`` (ConfigError if they disagree)."""
     if settings.role == "follower":
-        if plan.follower.sysid != settings.sysid:
-            raise ConfigError(plan.file, "follower.core.sysid",
-                              f"is {plan.follower.sysid}, the vehicle config says "
+        if settings.sysid not in plan.followers:
+            raise ConfigError(plan.file, "fleet.followers",
+                              f"are {list(plan.follower_ids)}: none is this vehicle's sysid "
                               f"{settings.sysid}")
-        return Follower(plan.follower, model, plan.centre_path(),
+        return Follower(plan.followers[settings.sysid], model, plan.centre_path(),
                         ping_lead=settings.modem.ping_lead)
     sysid = settings.sysid
     if sysid not in plan.follower.ranging.leaders:
         raise ConfigError(plan.file, "ranging.leaders",
                           f"does not include this leader's sysid {sysid}")
-    neighbours = tuple(j for j in LEADERS if j != sysid)
+    neighbours = tuple(j for j in plan.leader_ids if j != sysid)
     return Leader(plan.leader, sysid, plan.centre_path(), plan.leader_offset(sysid),
                   plan.formation.speed, neighbours=neighbours, model=model)
 

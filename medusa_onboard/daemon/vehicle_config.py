@@ -70,7 +70,9 @@ from medusa_onboard.links.modem import (
 from medusa_onboard.links.signing import fleet_key_path, read_key_file, vehicle_key_path
 from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
 from medusa_onboard.links.vehicle.config import PORT_STRIDE, HardwareConfig, HilConfig
-from medusa_onboard.roles.plan import FOLLOWER, LEADERS, read_with_extends
+from medusa_onboard.roles.plan import read_with_extends
+
+FOLLOWER, LEADERS = 1, (2, 3)  # transitional: the fleet's ids come from the plan
 
 Endpoint = tuple[str, int]
 

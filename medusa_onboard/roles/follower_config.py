@@ -34,7 +34,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from medusa_onboard.acoustics.ranging import RangingConfig
+from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import Model
 from medusa_onboard.control.formation import FormationGains
 from medusa_onboard.control.inner_loops import InnerLoopGains
@@ -52,7 +52,13 @@ DEG = math.pi / 180.0
 
 class FollowerConfig(Model):
     sysid: int = Field(1, ge=1, le=255)
-    d: float = Field(13.0, gt=0, description="side of the triangle [m]")
+    followers: tuple[int, ...] = Field(
+        (1,), min_length=1, description="the fleet's followers in the channel's order, this "
+        "one among them (set by the plan from [fleet])")
+    d: float = Field(13.0, gt=0, description="side of the triangle: the leaders' baseline [m]")
+    slot: tuple[float, float] | None = Field(
+        None, description="desired horizontal ranges (r2, r3) [m] to the port and starboard "
+        "leaders at d; None = (d, d), the paper's triangle (set by the plan from [fleet])")
     heading_source: Literal["piggyback", "ranges"] = "piggyback"
     estimator: Literal["ranges", "joint"] = Field(
         "ranges",
@@ -100,7 +106,7 @@ class FollowerConfig(Model):
         "estimator: while the newest of both leaders is, or a leader's whose last ranges "
         "were rejected); inf = always act on the filters' prediction (the paper)",
     )
-    ranging: RangingConfig = RangingConfig()
+    ranging: RangingPlan = RangingPlan()
     range_filter: CVFilterConfig = CVFilterConfig()
     heading_filter: CVFilterConfig = CVFilterConfig(
         process_noise=(2.0 * DEG) ** 2, measurement_sigma=3.0 * DEG, initial_rate_sigma=2.0 * DEG
@@ -139,6 +145,8 @@ class FollowerConfig(Model):
 
     @model_validator(mode="after")
     def _switch_needs(self) -> FollowerConfig:
+        if self.sysid not in self.followers:
+            raise ValueError(f"sysid {self.sysid} is not one of followers {self.followers}")
         for name, on in (("estimator 'joint'", self.estimator == "joint"),
                          ("formation_heading 'path'", self.formation_heading == "path")):
             if not on:

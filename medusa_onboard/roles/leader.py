@@ -65,7 +65,8 @@ from typing import Literal
 from pydantic import Field
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.acoustics.ranging import RangingConfig, RangingResponder, ScheduledReply
+from medusa_onboard.acoustics.ranging import RangingResponder, ScheduledReply
+from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import Model
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -135,7 +136,7 @@ class LeaderCoreConfig(Model):
         False, description="stay in waiting until the ground station's start command "
         "(false: leave it at the first position fix)",
     )
-    ranging: RangingConfig = RangingConfig()
+    ranging: RangingPlan = RangingPlan()
     path_following: PathFollowingGains = PathFollowingGains()
     coordination: CoordinationGains = CoordinationGains(k=0.1, c0=0.25)
     inner_loops: InnerLoopGains = InnerLoopGains()

@@ -5,6 +5,15 @@ plan: the formation (d, speed), the centre path, the ranging protocol and the ov
 the role cores' tuning (``[follower.core]``, ``[leaders.core]``). Both the simulator and
 the daemon derive the cores' configurations here, so a value has one place.
 ``extends = "other.toml"`` takes another file's tables and changes only what is written.
+
+The fleet (``[fleet]``, :class:`FleetSpec`): the leaders are ``ranging.leaders`` (port
+first, then starboard: their paths are offset -d/2 and +d/2 from the centre path); the
+followers are ``[[fleet.followers]]``, each with its system id, its slot
+(:mod:`~medusa_onboard.guidance.slots`; none: the paper's triangle) and its core overrides
+merged over ``[follower.core]`` (its own depth plan, for instance). Without ``[fleet]`` the
+mission has one follower, id 1, in the paper's slot: every mission of before. No system id
+is a constant in code: every layer asks the plan (:attr:`Plan.follower_ids`,
+:attr:`Plan.leader_ids`, :meth:`Plan.role_of`).
 """
 
 from __future__ import annotations
@@ -13,17 +22,15 @@ from pathlib import Path
 
 from pydantic import Field
 
-from medusa_onboard.acoustics.ranging import RangingConfig
+from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
 from medusa_onboard.control.depth_checks import check_depth_plan
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import Path as CentrePath
 from medusa_onboard.guidance.paths import PathConfig, path_from_config
+from medusa_onboard.guidance.slots import Slot, SlotBounds, SlotSpec, paper_slot, slot_problems
 from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import LeaderCoreConfig
-
-FOLLOWER = 1
-LEADERS = (2, 3)  # 2 = port (-d/2), 3 = starboard (+d/2)
 
 
 class FormationSpec(Model):
@@ -47,12 +54,34 @@ class _CoreSection(Model):
     core: dict = Field(default_factory=dict, description="role core overrides")
 
 
+class FleetFollower(Model):
+    """The onboard part of a ``[[fleet.followers]]`` entry (a mission's entry may hold
+    the simulator's keys too: the plan reads only these)."""
+
+    id: int = Field(ge=1, le=255, description="the follower's MAVLink system id")
+    slot: SlotSpec | None = Field(None, description="its place in the formation frame; "
+                                  "none: the paper's triangle (both ranges d)")
+    core: dict = Field(default_factory=dict, description="FollowerConfig overrides, merged "
+                       "over [follower.core]")
+
+
+class FleetSpec(Model):
+    """``[fleet]``: the followers behind the two leaders (``ranging.leaders``)."""
+
+    followers: tuple[FleetFollower, ...] = Field(
+        (FleetFollower(id=1),), min_length=1, description="the followers, in the channel's "
+        "order (tdma and broadcast slots, owtt status slots)")
+    bounds: SlotBounds = Field(default_factory=SlotBounds, description="what the slots "
+                               "must keep (guidance.slots)")
+
+
 class PlanTables(Model):
     """The onboard tables of a mission file, validated; other tables are not looked at."""
 
     path: PathConfig
     formation: FormationSpec = FormationSpec()
-    ranging: RangingConfig = RangingConfig()
+    ranging: RangingPlan = RangingPlan()
+    fleet: FleetSpec = FleetSpec()
     follower: _CoreSection = _CoreSection()
     leaders: _CoreSection = _CoreSection()
     transducers: Transducers = Transducers()
@@ -98,31 +127,25 @@ class Plan:
     def __init__(self, tables: PlanTables, file: str | Path) -> None:
         self.tables = tables
         self.file = Path(file)
-        ranging = tables.ranging.model_dump()
+        fleet = tables.fleet
+        ids = tuple(f.id for f in fleet.followers)
+        self._check_ids(ids)
+        self.ranging = tables.ranging.with_followers(ids)
+        ranging = self.ranging.model_dump()
         self.leader = validate(
             LeaderCoreConfig,
-            _with(tables.leaders.core, {"ranging": ranging}, self.file, "leaders.core"),
+            _with(tables.leaders.core, {"ranging": ranging, "followers": ids}, self.file,
+                  "leaders.core"),
             self.file, "leaders.core",
         )
-        core = dict(tables.follower.core)
-        core["depth"] = _with(core.get("depth", {}), {
-            "leader_transducer_depth": tables.transducers.leaders,
-            "transducer_offset": tables.transducers.follower,
-        }, self.file, "follower.core.depth")
-        self.follower = validate(
-            FollowerConfig,
-            _with(core, {
-                "d": tables.formation.d, "ranging": ranging,
-                "speed_prior": tables.formation.speed,
-                "leaders_pause_after": (self.leader.pause_after_lost
-                                        if self.leader.pause_when_follower_lost else None),
-                "leaders_pause_after_degraded": (
-                    self.leader.pause_after_degraded
-                    if self.leader.pause_when_follower_lost else None),
-            }, self.file, "follower.core"),
-            self.file, "follower.core",
-        )
-        self._check_depth()
+        self.slots: dict[int, Slot] = {}
+        self.followers: dict[int, FollowerConfig] = {}
+        for n, entry in enumerate(fleet.followers):
+            self.slots[entry.id] = self._slot(n, entry)
+            self.followers[entry.id] = self._follower_config(n, entry, ids, ranging)
+        self._check_slots()
+        for n, cfg in enumerate(self.followers.values()):
+            self._check_depth(cfg, n)
         centre = self.centre_path()
         for lateral in self.leader_offsets():  # each leader's path must exist
             try:
@@ -131,10 +154,104 @@ class Plan:
                 raise ConfigError(self.file, "path", f"with formation.d = {tables.formation.d} "
                                   f"m: {e}") from None
 
-    def _check_depth(self) -> None:
-        """The follower's depth plan against the vehicle, the limits and the triangle
+    # -- the fleet ------------------------------------------------------------------------
+    @property
+    def follower_ids(self) -> tuple[int, ...]:
+        """The followers' system ids, in the channel's order."""
+        return tuple(self.followers)
+
+    @property
+    def leader_ids(self) -> tuple[int, int]:
+        """The leaders' system ids: port, starboard (``ranging.leaders``)."""
+        a, b = self.tables.ranging.leaders
+        return a, b
+
+    @property
+    def vehicle_ids(self) -> tuple[int, ...]:
+        """Every vehicle: the followers, then the leaders."""
+        return (*self.follower_ids, *self.leader_ids)
+
+    @property
+    def follower(self) -> FollowerConfig:
+        """The first follower's configuration (the only one of a mission without a fleet)."""
+        return next(iter(self.followers.values()))
+
+    def role_of(self, sysid: int) -> str:
+        """``"follower"`` or ``"leader"``; ValueError for an id the plan does not have."""
+        if sysid in self.followers:
+            return "follower"
+        if sysid in self.leader_ids:
+            return "leader"
+        raise ValueError(f"system id {sysid} is none of the plan's followers "
+                         f"{self.follower_ids} or leaders {self.leader_ids}")
+
+    def _check_ids(self, ids: tuple[int, ...]) -> None:
+        leaders = self.tables.ranging.leaders
+        if len(leaders) != 2 or leaders[0] == leaders[1]:
+            raise ConfigError(self.file, "ranging.leaders", f"{list(leaders)}: a formation "
+                              "needs two distinct leaders (port, starboard)")
+        if len(set(ids)) != len(ids):
+            raise ConfigError(self.file, "fleet.followers", f"ids {list(ids)} repeat one")
+        both = sorted(set(ids) & set(leaders))
+        if both:
+            raise ConfigError(self.file, "fleet.followers", f"id {both[0]} is a leader "
+                              "(ranging.leaders)")
+        scheme = self.tables.ranging
+        if scheme.scheme != "tdma":
+            base = (scheme.broadcast if scheme.scheme == "broadcast" else scheme.owtt).timing
+            if base.baseline < self.tables.formation.d:
+                raise ConfigError(self.file, f"ranging.{scheme.scheme}.timing.baseline",
+                                  f"{base.baseline} m is shorter than formation.d = "
+                                  f"{self.tables.formation.d} m: the replies' spacing assumes "
+                                  "the leaders at most that far apart")
+
+    def _slot(self, n: int, entry: FleetFollower) -> Slot:
+        d = self.tables.formation.d
+        if entry.slot is None:
+            return paper_slot(d)
+        try:
+            return entry.slot.to_slot(d)
+        except ValueError as e:
+            raise ConfigError(self.file, f"fleet.followers[{n}].slot", str(e)) from None
+
+    def _check_slots(self) -> None:
+        """The slots against :class:`SlotBounds` (behind, off the baseline, apart), before
+        any work."""
+        problems = slot_problems(list(self.slots.values()), self.tables.fleet.bounds)
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise ConfigError(self.file, "fleet.followers", problems[0] + more)
+
+    def _follower_config(self, n: int, entry: FleetFollower, ids: tuple[int, ...],
+                         ranging: dict) -> FollowerConfig:
+        tables = self.tables
+        key = f"fleet.followers[{n}].core" if entry.core else "follower.core"
+        core = deep_merge(tables.follower.core, entry.core)
+        core["depth"] = _with(core.get("depth", {}), {
+            "leader_transducer_depth": tables.transducers.leaders,
+            "transducer_offset": tables.transducers.follower,
+        }, self.file, f"{key}.depth")
+        slot = self.slots[entry.id]
+        return validate(
+            FollowerConfig,
+            _with(core, {
+                "sysid": entry.id, "followers": ids,
+                "slot": None if entry.slot is None else (slot.r2, slot.r3),
+                "d": tables.formation.d, "ranging": ranging,
+                "speed_prior": tables.formation.speed,
+                "leaders_pause_after": (self.leader.pause_after_lost
+                                        if self.leader.pause_when_follower_lost else None),
+                "leaders_pause_after_degraded": (
+                    self.leader.pause_after_degraded
+                    if self.leader.pause_when_follower_lost else None),
+            }, self.file, key),
+            self.file, key,
+        )
+
+    def _check_depth(self, cfg: FollowerConfig, n: int) -> None:
+        """A follower's depth plan against the vehicle, the limits and the triangle
         (:func:`~medusa_onboard.control.depth_checks.check_depth_plan`), before any work."""
-        depth = self.follower.depth
+        depth = cfg.depth
         if not depth.dives:
             return
         problems = check_depth_plan(depth.plan_config, self.tables.vehicle,
@@ -142,6 +259,8 @@ class Plan:
                                     depth.limits, depth.control)
         if problems:
             key, reason = problems[0]
+            if len(self.followers) > 1:
+                reason = f"follower {cfg.sysid} (fleet.followers[{n}]): {reason}"
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             raise ConfigError(self.file, key, reason + more)
 
@@ -153,21 +272,41 @@ class Plan:
         return path_from_config(self.tables.path)
 
     def leader_offset(self, sysid: int) -> float:
-        """Lateral offset [m] of a leader's path: -d/2 for 2 (port), +d/2 for 3."""
+        """Lateral offset [m] of a leader's path: -d/2 for the port one, +d/2 starboard."""
         half = 0.5 * self.tables.formation.d
-        return {LEADERS[0]: -half, LEADERS[1]: half}[sysid]
+        port, stbd = self.leader_ids
+        if sysid not in (port, stbd):
+            raise ValueError(f"{sysid} is not a leader of {self.leader_ids}")
+        return -half if sysid == port else half
 
     def leader_offsets(self) -> tuple[float, float]:
-        return tuple(self.leader_offset(i) for i in LEADERS)
+        return tuple(self.leader_offset(i) for i in self.leader_ids)
 
 
 def plan_from_tables(data: dict, file: str | Path) -> Plan:
     picked = {k: data[k] for k in ("path", "formation", "ranging", "transducers", "vehicle")
               if k in data}
+    fleet = data.get("fleet")
+    if isinstance(fleet, dict):
+        picked["fleet"] = _onboard_fleet(fleet)
     for role in ("follower", "leaders"):
         if isinstance(data.get(role), dict) and "core" in data[role]:
             picked[role] = {"core": data[role]["core"]}
     return Plan(validate(PlanTables, picked, file), file)
+
+
+_FLEET_FOLLOWER_KEYS = tuple(FleetFollower.model_fields)
+
+
+def _onboard_fleet(fleet: dict) -> dict:
+    """The keys of ``[fleet]`` the plan reads (a mission's entries hold the simulator's
+    too; :class:`sitl.mission.Mission` validates those)."""
+    out = {k: v for k, v in fleet.items() if k in ("followers", "bounds")}
+    if isinstance(out.get("followers"), list):
+        out["followers"] = [
+            {k: v for k, v in f.items() if k in _FLEET_FOLLOWER_KEYS} if isinstance(f, dict)
+            else f for f in out["followers"]]
+    return out
 
 
 def load_plan(path: str | Path) -> Plan:
