@@ -117,10 +117,11 @@ class TdmaScheme(ExchangeScheme):
     """``tdma``: follower ``own_id`` of ``followers`` on one schedule shared by all."""
 
     def __init__(self, cfg: RangingConfig, followers: tuple[int, ...], own_id: int,
-                 t_start: float = 0.0) -> None:
+                 t_start: float = 0.0, lead: float = 0.0) -> None:
+        """``lead`` [s]: :class:`~medusa_onboard.acoustics.ranging.RangingMaster`'s."""
         k = follower_index(followers, own_id)
         mine = cfg.model_copy(update={"slot": cfg.slot * len(followers)})
-        self.master = RangingMaster(mine, own_id, t_start + k * cfg.slot)
+        self.master = RangingMaster(mine, own_id, t_start + k * cfg.slot, lead)
         self.exchange = self.master
         self.stats = self.master.stats
 

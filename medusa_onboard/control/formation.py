@@ -14,6 +14,11 @@ common mode ``eps = (z2 + z3)/2 - d`` and differential mode ``delta = z3 - z2``.
   standing ``delta`` error of about ``atan(omega L / v_f) / (pi/2 Khp)``. With it,
   ``psi = psi_f_hat - atan2(omega_hat L, xi) + gamma(Khp*delta)``.
 
+A slot (issue 19, :mod:`medusa_onboard.guidance.slots`): desired ranges ``(r2, r3)``
+instead of ``(d, d)``, :class:`SlotTarget`; then ``eps = (z2 + z3)/2 - (r2 + r3)/2``,
+``delta = (z3 - z2) - (r3 - r2)`` and the feed-forward's ``L`` is the slot's distance behind
+the leaders' midpoint. ``slot`` None is the paper's triangle, bit for bit.
+
 Geometry (frame check, tested): leader 2 is seen at ``psi_f - 30 deg`` and leader 3 at
 ``psi_f + 30 deg`` at the goal; with NED headings (clockwise) leader 2 is the *port* leader.
 ``delta > 0`` means leader 3 (starboard) is farther, so the law turns to starboard.
@@ -62,8 +67,25 @@ class FormationErrors:
     delta: float  # differential mode [m]
 
 
-def formation_errors(z2: float, z3: float, d: float) -> FormationErrors:
-    return FormationErrors(eps=0.5 * (z2 + z3) - d, delta=z3 - z2)
+@dataclass(frozen=True)
+class SlotTarget:
+    """A follower's slot for the law: desired ranges ``r2``, ``r3`` [m] to the port and
+    starboard leaders, and ``behind`` [m], its distance behind the leaders' midpoint
+    (built from :mod:`medusa_onboard.guidance.slots` by the role core)."""
+
+    r2: float
+    r3: float
+    behind: float
+
+
+def formation_errors(z2: float, z3: float, d: float,
+                     slot: SlotTarget | None = None) -> FormationErrors:
+    """eps, delta [m] of ranges ``z2``, ``z3`` [m]: against ``(d, d)`` (``slot`` None, the
+    paper's) or the slot's ranges (``guidance.slots.slot_errors``)."""
+    if slot is None:
+        return FormationErrors(eps=0.5 * (z2 + z3) - d, delta=z3 - z2)
+    return FormationErrors(eps=0.5 * (z2 + z3) - 0.5 * (slot.r2 + slot.r3),
+                           delta=(z3 - z2) - (slot.r3 - slot.r2))
 
 
 def heading_offset(khp: float, delta: float) -> float:
@@ -74,11 +96,13 @@ def heading_offset(khp: float, delta: float) -> float:
 class FormationController:
     """PI speed law with anti-windup and limits, saturated heading law."""
 
-    def __init__(self, gains: FormationGains, d: float) -> None:
+    def __init__(self, gains: FormationGains, d: float, slot: SlotTarget | None = None
+                 ) -> None:
         if d <= 0:
             raise ValueError("formation side d must be positive")
         self.g = gains
         self.d = d
+        self.slot = slot
         self.xi = gains.xi_initial
         self.eps = math.nan
         self.delta = math.nan
@@ -92,7 +116,7 @@ class FormationController:
         """Speed [m/s] and heading [rad] references from range estimates [m], the formation
         heading estimate [rad] and (for the turn feed-forward) its rate [rad/s]."""
         g = self.g
-        e = formation_errors(z2, z3, self.d)
+        e = formation_errors(z2, z3, self.d, self.slot)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         v_unsat = g.ksp * e.eps + self.xi
@@ -118,5 +142,6 @@ class FormationController:
         g = self.g
         if not g.turn_feedforward or self.xi <= 0.05:
             return 0.0
-        ff = math.atan2(psi_f_rate * SQRT3_2 * self.d, self.xi)
+        lever = SQRT3_2 * self.d if self.slot is None else self.slot.behind
+        ff = math.atan2(psi_f_rate * lever, self.xi)
         return sat(ff, math.radians(g.turn_ff_max_deg))

@@ -305,7 +305,10 @@ class JointRangeFilter:
     :meth:`ranges` gives the predicted ranges to both leaders at any time from the head.
     """
 
-    def __init__(self, cfg: JointConfig, d: float, v_f: float, leaders: Sequence[int] = (2, 3)):
+    def __init__(self, cfg: JointConfig, d: float, v_f: float, leaders: Sequence[int] = (2, 3),
+                 goal: tuple[float, float] | None = None):
+        """``goal``: the follower's slot (x, y) [m, formation frame] for side ``d``, its
+        prior without a robust start; None: the paper's apex ``(-sqrt(3)/2 d, 0)``."""
         from filterpy.kalman import KalmanFilter
 
         if d <= 0:
@@ -315,6 +318,7 @@ class JointRangeFilter:
         self.cfg = cfg
         self.d = d
         self.v_f = v_f
+        self.slot_goal = goal
         self.leaders = tuple(leaders[:2])
         self._leader = {
             self.leaders[0]: _LeaderState((0.0, -0.5 * d)),
@@ -336,9 +340,13 @@ class JointRangeFilter:
 
     def set_side(self, d: float) -> None:
         """A new formation side ``d`` [m] (a ground station's command): the leaders' anchors
-        at (0, -+d/2) and the goal move; the state, relative to their midpoint, is kept."""
+        at (0, -+d/2) and the goal move (a slot's scales with d); the state, relative to
+        their midpoint, is kept."""
         if d <= 0:
             raise ValueError("formation side d must be positive")
+        if self.slot_goal is not None:
+            k = d / self.d
+            self.slot_goal = (self.slot_goal[0] * k, self.slot_goal[1] * k)
         self.d = d
         for leader, y in zip(self.leaders, (-0.5 * d, 0.5 * d), strict=True):
             self._leader[leader].anchor = (0.0, y)
@@ -357,8 +365,8 @@ class JointRangeFilter:
 
     @property
     def goal(self) -> tuple[float, float]:
-        """The follower's goal in the formation frame [m]."""
-        return (-SQRT3_2 * self.d, 0.0)
+        """The follower's goal in the formation frame [m]: its slot, or the apex."""
+        return (-SQRT3_2 * self.d, 0.0) if self.slot_goal is None else self.slot_goal
 
     def start(
         self, t: float, inputs: JointInputs,

@@ -48,6 +48,12 @@ is consistent the sign of ``qx`` is known: a follower in front goes on towards `
 (through its lane), one behind is handed to the law. On an ordinary start at its goal the
 cost is the fall-back until then (at most ``max_fallback``), which the law makes up.
 
+A slot (issue 19; ``goal`` (x, y) given): ``L`` is the slot's distance behind the
+baseline, ``d`` in the range tests before the fit is the slot's range to its nearer leader,
+and the lane between the leaders is centred on the slot's lateral offset (kept at least
+``clearance`` inside each leader's line), so followers with slots side by side keep apart
+while they start. ``goal`` None: the paper's apex, bit for bit.
+
 Frames: formation frame (x along the formation heading ``psi_f``, y to starboard) for the
 relative velocity [m/s]; NED (heading clockwise from north) for the command. Pure.
 """
@@ -59,18 +65,24 @@ import math
 from medusa_onboard.estimation.start_fit import StartConfig
 
 
-def lane(qy: float, d: float, cfg: StartConfig) -> tuple[float, float]:
-    """The lane for lateral position ``qy`` [m]: (its centre [m], its half-width [m])."""
+def lane(qy: float, d: float, cfg: StartConfig, y_goal: float = 0.0) -> tuple[float, float]:
+    """The lane for lateral position ``qy`` [m]: (its centre [m], its half-width [m]).
+    Between the leaders it is centred on ``y_goal`` (the slot's lateral offset [m], clipped
+    to ``clearance`` inside the leaders' lines) and its half-width keeps it that far inside;
+    outside them, ``clearance + 1`` m out from the nearer leader's line, or the slot's
+    offset when that is farther out."""
     half = 0.5 * d
     if abs(qy) < half and half >= cfg.clearance:
-        return 0.0, half - cfg.clearance
+        inner = half - cfg.clearance
+        centre = max(-inner, min(inner, y_goal))
+        return centre, inner - abs(centre)
     side = 1.0 if qy >= 0.0 else -1.0
-    return side * (half + cfg.clearance + 1.0), 1.0
+    return side * max(half + cfg.clearance + 1.0, side * y_goal), 1.0
 
 
 def start_velocity(
     q: tuple[float, float] | None, side_known: bool, d: float, cfg: StartConfig,
-    nearest: float | None = None,
+    nearest: float | None = None, goal: tuple[float, float] | None = None,
 ) -> tuple[float, float]:
     """Velocity relative to the formation (x forward, y to starboard) [m/s] for a follower
     at ``q`` [m] (formation frame). ``side_known``: the sign of ``qx`` is right (the fit is
@@ -81,23 +93,28 @@ def start_velocity(
     is still ahead and the nearer leader more than d away; in front, that is away from
     the leaders), back at ``min_speed`` while it is between ``clearance + 2`` m and
     ``d - 1`` m (behind, towards the goal; in front, the leaders come, but it stops
-    ``clearance + 2`` m from the nearer), else at the formation's pace."""
+    ``clearance + 2`` m from the nearer), else at the formation's pace. ``goal``: the
+    slot's position [m] (None: the paper's apex; module docstring)."""
+    if goal is None:
+        big_l, y_goal, r_near = math.sqrt(3.0) / 2.0 * d, 0.0, d
+    else:
+        big_l, y_goal = -goal[0], goal[1]
+        r_near = math.hypot(goal[0], abs(goal[1]) - 0.5 * d)  # to the nearer leader
     if q is None:
         if nearest is None:
             return 0.0, 0.0
-        if nearest > d + 1.0:
-            return min(cfg.forward_speed, cfg.along_gain * (nearest - d)), 0.0
-        if cfg.clearance + 2.0 < nearest < d - 1.0:
+        if nearest > r_near + 1.0:
+            return min(cfg.forward_speed, cfg.along_gain * (nearest - r_near)), 0.0
+        if cfg.clearance + 2.0 < nearest < r_near - 1.0:
             return -cfg.min_speed, 0.0
         return 0.0, 0.0
-    big_l = math.sqrt(3.0) / 2.0 * d
     if side_known:
         vx = max(-cfg.back_speed, min(cfg.forward_speed, cfg.along_gain * (-big_l - q[0])))
     elif abs(q[0]) < big_l + cfg.max_fallback:
         vx = -cfg.min_speed  # the relative motion that tells the mirrors apart
     else:  # as far as it falls back, or farther: forwards to there (away, if in front)
         vx = min(cfg.forward_speed, cfg.along_gain * (abs(q[0]) - big_l - cfg.max_fallback))
-    y_lane, width = lane(q[1], d, cfg)
+    y_lane, width = lane(q[1], d, cfg, y_goal)
     off = y_lane - q[1]
     vy = max(-cfg.lateral_speed, min(cfg.lateral_speed, cfg.lateral_gain * off))
     near = max(0.0, min(1.0, (abs(q[0]) - cfg.clearance) / 2.0))  # 0 within clearance

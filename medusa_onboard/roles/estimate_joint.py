@@ -30,12 +30,13 @@ class JointEstimate(FormationEstimate):
     side ``d`` [m], planned formation speed ``v_f`` [m/s]."""
 
     def __init__(self, joint: JointConfig, start: StartConfig, d: float, v_f: float,
-                 leaders: tuple[int, ...]) -> None:
+                 leaders: tuple[int, ...], goal: tuple[float, float] | None = None) -> None:
+        """``goal``: the slot's position [m, formation frame] (None: the paper's apex)."""
         self.start_cfg = start
         self.d = d
         self.v_f = v_f
         self.leaders = tuple(leaders[:2])
-        self.joint = JointRangeFilter(joint, d, v_f, self.leaders)
+        self.joint = JointRangeFilter(joint, d, v_f, self.leaders, goal)
         self.start_fit = self._new_start_fit()
 
     def _new_start_fit(self) -> StartFit | None:
@@ -145,7 +146,8 @@ class JointEstimate(FormationEstimate):
     def restart(self) -> None:
         """Drop the EKF: it starts again from the next ranges (the robust start, or the
         goal)."""
-        self.joint = JointRangeFilter(self.joint.cfg, self.d, self.v_f, self.leaders)
+        self.joint = JointRangeFilter(self.joint.cfg, self.d, self.v_f, self.leaders,
+                                      self.joint.slot_goal)
         self.start_fit = self._new_start_fit()
 
     @property

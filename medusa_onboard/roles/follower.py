@@ -29,7 +29,8 @@ import dataclasses
 import math
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingMaster
+from medusa_onboard.acoustics.ranging import RangeMeasurement
+from medusa_onboard.acoustics.schemes import TdmaScheme
 from medusa_onboard.control.formation import FormationController, formation_errors
 from medusa_onboard.control.inner_loops import InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -64,7 +65,8 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         self.cfg = cfg
         model = model or VehicleModel()
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
-        self.ranging = RangingMaster(cfg.ranging, cfg.sysid, lead=ping_lead)
+        # tdma shared by the fleet's followers (one follower: the paper's RangingMaster)
+        self.ranging = TdmaScheme(cfg.ranging, cfg.followers, cfg.sysid, lead=ping_lead).master
         self.estimate = self._new_estimate(cfg)
         self.depth = FollowerDepth(cfg.depth, model)
         self._acquired = False  # in_formation once: the dive may start
@@ -76,7 +78,7 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
                 raise ValueError("formation_heading 'path' needs the centre path of the plan")
             assert cfg.speed_prior is not None  # the config's validator
             self.progress = PathProgress(cfg.path_progress, path, cfg.speed_prior)
-        self.formation = FormationController(cfg.formation, cfg.d)
+        self.formation = FormationController(cfg.formation, cfg.d, cfg.slot_target)
         if cfg.use_speed_prior and cfg.speed_prior is not None:
             self.formation.xi = cfg.speed_prior
         self.inner = InnerLoops(cfg.inner_loops, model)
@@ -121,7 +123,7 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         if cfg.estimator == "joint":
             assert cfg.speed_prior is not None  # the config's validator
             return JointEstimate(cfg.joint, cfg.robust_start, cfg.d, cfg.speed_prior,
-                                 cfg.ranging.leaders)
+                                 cfg.ranging.leaders, cfg.goal)
         return RangeFiltersEstimate(cfg.range_filter, cfg.outlier, cfg.ranging.leaders,
                                     cfg.latency_compensation, cfg.depth.slant_projection)
 
@@ -169,7 +171,8 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         assert self.cfg.speed_prior is not None
         self.formation.coast(t, psi_f)
         q, consistent, nearest = start
-        v_rel = start_velocity(q, consistent, self.cfg.d, self.cfg.robust_start, nearest)
+        v_rel = start_velocity(q, consistent, self.cfg.d, self.cfg.robust_start, nearest,
+                               self.cfg.goal)
         speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
         self._ref = (speed, heading)
         return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)
@@ -283,7 +286,7 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         sigma = self.estimate.sigma()
         eps = delta = math.nan
         if len(z) >= 2:
-            e = formation_errors(z[0][0], z[1][0], self.cfg.d)
+            e = formation_errors(z[0][0], z[1][0], self.cfg.d, self.cfg.slot_target)
             eps, delta = e.eps, e.delta
         return ModeInputs(ages, sigma, eps, delta, consistent=self.estimate.consistent)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from medusa_onboard.common.config import ConfigError, with_value
+from medusa_onboard.common.config import ConfigError
 from medusa_onboard.control.formation import FormationController
 from medusa_onboard.control.inner_loops import InnerLoops
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
@@ -87,6 +87,7 @@ class FollowerCommands:
         old, self.cfg = self.cfg, cfg
         self.formation.g = cfg.formation
         self.formation.d = cfg.d
+        self.formation.slot = cfg.slot_target
         self.modes.cfg = cfg.modes
         self.guard.cfg = cfg.guard
         self.guard.set_side(cfg.d)
@@ -96,9 +97,10 @@ class FollowerCommands:
 
     def set_d(self, d: float) -> CommandResult:
         """The formation side ``d`` [m] for the law and the estimator, at once (bounds of
-        ``FollowerConfig.d``); refused, nothing changed, when out of them."""
+        ``FollowerConfig.d``; a slot's ranges scale with it, :meth:`FollowerConfig.
+        with_side`); refused, nothing changed, when out of them."""
         try:
-            cfg = with_value(self.cfg, "d", d)
+            cfg = self.cfg.with_side(d)
         except ConfigError as e:
             return CommandResult.refused(f"d = {d}: {e.reason}")
         self.set_config(cfg)

@@ -35,14 +35,15 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 
 from medusa_onboard.acoustics.scheme_config import RangingPlan
-from medusa_onboard.common.config import Model
-from medusa_onboard.control.formation import FormationGains
+from medusa_onboard.common.config import Model, with_value
+from medusa_onboard.control.formation import FormationGains, SlotTarget
 from medusa_onboard.control.inner_loops import InnerLoopGains
 from medusa_onboard.estimation.joint import JointConfig
 from medusa_onboard.estimation.outlier import OutlierConfig
 from medusa_onboard.estimation.range_filter import CVFilterConfig
 from medusa_onboard.estimation.start_fit import StartConfig
 from medusa_onboard.guidance.path_progress import PathProgressConfig
+from medusa_onboard.guidance.slots import position_from_ranges, slot_from_ranges
 from medusa_onboard.roles.follower_depth import DepthConfig
 from medusa_onboard.roles.guard import GuardConfig
 from medusa_onboard.roles.modes import FollowerModeConfig
@@ -147,6 +148,11 @@ class FollowerConfig(Model):
     def _switch_needs(self) -> FollowerConfig:
         if self.sysid not in self.followers:
             raise ValueError(f"sysid {self.sysid} is not one of followers {self.followers}")
+        if self.slot is not None:
+            slot_from_ranges("slot", *self.slot, self.d)  # ValueError: no such point
+            if self.heading_source == "ranges":
+                raise ValueError("heading_source 'ranges' assumes the paper's triangle: a "
+                                 "slot needs 'piggyback'")
         for name, on in (("estimator 'joint'", self.estimator == "joint"),
                          ("formation_heading 'path'", self.formation_heading == "path")):
             if not on:
@@ -165,3 +171,29 @@ class FollowerConfig(Model):
             raise ValueError("current_feedforward 'leaders' needs heading_source 'piggyback' "
                              "(the crab angle rides on the replies whose heading it uses)")
         return self
+
+    # -- the slot -------------------------------------------------------------------------
+    @property
+    def goal(self) -> tuple[float, float] | None:
+        """The slot's position (x, y) [m, formation frame: x along the formation heading
+        from the leaders' midpoint, y to starboard]; None: the paper's apex
+        ``(-sqrt(3)/2 d, 0)``, which the estimators compute as before, bit for bit."""
+        return None if self.slot is None else position_from_ranges(*self.slot, self.d)
+
+    @property
+    def slot_target(self) -> SlotTarget | None:
+        """The slot for the formation law (None: the paper's triangle)."""
+        goal = self.goal
+        if goal is None or self.slot is None:
+            return None
+        return SlotTarget(self.slot[0], self.slot[1], -goal[0])
+
+    def with_side(self, d: float) -> FollowerConfig:
+        """This configuration with the side ``d`` [m] (the operator's ``set d``): a slot's
+        ranges scale with it (its shape kept); the paper's stays (d, d). ConfigError when
+        ``d`` is out of bounds."""
+        cfg = with_value(self, "d", d)
+        if self.slot is None:
+            return cfg
+        k = cfg.d / self.d
+        return with_value(cfg, "slot", (self.slot[0] * k, self.slot[1] * k))

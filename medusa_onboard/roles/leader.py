@@ -32,7 +32,9 @@ it, and goes on when the follower is heard in another mode. The two leaders paus
 together or not at all: each sends its vote on every coordination message (forced out when
 it changes) and pauses only while the other votes too, or has not been heard for
 ``partner_vote_timeout`` s.
-:attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
+:attr:`Leader.heard` keeps each follower of ``followers`` (the fleet) apart
+(:mod:`~medusa_onboard.roles.leader_followers`): any one lost pauses (the vote).
+:attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the first submerged
 follower's mode to the shore (the leader's telemetry), :attr:`Leader.follower_depth` and
 :attr:`Leader.follower_depth_heard` its depth, the last one a ping of it carried (kept when
 later pings carry none: their time tells its age).
@@ -77,6 +79,7 @@ from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
+from medusa_onboard.roles.leader_followers import HeardFollowers
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
 
 PAUSED_REST = 0.05
@@ -180,10 +183,7 @@ class Leader:
                                  pause_after_degraded=cfg.pause_after_degraded)
         self.armed = True  # disarmed: thrusters at zero whatever the mode
         self._transitions: list[Transition] = []
-        self.follower_code = 0  # the follower's last reported mode (MEDUSA_FOLLOWER_MODE)
-        self.follower_heard: float | None = None  # when a ping of it was last heard [s]
-        self.follower_depth: float | None = None  # its last depth heard on a ping [m, down]
-        self.follower_depth_heard: float | None = None  # when that ping was heard [s]
+        self.heard = HeardFollowers(cfg.followers)  # each follower's pings, by id
         self._votes: dict[int, tuple[bool, float]] = {}  # leader -> (pause vote, stamp [s])
         self.clock = SteadyClock()  # the vehicle clock, steps absorbed
         self.common_clock = SteadyClock()  # the common clock (t + common_offset), likewise
@@ -217,11 +217,7 @@ class Leader:
         out = []
         for msg in self.codec.decode(packet):
             if isinstance(msg, RangePing):
-                self.follower_heard = t
-                if msg.status:
-                    self.follower_code = msg.status
-                if msg.depth is not None:
-                    self.follower_depth, self.follower_depth_heard = msg.depth, t
+                self.heard.on_ping(t, msg)
                 sched = self.responder.on_ping(t_rx, msg, t_rx_modem)
                 if sched is not None:
                     out.append(Transmission(self.clock.raw(sched.t_send),
@@ -287,10 +283,31 @@ class Leader:
                  if abs(t_common - ts) <= self.cfg.partner_vote_timeout]
         return all(fresh) if fresh else None
 
+    @property
+    def follower_code(self) -> int:
+        """The first follower's last reported mode (MEDUSA_FOLLOWER_MODE; 0 = none yet)."""
+        return self.heard.first.code
+
+    @property
+    def follower_heard(self) -> float | None:
+        """When a ping of the first follower was last heard [s]."""
+        return self.heard.first.heard
+
+    @property
+    def follower_depth(self) -> float | None:
+        """The first follower's last depth heard on a ping [m, down]."""
+        return self.heard.first.depth
+
+    @property
+    def follower_depth_heard(self) -> float | None:
+        """When that ping was heard [s]."""
+        return self.heard.first.depth_heard
+
     def _update_mode(self, t: float, has_fix: bool, t_common: float | None = None) -> LeaderMode:
-        age = None if self.follower_heard is None else t - self.follower_heard
-        tr = self.modes.update(t, LeaderModeInputs(has_fix, self.done, self.follower_code, age,
-                                                   self.partner_vote(t_common)))
+        fleet = self.heard.reports(t)
+        first = fleet[0]
+        tr = self.modes.update(t, LeaderModeInputs(has_fix, self.done, first.code, first.age,
+                                                   self.partner_vote(t_common), fleet))
         if tr is not None:
             self._transitions.append(tr)
         return self.modes.mode

@@ -420,18 +420,34 @@ _PAUSE_FOR = frozenset({MODE_CODES[Mode.LOST], MODE_CODES[Mode.ABORT], MODE_CODE
 
 
 @dataclass(frozen=True)
+class FollowerReport:
+    """One follower as a leader heard it: its system id, its last reported mode
+    (MEDUSA_FOLLOWER_MODE code, 0 = never heard) and the time since any of its pings was
+    last heard [s] (None = never)."""
+
+    sysid: int
+    code: int
+    age: float | None
+
+
+@dataclass(frozen=True)
 class LeaderModeInputs:
     """What one leader update looks at: a position fix now, the end of the path reached,
     the follower's last reported mode (MEDUSA_FOLLOWER_MODE code, 0 = never heard) with
     the time since any of its pings was last heard [s] (None = never), and the other
     leader's pause vote as last heard over the radio (None = not heard recently: this
-    leader decides alone)."""
+    leader decides alone). ``fleet``: every follower's report (the first is
+    ``follower_code``, ``follower_age``); empty: that one follower only."""
 
     has_fix: bool
     done: bool
     follower_code: int
     follower_age: float | None
     partner_vote: bool | None = None
+    fleet: tuple[FollowerReport, ...] = ()
+
+    def reports(self) -> tuple[FollowerReport, ...]:
+        return self.fleet or (FollowerReport(0, self.follower_code, self.follower_age),)
 
 
 _DEGRADED = MODE_CODES[Mode.DEGRADED]
@@ -448,7 +464,9 @@ class LeaderModes:
       not stop the formation), or degraded (one leader unheard) for ``pause_after_degraded``
       s (None: never; the follower holds still then), or no ping of it heard for
       ``silent_after`` s (a channel that died: its own report cannot arrive) once it was
-      heard at all. The vote travels
+      heard at all. With several followers (``LeaderModeInputs.fleet``) each has its own
+      timers and any one of them lost is a vote (the formation waits for it; the reason
+      names it). The vote travels
       on every coordination message (:attr:`vote`): one leader alone never stops, which
       would bend the triangle (on a lossy channel one leader can miss the pings that the
       other hears), and a leader whose own modem went deaf does not stop the formation.
@@ -467,11 +485,11 @@ class LeaderModes:
         self.pause_after = pause_after
         self.silent_after = silent_after
         self.pause_after_degraded = pause_after_degraded
-        self._degraded_since: float | None = None  # first ping reporting degraded [s]
+        self._degraded_since: dict[int, float] = {}  # follower: first ping reporting degraded [s]
         self.started = started
         self.held = False  # a commanded hold is on
         self._mode = LeaderMode.WAITING
-        self._lost_since: float | None = None  # first ping reporting lost, this episode [s]
+        self._lost_since: dict[int, float] = {}  # follower: first ping reporting lost [s]
         self.vote = False
         """This leader finds the follower lost and votes to pause (sent to the other)."""
 
@@ -480,15 +498,13 @@ class LeaderModes:
         return self._mode
 
     def update(self, t: float, x: LeaderModeInputs) -> Transition | None:
-        if x.follower_code not in _PAUSE_FOR:
-            self._lost_since = None
-        elif self._lost_since is None:
-            self._lost_since = t
-        if x.follower_code != _DEGRADED:
-            self._degraded_since = None
-        elif self._degraded_since is None:
-            self._degraded_since = t
-        lost = self._follower_lost(t, x)
+        reports = x.reports()
+        for r in reports:
+            _since(self._lost_since, r.sysid, r.code in _PAUSE_FOR, t)
+            _since(self._degraded_since, r.sysid, r.code == _DEGRADED, t)
+        named = len(reports) > 1
+        lost = next((why for why in (self._follower_lost(t, r, named) for r in reports)
+                     if why is not None), None)
         self.vote = lost is not None and self._mode not in (LeaderMode.DONE, LeaderMode.ABORT)
         nxt = self._next(x, lost)
         if nxt is None:
@@ -541,6 +557,8 @@ class LeaderModes:
         if mode is LeaderMode.FOLLOWING and lost is not None and x.partner_vote is not False:
             return LeaderMode.PAUSED, lost + (" (both leaders)" if x.partner_vote else "")
         if mode is LeaderMode.PAUSED and lost is None:
+            if x.fleet[1:]:
+                return LeaderMode.FOLLOWING, "every follower heard again"
             heard = MODE_OF_CODE.get(x.follower_code)
             return LeaderMode.FOLLOWING, (f"follower {heard.value if heard else 'heard'} "
                                           "again")
@@ -548,19 +566,31 @@ class LeaderModes:
             return LeaderMode.FOLLOWING, "the other leader hears the follower"
         return None
 
-    def _follower_lost(self, t: float, x: LeaderModeInputs) -> str | None:
-        if not self.pause or x.follower_age is None:
+    def _follower_lost(self, t: float, r: FollowerReport, named: bool) -> str | None:
+        """Why follower ``r`` counts as lost at ``t`` [s] (None: it does not); ``named``:
+        the reason names it (a fleet)."""
+        if not self.pause or r.age is None:
             return None
-        if x.follower_age > self.silent_after:
-            return f"no ping from the follower for {x.follower_age:.1f} s"
-        if self._lost_since is not None and t - self._lost_since >= self.pause_after:
-            return (f"follower reports {MODE_OF_CODE[x.follower_code].value} for "
-                    f"{t - self._lost_since:.1f} s")
+        who = f"follower {r.sysid}" if named else "the follower"
+        if r.age > self.silent_after:
+            return f"no ping from {who} for {r.age:.1f} s"
+        who = who.removeprefix("the ")
+        since = self._lost_since.get(r.sysid)
+        if since is not None and t - since >= self.pause_after:
+            return f"{who} reports {MODE_OF_CODE[r.code].value} for {t - since:.1f} s"
         after = self.pause_after_degraded
-        since = self._degraded_since
+        since = self._degraded_since.get(r.sysid)
         if after is not None and since is not None and t - since >= after:
-            return f"follower reports degraded (one leader unheard) for {t - since:.1f} s"
+            return f"{who} reports degraded (one leader unheard) for {t - since:.1f} s"
         return None
+
+
+def _since(table: dict[int, float], key: int, on: bool, t: float) -> None:
+    """Keep in ``table`` when ``key``'s condition began (``t`` [s]) while it is ``on``."""
+    if not on:
+        table.pop(key, None)
+    elif key not in table:
+        table[key] = t
 
 
 def mode_code(mode: enum.Enum) -> int:
