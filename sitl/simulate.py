@@ -4,6 +4,12 @@ All three role cores (the same classes the daemon runs) are stepped in one loop 
 world; every acoustic message crosses the channel model as a real MAVLink frame. Same
 mission and seed give the same run, bit for bit. The follower's mode transitions are kept
 (:attr:`RunResult.modes`, written to ``modes.csv``).
+
+A fleet (``[fleet]``): one follower core per follower of the plan, the leaders
+``plan.leader_ids``. Its estimates and range log get a ``follower`` column in front
+(:data:`sitl.results.fleet.FOLLOWER_COLUMN`; one follower: none, the files of before);
+``headings`` are the first follower's (the leaders' piggybacked headings, which every
+follower hears alike).
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import path_from_config
 from medusa_onboard.roles.core_io import Transmission
@@ -24,6 +32,13 @@ from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.modes import Transition
 from sitl.faults import RUN_ONLY
 from sitl.mission import LoadedMission
+from sitl.results.fleet import (
+    closest_approach,
+    fleet_metrics,
+    paper_view,
+    rows_of,
+    with_follower,
+)
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
@@ -32,7 +47,7 @@ from sitl.results.scoring import (
     mark_outliers,
     score,
 )
-from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, World, start_poses
+from sitl.world import World, start_poses, truth_columns
 
 
 def _dropped(stats) -> int:
@@ -63,13 +78,17 @@ class Simulation:
                               "only `medusa-sitl run` injects them")
         self.centre = path_from_config(m.path)
         self.world = World(m, start_poses(lm, self.centre), self.centre)
-        self.follower = Follower(lm.follower, m.vehicle, self.centre)
+        plan = lm.plan
+        self.followers = {i: Follower(plan.followers[i], m.vehicle, self.centre)
+                          for i in plan.follower_ids}
+        self.follower = self.followers[plan.follower_ids[0]]
+        self.leader_ids = plan.leader_ids
         self.leaders = {
-            i: Leader(lm.leader, i, self.centre, lat, m.formation.speed,
-                      tuple(j for j in LEADERS if j != i), m.vehicle)
-            for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True)
+            i: Leader(lm.leader, i, self.centre, plan.leader_offset(i), m.formation.speed,
+                      tuple(j for j in self.leader_ids if j != i), m.vehicle)
+            for i in self.leader_ids
         }
-        self.cores = {FOLLOWER: self.follower, **self.leaders}
+        self.cores = {**self.followers, **self.leaders}
         self._tx: list[tuple[float, int, int, Transmission]] = []  # (t_send, src, n, tx)
         self._tx_n = 0
         self.late_transmissions = 0
@@ -113,7 +132,9 @@ class Simulation:
         period = 1.0 / m.sensors.rate
         n_frame = round(period / m.dt)
         n_frames = round(m.duration / period)
-        truth, est, ranges, headings = [], [], [], []
+        truth, headings = [], []
+        est: dict[int, list[tuple]] = {i: [] for i in self.followers}
+        ranges: dict[int, list[tuple]] = {i: [] for i in self.followers}
         modes: list[tuple[float, int, str, str]] = []
         wall0 = time.perf_counter()
         for k in range(n_frames + 1):
@@ -134,16 +155,18 @@ class Simulation:
                 w.cmds[i] = (out.cmd_port, out.cmd_stbd, out.cmd_vert)
                 self._schedule(i, out.acoustic)
                 for msg in out.radio:
-                    w.send_radio(msg, tuple(j for j in LEADERS if j != i))
+                    w.send_radio(msg, tuple(j for j in self.leader_ids if j != i))
             self._transmit_due(t, period)
             truth.append(w.truth_row())
-            e = self.follower.estimates(t)
-            est.append((t, *(e[c] for c in ESTIMATE_COLUMNS[1:])))
-            for ev in self.follower.drain_events():
-                mm = ev.measurement
-                ranges.append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, math.nan, ev.accepted,
-                               mm.heading, math.nan))
-                headings.append((ev.t, mm.leader, mm.heading))
+            for i, f in self.followers.items():
+                e = f.estimates(t)
+                est[i].append((t, *(e[c] for c in ESTIMATE_COLUMNS[1:])))
+                for ev in f.drain_events():
+                    mm = ev.measurement
+                    ranges[i].append((ev.t, mm.t_mid, mm.leader, mm.range, math.nan, math.nan,
+                                      ev.accepted, mm.heading, math.nan))
+                    if f is self.follower:
+                        headings.append((ev.t, mm.leader, mm.heading))
             for i, core in self.cores.items():
                 modes.extend(mode_row(i, tr) for tr in core.drain_transitions())
             if progress is not None and k % 100 == 0:
@@ -153,29 +176,57 @@ class Simulation:
             w.step(n_frame)
         wall = time.perf_counter() - wall0
         res = SimulationResult(
-            truth=as_table(truth, TRUTH_COLUMNS),
-            estimates=as_table(est, ESTIMATE_COLUMNS),
-            ranges=as_table(ranges, RANGE_COLUMNS),
-            headings=headings,
-            modes=modes,
+            truth=as_table(truth, truth_columns(w.followers, w.leaders)),
+            estimates=as_table([], ESTIMATE_COLUMNS), ranges=as_table([], RANGE_COLUMNS),
+            headings=headings, modes=modes,
         )
-        fill_true_ranges(res.ranges, res.truth, m.transducers)
-        mark_outliers(res.ranges, w.channel.outlier_legs, self.lm.follower.ranging.reply_timeout)
-        res.metrics = self._metrics(res, wall)
+        per = {}
+        for i in self.followers:
+            per[i] = RunResult(res.truth, as_table(est[i], ESTIMATE_COLUMNS),
+                               as_table(ranges[i], RANGE_COLUMNS), headings)
+            ids = (i, self.leader_ids)
+            fill_true_ranges(per[i].ranges, res.truth, m.transducers, ids)
+            mark_outliers(per[i].ranges, w.channel.outlier_legs,
+                          self.lm.plan.followers[i].ranging.reply_timeout, ids)
+        if len(per) == 1:
+            res.estimates, res.ranges = per[i].estimates, per[i].ranges
+            res.metrics = score(res, self.lm, wall, self._slot(i), **self._counters(i),
+                                **self._shared())
+        else:
+            res.estimates = np.concatenate([with_follower(r.estimates, i) for i, r in per.items()])
+            res.ranges = np.concatenate([with_follower(r.ranges, i) for i, r in per.items()])
+            res.metrics = self._fleet_metrics(res, wall)
         return res
 
-    def _metrics(self, res: RunResult, wall: float) -> dict:
-        st = self.follower.ranging.stats
-        return score(
-            res, self.lm, wall,
-            ranges_requested=st.requested,
-            ranges_timeout=st.timeouts,
-            replies_stale=st.stale,
-            frames_dropped=sum(_dropped(c.codec.stats) for c in self.cores.values()),
-            late_transmissions=self.late_transmissions,
-            radio_sent=self.world.radio_sent,
-            radio_lost=self.world.radio_lost,
-        )
+    def _slot(self, i: int) -> tuple[float, float] | None:
+        """Follower ``i``'s desired ranges for its scores; None: the paper's (d, d)."""
+        return self.lm.plan.followers[i].slot
+
+    def _counters(self, i: int) -> dict[str, int]:
+        """Follower ``i``'s ranging counters."""
+        st = self.followers[i].ranging.stats
+        return {"ranges_requested": st.requested, "ranges_timeout": st.timeouts,
+                "replies_stale": st.stale}
+
+    def _shared(self) -> dict[str, int]:
+        """The counters of the whole run: frames dropped by any core, late transmissions,
+        the radio."""
+        return {"frames_dropped": sum(_dropped(c.codec.stats) for c in self.cores.values()),
+                "late_transmissions": self.late_transmissions,
+                "radio_sent": self.world.radio_sent, "radio_lost": self.world.radio_lost}
+
+    def _fleet_metrics(self, res: RunResult, wall: float) -> dict:
+        """Each follower scored on its slot (:mod:`sitl.results.fleet`) and the closest
+        approaches."""
+        plan, w, m = self.lm.plan, self.world, self.lm.mission
+        per = {}
+        for i in self.followers:
+            view = RunResult(paper_view(res.truth, i, self.leader_ids),
+                             rows_of(res.estimates, i), rows_of(res.ranges, i), res.headings)
+            per[i] = score(view, self.lm, wall, self._slot(i), **self._counters(i))
+            per[i]["slot"] = plan.slots[i].name
+        closest = closest_approach(res.truth, w.followers, w.leaders, m.settle_time)
+        return fleet_metrics(per, closest, self._shared())
 
 
 def simulate_mission(

@@ -15,6 +15,13 @@ stepped with the vertical command, the third entry of :attr:`World.cmds`; a
 transducer's (x, y, z): z is the leaders' ``[transducers] leaders`` depth and the
 follower's depth plus ``[transducers] follower`` (both 0 by default: a surface mission is
 the 2-D world bit for bit).
+
+A fleet (``[fleet]``, issue 19): the followers are the mission's ``fleet.followers`` ids
+(:attr:`World.followers`, the fleet's order), the leaders ``ranging.leaders``
+(:attr:`World.leaders`); each follower has its own heave and depth sensor (the first
+draws exactly the numbers a one-follower world draws: :func:`follower_seeds`). The
+depth-sensor and vertical-thruster faults, which name no vehicle, are the first
+follower's.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, RadioMessage
 from sitl.depth_sensor import DepthSensor
@@ -35,9 +43,6 @@ from sitl.physics.channel import AcousticChannel
 from sitl.physics.dynamics import MedusaDynamics
 from sitl.physics.heave import HeaveDynamics
 
-FOLLOWER = 1
-LEADERS = (2, 3)
-VEHICLES = (FOLLOWER, *LEADERS)
 DEG = math.pi / 180.0
 
 
@@ -69,6 +74,19 @@ class Seeds:
         return cls(*(int(k.generate_state(1)[0]) for k in kids))
 
 
+def follower_seeds(seed: int, n: int) -> tuple[int, int]:
+    """(depth sensor, start) seeds of the fleet's ``n``-th follower (0 first): the first
+    has :class:`Seeds`' own (a one-follower mission draws what it drew before), follower
+    ``n`` > 0 the two children of the mission seed's child ``4 + n`` (children 0..4 are
+    :class:`Seeds`', which more children do not change)."""
+    if n == 0:
+        s = Seeds.from_seed(seed)
+        return s.depth, s.start
+    kid = np.random.SeedSequence(seed).spawn(5 + n)[4 + n]
+    a, b = (int(k.generate_state(1)[0]) for k in kid.spawn(2))
+    return a, b
+
+
 class World:
     """Vehicles' physics, sensors, acoustic channel and surface radio on simulated time."""
 
@@ -77,23 +95,30 @@ class World:
     ) -> None:
         self.mission = mission
         self.centre = centre
-        self._gamma = {i: 0.0 for i in LEADERS}
+        self.followers: tuple[int, ...] = tuple(f.id for f in mission.fleet.followers)
+        self.leaders: tuple[int, ...] = tuple(mission.ranging.leaders)
+        self._gamma = {i: 0.0 for i in self.leaders}
         seeds = Seeds.from_seed(mission.seed)
         self.vehicles = {
             i: MedusaDynamics(mission.vehicle, x, y, psi, dt=mission.dt)
             for i, (x, y, psi) in starts.items()
         }
         self.faults = Faults(mission.faults)
-        self.heave = HeaveDynamics(mission.vehicle, z=mission.follower.start_depth,
-                                   dt=mission.dt)
-        self.depth_sensor = DepthSensor(mission.sensors, self.faults,
-                                        Noise(np.random.default_rng(seeds.depth)))
+        self.heaves: dict[int, HeaveDynamics] = {}
+        self.depth_sensors: dict[int, DepthSensor] = {}
+        for n, entry in enumerate(mission.fleet.followers):
+            z0 = (entry.start_depth if entry.start_depth is not None
+                  else mission.follower.start_depth)
+            self.heaves[entry.id] = HeaveDynamics(mission.vehicle, z=z0, dt=mission.dt)
+            self.depth_sensors[entry.id] = DepthSensor(
+                mission.sensors, self.faults if n == 0 else Faults(()),
+                Noise(np.random.default_rng(follower_seeds(mission.seed, n)[0])))
         self._vertical_faults = bool(self.faults.of("vertical_thruster"))
         self._clock_faults = bool(self.faults.of("clock_jump"))
         self._tr_leaders = mission.transducers.leaders
         self._tr_follower = mission.transducers.follower
-        self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
-                                       faults=self.faults)
+        self.channel = AcousticChannel(mission.channel, (*self.followers, *self.leaders),
+                                       seed=seeds.channel, faults=self.faults)
         self._noise = Noise(np.random.default_rng(seeds.sensors))
         # sigma * DEG is the first product of sigma * DEG * noise: the same bits, kept
         self._heading_sigma = mission.sensors.heading_sigma_deg * DEG  # [rad]
@@ -110,10 +135,21 @@ class World:
     def t(self) -> float:
         return self.step_index * self.mission.dt
 
+    @property
+    def heave(self) -> HeaveDynamics:
+        """The first follower's heave (the follower of a one-follower mission)."""
+        return self.heaves[self.followers[0]]
+
+    @property
+    def depth_sensor(self) -> DepthSensor:
+        """The first follower's depth sensor."""
+        return self.depth_sensors[self.followers[0]]
+
     def transducer_depth(self, i: int) -> float:
         """True depth [m, positive down] of vehicle ``i``'s acoustic transducer."""
-        if i == FOLLOWER:
-            return self.heave.z + self._tr_follower
+        heave = self.heaves.get(i)
+        if heave is not None:
+            return heave.z + self._tr_follower
         return self._tr_leaders
 
     def positions(self) -> dict[int, tuple[float, float, float]]:
@@ -130,11 +166,11 @@ class World:
         heading = wrap_pi(v.psi + self._heading_sigma * n())
         yaw_rate = v.r + self._yaw_rate_sigma * n()
         surge = v.u + s.speed_sigma * n()
-        if i in LEADERS:
+        if i in self._gamma:
             return NavSample(t, heading, yaw_rate, surge,
                              x=v.x + s.gps_sigma * n(), y=v.y + s.gps_sigma * n())
         return NavSample(t, heading, yaw_rate, surge,
-                         depth=self.depth_sensor.read(t, self.heave.z))
+                         depth=self.depth_sensors[i].read(t, self.heaves[i].z))
 
     def transmit_acoustic(self, t_start: float, src: int, frame: bytes,
                           header: int = 0) -> None:
@@ -178,27 +214,29 @@ class World:
         for i, v in self.vehicles.items():
             port, stbd, _ = self.cmds[i]
             v.step(port, stbd, c.north, c.east, n)
-        vert = self.cmds[FOLLOWER][2]
+        verts = [(self.heaves[i], self.cmds[i][2]) for i in self.followers]
         for _ in range(n):
             eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
-            self.heave.step(vert, eff)
+            for k, (heave, vert) in enumerate(verts):
+                heave.step(vert, eff if k == 0 else 1.0)  # the faults: the first's
             self.step_index += 1
 
     def leaders_finished(self, margin: float = 0.5) -> bool:
         """Both leaders' true positions project within ``margin`` [m] of the centre path's
         end: the end of a mission, decided from ground truth by the world (both shells)."""
         end = self.centre.length - margin
-        for i in LEADERS:
+        for i in self.leaders:
             v = self.vehicles[i]
             self._gamma[i], _ = self.centre.project((v.x, v.y), self._gamma[i])
         return all(g >= end for g in self._gamma.values())
 
     def truth_row(self) -> tuple[float, ...]:
+        """One row of :func:`truth_columns` now."""
         row: list[float] = [self.t]
-        for i in VEHICLES:
+        for i in (*self.followers, *self.leaders):
             v = self.vehicles[i]
             row += [v.x, v.y, v.psi, v.u]
-        row.append(self.heave.z)
+        row += [self.heaves[i].z for i in self.followers]
         return tuple(row)
 
 
@@ -230,35 +268,76 @@ def corrupt_reply_heading(frame: bytes, offset: float) -> bytes:
     return bytes(out + frame[i:])
 
 
-TRUTH_COLUMNS = ["t"] + [f"{k}{i}" for i in VEHICLES for k in ("x", "y", "psi", "u")] + ["z1"]
-"""Truth table: time [s], each vehicle's x, y [m NED], psi [rad], u [m/s], then the
-follower's depth z1 [m, positive down]."""
+def truth_columns(followers: tuple[int, ...], leaders: tuple[int, ...]) -> list[str]:
+    """Truth table: time ``t`` [s], each vehicle's x, y [m NED], psi [rad], u [m/s]
+    (followers in the fleet's order, then the leaders), then each follower's depth
+    ``z<id>`` [m, positive down]; the paper's (1; 2, 3) are exactly the columns of before."""
+    return (["t"] + [f"{k}{i}" for i in (*followers, *leaders) for k in ("x", "y", "psi", "u")]
+            + [f"z{i}" for i in followers])
 
+
+TRUTH_COLUMNS = truth_columns((1,), (2, 3))
+"""The truth columns of a one-follower mission (follower 1, leaders 2 and 3)."""
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
 
 def start_poses(lm: LoadedMission, centre: Path) -> dict[int, tuple[float, float, float]]:
-    """Initial (x, y, psi) of each vehicle: leaders abreast at the path start, the follower
-    at its goal plus the mission's (and seeded random) offsets."""
+    """Initial (x, y, psi) of each vehicle: leaders abreast at the path start, each
+    follower at its slot's goal (the formation frame at the path's start: x ahead, y to
+    starboard) plus its entry's ``start`` (else ``[follower.start]``) and its seeded random
+    offset (:func:`follower_seeds`).
+
+    The fleet's starts keep apart: a follower's random offset is at most half of what its
+    fixed start has beyond ``[fleet.bounds] min_separation`` to the nearest other
+    follower's, so two of them drawn towards each other still start ``min_separation``
+    apart; fixed starts closer than that are refused (ConfigError naming both). One
+    follower: no bound, the draw of before."""
     m = lm.mission
-    d = m.formation.d
     n0, e0 = centre.point(0.0)
     h = centre.heading(0.0)
     ch, sh = math.cos(h), math.sin(h)
     poses = {}
-    for i, lat in zip(LEADERS, lm.leader_offsets(), strict=True):
+    for i, lat in zip(lm.plan.leader_ids, lm.leader_offsets(), strict=True):
         poses[i] = (n0 - sh * lat, e0 + ch * lat, h)
-    st = m.follower.start
-    along = -SQRT3_2 * d + st.along
-    lateral = st.lateral
-    dpsi = st.heading_deg * DEG
-    if st.random_offset_max > 0 or st.random_heading_max_deg > 0:
-        rng = np.random.default_rng(Seeds.from_seed(m.seed).start)
-        rad = st.random_offset_max * math.sqrt(rng.random())
-        ang = 2 * math.pi * rng.random()
-        along += rad * math.cos(ang)
-        lateral += rad * math.sin(ang)
-        dpsi += st.random_heading_max_deg * DEG * (2 * rng.random() - 1)
-    poses[FOLLOWER] = (n0 + ch * along - sh * lateral, e0 + sh * along + ch * lateral, h + dpsi)
+    fixed = {}
+    for entry in m.fleet.followers:
+        st = entry.start or m.follower.start
+        if entry.slot is None:  # the paper's apex, as before (bit for bit)
+            along, lateral = -SQRT3_2 * m.formation.d + st.along, st.lateral
+        else:
+            x, y = lm.plan.slots[entry.id].position
+            along, lateral = x + st.along, y + st.lateral
+        fixed[entry.id] = (along, lateral)
+    reach = _random_reach(lm, fixed)
+    for n, entry in enumerate(m.fleet.followers):
+        st = entry.start or m.follower.start
+        along, lateral = fixed[entry.id]
+        dpsi = st.heading_deg * DEG
+        if st.random_offset_max > 0 or st.random_heading_max_deg > 0:
+            rng = np.random.default_rng(follower_seeds(m.seed, n)[1])
+            rad = min(st.random_offset_max, reach[entry.id]) * math.sqrt(rng.random())
+            ang = 2 * math.pi * rng.random()
+            along += rad * math.cos(ang)
+            lateral += rad * math.sin(ang)
+            dpsi += st.random_heading_max_deg * DEG * (2 * rng.random() - 1)
+        poses[entry.id] = (n0 + ch * along - sh * lateral, e0 + sh * along + ch * lateral,
+                           h + dpsi)
     return poses
+
+
+def _random_reach(lm: LoadedMission, fixed: dict[int, tuple[float, float]]) -> dict[int, float]:
+    """The largest random start offset [m] of each follower (:func:`start_poses`)."""
+    sep = lm.mission.fleet.bounds.min_separation
+    reach = dict.fromkeys(fixed, math.inf)
+    ids = list(fixed)
+    for a, i in enumerate(ids):
+        for j in ids[a + 1:]:
+            gap = math.dist(fixed[i], fixed[j])
+            if gap < sep:
+                raise ConfigError(lm.file, "fleet.followers", (
+                    f"followers {i} and {j} start {gap:.2f} m apart (their slots and start "
+                    f"offsets), under fleet.bounds.min_separation = {sep:g} m"))
+            half = 0.5 * (gap - sep)
+            reach[i], reach[j] = min(reach[i], half), min(reach[j], half)
+    return reach

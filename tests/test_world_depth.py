@@ -15,7 +15,9 @@ from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import path_from_config
 from sitl.mission import LoadedMission, load_mission
 from sitl.simulate import Simulation, simulate_mission
-from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, World, start_poses
+from sitl.world import TRUTH_COLUMNS, World, start_poses
+
+FOLLOWER, LEADERS = 1, (2, 3)  # the one-follower mission's
 
 PAPER = MISSIONS / "paper_lawnmower.toml"
 HOLD = 23.57  # % on both vertical thrusters: about the 2 N each that cancels the buoyancy

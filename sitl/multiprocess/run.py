@@ -70,13 +70,16 @@ from sitl.results.scoring import (
     mark_outliers,
     score,
 )
-from sitl.world import TRUTH_COLUMNS, VEHICLES
+from sitl.world import truth_columns
 
 VEHICLE_CONFIGS = ("follower.toml", "leader2.toml", "leader3.toml")  # sysids 1, 2, 3
 EXIT_PROCESS = 4
 """Exit code of ``medusa-sitl run`` when a process failed (named on stderr); a signal
 gives 128 + its number (130 SIGINT, 143 SIGTERM)."""
 FAULTS_FILE = "faults.json"
+VEHICLES = (1, 2, 3)
+"""The vehicles a multi-process run starts daemons for, keys and ports: the
+``vehicles/`` folder's follower 1 and leaders 2 and 3 (``simulate`` flies a fleet)."""
 KEYS_DIR = "keys"
 """The run folder's signing keys (``fleet.key``, ``vehicle-N.key``), fresh for each run."""
 
@@ -201,7 +204,8 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     leaves its counters nan and the outlier flags unknown, and a run that did not last
     past the settle time keeps the metrics it has (``sim_seconds``, ``wall_seconds``,
     ``scoring_error``)."""
-    truth = read_table(out / "truth.csv", TRUTH_COLUMNS)
+    truth = read_table(out / "truth.csv", truth_columns(lm.plan.follower_ids,
+                                                           lm.plan.leader_ids))
     est = read_table(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
     ranges = read_table(out / "logs" / "ranges.csv", RANGE_COLUMNS)
     if len(truth):

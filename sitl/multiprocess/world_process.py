@@ -79,7 +79,7 @@ from sitl.multiprocess.orchestrator_link import OrchestratorLink
 from sitl.multiprocess.protocol import ALIVE_PERIOD
 from sitl.multiprocess.tables import CsvAppender
 from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_text
-from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World, start_poses
+from sitl.world import World, start_poses, truth_columns
 
 EXIT_OK, EXIT_CONFIG, EXIT_VEHICLE = 0, 2, 4
 REANCHOR_AFTER = 1.0  # [s, wall] paced runs this far behind start pacing again from now
@@ -92,11 +92,12 @@ class Terminated(Exception):
 class RadioRelay:
     """The surface radio as the world sees it: frames in from the leaders, out later."""
 
-    def __init__(self, base: int) -> None:
+    def __init__(self, base: int, leaders: tuple[int, ...]) -> None:
         self.base = base
+        self.leaders = leaders
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
-        self.sock.bind(("127.0.0.1", sim_ports(base, LEADERS[0]).radio_relay))
+        self.sock.bind(("127.0.0.1", sim_ports(base, leaders[0]).radio_relay))
         self.parser = MavParser()
         self.malformed = 0
 
@@ -110,7 +111,7 @@ class RadioRelay:
                 break
             msgs = self.parser.parse_packet(data)
             ok = [m for m in msgs if m.get_msgId() == mavlink.MAVLINK_MSG_ID_MEDUSA_COORDINATION
-                  and m.get_srcSystem() in LEADERS]
+                  and m.get_srcSystem() in self.leaders]
             if not ok:
                 self.malformed += 1
             out += [(m.get_srcSystem(), bytes(m.get_msgbuf())) for m in ok]
@@ -143,23 +144,26 @@ class WorldRun:
         self.out.mkdir(parents=True, exist_ok=True)
         centre = lm.plan.centre_path()
         self.world = World(m, start_poses(lm, centre), centre)
+        w = self.world
+        self.follower, self.leaders = w.followers[0], w.leaders  # the ids of the mission
+        self.vehicles = (*w.followers, *w.leaders)
         base = args.port_base
         token = run_token()  # medusa-sitl run's: only its daemons are taken
-        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in VEHICLES}
+        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in self.vehicles}
         self.acoustic = AcousticLinkServer(self.world.channel,
-                                           sim_ports(base, FOLLOWER).acoustic_world,
+                                           sim_ports(base, self.follower).acoustic_world,
                                            token=token)
-        self.radio = RadioRelay(base)
+        self.radio = RadioRelay(base, self.leaders)
         # [sitl] modem = "evologics": every vehicle's modem is an emulator, a lockstep
         # participant (sitl.emulator.wire); none with simulated modems
-        self.emulated = set(VEHICLES) if m.sitl.modem == "evologics" else set()
+        self.emulated = set(self.vehicles) if m.sitl.modem == "evologics" else set()
         self.phase_seq = 0
         self.ctl = OrchestratorLink()
         self.plan = FaultPlan(m.faults)
-        self.truth = CsvAppender(self.out / "truth.csv", TRUTH_COLUMNS)
+        self.truth = CsvAppender(self.out / "truth.csv", truth_columns(w.followers, w.leaders))
         self.period = 1.0 / m.sensors.rate
-        self.starting: dict[int, float] = {i: math.nan for i in VEHICLES}  # first answer due
-        self.answered_at: dict[int, list[float]] = {i: [] for i in VEHICLES}  # wall [s]
+        self.starting: dict[int, float] = {i: math.nan for i in self.vehicles}  # first answer due
+        self.answered_at: dict[int, list[float]] = {i: [] for i in self.vehicles}  # wall [s]
         self.applied: list[dict[str, Any]] = []  # faults and deaths, as world.json keeps them
         self.t = 0.0
         self.t_last = math.nan  # simulated time of the last truth row [s]
@@ -218,7 +222,7 @@ class WorldRun:
         """Deliveries, sensors, answers and transmissions of the frame at ``t`` [s]; False
         when a vehicle did not answer (the world stops, ``status`` 4)."""
         w = self.world
-        clock = {i: w.clock_offset(i) for i in VEHICLES}  # each vehicle's own clock
+        clock = {i: w.clock_offset(i) for i in self.vehicles}  # each vehicle's own clock
         for d in w.channel.poll(t):
             if d.dst in self.plan.down:
                 self.lost_down += 1  # a dead modem hears nothing
@@ -228,8 +232,8 @@ class WorldRun:
             return False
         for dst, frame in w.poll_radio():
             self.radio.forward(dst, frame)
-        navs = {i: w.sense(i) for i in VEHICLES}  # every vehicle: the same noise draws
-        up = [i for i in VEHICLES if i not in self.plan.down]
+        navs = {i: w.sense(i) for i in self.vehicles}  # every vehicle: the same noise draws
+        up = [i for i in self.vehicles if i not in self.plan.down]
         stamps = {i: self._send(i, navs[i], clock[i]) for i in up}
         for i in up:
             try:
@@ -259,10 +263,10 @@ class WorldRun:
             if t_send < t - 1e-9:
                 self.late += 1
                 t_send = t
-            self.pings += sysid == FOLLOWER and ping
+            self.pings += sysid == self.follower and ping
             w.transmit_acoustic(t_send, sysid, frame, header=header)
         for src, frame in self.radio.received():
-            w.send_radio(frame, tuple(j for j in LEADERS if j != src))
+            w.send_radio(frame, tuple(j for j in self.leaders if j != src))
         return True
 
     # ------------------------------------------------------------------ emulated modems
@@ -297,7 +301,7 @@ class WorldRun:
     # ------------------------------------------------------------------ vehicles
     def _send(self, i: int, nav: NavSample, offset: float) -> int:
         v = self.world.vehicles[i]
-        if i == FOLLOWER:  # the follower's GNSS is ground truth for the log, never navigation
+        if i == self.follower:  # the follower's GNSS is ground truth for the log, never navigation
             x, y = v.x, v.y
         else:
             x, y = nav.x, nav.y
@@ -382,7 +386,7 @@ class WorldRun:
     def _orchestrator_news(self) -> None:
         """Deaths the orchestrator reports (it restarts those daemons, restart_on_death)."""
         for m in self.ctl.poll():
-            if m.word == "died" and m.sysid in VEHICLES and m.sysid not in self.plan.down:
+            if m.word == "died" and m.sysid in self.vehicles and m.sysid not in self.plan.down:
                 self.plan.died(m.sysid, self.t, self.m.sitl.restart_delay)
                 self.world.cmds[m.sysid] = (0.0, 0.0, 0.0)
                 self.starting.pop(m.sysid, None)
@@ -413,9 +417,9 @@ class WorldRun:
             "radio_sent": w.radio_sent,
             "radio_lost": w.radio_lost,
             "radio_malformed": self.radio.malformed,
-            "hil": {i: self.hil[i].report() for i in VEHICLES},
+            "hil": {i: self.hil[i].report() for i in self.vehicles},
             "answer_period": {i: _period_stats(self.answered_at[i], self.period)
-                              for i in VEHICLES},
+                              for i in self.vehicles},
             "faults": self.applied,
             "down_at_end": sorted(self.plan.down),
             "status": self.status,

@@ -10,14 +10,23 @@ import numpy as np
 
 from sitl.mission import Criteria, Mission
 
+Slot = tuple[float, float]
+"""A follower's desired ranges (r2, r3) [m] to the port and starboard leaders; None in
+the functions below: the paper's (d, d)."""
 
-def true_errors(truth: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
+
+def true_errors(truth: np.ndarray, d: float, slot: Slot | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
     """eps, delta [m] per row of a truth array with columns t, x1, y1, .., x2, y2, .., x3, y3.
 
-    ``truth`` is a structured array with fields ``x1, y1, x2, y2, x3, y3``.
+    ``truth`` is a structured array with fields ``x1, y1, x2, y2, x3, y3``; ``slot``: the
+    follower's (``guidance.slots.slot_errors``), None the paper's triangle.
     """
     z2, z3 = true_ranges(truth)
-    return 0.5 * (z2 + z3) - d, z3 - z2
+    if slot is None:
+        return 0.5 * (z2 + z3) - d, z3 - z2
+    r2, r3 = slot
+    return 0.5 * (z2 + z3) - 0.5 * (r2 + r3), (z3 - z2) - (r3 - r2)
 
 
 def true_ranges(truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,24 +63,26 @@ def formation_bounds(criteria: Criteria) -> tuple[float, float]:
             criteria.delta_max if criteria.delta_max is not None else tol)
 
 
-def in_formation(truth: np.ndarray, d: float, criteria: Criteria) -> np.ndarray:
+def in_formation(truth: np.ndarray, d: float, criteria: Criteria, slot: Slot | None = None
+                 ) -> np.ndarray:
     """Per row: the follower holds its place, |eps| and |delta| within
     :func:`formation_bounds` and behind the leaders (:func:`behind_leaders`)."""
-    eps, delta = true_errors(truth, d)
+    eps, delta = true_errors(truth, d, slot)
     eps_tol, delta_tol = formation_bounds(criteria)
     return (np.abs(eps) <= eps_tol) & (np.abs(delta) <= delta_tol) & behind_leaders(truth)
 
 
 def compute_metrics(
-    truth: np.ndarray, d: float, settle_time: float, criteria: Criteria
+    truth: np.ndarray, d: float, settle_time: float, criteria: Criteria,
+    slot: Slot | None = None,
 ) -> dict[str, float | bool]:
     """Formation metrics [m] from ground truth over the rows at or after ``settle_time`` [s].
 
     ``following_fraction`` is the fraction of those rows :func:`in_formation` (rows are
     equally spaced in time, so it is a fraction of the time); ``following`` is that fraction
-    reaching ``criteria.following_fraction_min``.
+    reaching ``criteria.following_fraction_min``. ``slot``: the follower's (None: the paper's).
     """
-    eps, delta = true_errors(truth, d)
+    eps, delta = true_errors(truth, d, slot)
     t = truth["t"]
     after = t >= settle_time
     if not after.any():
@@ -83,7 +94,7 @@ def compute_metrics(
         and np.all(np.abs(delta[last]) <= criteria.converge_tol)
     )
     gap = np.hypot(truth["x2"] - truth["x3"], truth["y2"] - truth["y3"])[after] - d
-    following_fraction = float(np.mean(in_formation(truth[after], d, criteria)))
+    following_fraction = float(np.mean(in_formation(truth[after], d, criteria, slot)))
     return {
         "leaders_gap_max": float(np.max(np.abs(gap))),
         "eps_rms": float(np.sqrt(np.mean(e**2))),
@@ -144,10 +155,26 @@ def check_criteria(metrics: dict, criteria: Criteria) -> list[str]:
 def record_verdict(metrics: dict, mission: Mission) -> list[str]:
     """Write the run's verdict into ``metrics`` (``seed``, ``mission``, ``passed``,
     ``failed_criteria``, as ``metrics.json`` keeps them) and return the failed criteria
-    (:func:`check_criteria`; empty: the mission passed)."""
+    (:func:`check_criteria`; empty: the mission passed). A fleet's metrics (``followers``):
+    each follower's criteria (its own ``passed``, ``failed_criteria``, named in the
+    run's), and the closest approach of any two vehicles at least ``[fleet.bounds]
+    min_separation``."""
     metrics["seed"] = mission.seed
     metrics["mission"] = mission.name
-    failed = check_criteria(metrics, mission.criteria)
+    fleet = metrics.get("followers")
+    if fleet is None:
+        failed = check_criteria(metrics, mission.criteria)
+    else:  # a fleet: every follower passes, and no two vehicles came too close
+        failed = []
+        for sysid, fm in fleet.items():
+            mine = check_criteria(fm, mission.criteria)
+            fm["passed"], fm["failed_criteria"] = not mine, mine
+            failed += [f"follower {sysid}: {f}" for f in mine]
+        sep = mission.fleet.bounds.min_separation
+        closest = metrics["closest_approach_min"]
+        if not closest >= sep:
+            failed.append(f"closest approach {closest:.2f} m < fleet.bounds.min_separation "
+                          f"= {sep:g} m")
     metrics["passed"] = not failed
     metrics["failed_criteria"] = failed
     return failed

@@ -14,8 +14,12 @@ from sitl.mission import LoadedMission
 from sitl.physics.channel import OutlierLeg
 from sitl.results.depth_figures import dived
 from sitl.results.depth_scores import depth_error
-from sitl.results.metrics import compute_metrics, estimator_errors
-from sitl.world import FOLLOWER, LEADERS
+from sitl.results.metrics import Slot, compute_metrics, estimator_errors
+
+PAPER_IDS = (1, (2, 3))
+"""(follower, (port, starboard leaders)) of a truth log in the paper's columns (``x1``,
+``x2``, ``x3``): what the one-follower functions below read by default (a fleet's are
+scored on :func:`sitl.results.fleet.paper_view`)."""
 
 RANGE_COLUMNS = [*RANGE_LOG_COLUMNS[:4], "true_range", "true_horizontal", *RANGE_LOG_COLUMNS[4:],
                  "outlier"]
@@ -49,24 +53,28 @@ def as_table(rows: list[tuple], columns: list[str]) -> np.ndarray:
 
 
 def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray,
-                     transducers: Transducers | None = None) -> None:
+                     transducers: Transducers | None = None,
+                     ids: tuple[int, tuple[int, int]] = PAPER_IDS) -> None:
     """True slant range and horizontal distance at each measurement's midpoint time,
     interpolated from the truth log. The vertical offset between the transducers is the
     follower's depth ``z1`` plus ``transducers.follower`` minus ``transducers.leaders``
     (``[transducers]``, its defaults 0 when None; a truth log without ``z1``: depth 0);
-    where it is 0 the range is the horizontal distance itself (the 2-D arithmetic)."""
+    where it is 0 the range is the horizontal distance itself (the 2-D arithmetic).
+    ``ids``: (the follower, its leaders) whose columns the truth has."""
     tr = transducers if transducers is not None else Transducers()
     f_off, l_depth = tr.follower, tr.leaders
-    z1 = truth["z1"] if "z1" in (truth.dtype.names or ()) else np.zeros(len(truth))
+    f, leaders = ids
+    zf = f"z{f}"
+    z1 = truth[zf] if zf in (truth.dtype.names or ()) else np.zeros(len(truth))
     if len(z1) and np.isnan(z1).all():
         z1 = np.zeros(len(truth))
-    for leader in LEADERS:
+    for leader in leaders:
         sel = ranges["leader"] == leader
         if not sel.any():
             continue
         tm = ranges["t_mid"][sel]
-        dn = np.interp(tm, truth["t"], truth[f"x{leader}"] - truth["x1"])
-        de = np.interp(tm, truth["t"], truth[f"y{leader}"] - truth["y1"])
+        dn = np.interp(tm, truth["t"], truth[f"x{leader}"] - truth[f"x{f}"])
+        de = np.interp(tm, truth["t"], truth[f"y{leader}"] - truth[f"y{f}"])
         dz = np.interp(tm, truth["t"], z1) + f_off - l_depth
         h = np.hypot(dn, de)
         ranges["true_horizontal"][sel] = h
@@ -74,7 +82,8 @@ def fill_true_ranges(ranges: np.ndarray, truth: np.ndarray,
 
 
 def mark_outliers(
-    ranges: np.ndarray, legs: Iterable[OutlierLeg] | None, reply_timeout: float
+    ranges: np.ndarray, legs: Iterable[OutlierLeg] | None, reply_timeout: float,
+    ids: tuple[int, tuple[int, int]] = PAPER_IDS,
 ) -> None:
     """Fill ``ranges["outlier"]``: 1 for an exchange the channel lengthened, else 0; nan
     everywhere when ``legs`` is None (the channel's record is not available).
@@ -85,8 +94,10 @@ def mark_outliers(
     reply_timeout/2]``) or its reply was delayed at the follower (a leg L -> 1 received at
     ``t_rx``: ``t_mid`` in ``[t_rx_start - reply_timeout/2, t_rx_start]``). Exchanges with
     one leader are a TDMA cycle apart (at least one slot >= reply_timeout), so a leg
-    matches at most one range; legs of frames that were then lost match none.
+    matches at most one range; legs of frames that were then lost match none. ``ids``:
+    (the follower whose range log this is, its leaders).
     """
+    follower, leaders = ids
     if legs is None:
         ranges["outlier"] = math.nan
         return
@@ -94,9 +105,9 @@ def mark_outliers(
     half = 0.5 * reply_timeout
     tol = 1e-6  # rounding of the logged times [s]
     for leg in legs:
-        if leg.src == FOLLOWER and leg.dst in LEADERS:
+        if leg.src == follower and leg.dst in leaders:
             leader, lo, hi = leg.dst, leg.t_start, leg.t_start + half
-        elif leg.dst == FOLLOWER and leg.src in LEADERS:
+        elif leg.dst == follower and leg.src in leaders:
             leader, lo, hi = leg.src, leg.t_rx_start - half, leg.t_rx_start
         else:
             continue  # a leader's reply heard by the other leader
@@ -122,13 +133,15 @@ def gate_counts(ranges: np.ndarray) -> dict[str, float]:
 
 
 
-def score(res: RunResult, lm: LoadedMission, wall: float, **counters: float) -> dict:
+def score(res: RunResult, lm: LoadedMission, wall: float, slot: Slot | None = None,
+          **counters: float) -> dict:
     """The metrics of a run, the same for both shells: formation errors from ground truth,
     the follower's estimation errors (:func:`~sitl.results.metrics.estimator_errors`),
     range statistics from the follower's range log (with :func:`gate_counts` when it has
-    the outlier flags), plus the shell's own ``counters``."""
+    the outlier flags), plus the shell's own ``counters``; ``slot``: the follower's desired
+    ranges (None: the paper's (d, d))."""
     m = lm.mission
-    out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria)
+    out = compute_metrics(res.truth, m.formation.d, m.settle_time, m.criteria, slot)
     out.update(estimator_errors(res.estimates, res.truth, m.settle_time))
     r = res.ranges
     out.update(gate_counts(r))

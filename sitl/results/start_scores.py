@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl.results.metrics import true_errors, true_ranges
-from sitl.results.scoring import RunResult
-from sitl.world import FOLLOWER
+from sitl.results.scoring import PAPER_IDS, RunResult
 
 
 def truth_formation_frame(truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +51,7 @@ class StartScore:
 
 def _in_formation_times(res: RunResult, t_end: float) -> list[tuple[float, float]]:
     """The follower's in_formation intervals [s]."""
-    rows = [(t, mode) for t, sysid, mode, _ in res.modes if sysid == FOLLOWER]
+    rows = [(t, mode) for t, sysid, mode, _ in res.modes if sysid == PAPER_IDS[0]]
     out = []
     for k, (t, mode) in enumerate(rows):
         if mode == "in_formation":
@@ -82,7 +81,7 @@ def start_score(res: RunResult, d: float, settle_time: float, tol: float = 2.5) 
     for a, b in spans:
         sel = (t >= a) & (t <= b)
         wrong |= bool(np.any((qx[sel] >= 0.0) | (err[sel] > 2.0 * tol)))
-    modes = tuple(mode for _, sysid, mode, _ in res.modes if sysid == FOLLOWER)
+    modes = tuple(mode for _, sysid, mode, _ in res.modes if sysid == PAPER_IDS[0])
     return StartScore(
         closest=float(np.min(np.minimum(z2, z3))),
         t_settled=t_settled,

@@ -1,0 +1,104 @@
+"""Scoring a fleet's run (issue 19): each follower against its own slot, and how close any
+two vehicles came.
+
+A fleet's tables carry a ``follower`` column (its system id) in front of the estimates
+and the range log (:data:`FOLLOWER_COLUMN`); a one-follower run has none, its files are
+those of before. Each follower is scored by the one-follower functions
+(:func:`~sitl.results.scoring.score`) on a *paper view* of the truth: its columns renamed
+``x1, y1, psi1, u1, z1`` and the leaders' ``x2 ..`` (port) and ``x3 ..`` (starboard), with
+its slot's ranges for eps and delta.
+
+Closest approach: per pair of vehicles ``"a-b"`` (the truth's order: followers, then the
+leaders), the smallest true horizontal distance [m] over the whole run (from t = 0) and
+after the settle time, and the 3-D one (the followers' depths, the leaders at the surface)
+when a follower dived.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+FOLLOWER_COLUMN = "follower"
+"""The column that names the follower of a row of a fleet's estimates and range log."""
+
+WORST_OF = {"eps_rms": max, "eps_max": max, "delta_p95": max, "delta_max": max,
+            "following_fraction": min}
+"""Per-follower metrics whose worst over the fleet is kept at the top (``<key>_worst``)."""
+
+
+def paper_view(truth: np.ndarray, follower: int, leaders: tuple[int, int]) -> np.ndarray:
+    """``truth`` with ``follower`` as vehicle 1 (``z1`` its depth) and ``leaders`` (port,
+    starboard) as 2 and 3: what the one-follower scoring reads."""
+    names: dict[str, str] = {"t": "t"}
+    for new, old in ((1, follower), (2, leaders[0]), (3, leaders[1])):
+        for k in ("x", "y", "psi", "u"):
+            names[f"{k}{new}"] = f"{k}{old}"
+    names["z1"] = f"z{follower}"
+    out = np.zeros(len(truth), dtype=[(n, "f8") for n in names])
+    for new, old in names.items():
+        out[new] = truth[old]
+    return out
+
+
+def with_follower(table: np.ndarray, follower: int) -> np.ndarray:
+    """``table`` with a leading :data:`FOLLOWER_COLUMN` of ``follower``."""
+    names = table.dtype.names or ()
+    out = np.zeros(len(table), dtype=[(FOLLOWER_COLUMN, "f8"), *((n, "f8") for n in names)])
+    out[FOLLOWER_COLUMN] = follower
+    for n in names:
+        out[n] = table[n]
+    return out
+
+
+def rows_of(table: np.ndarray, follower: int) -> np.ndarray:
+    """The rows of ``follower`` in a fleet's table, without the follower column."""
+    names = [n for n in table.dtype.names or () if n != FOLLOWER_COLUMN]
+    sel = table[table[FOLLOWER_COLUMN] == follower]
+    out = np.zeros(len(sel), dtype=[(n, "f8") for n in names])
+    for n in names:
+        out[n] = sel[n]
+    return out
+
+
+def closest_approach(truth: np.ndarray, followers: tuple[int, ...], leaders: tuple[int, ...],
+                     settle_time: float) -> dict:
+    """``closest_approach`` {pair: m} and ``closest_approach_min`` over the run,
+    ``closest_approach_settled`` and ``closest_approach_min_settled`` after
+    ``settle_time`` [s]; with a dive, the same with ``_3d`` (module docstring)."""
+    ids = (*followers, *leaders)
+    after = truth["t"] >= settle_time
+    zero = np.zeros(len(truth))
+    z = {i: truth[f"z{i}"] if i in followers else zero for i in ids}
+    dived = any(bool(np.nanmax(z[i]) > 0.0) for i in followers) if len(truth) else False
+    out: dict = {}
+    kinds = [("", False)] + ([("_3d", True)] if dived else [])
+    for suffix, three_d in kinds:
+        whole, settled = {}, {}
+        for a, b in itertools.combinations(ids, 2):
+            dist = np.hypot(truth[f"x{a}"] - truth[f"x{b}"], truth[f"y{a}"] - truth[f"y{b}"])
+            if three_d:
+                dist = np.hypot(dist, z[a] - z[b])
+            key = f"{a}-{b}"
+            whole[key] = float(np.min(dist)) if len(dist) else math.nan
+            settled[key] = float(np.min(dist[after])) if after.any() else math.nan
+        out[f"closest_approach{suffix}"] = whole
+        out[f"closest_approach{suffix}_settled"] = settled
+        out[f"closest_approach{suffix}_min"] = min(whole.values())
+        out[f"closest_approach{suffix}_min_settled"] = min(settled.values())
+    return out
+
+
+def fleet_metrics(per_follower: dict[int, dict], closest: dict, shared: dict) -> dict:
+    """A fleet's ``metrics.json``: the first follower's metrics at the top (the keys of a
+    one-follower run), ``followers`` {id: its metrics}, the worst of :data:`WORST_OF`
+    over the fleet (``<key>_worst``), the closest approaches and the shell's ``shared``
+    counters (the channel's, the radio's)."""
+    first = next(iter(per_follower.values()))
+    out = {**first, **shared, **closest}
+    out["followers"] = {str(i): m for i, m in per_follower.items()}
+    for key, pick in WORST_OF.items():
+        out[f"{key}_worst"] = pick(m[key] for m in per_follower.values())
+    return out
