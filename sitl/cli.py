@@ -335,6 +335,11 @@ def _finish(res: RunResult, lm: LoadedMission, args: argparse.Namespace) -> int:
         f"ranges {mt['ranges_ok']}/{mt['ranges_requested']}, "
         f"{mt['real_time_factor']:.0f}x real time -> {'PASS' if not failed else 'FAIL'}"
     )
+    if "followers" in mt:  # a fleet: the top line is the first follower's
+        sep = m.fleet.bounds.min_separation
+        print(f"  fleet of {len(mt['followers'])}: worst eps_rms {mt['eps_rms_worst']:.3f} m, "
+              f"delta_p95 {mt['delta_p95_worst']:.3f} m; closest approach "
+              f"{mt['closest_approach_min']:.2f} m (min_separation {sep:g} m)")
     for f in failed:
         print(f"  failed: {f}")
     print(f"outputs in {args.out} (the resolved mission: {Path(args.out) / MISSION_FILE})")

@@ -35,7 +35,7 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 
 from medusa_onboard.acoustics.scheme_config import RangingPlan
-from medusa_onboard.common.config import Model, with_value
+from medusa_onboard.common.config import Model, validate, with_value
 from medusa_onboard.control.formation import FormationGains, SlotTarget
 from medusa_onboard.control.inner_loops import InnerLoopGains
 from medusa_onboard.estimation.joint import JointConfig
@@ -192,8 +192,8 @@ class FollowerConfig(Model):
         """This configuration with the side ``d`` [m] (the operator's ``set d``): a slot's
         ranges scale with it (its shape kept); the paper's stays (d, d). ConfigError when
         ``d`` is out of bounds."""
-        cfg = with_value(self, "d", d)
-        if self.slot is None:
-            return cfg
-        k = cfg.d / self.d
-        return with_value(cfg, "slot", (self.slot[0] * k, self.slot[1] * k))
+        if self.slot is None or not (0.0 < d < math.inf):
+            return with_value(self, "d", d)  # the paper's slot, or d's own refusal
+        k = d / self.d
+        data = {**self.model_dump(), "d": d, "slot": (self.slot[0] * k, self.slot[1] * k)}
+        return validate(FollowerConfig, data, "set")

@@ -5,12 +5,17 @@ parameter set).
 ``status`` (:data:`STATUS_PASSED`, :data:`STATUS_FAILED` its criteria, :data:`STATUS_ERROR`
 could not run), ``error`` (one line, for ``error``), then every key of the runs'
 ``metrics.json`` in sorted order (empty for a run without metrics). Floats are written with
-``repr`` (exact), booleans as ``true``/``false``, ``failed_criteria`` joined by ``"; "``.
-Only :data:`WALL_TIME_COLUMNS` differ between two campaigns of the same runs.
+``repr`` (exact), booleans as ``true``/``false``, ``failed_criteria`` joined by ``"; "``;
+a fleet's nested tables (``followers``, ``closest_approach``: per follower, per pair) are
+left to its ``metrics.json``, its worst follower's values (``eps_rms_worst``, ..) and
+``closest_approach_min`` are columns. Only :data:`WALL_TIME_COLUMNS` differ between two
+campaigns of the same runs.
 
 ``summary.md``: per parameter set, the seeds that ran, the pass rate, and the mean and
 worst over the seeds of each of :data:`MAIN_METRICS` (metres after the settle time, from
 ground truth; ``following_fraction`` is a fraction of that time, its worst the smallest).
+A fleet's run counts with its worst follower (``<metric>_worst``), and campaigns with a
+fleet get ``closest_approach_min`` [m, the whole run] too (its worst the smallest).
 """
 
 from __future__ import annotations
@@ -26,7 +31,9 @@ from sitl.results.metrics import summarize
 
 STATUS_PASSED, STATUS_FAILED, STATUS_ERROR = "passed", "failed", "error"
 MAIN_METRICS = ("eps_rms", "eps_max", "delta_p95", "delta_max", "following_fraction")
-HIGHER_IS_BETTER = frozenset({"following_fraction"})
+FLEET_METRICS = ("closest_approach_min",)
+"""Main metrics of a campaign that holds a fleet's runs."""
+HIGHER_IS_BETTER = frozenset({"following_fraction", "closest_approach_min"})
 UNITS = {"following_fraction": "-"}
 """Units of the main metrics that are not metres."""
 WALL_TIME_COLUMNS = ("wall_seconds", "real_time_factor")
@@ -55,8 +62,10 @@ def worst_of(metric: str, values: Sequence[float]) -> float:
 
 
 def mean_and_worst(metric: str, records: Sequence[RunRecord]) -> tuple[float, float] | None:
-    """Mean and worst of ``metric`` over the records that have it (None: none has)."""
-    vals = [float(r.metrics[metric]) for r in records if metric in r.metrics]
+    """Mean and worst of ``metric`` over the records that have it (None: none has); a
+    fleet's record gives its worst follower's (``<metric>_worst``)."""
+    vals = [float(r.metrics.get(f"{metric}_worst", r.metrics.get(metric)))
+            for r in records if metric in r.metrics]
     if not vals:
         return None
     return summarize(vals)["mean"], worst_of(metric, vals)
@@ -81,7 +90,7 @@ def _cell(v: object) -> str:
 
 def metric_columns(records: Sequence[RunRecord]) -> list[str]:
     """Every key of the runs' metrics, sorted, without those ``runs.csv`` leads with."""
-    keys = {k for r in records for k in r.metrics}
+    keys = {k for r in records for k, v in r.metrics.items() if not isinstance(v, dict)}
     return sorted(keys - set(LEAD_COLUMNS))
 
 
@@ -127,7 +136,9 @@ def write_summary(path: Path, title: str, params: Sequence[Param], n_seeds: int,
         "in formation, the smallest).", "",
     ]
     head = [p.key for p in params] + ["seeds run", "passed"]
-    for m in MAIN_METRICS:
+    fleet = any(FLEET_METRICS[0] in r.metrics for r in records)
+    main = MAIN_METRICS + (FLEET_METRICS if fleet else ())
+    for m in main:
         head += [f"{m} mean", f"{m} worst"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for case, recs in by_case(records).items():
@@ -135,7 +146,7 @@ def write_summary(path: Path, title: str, params: Sequence[Param], n_seeds: int,
         row = [format_value(v) for _, v in case]
         row += [f"{len(ran)}/{len(recs)}",
                 f"{sum(r.status == STATUS_PASSED for r in recs)}/{len(recs)}"]
-        for m in MAIN_METRICS:
+        for m in main:
             mw = mean_and_worst(m, ran)
             row += [_num(mw[0]), _num(mw[1])] if mw else ["-", "-"]
         lines.append("| " + " | ".join(row) + " |")
