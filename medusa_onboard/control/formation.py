@@ -142,6 +142,8 @@ class FormationController:
         g = self.g
         if not g.turn_feedforward or self.xi <= 0.05:
             return 0.0
-        lever = SQRT3_2 * self.d if self.slot is None else self.slot.behind
-        ff = math.atan2(psi_f_rate * lever, self.xi)
+        if self.slot is None:  # the paper's apex, the products in their order of before
+            ff = math.atan2(psi_f_rate * SQRT3_2 * self.d, self.xi)
+        else:
+            ff = math.atan2(psi_f_rate * self.slot.behind, self.xi)
         return sat(ff, math.radians(g.turn_ff_max_deg))
