@@ -8,7 +8,13 @@ import math
 import pytest
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
-from medusa_onboard.control.formation import SlotTarget, formation_errors
+from medusa_onboard.common.angles import wrap_pi
+from medusa_onboard.control.formation import (
+    FormationController,
+    FormationGains,
+    SlotTarget,
+    formation_errors,
+)
 from medusa_onboard.estimation.start_fit import StartConfig
 from medusa_onboard.estimation.start_motion import lane, start_velocity
 from medusa_onboard.guidance.paths import Line, Path
@@ -167,3 +173,20 @@ def test_a_silent_follower_of_a_fleet_pauses_the_leader_naming_it():
     assert leader.modes.mode is LeaderMode.PAUSED
     assert any("no ping from follower 4" in tr.reason for tr in leader.drain_transitions())
 
+
+
+def test_the_paper_slots_turn_feedforward_is_that_of_before_bit_for_bit():
+    """The improved missions' outputs hang on the last bit of this angle: the paper's
+    lever ``sqrt(3)/2 d`` multiplied in the order of before (rate * sqrt(3)/2 * d); at this
+    rate and heading the other order gives another psi_ref."""
+    gains = FormationGains(turn_feedforward=True)
+    rate, psi_f = 141 * 1e-4, 1.3  # [rad/s], [rad]; the angle is under the 30 deg limit
+    c = FormationController(gains, D)
+    c.xi = 0.5
+    _, psi_ref = c.step(1.0, 11.0, 11.0, psi_f, rate)  # delta 0: psi_f - feed-forward
+    assert psi_ref == wrap_pi(psi_f - math.atan2(rate * (math.sqrt(3.0) / 2.0) * D, 0.5))
+    assert psi_ref != wrap_pi(psi_f - math.atan2(rate * (math.sqrt(3.0) / 2.0 * D), 0.5))
+    s = FormationController(gains, D, SlotTarget(PORT.r2, PORT.r3, 10.0))
+    s.xi = 0.5
+    _, psi_slot = s.step(1.0, PORT.r2, PORT.r3, psi_f, rate)
+    assert psi_slot == pytest.approx(psi_f - math.atan2(rate * 10.0, 0.5), abs=1e-12)
