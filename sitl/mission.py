@@ -21,6 +21,7 @@ from typing import Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from medusa_onboard.acoustics.messages import LEADER_FRAME_BYTES
 from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import ConfigError, Model, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -41,6 +42,8 @@ PING_FRAME_BYTES = 15
 """The longest MEDUSA_RANGE_PING frame at the surface: with the mode byte [bytes]."""
 PING_DEPTH_FRAME_BYTES = 16
 """With the depth byte too (a diving follower, tests/test_depth_ping.py) [bytes]."""
+REPLY_FRAME_BYTES = 16
+"""The longest MEDUSA_RANGE_REPLY the simulated modems send: with the crab byte [bytes]."""
 
 
 class FollowerStart(Model):
@@ -234,7 +237,41 @@ class Mission(Model):
                 f"+ processing latency + one control period = {need:.3f} s: every reply "
                 "would start late"
             )
+        self._scheme_fits()
         return self
+
+    def airtime(self, n_bytes: int) -> float:
+        """Airtime [s] of a frame of ``n_bytes`` on the mission's channel."""
+        return 8 * n_bytes / self.channel.bit_rate
+
+    def _scheme_fits(self) -> None:
+        """``broadcast`` and ``owtt``: the timing's airtimes are at least the frames' real
+        ones on this channel (the reply spacing and the slots are computed from them),
+        every reply delay at least the shortest turnaround (as tdma's), and (owtt) a
+        leader frame fits its slot."""
+        r = self.ranging
+        if r.scheme == "tdma":
+            return
+        name = f"ranging.{r.scheme}"
+        timing = (r.broadcast if r.scheme == "broadcast" else r.owtt).timing
+        need_turn = self.shortest_turnaround(PING_FRAME_BYTES)
+        checks = [("timing.ping_airtime", timing.ping_airtime, PING_FRAME_BYTES, "ping"),
+                  ("timing.reply_airtime", timing.reply_airtime, REPLY_FRAME_BYTES, "reply")]
+        if r.scheme == "owtt":
+            checks.append(("frame_airtime", r.owtt.frame_airtime, LEADER_FRAME_BYTES,
+                           "leader frame"))
+        for key, value, n_bytes, what in checks:
+            if value < self.airtime(n_bytes) - 1e-12:
+                raise ValueError(
+                    f"{name}.{key} = {value} s is shorter than the {what}'s airtime "
+                    f"{self.airtime(n_bytes):.3f} s ({n_bytes} bytes at "
+                    f"{self.channel.bit_rate:g} bit/s): the frame does not fit")
+        for leader, delay in zip(timing.leaders, timing.delays, strict=True):
+            if delay < need_turn:
+                raise ValueError(
+                    f"{name}.timing.delays: leader {leader}'s {delay} s is shorter than ping "
+                    f"airtime + processing latency + one control period = {need_turn:.3f} s: "
+                    "its replies would start late")
 
     def shortest_turnaround(self, ping_bytes: int) -> float:
         """Ping airtime + processing latency + one control period [s]: the shortest

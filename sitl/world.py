@@ -6,7 +6,7 @@ The mission's channel and sensor faults (:mod:`sitl.faults`) are applied here, s
 shells inject them identically: the channel loses what ``loss_burst`` and ``modem_silent``
 say, ``heading_corrupt`` rewrites the heading byte of the target's range replies as they go
 on the channel, and :meth:`World.clock_offset` is how far a vehicle's clock is ahead
-(``clock_jump``).
+(``clock_jump``, and a follower's ``[[fleet.followers]] clock_drift_ppm``).
 
 Under water: the follower also has a depth (:class:`~sitl.physics.heave.HeaveDynamics`,
 stepped with the vertical command, the third entry of :attr:`World.cmds`; a
@@ -90,6 +90,8 @@ class World:
                                         Noise(np.random.default_rng(seeds.depth)))
         self._vertical_faults = bool(self.faults.of("vertical_thruster"))
         self._clock_faults = bool(self.faults.of("clock_jump"))
+        self._drift = {f.id: f.clock_drift_ppm * 1e-6 for f in mission.fleet.followers
+                       if f.clock_drift_ppm}  # [s/s], from the surface at t = 0
         self._tr_leaders = mission.transducers.leaders
         self._tr_follower = mission.transducers.follower
         self.channel = AcousticChannel(mission.channel, VEHICLES, seed=seeds.channel,
@@ -147,10 +149,15 @@ class World:
         self.channel.transmit(t_start, src, frame, self.positions(), header=header)
 
     def clock_offset(self, i: int) -> float:
-        """How far [s] vehicle ``i``'s clock is ahead of world time now (``clock_jump``)."""
+        """How far [s] vehicle ``i``'s clock is ahead of world time now: its
+        ``clock_jump`` steps plus, for a follower with ``clock_drift_ppm``, the drift since
+        t = 0 (its clock set at the surface then: ``ppm 1e-6 t``). No fault and no drift:
+        exactly 0.0 (the arithmetic of every mission without them unchanged)."""
+        drift = self._drift.get(i)
         if not self._clock_faults:
-            return 0.0
-        return self.faults.clock_offset(self.t, i)
+            return 0.0 if drift is None else drift * self.t
+        jump = self.faults.clock_offset(self.t, i)
+        return jump if drift is None else jump + drift * self.t
 
     def send_radio(self, msg: RadioMessage | bytes, dsts: tuple[int, ...]) -> None:
         """Queue a surface-radio message (a RadioMessage, or a raw frame in the world

@@ -72,7 +72,8 @@ def test_bad_fleets_are_refused_naming_the_key(tmp_path, body, key, words):
 
 
 def test_scheme_tables_share_the_ranging_tables_values(tmp_path):
-    plan = load_plan(_write(tmp_path, "[ranging]\nscheme = 'owtt'\nsound_speed = 1490.0\n"))
+    plan = load_plan(_write(tmp_path, "[ranging]\nscheme = 'owtt'\nsound_speed = 1490.0\n"
+                                      "[follower.core]\nestimator = 'owtt'\n"))
     assert plan.ranging.scheme == "owtt"
     assert plan.ranging.owtt.timing.sound_speed == 1490.0
     assert plan.ranging.broadcast.timing.leaders == (2, 3)

@@ -77,15 +77,15 @@ def test_tdma_refuses_a_follower_not_in_the_fleet():
 
 
 def test_reply_delays_that_could_overlap_are_refused():
-    with pytest.raises(ValueError, match="leaders 2 and 3.*overlap.*0.307 s"):
+    with pytest.raises(ValueError, match="leaders 2 and 3.*overlap.*0.323 s"):
         ReplyTiming(delays=(0.4, 0.6))
     with pytest.raises(ValueError, match="leader 2 = 0.2 s.*ping_airtime"):
         ReplyTiming(delays=(0.2, 0.75))
     with pytest.raises(ValueError, match="one per leader"):
         ReplyTiming(delays=(0.4,))
-    with pytest.raises(ValueError, match="slot = 1.4 s is shorter.*1.440 s.*next follower"):
+    with pytest.raises(ValueError, match="slot = 1.4 s is shorter.*1.456 s.*next follower"):
         BroadcastConfig(slot=1.4)
-    BroadcastConfig(slot=1.44)
+    BroadcastConfig(slot=1.456)
 
 
 @given(st.floats(-40, -2), st.floats(-30, 30), st.floats(0, 0.2))

@@ -1,11 +1,13 @@
 """Transport-neutral acoustic messages and their MAVLink 2 encoding.
 
-The acoustic link carries two messages of the ``medusa`` dialect (``dialect/medusa.xml``):
-``MEDUSA_RANGE_PING`` (follower -> one leader) and ``MEDUSA_RANGE_REPLY`` (leader -> pinger,
-with the leader's heading in one byte). The application sees them as the frozen dataclasses
-:class:`RangePing` and :class:`RangeReply`; :class:`AcousticCodec` turns them into unsigned
-MAVLink 2 frames (14 or 15 bytes, 16 with a ping's depth or a reply's crab, 18 with a
-reply's lateness) and parses received modem *packets*.
+The acoustic link carries three messages of the ``medusa`` dialect (``dialect/medusa.xml``):
+``MEDUSA_RANGE_PING`` (follower -> one leader, or every leader: target 0), ``MEDUSA_RANGE_REPLY``
+(leader -> pinger, with the leader's heading in one byte) and ``MEDUSA_LEADER_FRAME`` (a
+leader's scheduled frame of the ``owtt`` scheme). The application sees them as the frozen
+dataclasses :class:`RangePing`, :class:`RangeReply` and :class:`LeaderFrame`;
+:class:`AcousticCodec` turns them into unsigned MAVLink 2 frames (14 or 15 bytes, 16 with a
+ping's depth or a reply's crab, 18 with a reply's lateness; a leader frame 17, 18 with its
+crab: :data:`LEADER_FRAME_BYTES`) and parses received modem *packets*.
 
 Parsing is packet-oriented. A modem hands over one packet at a time; each packet is parsed
 on its own, from a fresh state, so garbage costs only the packet it arrived in (a
@@ -66,8 +68,22 @@ _MIN_FRAME = _HEADER_LEN + _CRC_LEN  # senders keep >= 1 payload byte; 0 is stil
 # (RangingConfig, FollowerConfig) should not pay.
 PING_MSGID: int
 REPLY_MSGID: int
+FRAME_MSGID: int
 _DIALECT_NAMES = ("_PING", "_REPLY", "PING_MSGID", "REPLY_MSGID", "_CRC_EXTRA", "_PING_IDX",
-                  "_REPLY_IDX", "_PING_SIZE", "_REPLY_SIZE")
+                  "_REPLY_IDX", "_PING_SIZE", "_REPLY_SIZE", "_FRAME", "FRAME_MSGID",
+                  "_FRAME_IDX", "_FRAME_SIZE")
+
+BROADCAST = 0
+"""A ping's ``target`` that every leader answers, each after its own delay."""
+
+LEADER_FRAME_BYTES = 18
+"""The longest MEDUSA_LEADER_FRAME on the wire: 10 header + 6 payload + 2 CRC bytes."""
+
+SLOT_WRAP = 65536
+"""A leader frame's slot number is sent modulo this (16 bits)."""
+
+PROGRESS_STEP = 0.1
+"""Resolution of a leader frame's path progress [m]; saturated at 65535 steps."""
 
 
 def _make_crc_table() -> tuple[int, ...]:
@@ -133,6 +149,14 @@ def steps_to_late(steps: int) -> float:
     return math.inf if steps >= LATE_UNKNOWN else steps * LATE_STEP
 
 
+def progress_to_steps(progress: float) -> int:
+    """A leader frame's path progress [m] -> its 16-bit field: nearest 0.1 m step,
+    saturated at 0 and 65535 (a non-finite progress is sent as 0)."""
+    if not math.isfinite(progress):
+        return 0
+    return max(0, min(0xFFFF, math.floor(progress / PROGRESS_STEP + 0.5)))
+
+
 def byte_to_heading(b: int) -> float:
     """Heading byte 0..255 -> heading in rad, NED, wrapped to [-pi, pi) (128 -> -pi)."""
     if not 0 <= b <= 255:
@@ -181,7 +205,23 @@ class RangeReply:
     late: float = 0.0
 
 
-AcousticMessage = RangePing | RangeReply
+@dataclass(frozen=True, slots=True)
+class LeaderFrame:
+    """A leader's scheduled frame (``owtt``): sent exactly at the start of schedule slot
+    ``slot`` on GNSS time, which dates it; it carries the leader's ``heading`` [rad] and
+    ``crab`` [rad] as a :class:`RangeReply` does and its centre-path parameter
+    ``progress`` [m] (0.1 m steps, 0 .. 6553.5 m). On the wire ``slot`` is sent modulo
+    :data:`SLOT_WRAP`; a decoded frame holds that 16-bit value (the follower resolves the
+    wrap on its clock: :meth:`~medusa_onboard.acoustics.owtt_schedule.OwttConfig.unwrap`)."""
+
+    src: int
+    slot: int
+    heading: float = 0.0
+    progress: float = 0.0
+    crab: float = 0.0
+
+
+AcousticMessage = RangePing | RangeReply | LeaderFrame
 
 
 @dataclass(slots=True)
@@ -225,6 +265,7 @@ def _load_dialect() -> None:
     """Bind the message classes, ids, CRC extras and payload layouts of the dialect."""
     global _PING, _REPLY, PING_MSGID, REPLY_MSGID, _CRC_EXTRA
     global _PING_IDX, _REPLY_IDX, _PING_SIZE, _REPLY_SIZE
+    global _FRAME, FRAME_MSGID, _FRAME_IDX, _FRAME_SIZE
     if "_CRC_EXTRA" in globals():
         return
     from medusa_onboard.dialect import medusa as dialect
@@ -239,6 +280,11 @@ def _load_dialect() -> None:
                        for n in ("target_system", "seq", "heading", "crab", "late"))
     _PING_SIZE = _PING.unpacker.size
     _REPLY_SIZE = _REPLY.unpacker.size
+    _FRAME = dialect.MAVLink_medusa_leader_frame_message
+    FRAME_MSGID = _FRAME.id
+    _FRAME_IDX = tuple(_FRAME.ordered_fieldnames.index(n)
+                       for n in ("slot", "heading", "crab", "progress"))
+    _FRAME_SIZE = _FRAME.unpacker.size
     _CRC_EXTRA = {mid: bytes((cls.crc_extra,)) for mid, cls in dialect.mavlink_map.items()}
 
 
@@ -276,7 +322,7 @@ class AcousticCodec:
         self._last_rx_seq: dict[int, int] = {}
 
     # ------------------------------------------------------------------ encoding
-    def encode(self, msg: RangePing | RangeReply) -> bytes:
+    def encode(self, msg: AcousticMessage) -> bytes:
         """One unsigned MAVLink 2 frame for ``msg`` (at most 18 bytes; zero trailing fields
         cost nothing: a ping is 14 bytes without status and depth, a reply 15 without crab
         and lateness, 16 with a crab, 18 with a lateness).
@@ -294,6 +340,10 @@ class AcousticCodec:
         elif type(msg) is RangeReply:
             cls, idx = _REPLY, _REPLY_IDX
             values = [msg.target, msg.seq, heading_to_byte(msg.heading)]
+        elif type(msg) is LeaderFrame:
+            cls, idx = _FRAME, _FRAME_IDX
+            values = [heading_to_byte(msg.heading)]
+            idx = idx[1:]
         else:
             raise TypeError(f"cannot encode {type(msg).__name__}")
         ordered = [0] * len(cls.ordered_fieldnames)  # one value per field (the lateness is 2 bytes)
@@ -304,6 +354,10 @@ class AcousticCodec:
         if cls is _REPLY:
             ordered[idx[3]] = crab_to_byte(msg.crab)
             ordered[idx[4]] = late_to_steps(msg.late)
+        elif cls is _FRAME:
+            ordered[_FRAME_IDX[0]] = msg.slot % SLOT_WRAP
+            ordered[_FRAME_IDX[2]] = crab_to_byte(msg.crab)
+            ordered[_FRAME_IDX[3]] = progress_to_steps(msg.progress)
         payload = cls.unpacker.pack(*ordered)
         plen = len(payload)
         while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 trailing-zero truncation
@@ -318,7 +372,7 @@ class AcousticCodec:
         return body + bytes((crc & 0xFF, crc >> 8))
 
     # ------------------------------------------------------------------ decoding
-    def decode(self, packet: bytes) -> list[RangePing | RangeReply]:
+    def decode(self, packet: bytes) -> list[AcousticMessage]:
         """Parse one received packet (any bytes) into messages; never raises.
 
         The packet may hold several concatenated frames, with garbage anywhere. Dropped
@@ -326,14 +380,14 @@ class AcousticCodec:
         """
         st = self.stats
         st.packets += 1
-        out: list[RangePing | RangeReply] = []
+        out: list[AcousticMessage] = []
         try:
             self._decode_into(bytes(packet), out)
         except Exception:  # defensive: a parser bug must not take the vehicle down
             st.internal_errors += 1
         return out
 
-    def _decode_into(self, buf: bytes, out: list[RangePing | RangeReply]) -> None:
+    def _decode_into(self, buf: bytes, out: list[AcousticMessage]) -> None:
         n = len(buf)
         i = buf.find(_STX)
         gap_start = 0  # start of the bytes not yet explained by a CRC-valid frame
@@ -371,6 +425,8 @@ class AcousticCodec:
             cls, size = _PING, _PING_SIZE
         elif msgid == REPLY_MSGID:
             cls, size = _REPLY, _REPLY_SIZE
+        elif msgid == FRAME_MSGID:
+            cls, size = _FRAME, _FRAME_SIZE
         else:
             st.unknown_msgid += 1
             return
@@ -396,10 +452,14 @@ class AcousticCodec:
         if cls is _PING:
             a, b, c, e = _PING_IDX
             out.append(RangePing(src, v[a], v[b], v[c] & 0x0F, byte_to_depth(v[e])))
-        else:
+        elif cls is _REPLY:
             a, b, c, e, f = _REPLY_IDX
             out.append(RangeReply(src, v[a], v[b], byte_to_heading(v[c]), v[e] * CRAB_STEP,
                                   steps_to_late(v[f])))
+        else:
+            a, b, c, e = _FRAME_IDX
+            out.append(LeaderFrame(src, v[a], byte_to_heading(v[b]), v[e] * PROGRESS_STEP,
+                                   v[c] * CRAB_STEP))
         st.frames_ok += 1
 
     def _account_gap(self, buf: bytes, start: int, stop: int) -> None:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 from pydantic import Field, model_validator
 
+from medusa_onboard.acoustics.messages import SLOT_WRAP
 from medusa_onboard.acoustics.schemes import (
     ExchangeScheme,
     LeaderFrame,
@@ -96,6 +97,14 @@ class OwttConfig(Model):
             n += 1
         return n, self.leader_slot_time(n)
 
+    def unwrap(self, slot: int, t: float) -> int:
+        """The slot number whose 16-bit value on the air is ``slot`` (modulo
+        :data:`~medusa_onboard.acoustics.messages.SLOT_WRAP`) that started nearest before
+        ``t`` [s, a clock within half a wrap of GNSS time: 9 hours at 1 s slots]."""
+        n_t = math.floor((t - self.epoch) / self.superframe) * self.status_every
+        k = round((n_t - slot) / SLOT_WRAP)
+        return slot + k * SLOT_WRAP
+
     def status_slot_time(self, q: int) -> float:
         return self.epoch + q * self.superframe + self.status_every * self.slot
 
@@ -156,13 +165,15 @@ class OwttFollower(ExchangeScheme):
         return self.exchange.start(t_slot, cfg.timing.leaders if two_way else ())
 
     def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
-        """A leader frame whose reception started at ``t_rx`` [s, our clock]."""
+        """A leader frame whose reception started at ``t_rx`` [s, our clock] (its slot
+        number as on the air, 16 bits: resolved on our clock)."""
         cfg = self.cfg
-        t_slot = cfg.leader_slot_time(frame.slot)
+        n = cfg.unwrap(frame.slot, t_rx)
+        t_slot = cfg.leader_slot_time(n)
         c = cfg.timing.sound_speed
         rho = c * (t_rx - t_slot)
         slack = c * cfg.max_clock_offset
-        if (frame.slot < 0 or cfg.leader_of(frame.slot) != frame.src
+        if (n < 0 or cfg.leader_of(n) != frame.src
                 or not -slack <= rho <= cfg.timing.max_range + slack):
             self.stats.frames_invalid += 1
             return None

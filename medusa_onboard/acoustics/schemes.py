@@ -36,7 +36,7 @@ from typing import Protocol
 
 from pydantic import Field, model_validator
 
-from medusa_onboard.acoustics.messages import RangeReply
+from medusa_onboard.acoustics.messages import BROADCAST, LeaderFrame, RangeReply
 from medusa_onboard.acoustics.ranging import (
     RangeMeasurement,
     RangingConfig,
@@ -51,24 +51,14 @@ from medusa_onboard.common.config import Model
 @dataclass(frozen=True)
 class Ping:
     """What a follower sends: ``seq`` (0..255) for the leaders in ``targets`` to answer
-    (empty: a status frame nobody answers), due at ``t_slot`` [s]."""
+    (empty: a status frame nobody answers), due at ``t_slot`` [s]. On the air
+    (:func:`ping_target`): one target is its id, several are
+    :data:`~medusa_onboard.acoustics.messages.BROADCAST` (0), none the sender's own id."""
 
     src: int
     targets: tuple[int, ...]
     seq: int
     t_slot: float
-
-
-@dataclass(frozen=True)
-class LeaderFrame:
-    """A leader's scheduled frame (``owtt``): sent exactly at the start of schedule slot
-    ``slot`` on GNSS time, which dates it; it also carries what the followers need
-    (heading [rad], path progress [m])."""
-
-    src: int
-    slot: int
-    heading: float = 0.0
-    progress: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -79,6 +69,13 @@ class PseudoRange:
     rho: float  # [m]
     t_slot: float  # the frame's transmit instant on GNSS time [s]
     t_rx: float  # its reception start on the follower's clock [s]
+
+
+def ping_target(ping: Ping) -> int:
+    """The ``target_system`` byte of ``ping`` on the air (:class:`Ping`)."""
+    if not ping.targets:
+        return ping.src
+    return ping.targets[0] if len(ping.targets) == 1 else BROADCAST
 
 
 class FollowerScheme(Protocol):
@@ -147,8 +144,10 @@ class ReplyTiming(Model):
     leaders: tuple[int, ...] = Field((2, 3), min_length=1, description="system ids")
     delays: tuple[float, ...] = Field((0.4, 0.75), description="reply delay of each leader "
                                       "after ping rx start [s]")
-    ping_airtime: float = Field(0.224, gt=0, description="a ping's airtime [s]")
-    reply_airtime: float = Field(0.24, gt=0, description="a reply's airtime [s]")
+    ping_airtime: float = Field(0.24, gt=0, description="a ping's airtime [s] (15 bytes "
+                                "with the mode at 500 bit/s)")
+    reply_airtime: float = Field(0.256, gt=0, description="a reply's airtime [s] (16 bytes "
+                                 "with the crab at 500 bit/s)")
     latency: float = Field(0.05, ge=0, description="modem processing latency [s]")
     guard: float = Field(0.05, ge=0, description="kept between two replies [s]")
     baseline: float = Field(13.0, gt=0, description="largest distance between leaders [m]")

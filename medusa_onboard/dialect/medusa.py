@@ -6371,6 +6371,7 @@ MAVLINK_MSG_ID_UNKNOWN = -2
 MAVLINK_MSG_ID_MEDUSA_RANGE_PING = 43000
 MAVLINK_MSG_ID_MEDUSA_RANGE_REPLY = 43001
 MAVLINK_MSG_ID_MEDUSA_COORDINATION = 43002
+MAVLINK_MSG_ID_MEDUSA_LEADER_FRAME = 43003
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6715,6 +6716,52 @@ class MAVLink_medusa_coordination_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_medusa_coordination_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_medusa_leader_frame_message(MAVLink_message):
+    """
+    A leader's scheduled acoustic frame (ranging scheme owtt): sent
+    exactly at the start of its slot of the schedule on GNSS time,
+    which the slot number dates, so that a listening follower measures
+    a one-way pseudo-range from its reception start; carries what the
+    follower's formation heading and path progress need. The sender is
+    the frame's system id.
+    """
+
+    id = MAVLINK_MSG_ID_MEDUSA_LEADER_FRAME
+    msgname = "MEDUSA_LEADER_FRAME"
+    fieldnames = ["slot", "heading", "crab", "progress"]
+    ordered_fieldnames = ["slot", "progress", "heading", "crab"]
+    fieldtypes = ["uint16_t", "uint8_t", "int8_t", "uint16_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"progress": "dm"}
+    native_format = bytearray(b"<HHBb")
+    orders = [0, 2, 3, 1]
+    lengths = [1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0]
+    crc_extra = 101
+    unpacker = struct.Struct("<HHBb")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, slot: int, heading: int, crab: int, progress: int):
+        MAVLink_message.__init__(self, MAVLink_medusa_leader_frame_message.id, MAVLink_medusa_leader_frame_message.msgname)
+        self._fieldnames = MAVLink_medusa_leader_frame_message.fieldnames
+        self._instance_field = MAVLink_medusa_leader_frame_message.instance_field
+        self._instance_offset = MAVLink_medusa_leader_frame_message.instance_offset
+        self.slot = slot
+        self.heading = heading
+        self.crab = crab
+        self.progress = progress
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.slot, self.progress, self.heading, self.crab), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_medusa_leader_frame_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16793,6 +16840,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_MEDUSA_RANGE_PING: MAVLink_medusa_range_ping_message,
     MAVLINK_MSG_ID_MEDUSA_RANGE_REPLY: MAVLink_medusa_range_reply_message,
     MAVLINK_MSG_ID_MEDUSA_COORDINATION: MAVLink_medusa_coordination_message,
+    MAVLINK_MSG_ID_MEDUSA_LEADER_FRAME: MAVLink_medusa_leader_frame_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17409,7 +17457,7 @@ class MAVLink(object):
         turnaround) / 2. Other nodes ignore a ping not addressed to
         them.
 
-        target_system             : System ID of the leader that must reply. (type:uint8_t)
+        target_system             : System ID of the leader that must reply; 0 = every leader replies, each after its own delay (ranging schemes broadcast and owtt); the pinger's own system ID = a status frame nobody answers (owtt: the follower's mode and depth only). (type:uint8_t)
         seq                       : Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence. (type:uint8_t)
         status                    : Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface. (type:uint8_t, values:MEDUSA_FOLLOWER_MODE)
         depth                     : Pinging follower's depth (pressure sensor, positive down) in 0.25 m steps: 0 = not sent (a surface vehicle, or no valid reading; costs no byte), else 1 + round(depth / 0.25), saturated at 255: 0 .. 63.5 m, resolution 0.25 m (within 0.125 m), a depth above the surface sent as 0 m. [m] (type:uint8_t)
@@ -17427,7 +17475,7 @@ class MAVLink(object):
         turnaround) / 2. Other nodes ignore a ping not addressed to
         them.
 
-        target_system             : System ID of the leader that must reply. (type:uint8_t)
+        target_system             : System ID of the leader that must reply; 0 = every leader replies, each after its own delay (ranging schemes broadcast and owtt); the pinger's own system ID = a status frame nobody answers (owtt: the follower's mode and depth only). (type:uint8_t)
         seq                       : Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence. (type:uint8_t)
         status                    : Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface. (type:uint8_t, values:MEDUSA_FOLLOWER_MODE)
         depth                     : Pinging follower's depth (pressure sensor, positive down) in 0.25 m steps: 0 = not sent (a surface vehicle, or no valid reading; costs no byte), else 1 + round(depth / 0.25), saturated at 255: 0 .. 63.5 m, resolution 0.25 m (within 0.125 m), a depth above the surface sent as 0 m. [m] (type:uint8_t)
@@ -17498,6 +17546,40 @@ class MAVLink(object):
 
         """
         self.send(self.medusa_coordination_encode(time_usec, gamma, pause_vote), force_mavlink1=force_mavlink1)
+
+    def medusa_leader_frame_encode(self, slot: int, heading: int, crab: int, progress: int) -> MAVLink_medusa_leader_frame_message:
+        """
+        A leader's scheduled acoustic frame (ranging scheme owtt): sent
+        exactly at the start of its slot of the schedule on GNSS time,
+        which the slot number dates, so that a listening follower
+        measures a one-way pseudo-range from its reception start;
+        carries what the follower's formation heading and path
+        progress need. The sender is the frame's system id.
+
+        slot                      : Leader slot number of the schedule modulo 65536 (at 1 s slots a wrap every 18 hours): the follower resolves the wrap with its own clock. (type:uint16_t)
+        heading                   : Heading of the leader as MEDUSA_RANGE_REPLY's heading (360/256 deg steps, 0 = north, clockwise). (type:uint8_t)
+        crab                      : Leader's crab angle as MEDUSA_RANGE_REPLY's crab (0.25 deg steps, saturated at +-127); 0 when not sent. (type:int8_t)
+        progress                  : Centre-path parameter gamma of the sender in 0.1 m steps, saturated at 65535 (6553.5 m). [dm] (type:uint16_t)
+
+        """
+        return MAVLink_medusa_leader_frame_message(slot, heading, crab, progress)
+
+    def medusa_leader_frame_send(self, slot: int, heading: int, crab: int, progress: int, force_mavlink1: bool = False) -> None:
+        """
+        A leader's scheduled acoustic frame (ranging scheme owtt): sent
+        exactly at the start of its slot of the schedule on GNSS time,
+        which the slot number dates, so that a listening follower
+        measures a one-way pseudo-range from its reception start;
+        carries what the follower's formation heading and path
+        progress need. The sender is the frame's system id.
+
+        slot                      : Leader slot number of the schedule modulo 65536 (at 1 s slots a wrap every 18 hours): the follower resolves the wrap with its own clock. (type:uint16_t)
+        heading                   : Heading of the leader as MEDUSA_RANGE_REPLY's heading (360/256 deg steps, 0 = north, clockwise). (type:uint8_t)
+        crab                      : Leader's crab angle as MEDUSA_RANGE_REPLY's crab (0.25 deg steps, saturated at +-127); 0 when not sent. (type:int8_t)
+        progress                  : Centre-path parameter gamma of the sender in 0.1 m steps, saturated at 65535 (6553.5 m). [dm] (type:uint16_t)
+
+        """
+        self.send(self.medusa_leader_frame_encode(slot, heading, crab, progress), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

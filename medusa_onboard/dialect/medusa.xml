@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <mavlink>
   <!-- MEDUSA range-only formation control: messages carried by the acoustic modems.
-       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab, 18 with its lateness; the ping 16 with its depth)
+       Private id range 43000-49999. Keep every frame at most 15 bytes unsigned (the reply 16 with its crab, 18 with its lateness; the ping 16 with its depth; the leader frame 17 without a crab, 18 with)
        (10 header + payload with trailing zeros truncated + 2 CRC): a frame costs
        8 * bytes / bit_rate seconds of airtime on a link of a few hundred bit/s.
        New fields go behind <extensions/>: CRC_EXTRA and old readers stay valid, and a
@@ -45,7 +45,7 @@
   <messages>
     <message id="43000" name="MEDUSA_RANGE_PING">
       <description>Acoustic two-way ranging request from the follower (AUV) to one leader. The follower time-stamps the start of its transmission; the addressed leader answers with MEDUSA_RANGE_REPLY after a fixed turnaround time, and the follower computes the range as c * ((t_rx - t_tx) - turnaround) / 2. Other nodes ignore a ping not addressed to them.</description>
-      <field type="uint8_t" name="target_system">System ID of the leader that must reply.</field>
+      <field type="uint8_t" name="target_system">System ID of the leader that must reply; 0 = every leader replies, each after its own delay (ranging schemes broadcast and owtt); the pinger's own system ID = a status frame nobody answers (owtt: the follower's mode and depth only).</field>
       <field type="uint8_t" name="seq">Ranging sequence number chosen by the pinging node, echoed in the reply to pair it with this ping (wraps at 256). Independent of the MAVLink packet sequence.</field>
       <extensions/>
       <field type="uint8_t" name="status" enum="MEDUSA_FOLLOWER_MODE">Pinging follower's mode (low nibble, MEDUSA_FOLLOWER_MODE; high nibble reserved, 0): how the submerged vehicle's state reaches the surface.</field>
@@ -66,6 +66,13 @@
       <field type="float" name="gamma" units="m">Centre-path parameter: arc length along the formation's centre path.</field>
       <extensions/>
       <field type="uint8_t" name="pause_vote">1 = the sender finds the follower lost and votes to pause on the path; 0 = it does not. The leaders pause only when both vote (a leader that has not heard the other decides alone).</field>
+    </message>
+    <message id="43003" name="MEDUSA_LEADER_FRAME">
+      <description>A leader's scheduled acoustic frame (ranging scheme owtt): sent exactly at the start of its slot of the schedule on GNSS time, which the slot number dates, so that a listening follower measures a one-way pseudo-range from its reception start; carries what the follower's formation heading and path progress need. The sender is the frame's system id.</description>
+      <field type="uint16_t" name="slot">Leader slot number of the schedule modulo 65536 (at 1 s slots a wrap every 18 hours): the follower resolves the wrap with its own clock.</field>
+      <field type="uint8_t" name="heading">Heading of the leader as MEDUSA_RANGE_REPLY's heading (360/256 deg steps, 0 = north, clockwise).</field>
+      <field type="int8_t" name="crab">Leader's crab angle as MEDUSA_RANGE_REPLY's crab (0.25 deg steps, saturated at +-127); 0 when not sent.</field>
+      <field type="uint16_t" name="progress" units="dm">Centre-path parameter gamma of the sender in 0.1 m steps, saturated at 65535 (6553.5 m).</field>
     </message>
   </messages>
 </mavlink>

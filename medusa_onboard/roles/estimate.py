@@ -7,7 +7,9 @@ are rooms of their own:
 - :class:`~medusa_onboard.roles.estimate_ranges.RangeFiltersEstimate`: the paper's, a
   sliding-window outlier filter and a hybrid range filter per leader;
 - :class:`~medusa_onboard.roles.estimate_joint.JointEstimate`: one EKF of the follower's
-  position relative to the leaders, started at a robust batch fit of its first ranges.
+  position relative to the leaders, started at a robust batch fit of its first ranges;
+- :class:`~medusa_onboard.roles.estimate_owtt.OwttEstimate` (``ranging.scheme = "owtt"``):
+  position and clock from the leaders' one-way pseudo-ranges and two-way ranges.
 
 Each range arrives as measured (a *slant* range between transducers, in 3-D) with the
 vertical offset ``dz`` [m] between the follower's transducer and the leader's and its
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from medusa_onboard.acoustics.ranging import RangeMeasurement
+from medusa_onboard.acoustics.schemes import PseudoRange
 from medusa_onboard.estimation.joint import JointInputs
 
 if TYPE_CHECKING:
@@ -63,6 +66,17 @@ class FormationEstimate(ABC):
              vertical: Vertical) -> Fused:
         """Range ``m`` (slant, dated at its exchange midpoint) available at ``t`` [s];
         ``inputs`` the dead reckoning's at ``t`` (None before the first sensors)."""
+
+    def fuse_one_way(self, t: float, pr: PseudoRange, inputs: JointInputs | None,
+                     vertical: Vertical) -> Fused:
+        """A one-way pseudo-range (``owtt``: range plus the clock offset times c)
+        available at ``t`` [s]; an estimator without a clock state uses none."""
+        return Fused(False, False)
+
+    def clock_range(self) -> float:
+        """The follower's clock offset times the sound speed [m] the estimator holds
+        (0: it has no clock state); a pseudo-range minus it is a range."""
+        return 0.0
 
     def step(self, t: float, inputs: JointInputs) -> None:
         """Every control tick at ``t`` [s]: propagate with ``inputs`` (held from then on).

@@ -28,8 +28,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
+from medusa_onboard.acoustics.messages import AcousticCodec, LeaderFrame, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingMaster
+from medusa_onboard.acoustics.schemes import PseudoRange
 from medusa_onboard.control.formation import FormationController, formation_errors
 from medusa_onboard.control.inner_loops import InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -41,11 +42,13 @@ from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 from medusa_onboard.roles.estimate import FormationEstimate, Vertical
 from medusa_onboard.roles.estimate_joint import JointEstimate
+from medusa_onboard.roles.estimate_owtt import OwttEstimate
 from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
 from medusa_onboard.roles.follower_commands import FollowerCommands
 from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.follower_depth import FollowerDepth
 from medusa_onboard.roles.follower_heading import FollowerHeading
+from medusa_onboard.roles.follower_ranging import SchemeRanging
 from medusa_onboard.roles.follower_telemetry import FollowerTelemetry, RangeEvent
 from medusa_onboard.roles.guard import RangeGuard
 from medusa_onboard.roles.modes import MODE_CODES, FollowerModes, Mode, ModeInputs, Transition
@@ -64,7 +67,10 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         self.cfg = cfg
         model = model or VehicleModel()
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
-        self.ranging = RangingMaster(cfg.ranging, cfg.sysid, lead=ping_lead)
+        self.ranging: RangingMaster | SchemeRanging = (
+            RangingMaster(cfg.ranging, cfg.sysid, lead=ping_lead)
+            if cfg.ranging.scheme == "tdma" else
+            SchemeRanging(cfg.ranging, cfg.followers, cfg.sysid))
         self.estimate = self._new_estimate(cfg)
         self.depth = FollowerDepth(cfg.depth, model)
         self._acquired = False  # in_formation once: the dive may start
@@ -113,11 +119,20 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
                 m = self.ranging.on_reply(t_rx, msg, t_rx_modem)
                 if m is not None:
                     self._fuse(t, m)
+            elif isinstance(msg, LeaderFrame) and isinstance(self.ranging, SchemeRanging):
+                pr = self.ranging.on_frame(t_rx, msg)
+                if pr is not None:
+                    self._fuse_one_way(t, pr, msg)
         return []
 
     @staticmethod
     def _new_estimate(cfg: FollowerConfig) -> FormationEstimate:
         """The position estimator the config names (``estimator``)."""
+        if cfg.estimator == "owtt":
+            assert cfg.speed_prior is not None  # the config's validator
+            return OwttEstimate(cfg.owtt.model_copy(
+                update={"sound_speed": cfg.ranging.sound_speed}), cfg.d, cfg.speed_prior,
+                cfg.ranging.leaders, cfg.slot)
         if cfg.estimator == "joint":
             assert cfg.speed_prior is not None  # the config's validator
             return JointEstimate(cfg.joint, cfg.robust_start, cfg.d, cfg.speed_prior,
@@ -130,19 +145,44 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         heading filter (the heading at the reply's transmission with
         ``latency_compensation``), then the position estimator (with the range's vertical
         offset, and the dead reckoning's inputs on that heading)."""
-        self.last_range = m
-        self.guard.on_range(m.leader, m.t_mid, m.range)
-        self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
         late = self.estimate.out_of_order
-        try:
-            self._heading_update(m.t_rx if self.cfg.latency_compensation else t, m.heading)
-        except ValueError:
+        if not self._piggyback(t, m):
             late -= 1
         nav = self.nav
         inputs = None if nav is None else self._joint_inputs(t, nav)
         fused = self.estimate.fuse(t, m, inputs, self._vertical(m.leader))
         if self.estimate.out_of_order != late:
             self.out_of_order += 1
+        self._heard(m, fused.consistent)
+        self._events.append(RangeEvent(t, m, fused.accepted))
+
+    def _piggyback(self, t: float, m: RangeMeasurement) -> bool:
+        """What a range's frame carries besides the range: the guard's range, the crab
+        angle, the heading into the heading filter (at the frame's transmission with
+        ``latency_compensation``); False when that heading is older than the filter's
+        state (dropped)."""
+        self.last_range = m
+        self.guard.on_range(m.leader, m.t_mid, m.range)
+        self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
+        try:
+            self._heading_update(m.t_rx if self.cfg.latency_compensation else t, m.heading)
+        except ValueError:
+            return False
+        return True
+
+    def _fuse_one_way(self, t: float, pr: PseudoRange, frame: LeaderFrame) -> None:
+        """A leader frame's pseudo-range available at ``t`` [s] (``owtt``): its heading
+        and crab as a reply's (:meth:`_fuse`), the pseudo-range into the estimator; the
+        guard and the range log get it as a range (minus the estimated clock offset),
+        dated at its reception."""
+        m = RangeMeasurement(leader=pr.leader, range=pr.rho - self.estimate.clock_range(),
+                             t_mid=pr.t_rx, t_rx=pr.t_rx, heading=frame.heading,
+                             crab=frame.crab)
+        if not self._piggyback(t, m):
+            self.out_of_order += 1
+        nav = self.nav
+        inputs = None if nav is None else self._joint_inputs(t, nav)
+        fused = self.estimate.fuse_one_way(t, pr, inputs, self._vertical(m.leader))
         self._heard(m, fused.consistent)
         self._events.append(RangeEvent(t, m, fused.accepted))
 

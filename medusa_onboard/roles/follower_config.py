@@ -40,6 +40,7 @@ from medusa_onboard.control.formation import FormationGains
 from medusa_onboard.control.inner_loops import InnerLoopGains
 from medusa_onboard.estimation.joint import JointConfig
 from medusa_onboard.estimation.outlier import OutlierConfig
+from medusa_onboard.estimation.owtt import OwttFilterConfig
 from medusa_onboard.estimation.range_filter import CVFilterConfig
 from medusa_onboard.estimation.start_fit import StartConfig
 from medusa_onboard.guidance.path_progress import PathProgressConfig
@@ -60,10 +61,12 @@ class FollowerConfig(Model):
         None, description="desired horizontal ranges (r2, r3) [m] to the port and starboard "
         "leaders at d; None = (d, d), the paper's triangle (set by the plan from [fleet])")
     heading_source: Literal["piggyback", "ranges"] = "piggyback"
-    estimator: Literal["ranges", "joint"] = Field(
+    estimator: Literal["ranges", "joint", "owtt"] = Field(
         "ranges",
         description="what gives z2_hat, z3_hat: 'ranges' = outlier filter and one range "
-        "filter per leader (the paper), 'joint' = the joint EKF of the follower's position",
+        "filter per leader (the paper), 'joint' = the joint EKF of the follower's position, "
+        "'owtt' = the EKF of its position and clock on one-way pseudo-ranges (needs "
+        "ranging.scheme 'owtt', and that scheme needs it)",
     )
     formation_heading: Literal["filter", "path"] = Field(
         "filter",
@@ -113,6 +116,9 @@ class FollowerConfig(Model):
     )
     outlier: OutlierConfig = OutlierConfig()
     joint: JointConfig = JointConfig()
+    owtt: OwttFilterConfig = Field(
+        OwttFilterConfig(), description="estimator 'owtt' (its sound_speed is "
+        "ranging.sound_speed's: set there)")
     robust_start: StartConfig = StartConfig()
     path_progress: PathProgressConfig = PathProgressConfig()
     formation: FormationGains = FormationGains()
@@ -147,7 +153,14 @@ class FollowerConfig(Model):
     def _switch_needs(self) -> FollowerConfig:
         if self.sysid not in self.followers:
             raise ValueError(f"sysid {self.sysid} is not one of followers {self.followers}")
-        for name, on in (("estimator 'joint'", self.estimator == "joint"),
+        if (self.estimator == "owtt") != (self.ranging.scheme == "owtt"):
+            raise ValueError(f"estimator {self.estimator!r} with ranging.scheme "
+                             f"{self.ranging.scheme!r}: 'owtt' goes with 'owtt' (only its "
+                             "estimator uses one-way pseudo-ranges)")
+        if "sound_speed" in self.owtt.model_fields_set and (
+                self.owtt.sound_speed != self.ranging.sound_speed):
+            raise ValueError("owtt.sound_speed is ranging.sound_speed: set it there once")
+        for name, on in ((f"estimator {self.estimator!r}", self.estimator in ("joint", "owtt")),
                          ("formation_heading 'path'", self.formation_heading == "path")):
             if not on:
                 continue
@@ -156,8 +169,8 @@ class FollowerConfig(Model):
             if self.speed_prior is None:
                 raise ValueError(f"{name} needs speed_prior (the planned formation speed; a "
                                  "mission plan sets it)")
-        if self.estimator == "joint" and len(self.ranging.leaders) < 2:
-            raise ValueError("estimator 'joint' needs two leaders")
+        if self.estimator in ("joint", "owtt") and len(self.ranging.leaders) < 2:
+            raise ValueError(f"estimator {self.estimator!r} needs two leaders")
         if self.current_feedforward == "joint" and self.estimator != "joint":
             raise ValueError("current_feedforward 'joint' needs estimator 'joint' (its "
                              "velocity bias)")

@@ -64,8 +64,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.acoustics.ranging import RangingResponder, ScheduledReply
+from medusa_onboard.acoustics.messages import AcousticCodec, LeaderFrame, RangePing, RangeReply
+from medusa_onboard.acoustics.ranging import ScheduledReply
 from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import Model
 from medusa_onboard.control.inner_loops import InnerLoopGains, InnerLoops
@@ -77,6 +77,7 @@ from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
+from medusa_onboard.roles.leader_ranging import LeaderRanging
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
 
 PAUSED_REST = 0.05
@@ -163,7 +164,7 @@ class Leader:
         self.path = centre.offset(lateral) if lateral else centre
         self.follower_pf = PathFollower(self.path, cfg.path_following)
         self.coordinator = Coordinator(sysid, neighbours, cfg.coordination, v_d)
-        self.responder = RangingResponder(cfg.ranging, sysid, cfg.followers)
+        self.responder = LeaderRanging(cfg.ranging, sysid, cfg.followers)  # ranging.scheme
         self.codec = AcousticCodec(sysid, known_systems=(*cfg.followers, *neighbours))
         self.inner = InnerLoops(cfg.inner_loops, model or VehicleModel())
         self.nav: NavSample | None = None
@@ -235,6 +236,13 @@ class Leader:
                 RangeReply(src=self.sysid, target=sched.target, seq=sched.seq,
                            heading=self._piggyback_heading(), crab=self.crab(), late=late)
             )
+
+        return build
+
+    def _frame_builder(self, n: int):
+        def build(t_tx: float, t_tx_modem: float | None = None) -> bytes:
+            return self.codec.encode(LeaderFrame(self.sysid, n, self._piggyback_heading(),
+                                                 self.gamma, self.crab()))
 
         return build
 
@@ -381,6 +389,9 @@ class Leader:
         """Control step at ``t`` [s, vehicle clock]; thrusters at zero while disarmed."""
         t_raw, t = t, self._read_clock(t)
         out = self._tick(t, t_raw)
+        if self.modes.mode is not LeaderMode.ABORT and self.nav is not None:  # owtt's frames
+            for n, t_send in self.responder.due_frames(t_raw, self.nav.common_offset):
+                out.acoustic.append(Transmission(t_send, self._frame_builder(n)))
         if not self.armed:
             self.inner.reset()
             out.cmd_port = out.cmd_stbd = 0.0

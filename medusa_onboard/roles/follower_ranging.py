@@ -1,0 +1,62 @@
+"""The follower's ranging under ``ranging.scheme`` ``broadcast`` or ``owtt``: a
+:class:`~medusa_onboard.acoustics.schemes.FollowerScheme` behind the interface of
+today's :class:`~medusa_onboard.acoustics.ranging.RangingMaster` (``poll``, ``send_time``,
+``on_transmitted``, ``on_reply``, ``stats``), so the follower core drives either the
+same way; ``tdma`` keeps the RangingMaster itself (byte-identical runs).
+
+On the air (:func:`~medusa_onboard.acoustics.schemes.ping_target`): a ping every leader
+answers has ``target_system`` 0, a status frame nobody answers (``owtt``) the follower's
+own id; both carry its mode and depth as every ping does. Times [s] on the follower's
+clock.
+"""
+
+from __future__ import annotations
+
+from medusa_onboard.acoustics.messages import LeaderFrame, RangePing, RangeReply
+from medusa_onboard.acoustics.owtt_schedule import OwttFollower
+from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingStats
+from medusa_onboard.acoustics.scheme_config import RangingPlan
+from medusa_onboard.acoustics.schemes import (
+    BroadcastScheme,
+    FollowerScheme,
+    PseudoRange,
+    ping_target,
+)
+
+
+def follower_scheme(plan: RangingPlan, followers: tuple[int, ...], own_id: int
+                    ) -> FollowerScheme:
+    """The scheme ``plan.scheme`` names for follower ``own_id`` of ``followers``."""
+    if plan.scheme == "broadcast":
+        return BroadcastScheme(plan.broadcast, followers, own_id)
+    if plan.scheme == "owtt":
+        return OwttFollower(plan.with_followers(followers).owtt, own_id)
+    raise ValueError(f"scheme {plan.scheme!r}: tdma is the RangingMaster's")
+
+
+class SchemeRanging:
+    """``broadcast`` / ``owtt`` for the follower core (module docstring)."""
+
+    def __init__(self, plan: RangingPlan, followers: tuple[int, ...], own_id: int) -> None:
+        self.scheme = follower_scheme(plan, followers, own_id)
+        self.stats: RangingStats = self.scheme.exchange.stats  # the two-way exchanges'
+
+    def poll(self, t: float) -> RangePing | None:
+        """The ping (or status frame) to send at ``t``, or None."""
+        p = self.scheme.poll(t)
+        if p is None:
+            return None
+        return RangePing(src=p.src, target=ping_target(p), seq=p.seq)
+
+    def send_time(self, t: float) -> float:
+        return t  # at once: the poll came at or after the slot's start
+
+    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
+        self.scheme.on_transmitted(seq, t_tx, t_tx_modem)
+
+    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
+                 ) -> RangeMeasurement | None:
+        return self.scheme.on_reply(t_rx, reply, t_rx_modem)
+
+    def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
+        return self.scheme.on_frame(t_rx, frame)
