@@ -38,7 +38,8 @@ def test_xml_defines_our_messages_in_the_private_id_range() -> None:
     root = ET.parse(generate.XML_PATH).getroot()
     assert [e.text for e in root.findall("include")] == ["common.xml"]
     msgs = {e.get("name"): int(e.get("id")) for e in root.iter("message")}
-    assert set(msgs) == {"MEDUSA_RANGE_PING", "MEDUSA_RANGE_REPLY", "MEDUSA_COORDINATION"}
+    assert set(msgs) == {"MEDUSA_RANGE_PING", "MEDUSA_RANGE_REPLY", "MEDUSA_COORDINATION",
+                         "MEDUSA_LEADER_FRAME"}
     assert all(43000 <= i <= 49999 for i in msgs.values())
     for e in root.iter("message"):
         assert e.find("description").text.strip()

@@ -11,8 +11,10 @@
 
 One place for each parameter: the leaders' ids, the sound speed and the longest valid
 range are the table's own (``leaders``, ``sound_speed``, ``max_range``) and are copied into
-the scheme tables' ``timing``; writing them there as well is refused. The followers'
-order of ``[ranging.owtt]`` is the fleet's (the plan sets it from ``[fleet]``).
+the chosen scheme's table's ``timing``; writing them there as well is refused. The
+tables of the schemes not chosen keep their own values (a tdma mission with
+``max_range = 1100`` is not refused for owtt's 1 s slot, which that range would not
+fit). The followers' order of ``[ranging.owtt]`` is the fleet's (the plan sets it from ``[fleet]``).
 """
 
 from __future__ import annotations
@@ -44,8 +46,8 @@ class RangingPlan(RangingConfig):
     @model_validator(mode="before")
     @classmethod
     def _share(cls, data: Any) -> Any:
-        """Copy ``leaders``, ``sound_speed``, ``max_range`` into the scheme tables'
-        ``timing`` (refused when written there)."""
+        """Copy ``leaders``, ``sound_speed``, ``max_range`` into the chosen scheme's table's
+        ``timing`` (refused when written there differently)."""
         if not isinstance(data, dict):
             return data
         data = dict(data)
@@ -56,10 +58,11 @@ class RangingPlan(RangingConfig):
                 continue  # a model already (a copy), or bad input pydantic names
             timing = dict(sub.get("timing", {}))
             for k in _SHARED:
-                if k in timing and k in shared and timing[k] != shared[k]:
+                if k not in shared or data.get("scheme", "tdma") != name:
+                    continue  # an unused table keeps its own (a dump of this one too)
+                if k in timing and timing[k] != shared[k]:
                     raise ValueError(f"{name}.timing.{k} is ranging.{k}: set it there once")
-                if k in shared:
-                    timing[k] = shared[k]
+                timing[k] = shared[k]
             data[name] = {**sub, "timing": timing}
         return data
 

@@ -1,0 +1,79 @@
+"""The follower's side of broadcast and owtt (roles/follower_ranging.py) with several
+followers: what each sends on the air, and when."""
+
+from __future__ import annotations
+
+import pytest
+
+from medusa_onboard.acoustics.messages import BROADCAST, AcousticCodec, RangeReply
+from medusa_onboard.acoustics.owtt_schedule import OwttConfig
+from medusa_onboard.acoustics.scheme_config import RangingPlan
+from medusa_onboard.acoustics.schemes import ReplyTiming
+from medusa_onboard.roles.follower_ranging import SchemeRanging, follower_scheme
+
+FLEET = (1, 4, 5)
+C = 1500.0
+
+
+def _sent(r: SchemeRanging, t_end: float) -> list[tuple[float, int, int]]:
+    out, k = [], 0
+    while k * 0.1 < t_end:
+        t = round(k * 0.1, 6)
+        p = r.poll(t)
+        if p is not None:
+            out.append((t, p.target, p.seq))
+            r.on_transmitted(p.seq, t)
+        k += 1
+    return out
+
+
+def test_broadcast_followers_ping_every_leader_in_their_own_slots():
+    plan = RangingPlan(scheme="broadcast")
+    for k, own in enumerate(FLEET):
+        sent = _sent(SchemeRanging(plan, FLEET, own), 30.0)
+        assert [t for t, _, _ in sent] == pytest.approx([2.0 * (k + 3 * j)
+                                                         for j in range(len(sent))])
+        assert {target for _, target, _ in sent} == {BROADCAST}
+
+
+def test_owtt_followers_send_statuses_in_their_slots_and_every_nth_a_two_way_ping():
+    plan = RangingPlan(scheme="owtt", owtt=OwttConfig(status_every=6, status_slot=1.5,
+                                                      two_way_every=2))
+    cfg = plan.with_followers(FLEET).owtt
+    for k, own in enumerate(FLEET):
+        sent = _sent(SchemeRanging(plan, FLEET, own), 120.0)
+        mine = [q for q in range(20) if q % 3 == k and cfg.status_slot_time(q) < 120.0]
+        assert len(sent) == len(mine) >= 5  # one status slot in 3 superframes of 7.5 s
+        for j, (t, target, _) in enumerate(sent):
+            start = cfg.status_slot_time(k + 3 * j)
+            assert start <= t <= start + 0.1 + 1e-9
+            assert target == (BROADCAST if j % 2 == 0 else own)  # two-way, then status
+
+
+def test_a_two_way_reply_becomes_a_range_after_the_leaders_own_delay():
+    plan = RangingPlan(scheme="broadcast")
+    r = SchemeRanging(plan, FLEET, 4)
+    (t, _, seq), = _sent(r, 2.5)
+    timing: ReplyTiming = plan.broadcast.timing
+    rng = 20.0
+    got = r.on_reply(t + 2 * rng / C + timing.delay_of(3), RangeReply(3, 4, seq, 0.0))
+    assert got is not None and got.leader == 3 and got.range == pytest.approx(rng)
+    assert r.stats.ok == 1
+
+
+def test_tdma_is_not_a_scheme_of_this_module():
+    with pytest.raises(ValueError, match="tdma"):
+        follower_scheme(RangingPlan(), FLEET, 1)
+
+
+def test_the_ping_on_the_air_names_every_leader_or_nobody():
+    plan = RangingPlan(scheme="owtt", owtt=OwttConfig(two_way_every=2))
+    r = SchemeRanging(plan, (1,), 1)
+    codec, leader = AcousticCodec(1, (2, 3)), AcousticCodec(2, (1,))
+    targets = []
+    for t in (10.0, 21.5, 33.0):
+        p = r.poll(t)
+        assert p is not None
+        (msg,) = leader.decode(codec.encode(p))
+        targets.append(msg.target)
+    assert targets == [BROADCAST, 1, BROADCAST]
