@@ -12,7 +12,9 @@ clock.
 
 from __future__ import annotations
 
-from medusa_onboard.acoustics.messages import LeaderFrame, RangePing, RangeReply
+from collections.abc import Callable
+
+from medusa_onboard.acoustics.messages import LeaderFrame, RangePing
 from medusa_onboard.acoustics.owtt_schedule import OwttFollower
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingStats
 from medusa_onboard.acoustics.scheme_config import RangingPlan
@@ -40,6 +42,11 @@ class SchemeRanging:
     def __init__(self, plan: RangingPlan, followers: tuple[int, ...], own_id: int) -> None:
         self.scheme = follower_scheme(plan, followers, own_id)
         self.stats: RangingStats = self.scheme.exchange.stats  # the two-way exchanges'
+        # the scheme's own: the ping left at t_tx; a reply -> a range; a frame -> a pseudo-range
+        self.on_transmitted: Callable[..., None] = self.scheme.on_transmitted
+        self.on_reply: Callable[..., RangeMeasurement | None] = self.scheme.on_reply
+        self.on_frame: Callable[[float, LeaderFrame], PseudoRange | None] = (
+            self.scheme.on_frame)
 
     def poll(self, t: float) -> RangePing | None:
         """The ping (or status frame) to send at ``t``, or None."""
@@ -51,12 +58,3 @@ class SchemeRanging:
     def send_time(self, t: float) -> float:
         return t  # at once: the poll came at or after the slot's start
 
-    def on_transmitted(self, seq: int, t_tx: float, t_tx_modem: float | None = None) -> None:
-        self.scheme.on_transmitted(seq, t_tx, t_tx_modem)
-
-    def on_reply(self, t_rx: float, reply: RangeReply, t_rx_modem: float | None = None
-                 ) -> RangeMeasurement | None:
-        return self.scheme.on_reply(t_rx, reply, t_rx_modem)
-
-    def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
-        return self.scheme.on_frame(t_rx, frame)
