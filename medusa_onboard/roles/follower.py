@@ -1,5 +1,9 @@
 """The follower's role core: ranging master, estimators, formation law, inner loops.
 
+Ranging: ``ranging.scheme`` "tdma" is the RangingMaster (below), "broadcast" and "owtt"
+:class:`~medusa_onboard.roles.follower_ranging.SchemeRanging`; owtt's leader frames give
+one-way pseudo-ranges to the ``owtt`` estimator and their headings to the heading filter.
+
 Data flow (paper Fig. 3): acoustic replies -> ranging (TDMA, two-way ranges) -> outlier
 filter -> hybrid range filters (continuous z2_hat, z3_hat) and heading filter on the
 piggybacked headings (psi_f_hat) -> formation law (v_ref, psi_ref) -> inner loops ->
