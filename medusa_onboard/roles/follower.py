@@ -34,7 +34,6 @@ import math
 
 from medusa_onboard.acoustics.messages import AcousticCodec, LeaderFrame, RangePing, RangeReply
 from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingMaster
-from medusa_onboard.acoustics.schemes import PseudoRange
 from medusa_onboard.control.formation import FormationController, formation_errors
 from medusa_onboard.control.inner_loops import InnerLoops
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -51,6 +50,7 @@ from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
 from medusa_onboard.roles.follower_commands import FollowerCommands
 from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.follower_depth import FollowerDepth
+from medusa_onboard.roles.follower_frames import FollowerFrames
 from medusa_onboard.roles.follower_heading import FollowerHeading
 from medusa_onboard.roles.follower_ranging import SchemeRanging
 from medusa_onboard.roles.follower_telemetry import FollowerTelemetry, RangeEvent
@@ -58,7 +58,7 @@ from medusa_onboard.roles.guard import RangeGuard
 from medusa_onboard.roles.modes import MODE_CODES, FollowerModes, Mode, ModeInputs, Transition
 
 
-class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
+class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry, FollowerFrames):
     """Deterministic follower core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
 
     def __init__(
@@ -157,36 +157,6 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         fused = self.estimate.fuse(t, m, inputs, self._vertical(m.leader))
         if self.estimate.out_of_order != late:
             self.out_of_order += 1
-        self._heard(m, fused.consistent)
-        self._events.append(RangeEvent(t, m, fused.accepted))
-
-    def _piggyback(self, t: float, m: RangeMeasurement) -> bool:
-        """What a range's frame carries besides the range: the guard's range, the crab
-        angle, the heading into the heading filter (at the frame's transmission with
-        ``latency_compensation``); False when that heading is older than the filter's
-        state (dropped)."""
-        self.last_range = m
-        self.guard.on_range(m.leader, m.t_mid, m.range)
-        self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
-        try:
-            self._heading_update(m.t_rx if self.cfg.latency_compensation else t, m.heading)
-        except ValueError:
-            return False
-        return True
-
-    def _fuse_one_way(self, t: float, pr: PseudoRange, frame: LeaderFrame) -> None:
-        """A leader frame's pseudo-range available at ``t`` [s] (``owtt``): its heading
-        and crab as a reply's (:meth:`_fuse`), the pseudo-range into the estimator; the
-        guard and the range log get it as a range (minus the estimated clock offset),
-        dated at its reception."""
-        m = RangeMeasurement(leader=pr.leader, range=pr.rho - self.estimate.clock_range(),
-                             t_mid=pr.t_rx, t_rx=pr.t_rx, heading=frame.heading,
-                             crab=frame.crab)
-        if not self._piggyback(t, m):
-            self.out_of_order += 1
-        nav = self.nav
-        inputs = None if nav is None else self._joint_inputs(t, nav)
-        fused = self.estimate.fuse_one_way(t, pr, inputs, self._vertical(m.leader))
         self._heard(m, fused.consistent)
         self._events.append(RangeEvent(t, m, fused.accepted))
 
