@@ -75,4 +75,6 @@ def test_scheme_tables_share_the_ranging_tables_values(tmp_path):
     plan = load_plan(_write(tmp_path, "[ranging]\nscheme = 'owtt'\nsound_speed = 1490.0\n"))
     assert plan.ranging.scheme == "owtt"
     assert plan.ranging.owtt.timing.sound_speed == 1490.0
-    assert plan.ranging.broadcast.timing.leaders == (2, 3)
+    assert plan.ranging.broadcast.timing.sound_speed == 1500.0  # not the scheme: unused
+    # a tdma max_range no owtt slot could hold is no concern of the unused owtt table
+    assert load_plan(_write(tmp_path, "[ranging]\nmax_range = 1100.0\n")).ranging.max_range == 1100

@@ -11,7 +11,7 @@
 
 One place for each parameter: the leaders' ids, the sound speed and the longest valid
 range are the table's own (``leaders``, ``sound_speed``, ``max_range``) and are copied into
-the scheme tables' ``timing``; writing them there as well is refused. The followers'
+the chosen scheme's table's ``timing``; writing them there as well is refused. The followers'
 order of ``[ranging.owtt]`` is the fleet's (the plan sets it from ``[fleet]``).
 """
 
@@ -29,6 +29,10 @@ SCHEMES = ("tdma", "broadcast", "owtt")
 _SHARED = ("leaders", "sound_speed", "max_range")  # the table's, copied into each timing
 
 
+def _same(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list | tuple) else v
+
+
 class RangingPlan(RangingConfig):
     """``[ranging]``: tdma's fields (:class:`RangingConfig`) plus the scheme and its tables."""
 
@@ -44,23 +48,23 @@ class RangingPlan(RangingConfig):
     @model_validator(mode="before")
     @classmethod
     def _share(cls, data: Any) -> Any:
-        """Copy ``leaders``, ``sound_speed``, ``max_range`` into the scheme tables'
-        ``timing`` (refused when written there)."""
+        """Copy ``leaders``, ``sound_speed``, ``max_range`` into the chosen scheme's table's
+        ``timing`` (refused when written there); the other scheme tables are not used and
+        keep their defaults (a tdma ``max_range`` of 1100 m need not fit an owtt slot)."""
         if not isinstance(data, dict):
             return data
         data = dict(data)
-        shared = {k: data[k] for k in _SHARED if k in data}
-        for name in ("broadcast", "owtt"):
-            sub = data.get(name, {})
-            if not isinstance(sub, dict):
-                continue  # a model already (a copy), or bad input pydantic names
-            timing = dict(sub.get("timing", {}))
-            for k in _SHARED:
-                if k in timing and k in shared and timing[k] != shared[k]:
-                    raise ValueError(f"{name}.timing.{k} is ranging.{k}: set it there once")
-                if k in shared:
-                    timing[k] = shared[k]
-            data[name] = {**sub, "timing": timing}
+        name = data.get("scheme", "tdma")
+        sub = data.get(name)
+        if name not in ("broadcast", "owtt") or not isinstance(sub, dict | None):
+            return data  # tdma, or a model already (a copy), or bad input pydantic names
+        timing = dict((sub or {}).get("timing", {}))
+        for k in _SHARED:
+            own = data.get(k, cls.model_fields[k].default)
+            if k in timing and _same(timing[k]) != _same(own):
+                raise ValueError(f"{name}.timing.{k} is ranging.{k}: set it there once")
+            timing[k] = own
+        data[name] = {**(sub or {}), "timing": timing}
         return data
 
     def with_followers(self, followers: tuple[int, ...]) -> RangingPlan:
