@@ -11,10 +11,8 @@
 
 One place for each parameter: the leaders' ids, the sound speed and the longest valid
 range are the table's own (``leaders``, ``sound_speed``, ``max_range``) and are copied into
-the chosen scheme's table's ``timing``; writing them there as well is refused. The
-tables of the schemes not chosen keep their own values (a tdma mission with
-``max_range = 1100`` is not refused for owtt's 1 s slot, which that range would not
-fit). The followers' order of ``[ranging.owtt]`` is the fleet's (the plan sets it from ``[fleet]``).
+the chosen scheme's table's ``timing``; writing them there as well is refused. The followers'
+order of ``[ranging.owtt]`` is the fleet's (the plan sets it from ``[fleet]``).
 """
 
 from __future__ import annotations
@@ -29,6 +27,10 @@ from medusa_onboard.acoustics.schemes import BroadcastConfig
 
 SCHEMES = ("tdma", "broadcast", "owtt")
 _SHARED = ("leaders", "sound_speed", "max_range")  # the table's, copied into each timing
+
+
+def _same(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list | tuple) else v
 
 
 class RangingPlan(RangingConfig):
@@ -47,23 +49,22 @@ class RangingPlan(RangingConfig):
     @classmethod
     def _share(cls, data: Any) -> Any:
         """Copy ``leaders``, ``sound_speed``, ``max_range`` into the chosen scheme's table's
-        ``timing`` (refused when written there differently)."""
+        ``timing`` (refused when written there); the other scheme tables are not used and
+        keep their defaults (a tdma ``max_range`` of 1100 m need not fit an owtt slot)."""
         if not isinstance(data, dict):
             return data
         data = dict(data)
-        shared = {k: data[k] for k in _SHARED if k in data}
-        for name in ("broadcast", "owtt"):
-            sub = data.get(name, {})
-            if not isinstance(sub, dict):
-                continue  # a model already (a copy), or bad input pydantic names
-            timing = dict(sub.get("timing", {}))
-            for k in _SHARED:
-                if k not in shared or data.get("scheme", "tdma") != name:
-                    continue  # an unused table keeps its own (a dump of this one too)
-                if k in timing and timing[k] != shared[k]:
-                    raise ValueError(f"{name}.timing.{k} is ranging.{k}: set it there once")
-                timing[k] = shared[k]
-            data[name] = {**sub, "timing": timing}
+        name = data.get("scheme", "tdma")
+        sub = data.get(name)
+        if name not in ("broadcast", "owtt") or not isinstance(sub, dict | None):
+            return data  # tdma, or a model already (a copy), or bad input pydantic names
+        timing = dict((sub or {}).get("timing", {}))
+        for k in _SHARED:
+            own = data.get(k, cls.model_fields[k].default)
+            if k in timing and _same(timing[k]) != _same(own):
+                raise ValueError(f"{name}.timing.{k} is ranging.{k}: set it there once")
+            timing[k] = own
+        data[name] = {**(sub or {}), "timing": timing}
         return data
 
     def with_followers(self, followers: tuple[int, ...]) -> RangingPlan:
