@@ -84,7 +84,8 @@ def with_relay(body, token: bytes | None = None) -> None:
         world_port, vport = free_udp_port(), free_udp_port()
         relay = Relay(world_port, vport)
         clock = LockstepClock()
-        veh = HilVehicle(clock, 2, ("127.0.0.1", relay.port(relay.to_vehicle)), vport)
+        veh = HilVehicle(clock, 2, ("127.0.0.1", relay.port(relay.to_vehicle)), vport,
+                         role="leader")
         await veh.open()
         world = HilWorldLink(2, ("127.0.0.1", relay.port(relay.to_world)), world_port,
                              token=token)

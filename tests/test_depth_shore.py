@@ -50,7 +50,7 @@ def telemetry(tmp_path: Path, depth: float | None) -> tuple[dict[str, object], P
     station.settimeout(2.0)
     tlog = tmp_path / "follower.tlog"
     writer = TlogWriter(tlog)
-    link = GcsLink(1, ("127.0.0.1", 0), [station.getsockname()],
+    link = GcsLink(1, ("127.0.0.1", 0), [station.getsockname()], role="follower",
                    tap=lambda frame: writer.write(frame, int(T0 * 1e6)))
     link.open()
     try:

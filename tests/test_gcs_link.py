@@ -107,7 +107,7 @@ def vehicle(tmp_path: Path):
         kw.setdefault("allow_others", True)
         core = Follower(FollowerConfig())
         verifier = None if key is None else FrameVerifier(key, tmp_path / "state.json")
-        link = GcsLink(1, ("127.0.0.1", 0), [], verifier=verifier, **kw)
+        link = GcsLink(1, ("127.0.0.1", 0), [], role="follower", verifier=verifier, **kw)
         link.handler = GcsControl(core, LockstepClock(), 0.5)
         link.open()
         made.append(link)
@@ -336,7 +336,8 @@ def test_telemetry_only_to_the_configured_station_unless_others_are_allowed(vehi
     for allow in (False, True):
         target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         target.bind(("127.0.0.1", 0))
-        link = GcsLink(1, ("127.0.0.1", 0), [target.getsockname()], allow_others=allow,
+        link = GcsLink(1, ("127.0.0.1", 0), [target.getsockname()], role="follower",
+                       allow_others=allow,
                        peer_timeout=5.0, wall_clock=lambda: wall[0])
         link.open()
         other = Station(link)
@@ -358,7 +359,7 @@ def test_telemetry_only_to_the_configured_station_unless_others_are_allowed(vehi
 def test_the_follower_reports_its_estimate_as_position_and_no_gnss(vehicle) -> None:
     target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     target.bind(("127.0.0.1", 0))
-    link = GcsLink(1, ("127.0.0.1", 0), [target.getsockname()],
+    link = GcsLink(1, ("127.0.0.1", 0), [target.getsockname()], role="follower",
                    rates=StreamRates(sys_status=0.0))
     link.open()
     link.publish(status(0.0))

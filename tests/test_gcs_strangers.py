@@ -40,7 +40,7 @@ def _requests() -> list[bytes]:
 
 
 def _link(targets, **kw) -> GcsLink:
-    link = GcsLink(1, ("127.0.0.1", 0), targets, **kw)
+    link = GcsLink(1, ("127.0.0.1", 0), targets, role="follower", **kw)
     link.handler = GcsControl(Follower(FollowerConfig()), LockstepClock(), 0.5)
     link.open()
     return link

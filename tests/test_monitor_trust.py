@@ -48,7 +48,7 @@ def _poll(source: LiveSource, model: FleetModel, seconds: float = 0.5) -> list:
 
 
 def _vehicle(to: tuple[str, int], key: bytes | None) -> GcsLink:
-    link = GcsLink(1, ("127.0.0.1", 0), [to])
+    link = GcsLink(1, ("127.0.0.1", 0), [to], role="follower")
     link.custom_mode = mavlink.MEDUSA_FOLLOWER_MODE_IN_FORMATION
     link.open()
     if key is not None:

@@ -130,7 +130,7 @@ def test_the_hil_link_of_a_run_is_signed_both_ways_and_an_impostor_is_refused(
     monkeypatch.setenv(RUN_TOKEN_ENV, token.hex())
 
     async def body() -> None:
-        veh = HilVehicle(LockstepClock(), 1, ("127.0.0.1", wport), vport)
+        veh = HilVehicle(LockstepClock(), 1, ("127.0.0.1", wport), vport, role="follower")
         await veh.open()
         it = veh.samples()
         try:

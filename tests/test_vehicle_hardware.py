@@ -113,7 +113,8 @@ async def opened(
 ) -> tuple[FakeLLC, HardwareVehicle, MonotonicClock]:
     llc = FakeLLC(sysid=sysid)
     clock = MonotonicClock()
-    veh = HardwareVehicle(HardwareConfig(port=llc.path, **cfg), sysid, clock=clock)
+    veh = HardwareVehicle(HardwareConfig(port=llc.path, **cfg), sysid, clock=clock,
+                          role="follower" if sysid == 1 else "leader")
     await veh.open()
     await llc.wait(lambda: veh.port_open)
     return llc, veh, clock
@@ -258,7 +259,7 @@ def _offsets(veh: HardwareVehicle, clock: ManualClock, steps: list[tuple[float, 
 
 def test_system_time_transitions_on_a_manual_clock() -> None:
     clock = ManualClock()
-    veh = HardwareVehicle(HardwareConfig(), 2, clock=clock)
+    veh = HardwareVehicle(HardwareConfig(), 2, clock=clock, role="leader")
     utc = UTC_US / 1e6
     got = _offsets(veh, clock, [
         (1.0, ("heartbeat", 11, 0, 0, 0, 4)),  # no time yet
@@ -277,7 +278,8 @@ def test_system_time_transitions_on_a_manual_clock() -> None:
 
 def test_gps_raw_int_time_only_as_a_unix_time_with_a_fix() -> None:
     clock = ManualClock()
-    veh = HardwareVehicle(HardwareConfig(time_source="gps_raw_int"), 2, clock=clock)
+    veh = HardwareVehicle(HardwareConfig(time_source="gps_raw_int"), 2, clock=clock,
+                          role="leader")
     lat, lon = FRAME.to_latlon_e7(10.0, 20.0)
 
     def raw(usec: int, fix: int) -> tuple:
@@ -298,11 +300,11 @@ def test_host_and_vehicle_time_sources() -> None:
     """'host': this computer's real-time clock at each sample; 'vehicle': offset 0 (the
     daemon's clock is the common clock, the behaviour before issue 9)."""
     clock = ManualClock(42.0)
-    host = HardwareVehicle(HardwareConfig(time_source="host"), 2, clock=clock)
+    host = HardwareVehicle(HardwareConfig(time_source="host"), 2, clock=clock, role="leader")
     before = time.time()
     (off,) = _offsets(host, clock, [(42.0, ("system_time", UTC_US, 0))])  # SYSTEM_TIME unused
     assert before - 42.0 - 1e-3 <= off <= time.time() - 42.0 + 1e-3
-    own = HardwareVehicle(HardwareConfig(time_source="vehicle"), 2, clock=clock)
+    own = HardwareVehicle(HardwareConfig(time_source="vehicle"), 2, clock=clock, role="leader")
     assert own.common_offset == 0.0
     assert _offsets(own, clock, [(43.0, ("system_time", UTC_US, 0))]) == [0.0]
 
@@ -373,7 +375,7 @@ def test_watchdog_zeroes_thrust_until_heartbeats_return() -> None:
 
 def test_watchdog_threshold_on_a_manual_clock() -> None:
     clock = ManualClock(10.0)
-    veh = HardwareVehicle(HardwareConfig(watchdog_timeout=1.0), 2, clock=clock)
+    veh = HardwareVehicle(HardwareConfig(watchdog_timeout=1.0), 2, clock=clock, role="leader")
     llc = mavlink.MAVLink(None, 2, 1)
     veh._on_bytes(pack(llc, llc.heartbeat_encode(11, 0, 0, 0, 4)))
     assert veh.link_up
@@ -438,7 +440,7 @@ def test_port_disappears_and_is_reopened(tmp_path: Path) -> None:
         llc = FakeLLC()
         link.symlink_to(llc.path)
         veh = HardwareVehicle(
-            HardwareConfig(port=str(link), reopen_initial=0.05, reopen_max=0.2), 2
+            HardwareConfig(port=str(link), reopen_initial=0.05, reopen_max=0.2), 2, role="leader"
         )
         await veh.open()
         llc2: FakeLLC | None = None

@@ -45,13 +45,16 @@ Body = Callable[
 ]
 
 
-def with_link(sysid: int, body: Body, cfg: HilConfig | None = None) -> None:
-    """Run ``body`` with an open vehicle end and a world end talking to each other."""
+def with_link(sysid: int, body: Body, cfg: HilConfig | None = None,
+              role: str | None = None) -> None:
+    """Run ``body`` with an open vehicle end and a world end talking to each other
+    (``role``: default the paper's, the follower 1 and leaders 2, 3)."""
 
     async def main() -> None:
         wport, vport = free_udp_port(), free_udp_port()
         clock = LockstepClock()
-        veh = HilVehicle(clock, sysid, ("127.0.0.1", wport), vport, cfg=cfg)
+        veh = HilVehicle(clock, sysid, ("127.0.0.1", wport), vport, cfg=cfg,
+                         role=role or ("follower" if sysid == 1 else "leader"))
         await veh.open()
         world = HilWorldLink(sysid, ("127.0.0.1", vport), wport)
         try:
@@ -106,7 +109,7 @@ def test_speed_as_signed_dynamic_pressure(u: float) -> None:
 
 def test_world_end_is_loopback_only() -> None:
     with pytest.raises(ValueError, match="loopback"):
-        HilVehicle(LockstepClock(), 2, ("10.0.0.1", 14620), 0)
+        HilVehicle(LockstepClock(), 2, ("10.0.0.1", 14620), 0, role="leader")
     with pytest.raises(ValueError, match="loopback"):
         HilWorldLink(2, ("example.com", 14621), 0)
 
@@ -159,6 +162,29 @@ def test_follower_never_gets_a_position() -> None:
         assert rep["gnss_fixes"] == 3
 
     with_link(1, body)
+
+
+@pytest.mark.parametrize(("sysid", "role", "kind"), [
+    (4, "follower", mavlink.MAV_TYPE_SUBMARINE), (1, "leader", mavlink.MAV_TYPE_SURFACE_BOAT)])
+def test_the_heartbeat_type_and_gnss_come_from_the_role_not_the_id(
+        sysid: int, role: str, kind: int) -> None:
+    async def body(clock, veh, world, it) -> None:
+        stamp = world.send_sensors(0.0, 0.0, 0.0, 0.0, x=5.0, y=6.0)
+        nav = await next_sample(it)
+        await veh.command(0.0, 0.0, 0.0)
+        await answer_for(world, stamp)
+        assert world.last_heartbeat.type == kind
+        assert world.last_heartbeat.get_srcSystem() == sysid
+        assert veh.uses_gnss == (role == "leader")  # a follower never navigates on GNSS
+        assert (nav.x is None) == (role == "follower")
+        assert veh.report()["role"] == role
+
+    with_link(sysid, body, role=role)
+
+
+def test_an_unknown_role_is_refused() -> None:
+    with pytest.raises(ValueError, match="role"):
+        HilVehicle(LockstepClock(), 2, ("127.0.0.1", 1), 0, role="boat")
 
 
 def test_leader_position_held_then_dropped_when_stale() -> None:
@@ -326,7 +352,7 @@ def test_from_config_and_for_vehicle_agree_on_ports() -> None:
 
     async def main() -> None:
         clock = LockstepClock()
-        veh = HilVehicle.from_config(HilConfig(base_port=base), clock, 3)
+        veh = HilVehicle.from_config(HilConfig(base_port=base), clock, 3, role="leader")
         await veh.open()
         world = HilWorldLink.for_vehicle(3, base)
         try:
@@ -344,7 +370,8 @@ def test_from_config_and_for_vehicle_agree_on_ports() -> None:
 
 def test_samples_end_on_close() -> None:
     async def main() -> None:
-        veh = HilVehicle(LockstepClock(), 2, ("127.0.0.1", free_udp_port()), free_udp_port())
+        veh = HilVehicle(LockstepClock(), 2, ("127.0.0.1", free_udp_port()), free_udp_port(),
+                         role="leader")
         await veh.open()
         it = veh.samples()
         nxt = asyncio.ensure_future(anext(it))
@@ -363,11 +390,11 @@ def test_config_selects_the_implementation() -> None:
     adapter = TypeAdapter(VehicleConfig)
     hil = adapter.validate_python({"kind": "hil", "base_port": 30000})
     hw = adapter.validate_python({"kind": "hardware", "port": "/dev/ttyS9"})
-    veh = make_vehicle(hil, 2, LockstepClock())
+    veh = make_vehicle(hil, 2, LockstepClock(), role="leader")
     assert isinstance(veh, HilVehicle)
     assert (veh.world_addr[1], veh.local_port) == hil_ports(30000, 2)
-    assert isinstance(make_vehicle(hw, 1, MonotonicClock()), HardwareVehicle)
+    assert isinstance(make_vehicle(hw, 1, MonotonicClock(), role="follower"), HardwareVehicle)
     with pytest.raises(TypeError, match="LockstepClock"):
-        make_vehicle(hil, 2, MonotonicClock())
+        make_vehicle(hil, 2, MonotonicClock(), role="leader")
     with pytest.raises(ValidationError):
         adapter.validate_python({"kind": "hil", "base_port": 80})

@@ -74,7 +74,7 @@ class Links:
         s = settings
         self.s = s
         self.clock = clock
-        self.vehicle = make_vehicle(s.vehicle, s.sysid, clock, s.origin)
+        self.vehicle = make_vehicle(s.vehicle, s.sysid, clock, s.origin, role=s.role)
         self.modem = make_driver(s.modem, clock, s.sysid)
         self.radio: RadioLink | None = None
         if s.radio is not None:
@@ -91,7 +91,7 @@ class Links:
             # the commands' and parameters' handler and the signature check are the
             # daemon's (Daemon.__init__), which owns the core and the log folder
             self.gcs = GcsLink(
-                s.sysid, g.local, g.targets, rates=StreamRates(**g.rates.model_dump()),
+                s.sysid, g.local, g.targets, role=s.role, rates=StreamRates(**g.rates.model_dump()),
                 origin=s.origin, mission=self.mission(plan), allow_others=g.allow_others,
                 max_peers=g.max_peers, peer_timeout=g.peer_timeout, hil=s.lockstep, tap=tap,
             )

@@ -5,9 +5,11 @@ and validates the vehicle config (:mod:`medusa_onboard.daemon.vehicle_config`) f
 selected profile, the mission's plan (:mod:`medusa_onboard.roles.plan`: d [m], speed
 [m/s], centre path in local NED metres, ranging, core tuning) and the mission's
 ``[vehicle]`` table (the hull and thrusters the inner loops assume, as in the in-process
-simulator), and builds the core: sysid 1 a :class:`~medusa_onboard.roles.follower.Follower`,
-2 and 3 a :class:`~medusa_onboard.roles.leader.Leader` on its offset path (-d/2 port,
-+d/2 starboard). Every inconsistency is a
+simulator), checks the vehicle config's ``sysid`` and ``role`` against the plan
+(:func:`check_role`: ``Plan.role_of``), and builds the core: a follower of the plan's fleet a
+:class:`~medusa_onboard.roles.follower.Follower` in its slot, a leader of
+``ranging.leaders`` a :class:`~medusa_onboard.roles.leader.Leader` on its offset path (-d/2
+the port one, +d/2 the starboard one). Every inconsistency is a
 :class:`~medusa_onboard.common.config.ConfigError` naming the file, the key and the reason.
 
 :func:`role_report` is the role's part of the daemon's stop event.
@@ -51,6 +53,22 @@ def mission_vehicle_model(mission: Path) -> VehicleModel:
     return validate(VehicleModel, data.get("vehicle", {}), mission, "vehicle")
 
 
+def check_role(settings: DaemonSettings, plan: Plan) -> None:
+    """ConfigError naming the vehicle config file and its key unless the plan has
+    ``settings.sysid`` with ``settings.role``."""
+    try:
+        role = plan.role_of(settings.sysid)
+    except ValueError:
+        raise ConfigError(settings.file, "sysid", (
+            f"{settings.sysid} is not a vehicle of the mission {plan.file}: its followers "
+            f"are {list(plan.follower_ids)} (fleet.followers), its leaders "
+            f"{list(plan.leader_ids)} (ranging.leaders)")) from None
+    if role != settings.role:
+        raise ConfigError(settings.file, "role", (
+            f"is {settings.role!r}, but sysid {settings.sysid} is a {role} in the mission "
+            f"{plan.file} ({'fleet.followers' if role == 'follower' else 'ranging.leaders'})"))
+
+
 def build_core(settings: DaemonSettings, plan: Plan, model: VehicleModel | None = None) -> Core:
     """The role core of ``settings.sysid`` for ``plan`` (ConfigError if they disagree)."""
     if settings.role == "follower":
@@ -76,6 +94,7 @@ def load_run(config: str | Path, profile: str, port_base: int | None = None,
     Opens nothing but the key files; raises ConfigError."""
     settings = load_vehicle_config(config, profile, port_base, mission, gcs_port, keys)
     plan = load_plan(settings.mission)
+    check_role(settings, plan)
     core = build_core(settings, plan, mission_vehicle_model(settings.mission))
     return RunSetup(settings, plan, core)
 

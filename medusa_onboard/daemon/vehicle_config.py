@@ -29,7 +29,10 @@ the run's base port by :func:`sim_ports`. Errors are
 (or the command-line flag, ``--port-base`` / ``--gcs-port``, when the flag is the culprit).
 
 The SITL port layout is :mod:`medusa_onboard.links.sim_ports`: a run uses the block
-``B .. B + RUN_PORTS - 1`` (:data:`RUN_PORTS`, one block of 10 per system id 0..3);
+``B .. B + run_block(ids) - 1`` (one block of 10 per system id 0..the largest of the
+mission; :data:`RUN_PORTS` = 40 for ids up to 3, every mission without a fleet). The
+vehicle's role is checked against the mission's plan where the plan is read
+(:func:`medusa_onboard.daemon.role_core.check_role`), not here: no id is a role's constant;
 :func:`port_base_range` and :func:`gcs_port_range` are the bounds ``--port-base`` and
 ``--gcs-port`` are checked against, taken from the config models so they have one place.
 
@@ -55,7 +58,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal, NamedTuple
 
-from pydantic import Field, ValidationError, ValidationInfo, field_validator
+from pydantic import Field, ValidationError, field_validator
 
 from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
 from medusa_onboard.common.geo import GeoOrigin
@@ -68,16 +71,16 @@ from medusa_onboard.links.modem import (
     parse_modem_config,
 )
 from medusa_onboard.links.signing import fleet_key_path, read_key_file, vehicle_key_path
-from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, sim_ports
-from medusa_onboard.links.vehicle.config import PORT_STRIDE, HardwareConfig, HilConfig
+from medusa_onboard.links.sim_ports import ACOUSTIC_WORLD_OFFSET, SimPorts, run_block, sim_ports
+from medusa_onboard.links.vehicle.config import HardwareConfig, HilConfig
 from medusa_onboard.roles.plan import read_with_extends
-
-FOLLOWER, LEADERS = 1, (2, 3)  # transitional: the fleet's ids come from the plan
 
 Endpoint = tuple[str, int]
 
-RUN_PORTS = PORT_STRIDE * (max(LEADERS) + 1)
-"""Ports of a SITL run's block, B .. B + RUN_PORTS - 1 (40: ids 0 = world, 1, 2, 3)."""
+RUN_PORTS = run_block(range(4))
+"""Ports of the block of a SITL run of ids 1..3 (40: ids 0 = world, 1, 2, 3), what every
+mission without a fleet uses; a fleet's run uses ``run_block(plan.vehicle_ids)``, which the
+orchestrator checks (``medusa-sitl run --port-base``); a daemon checks its own ports."""
 
 
 def parse_endpoint(text: str) -> Endpoint:
@@ -252,7 +255,8 @@ class Profiles(Model):
 class VehicleFile(Model):
     """The tables of a vehicle config file."""
 
-    sysid: int = Field(..., ge=1, le=255, description="MAVLink system id (1 follower, 2/3 leaders)")
+    sysid: int = Field(..., ge=1, le=255, description="MAVLink system id: a follower of the "
+                       "mission's fleet.followers or a leader of its ranging.leaders")
     role: Literal["follower", "leader"]
     name: str | None = Field(
         None, min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$",
@@ -273,19 +277,6 @@ class VehicleFile(Model):
     )
     profile: Profiles
     security: SecurityConfig = SecurityConfig()
-
-    @field_validator("role")
-    @classmethod
-    def _role_matches_sysid(cls, role: str, info: ValidationInfo) -> str:
-        sysid = info.data.get("sysid")
-        if sysid is None:
-            return role
-        if role == "follower" and sysid != FOLLOWER:
-            raise ValueError(f"sysid {sysid} cannot be the follower (sysid {FOLLOWER})")
-        if role == "leader" and sysid not in LEADERS:
-            raise ValueError(f"sysid {sysid} cannot be a leader "
-                             f"({' or '.join(map(str, LEADERS))})")
-        return role
 
     @field_validator("profile")
     @classmethod

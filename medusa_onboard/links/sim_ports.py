@@ -1,8 +1,11 @@
 """The UDP ports of a SITL run: one derivation, used by the daemon and the world.
 
 Port layout of a SITL run with base port ``B`` (:func:`sim_ports`; one block of 10 ports per
-system id, the block of id 0 for the world, so a run uses ``B .. B + 39`` and two runs whose
-bases differ by 40 or more never share a port):
+system id, the block of id 0 for the world, so a run of vehicles with ids up to ``n`` uses
+``B .. B + 10 (n + 1) - 1`` (:func:`run_block`; 40 ports for ids 1..3, every mission without
+a fleet) and two runs whose bases differ by the larger block never share a port). Blocks go
+by id, not by the vehicle's place in the fleet: a daemon needs only its own id and ``B``
+to know its ports, whatever the rest of the mission (compact ids keep the block small):
 
 ====================  =====================  ==========================================
 port                  who binds it           what
@@ -23,6 +26,7 @@ The simulated modem binds an ephemeral port (the world learns it from the modem'
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from medusa_onboard.links.vehicle.config import PORT_STRIDE, hil_ports
@@ -34,6 +38,12 @@ GCS_MONITOR_OFFSET = 4
 VEHICLE_RADIO_OFFSET = 3
 VEHICLE_GCS_OFFSET = 4
 VEHICLE_MODEM_OFFSET = 5
+
+
+def run_block(vehicle_ids: Iterable[int]) -> int:
+    """How many ports a SITL run of ``vehicle_ids`` uses from its base ``B``: the world's
+    block (id 0) and one block per id up to the largest, ``10 (max id + 1)``."""
+    return PORT_STRIDE * (max(vehicle_ids, default=0) + 1)
 
 
 @dataclass(frozen=True)

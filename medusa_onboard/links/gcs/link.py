@@ -5,9 +5,10 @@ Sent as system ``sysid``, component 1 (MAV_COMP_ID_AUTOPILOT1), to the destinati
 
 - ``HEARTBEAT`` every ``heartbeat_period`` of *wall* time (:meth:`GcsLink.heartbeat`, from
   a daemon task, so a ground station sees the vehicle even while the SITL world is paused):
-  type MAV_TYPE_SUBMARINE (12) for the follower (sysid 1), MAV_TYPE_SURFACE_BOAT (11) for
-  the leaders, autopilot MAV_AUTOPILOT_GENERIC, base_mode AUTO_ENABLED (+ HIL_ENABLED in
-  SITL, + SAFETY_ARMED while armed and the thrusters are commanded, + CUSTOM_MODE_ENABLED
+  type MAV_TYPE_SUBMARINE (12) for a follower, MAV_TYPE_SURFACE_BOAT (11) for a leader
+  (``role``, from the mission's plan, whatever the system id), autopilot
+  MAV_AUTOPILOT_GENERIC, base_mode AUTO_ENABLED (+ HIL_ENABLED in SITL, + SAFETY_ARMED
+  while armed and the thrusters are commanded, + CUSTOM_MODE_ENABLED
   once the role core has a mode), custom_mode the role core's mode (MEDUSA_FOLLOWER_MODE or
   MEDUSA_LEADER_MODE of the dialect), system_status STANDBY / ACTIVE / CRITICAL (vehicle
   link lost) / POWEROFF (last one, on stop);
@@ -167,7 +168,8 @@ class GcsStats:
 
 
 class GcsLink:
-    """MAVLink link of vehicle ``sysid`` to ground stations (see the module docstring).
+    """MAVLink link of vehicle ``sysid`` of ``role`` (``"follower"`` / ``"leader"``: its
+    HEARTBEAT type and its commands' modes) to ground stations (see the module docstring).
 
     ``local`` is the (host, port) we bind (port 0: ephemeral), ``targets`` the configured
     ground stations. ``handler`` runs commands and parameters (None: every one refused),
@@ -182,6 +184,7 @@ class GcsLink:
         local: tuple[str, int],
         targets: Sequence[tuple[str, int]],
         *,
+        role: str,
         rates: StreamRates | None = None,
         origin: GeoOrigin | None = None,
         handler: GcsHandler | None = None,
@@ -197,7 +200,8 @@ class GcsLink:
         if not 1 <= sysid <= 255:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
         self.sysid = sysid
-        self.follower = mav_type(sysid) == mavlink.MAV_TYPE_SUBMARINE
+        self.role = role
+        self.follower = mav_type(role) == mavlink.MAV_TYPE_SUBMARINE
         self.local = (local[0], int(local[1]))
         self.peers = Peers(targets, allow_others=allow_others, max_peers=max_peers,
                            peer_timeout=peer_timeout)
@@ -305,7 +309,7 @@ class GcsLink:
         if self.armed:
             mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         self._send([self._mav.heartbeat_encode(
-            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, self.custom_mode,
+            mav_type(self.role), mavlink.MAV_AUTOPILOT_GENERIC, mode, self.custom_mode,
             self.state)])
         self.stats.heartbeats_out += 1
         if self._tx_state is not None:

@@ -18,7 +18,6 @@ if TYPE_CHECKING:
     from medusa_onboard.links.vehicle.base import VehicleInterface
 
 __all__ = [
-    "FOLLOWER_SYSID",
     "GnssFix",
     "HardwareConfig",
     "HardwareVehicle",
@@ -30,7 +29,6 @@ __all__ = [
 ]
 
 _LAZY = {
-    "FOLLOWER_SYSID": "base",
     "GnssFix": "base",
     "VehicleInterface": "base",
     "HardwareVehicle": "hardware",
@@ -48,15 +46,18 @@ def __getattr__(name: str) -> Any:
 
 
 def make_vehicle(
-    cfg: HilConfig | HardwareConfig, sysid: int, clock: Clock, origin: GeoOrigin | None = None
+    cfg: HilConfig | HardwareConfig, sysid: int, clock: Clock, origin: GeoOrigin | None = None,
+    *, role: str,
 ) -> VehicleInterface:
-    """The vehicle interface ``cfg`` describes; HIL needs the daemon's LockstepClock."""
+    """The vehicle interface ``cfg`` describes for vehicle ``sysid`` of ``role``
+    (``"follower"`` / ``"leader"``: its HEARTBEAT type and whether GNSS navigates); HIL
+    needs the daemon's LockstepClock."""
     if isinstance(cfg, HilConfig):
         from medusa_onboard.links.vehicle.hil import HilVehicle
 
         if not isinstance(clock, LockstepClock):
             raise TypeError("the HIL vehicle link needs a LockstepClock")
-        return HilVehicle.from_config(cfg, clock, sysid, origin)
+        return HilVehicle.from_config(cfg, clock, sysid, origin, role=role)
     from medusa_onboard.links.vehicle.hardware import HardwareVehicle
 
-    return HardwareVehicle(cfg, sysid, origin, clock)
+    return HardwareVehicle(cfg, sysid, origin, clock, role=role)

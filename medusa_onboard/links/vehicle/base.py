@@ -29,8 +29,8 @@ from medusa_onboard.common.geo import GeoOrigin, LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.roles.core_io import NavSample
 
-FOLLOWER_SYSID = 1
-"""MAVLink system id of the follower AUV (REFERENCE.md section 1); leaders are 2 and 3."""
+ROLES = ("follower", "leader")
+"""A vehicle's role (the mission's plan says which id has which: ``Plan.role_of``)."""
 
 _STX = mavlink.PROTOCOL_MARKER_V2
 _HEADER_LEN = mavlink.HEADER_LEN_V2
@@ -40,9 +40,18 @@ _IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 _KNOWN_IDS = frozenset(mavlink.mavlink_map)
 
 
-def mav_type(sysid: int) -> int:
-    """HEARTBEAT vehicle type: MAV_TYPE_SUBMARINE for the follower, SURFACE_BOAT for leaders."""
-    return mavlink.MAV_TYPE_SUBMARINE if sysid == FOLLOWER_SYSID else mavlink.MAV_TYPE_SURFACE_BOAT
+def check_role(role: str) -> str:
+    """``role`` if it is one of :data:`ROLES`, else ValueError."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    return role
+
+
+def mav_type(role: str) -> int:
+    """HEARTBEAT vehicle type of a vehicle of ``role``: MAV_TYPE_SUBMARINE for a follower,
+    MAV_TYPE_SURFACE_BOAT for a leader (whatever its system id)."""
+    return (mavlink.MAV_TYPE_SUBMARINE if check_role(role) == "follower"
+            else mavlink.MAV_TYPE_SURFACE_BOAT)
 
 
 def pack(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
@@ -198,19 +207,22 @@ class VehicleCounters:
 
 
 class VehicleInterface(ABC):
-    """Navigation sensors in, thruster commands out, for one vehicle (MAVLink ``sysid``).
+    """Navigation sensors in, thruster commands out, for one vehicle (MAVLink ``sysid``)
+    of ``role`` (``"follower"``: no GNSS for navigation; ``"leader"``: GNSS).
 
     Times are seconds on the vehicle's clock; thruster commands are percent, positive
     forward, clamped to [-100, 100]. ``origin`` is the geographic origin of the local NED
     frame used for positions (both ends of a link must use the same one).
     """
 
-    def __init__(self, sysid: int, origin: GeoOrigin | None, gnss_timeout: float) -> None:
+    def __init__(self, sysid: int, origin: GeoOrigin | None, gnss_timeout: float,
+                 role: str) -> None:
         if not 1 <= sysid <= 255:
             raise ValueError(f"sysid must be in 1..255, got {sysid}")
         self.sysid = sysid
+        self.role = check_role(role)
         self.frame = LocalFrame(origin)
-        self.uses_gnss = sysid != FOLLOWER_SYSID
+        self.uses_gnss = role == "leader"
         self.gnss_timeout = gnss_timeout
         self.gnss: GnssFix | None = None
         self.counters = VehicleCounters()
@@ -269,7 +281,7 @@ class VehicleInterface(ABC):
         return max(-100.0, min(100.0, float(pct))) / 100.0
 
     def _base_report(self) -> dict:
-        rep: dict = {"sysid": self.sysid, "uses_gnss": self.uses_gnss}
+        rep: dict = {"sysid": self.sysid, "role": self.role, "uses_gnss": self.uses_gnss}
         rep.update({f.name: getattr(self.counters, f.name) for f in fields(self.counters)})
         rep["gnss"] = asdict(self.gnss) if self.gnss is not None else None
         rep["truth"] = asdict(self.truth) if self.truth is not None else None

@@ -134,8 +134,10 @@ class HardwareVehicle(VehicleInterface):
         sysid: int,
         origin: GeoOrigin | None = None,
         clock: Clock | None = None,
+        *,
+        role: str,
     ) -> None:
-        super().__init__(sysid, origin, cfg.sensor_timeout)
+        super().__init__(sysid, origin, cfg.sensor_timeout, role)
         self.cfg = cfg
         self.clock = clock if clock is not None else MonotonicClock()
         self.target_system = cfg.target_system if cfg.target_system is not None else sysid
@@ -245,7 +247,7 @@ class HardwareVehicle(VehicleInterface):
         )
         status = mavlink.MAV_STATE_ACTIVE if self._armed else mavlink.MAV_STATE_STANDBY
         msg = self._mav.heartbeat_encode(
-            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
+            mav_type(self.role), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
         )
         if self._write(pack(self._mav, msg)):
             self.hw.heartbeats_tx += 1

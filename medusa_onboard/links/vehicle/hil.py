@@ -35,9 +35,9 @@ Vehicle -> world:
   in [-1, 1] (= command / 100 %), controls[3..15] = 0; mode = MAV_MODE_FLAG_HIL_ENABLED |
   MAV_MODE_FLAG_AUTO_ENABLED, plus MAV_MODE_FLAG_SAFETY_ARMED after a command() and until
   a zero(); flags = HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP.
-- ``HEARTBEAT`` once per simulated second (type MAV_TYPE_SUBMARINE for sysid 1,
-  MAV_TYPE_SURFACE_BOAT for the leaders, autopilot MAV_AUTOPILOT_GENERIC, base_mode as mode
-  above, system_status ACTIVE when armed, else STANDBY).
+- ``HEARTBEAT`` once per simulated second (type MAV_TYPE_SUBMARINE for a follower,
+  MAV_TYPE_SURFACE_BOAT for a leader: by role, not id; autopilot MAV_AUTOPILOT_GENERIC,
+  base_mode as mode above, system_status ACTIVE when armed, else STANDBY).
 
 Lockstep: the world sends a step's sensors and waits for the answer before stepping physics.
 :meth:`HilVehicle.samples` advances the :class:`~medusa_onboard.common.clock.LockstepClock` to
@@ -181,9 +181,11 @@ class HilVehicle(VehicleInterface):
         local_port: int,
         origin: GeoOrigin | None = None,
         cfg: HilConfig | None = None,
+        *,
+        role: str,
     ) -> None:
         cfg = cfg if cfg is not None else HilConfig()
-        super().__init__(sysid, origin, cfg.gnss_timeout)
+        super().__init__(sysid, origin, cfg.gnss_timeout, role)
         self.cfg = cfg
         self.clock = clock
         self.world_addr = (check_loopback(world_addr[0]), int(world_addr[1]))
@@ -207,10 +209,12 @@ class HilVehicle(VehicleInterface):
 
     @classmethod
     def from_config(
-        cls, cfg: HilConfig, clock: LockstepClock, sysid: int, origin: GeoOrigin | None = None
+        cls, cfg: HilConfig, clock: LockstepClock, sysid: int, origin: GeoOrigin | None = None,
+        *, role: str,
     ) -> HilVehicle:
         world_port, vehicle_port = hil_ports(cfg.base_port, sysid)
-        return cls(clock, sysid, ("127.0.0.1", world_port), vehicle_port, origin, cfg)
+        return cls(clock, sysid, ("127.0.0.1", world_port), vehicle_port, origin, cfg,
+                   role=role)
 
     # ------------------------------------------------------------------ lifecycle
     async def open(self) -> None:
@@ -301,7 +305,7 @@ class HilVehicle(VehicleInterface):
         mode = MODE_BASE | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self._armed else 0)
         status = mavlink.MAV_STATE_ACTIVE if self._armed else mavlink.MAV_STATE_STANDBY
         msg = self._mav.heartbeat_encode(
-            mav_type(self.sysid), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
+            mav_type(self.role), mavlink.MAV_AUTOPILOT_GENERIC, mode, 0, status
         )
         if self._send(pack(self._mav, msg)):
             self.hil.heartbeats += 1
