@@ -186,7 +186,7 @@ def test_the_plot_draws_the_depth_when_the_log_has_one(tmp_path: Path) -> None:
     w.close()
     s = series(path)
     assert [d for _, d in s.depths[1]] == pytest.approx([0.1 * k for k in range(20)], abs=1e-4)
-    assert s.relayed_depths[2][0] == pytest.approx((-1.0, 0.0))  # at its ping: 1 s before
+    assert s.relayed_depths[(2, 1)][0] == pytest.approx((-1.0, 0.0))  # at its ping: 1 s before
     files = write_figures(path, tmp_path / "fig")
     assert [f.name for f in files] == [*FIGURES, DEPTH_FIGURE]
     assert (tmp_path / "fig" / DEPTH_FIGURE).stat().st_size > 10_000

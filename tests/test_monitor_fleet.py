@@ -8,13 +8,8 @@ import pytest
 
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.monitor.fleet import (
-    FOLLOWER_MODES,
-    LEADER_MODES,
-    FleetModel,
-    Thresholds,
-    mode_name,
-)
+from medusa_onboard.monitor.fleet import FleetModel, Thresholds
+from medusa_onboard.monitor.names import FOLLOWER_MODES, LEADER_MODES, mode_name
 
 FRAME = LocalFrame()
 CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

@@ -30,11 +30,13 @@ the vehicle config's ``gcs.rates``, Hz of vehicle time):
     ``q_x``, ``q_y`` [m] (its estimated position in the formation frame) and ``pos_sd``
     [m] (its 1-sigma, joint estimator only);
   - leaders: ``gamma`` [m], ``v_c`` [m/s], ``xtrack`` [m], ``pings_ans``, ``radio_rx``,
-    ``radio_tx``, and the follower's mode as its pings report it, ``f_mode``
+    ``radio_tx``, and each follower's mode as its pings report it, ``f_mode``
     (MEDUSA_FOLLOWER_MODE, 0 = not heard) and ``f_heard`` (vehicle time of its last ping
-    heard [s]): how the submerged vehicle's mode reaches the shore; once a ping carried
+    heard [s]): how the submerged vehicles' modes reach the shore; once a ping carried
     its depth, ``f_depth`` [m, positive down, 0.25 m steps] and ``f_depth_t`` (vehicle
-    time of that ping [s]);
+    time of that ping [s]); these names for the fleet's first follower, and with more
+    than one follower ``f<id>_mode``, ``f<id>_heard``, ``f<id>_depth``, ``f<id>_dep_t``
+    for each (:mod:`medusa_onboard.links.gcs.relay_names`, :func:`relay_values`);
   - both: the acoustic counts ``ac_rx``, ``ac_tx``, ``ac_err`` and ``late_tx``.
 """
 
@@ -56,9 +58,11 @@ from medusa_onboard.links.gcs import (
     GcsLink,
     PathMission,
     VehicleStatus,
+    relay_names,
 )
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_relay import FollowerRelay
 from medusa_onboard.roles.modes import LeaderMode, Mode
 
 log = logging.getLogger(DAEMON_LOGGER)
@@ -197,14 +201,26 @@ class GcsFeed:
             vals["pings_ans"] = core.responder.pings_answered
             vals["radio_rx"] = st.radio_in
             vals["radio_tx"] = st.radio_out
-            vals["f_mode"] = core.follower_code  # the submerged follower's mode, relayed
-            if core.follower_heard is not None:
-                vals["f_heard"] = core.follower_heard
-            if core.follower_depth is not None and core.follower_depth_heard is not None:
-                vals["f_depth"] = core.follower_depth  # relayed like its mode
-                vals["f_depth_t"] = core.follower_depth_heard
+            relay_values(core.relay, vals)  # the submerged followers, as heard
         vals["ac_rx"] = rep.packets_in
         vals["ac_tx"] = rep.packets_out
         vals["ac_err"] = rep.errors
         vals["late_tx"] = st.late_transmissions
         return vals
+
+
+def relay_values(relay: FollowerRelay, vals: dict[str, float]) -> None:
+    """Add to ``vals`` what a leader relays of the followers (``relay``, in the fleet's
+    order): the first's under the unkeyed names, and with more than one follower every
+    one's under its keyed names too, before them (so a ground station knows from the first
+    burst whose the unkeyed ones are; :mod:`~medusa_onboard.links.gcs.relay_names`)."""
+    first = next(iter(relay.followers.values()))
+    keys: list[int | None] = [None] if len(relay.followers) == 1 else [*relay.followers, None]
+    for key in keys:
+        f = first if key is None else relay.followers[key]
+        vals[relay_names.name("mode", key)] = f.code
+        if f.heard is not None:
+            vals[relay_names.name("heard", key)] = f.heard
+        if f.depth is not None and f.depth_heard is not None:
+            vals[relay_names.name("depth", key)] = f.depth  # relayed like its mode
+            vals[relay_names.name("depth_t", key)] = f.depth_heard

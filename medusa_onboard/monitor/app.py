@@ -1,12 +1,13 @@
 """The ``medusa-monitor`` dashboard (textual): vehicles, formation and alerts, log, commands.
 
 Layout, top to bottom: a status line (source, .tlog, command target, keys), a table with a
-row per vehicle (id, type, mode, armed, north / east of the mission origin [m], lat / lon,
-heading [deg], speed [m/s], depth [m] and its age (``r2``: relayed by leader 2), link:
-messages/s and the acoustic drop rate, last heard [s ago]), the formation panel (eps,
-delta, range success rate, position sigma, the follower's mode and depth as the leaders
-relay them, its position reconstructed on the leaders' fixes, the
-alerts), the log (STATUSTEXT, COMMAND_ACK and the commands sent).
+row per vehicle, whatever the number of followers (id, type, mode, armed, north / east of
+the mission origin [m], lat / lon, heading [deg], speed [m/s], depth [m] and its age
+(``r2``: relayed by leader 2), link: messages/s and the acoustic drop rate, last heard [s
+ago]), the formation panel (per follower: eps, delta, range success rate, position sigma,
+its mode and depth as the leaders relay them, its position reconstructed on the leaders'
+fixes; then the alerts), the log (STATUSTEXT, COMMAND_ACK and the commands sent). Both
+panels grow with the fleet.
 
 Keys: the commands of :data:`~medusa_onboard.monitor.commands.COMMANDS` (h hold, c resume,
 x abort, s start, m arm, n disarm, d set d) act on the vehicle selected in the table (arrow
@@ -36,6 +37,9 @@ from medusa_onboard.monitor.commands import COMMANDS, CommandSigner, CommandUnav
 from medusa_onboard.monitor.depth import DepthReading, depth_cell
 from medusa_onboard.monitor.fleet import FleetModel, Formation, VehicleState
 
+TABLE_HEIGHT = 7  # lines of the vehicle table at least (a header and a row per vehicle)
+FORMATION_HEIGHT = 7  # lines of the formation panel of one follower (2 more per follower)
+"""The CSS's heights of the two panels (MonitorApp.CSS), grown with the fleet."""
 POLL_PERIOD = 0.05  # s between reads of the source
 VIEW_PERIOD = 0.5  # s between redraws (benchmarks/monitor_cost.py: the redraw is the cost)
 
@@ -97,18 +101,22 @@ def vehicle_row(v: VehicleState, now: float, window: float,
             _num(now - v.last_heard, ".1f"), v.trust)
 
 
-def formation_text(f: Formation, alerts: list, now: float = math.nan) -> Text:
-    """The formation panel's text (``now``: the receive time the depth's age is from)."""
+def formation_text(fs: list[Formation], alerts: list, now: float = math.nan) -> Text:
+    """The formation panel's text: two lines per follower of ``fs`` (with several, each
+    headed by its id), then the alerts (``now``: the receive time the depth's age is
+    from)."""
     t = Text()
-    rs = "-" if f.range_success is None else (
-        f"{100 * f.range_success:.0f}% ({f.ranges_ok} ok, {f.ranges_timeout} timed out)")
-    t.append(f"eps {_num(f.eps, '+.2f')} m   delta {_num(f.delta, '+.2f')} m   "
-             f"ranges {rs}   pos_sd {_num(f.pos_sd, '.2f')} m\n")
-    rec = "-" if f.reconstructed is None else (
-        f"N {f.reconstructed[0]:.1f} E {f.reconstructed[1]:.1f} m")
-    t.append(f"follower on the leaders' fixes: {rec}   "
-             f"follower mode relayed by the leaders: {f.relayed_mode or '-'}   "
-             f"depth relayed: {depth_cell(f.relayed_depth, now, -1)}\n")
+    for f in fs:
+        who = "" if len(fs) == 1 else f"follower {f.follower}: "
+        rs = "-" if f.range_success is None else (
+            f"{100 * f.range_success:.0f}% ({f.ranges_ok} ok, {f.ranges_timeout} timed out)")
+        t.append(f"{who}eps {_num(f.eps, '+.2f')} m   delta {_num(f.delta, '+.2f')} m   "
+                 f"ranges {rs}   pos_sd {_num(f.pos_sd, '.2f')} m\n")
+        rec = "-" if f.reconstructed is None else (
+            f"N {f.reconstructed[0]:.1f} E {f.reconstructed[1]:.1f} m")
+        t.append(f"{' ' * len(who)}follower on the leaders' fixes: {rec}   "
+                 f"follower mode relayed by the leaders: {f.relayed_mode or '-'}   "
+                 f"depth relayed: {depth_cell(f.relayed_depth, now, -1)}\n")
     if alerts:
         for a in alerts:
             t.append(f"ALERT {a.text}\n", style="bold red")
@@ -193,6 +201,7 @@ class MonitorApp(App):
         self.target_all = False
         self._log_seen = 0
         self._shown: dict[str, object] = {}  # what the panels show
+        self._heights = {"#vehicles": TABLE_HEIGHT, "#formation": FORMATION_HEIGHT}  # CSS's
         self._selected = 0  # index of the selected vehicle, by system id
         self.model_errors = 0  # messages the model failed on (shown in the status line)
         self.cpu0 = time.process_time()
@@ -236,9 +245,19 @@ class MonitorApp(App):
         stale = {i for i, v in enumerate(vehicles)
                  if now - v.last_heard > model.thresholds.stale_after}
         self._show("#vehicles", table_text(rows, self._selected if rows else None, stale))
-        self._show("#formation", formation_text(model.formation(), model.alerts(now), now))
+        formations = model.formations()
+        self._resize("#vehicles", max(TABLE_HEIGHT, 1 + len(rows)))
+        self._resize("#formation", FORMATION_HEIGHT + 2 * (len(formations) - 1))
+        self._show("#formation", formation_text(formations, model.alerts(now), now))
         self._write_log()
         self._show("#status", self.status_line())
+
+    def _resize(self, widget: str, height: int) -> None:
+        """A panel's height [lines], set when it changes (the fleet grew: the only layout
+        change; the content updates need none)."""
+        if self._heights.get(widget) != height:
+            self._heights[widget] = height
+            self.query_one(widget, Static).styles.height = height
 
     def _show(self, widget: str, content: object) -> None:
         """Update a Static only when its content changed."""

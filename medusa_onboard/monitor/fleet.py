@@ -4,7 +4,8 @@
 clock: the wall clock live, the log's stamps in a replay] and keeps, per vehicle (a system
 id whose component 1 sent a HEARTBEAT that is not a ground station's):
 
-- type and role (MAV_TYPE_SUBMARINE: the follower; MAV_TYPE_SURFACE_BOAT: a leader), mode
+- type and role (MAV_TYPE_SUBMARINE: a follower; MAV_TYPE_SURFACE_BOAT: a leader, whatever
+  the system id; any number of followers), mode
   (HEARTBEAT custom_mode named from the dialect's MEDUSA_FOLLOWER_MODE / MEDUSA_LEADER_MODE,
   so a mode the dialect gains is named without changing this file), armed, system status;
 - position (GLOBAL_POSITION_INT, as lat/lon and local NED metres around the mission origin
@@ -15,17 +16,19 @@ id whose component 1 sent a HEARTBEAT that is not a ground station's):
   and the rate of messages received over the last :attr:`Thresholds.rate_window` s;
 - every NAMED_VALUE_FLOAT's latest value, MISSION_CURRENT's seq, last heard;
 - depth (:mod:`medusa_onboard.monitor.depth`): its own (SCALED_PRESSURE), and on a leader
-  the follower's depth it relays (``f_depth``, ``f_depth_t``); :meth:`FleetModel.depth_of`
-  gives the newest for a vehicle (the follower's: its own or relayed).
+  what it relays of each follower (:mod:`medusa_onboard.monitor.relay`: mode, last heard,
+  depth); :meth:`FleetModel.depth_of` gives the newest for a vehicle (a follower's: its
+  own or relayed by a leader).
 
-:meth:`FleetModel.formation` derives the formation panel (Contract 3 of issue 10): the
-follower's eps_hat, delta_hat [m], range success rate rng_ok / (rng_ok + rng_tout), pos_sd
-[m], its mode as the leaders relay it (``f_mode``), its depth (own or relayed, the newest;
-and the newest relayed), and its position reconstructed on the
-leaders' GNSS fixes: the midpoint of the two leaders' latest positions + R(psi_f_hat)
+:meth:`FleetModel.formation` derives the formation panel of one follower (Contract 3 of
+issue 10; :meth:`FleetModel.formations`: one per follower, by id, the followers heard and
+those the leaders relay): its eps_hat, delta_hat [m], range success rate rng_ok / (rng_ok
++ rng_tout), pos_sd [m], its mode as the leaders relay it (the newest heard), its depth
+(own or relayed, the newest; and the newest relayed), and its position reconstructed on
+the leaders' GNSS fixes: the midpoint of the two leaders' latest positions + R(psi_f_hat)
 (q_x, q_y), with q in the formation frame (x along psi_f_hat, y to starboard).
 :meth:`FleetModel.alerts` lists what needs the operator's eye at a given time: a vehicle
-not heard for :attr:`Thresholds.stale_after` s, no new range for
+not heard for :attr:`Thresholds.stale_after` s, a follower with no new range for
 :attr:`Thresholds.ranges_stale_after` s, a vehicle in mode ``lost`` or ``abort``.
 STATUSTEXT and COMMAND_ACK go to :attr:`FleetModel.log`.
 """
@@ -38,45 +41,14 @@ from dataclasses import dataclass, field
 
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.monitor.depth import DepthReading, from_pressure, newest, relayed
+from medusa_onboard.monitor.depth import DepthReading, from_pressure, newest
+from medusa_onboard.monitor.names import FOLLOWER, LEADER, enum_name, mode_name, text_field
+from medusa_onboard.monitor.relay import LeaderRelay, Relayed
 
-FOLLOWER, LEADER = "follower", "leader"
 ALERT_MODES = frozenset({"lost", "abort"})
 """Modes that raise an alert (either role)."""
 UNKNOWN_DROP = 0xFFFF
 """SYS_STATUS.drop_rate_comm when not known (above 10000 = 100 % is not a rate)."""
-
-
-def mode_names(enum: str) -> dict[int, str]:
-    """{code: short lower-case name} of a dialect enum (``MEDUSA_FOLLOWER_MODE_IN_FORMATION``
-    -> ``in_formation``), without the generated ``ENUM_END``."""
-    prefix = enum + "_"
-    return {code: e.name.removeprefix(prefix).lower()
-            for code, e in mavlink.enums[enum].items() if not e.name.endswith("_ENUM_END")}
-
-
-FOLLOWER_MODES = mode_names("MEDUSA_FOLLOWER_MODE")
-LEADER_MODES = mode_names("MEDUSA_LEADER_MODE")
-
-
-def mode_name(role: str, code: int | None) -> str:
-    """The mode's name for a vehicle of ``role`` (``mode N`` when the dialect has none)."""
-    if code is None:
-        return "-"
-    names = FOLLOWER_MODES if role == FOLLOWER else LEADER_MODES
-    return names.get(code, f"mode {code}")
-
-
-def enum_name(enum: str, value: int, prefix: str = "") -> str:
-    """Name of ``value`` in a dialect enum without ``prefix`` (the number if unknown)."""
-    entry = mavlink.enums.get(enum, {}).get(value)
-    return entry.name.removeprefix(prefix) if entry is not None else str(value)
-
-
-def text_field(v: bytes | str) -> str:
-    """A MAVLink char[] field as text, up to its first NUL."""
-    s = v.decode("utf-8", errors="replace") if isinstance(v, bytes | bytearray) else str(v)
-    return s.split("\x00", 1)[0]
 
 
 @dataclass(frozen=True)
@@ -110,7 +82,7 @@ class VehicleState:
     mission_seq: int | None = None
     values: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT, latest
     depth: DepthReading | None = None  # its own (SCALED_PRESSURE)
-    relayed_depth: DepthReading | None = None  # a leader's: the follower's, from its pings
+    relay: LeaderRelay = field(default_factory=LeaderRelay)  # a leader's: the followers'
     messages: int = 0
     trust: str = "-"  # the telemetry gate's mark: signed, unsigned, +addr (monitor.trust)
     _stamps: deque[float] = field(default_factory=deque, repr=False)
@@ -202,8 +174,8 @@ class FleetModel:
         self.messages = 0  # every message given to update
         self.ignored = 0  # from ground stations, or before the sender's first HEARTBEAT
         self.now = -math.inf  # latest receive time seen
-        self._ranges_grew: float | None = None  # receive time rng_ok last grew (or appeared)
-        self._rng_ok: float | None = None
+        self._ranges_grew: dict[int, float] = {}  # follower -> time rng_ok last grew (or appeared)
+        self._rng_ok: dict[int, float] = {}
 
     # ------------------------------------------------------------------ input
     def update(self, msg: mavlink.MAVLink_message, t: float,
@@ -272,12 +244,12 @@ class FleetModel:
         name = text_field(m.name)
         v.values[name] = float(m.value)
         if name == "rng_ok" and v.role == FOLLOWER:
-            if self._rng_ok is None or m.value > self._rng_ok:
-                self._ranges_grew = t
-            self._rng_ok = float(m.value)
-        elif name == "f_depth_t" and v.role == LEADER:  # after f_depth in each burst
-            v.relayed_depth = relayed(v.values.get("f_depth"), float(m.value),
-                                      m.time_boot_ms, t, v.sysid) or v.relayed_depth
+            last = self._rng_ok.get(v.sysid)
+            if last is None or m.value > last:
+                self._ranges_grew[v.sysid] = t
+            self._rng_ok[v.sysid] = float(m.value)
+        elif v.role == LEADER:
+            v.relay.on_value(name, float(m.value), m.time_boot_ms, t, v.sysid)
 
     def _scaled_pressure(self, v: VehicleState, m, t: float) -> None:
         v.depth = from_pressure(float(m.press_abs), t, v.sysid) or v.depth
@@ -299,52 +271,81 @@ class FleetModel:
 
     # ------------------------------------------------------------------ views
     def follower(self) -> VehicleState | None:
-        """The follower (the lowest system id of type submarine), if heard."""
+        """The first follower (the lowest system id of type submarine), if heard."""
         subs = [v for v in self.vehicles.values() if v.role == FOLLOWER]
         return min(subs, key=lambda v: v.sysid) if subs else None
+
+    def follower_ids(self) -> list[int]:
+        """Every follower known, by id: those heard (submarines) and those the leaders
+        relay under their own names (heard only acoustically, by the leaders)."""
+        ids = {v.sysid for v in self.vehicles.values() if v.role == FOLLOWER}
+        for ld in self.leaders():
+            ids.update(ld.relay.keyed)
+        return sorted(ids)
 
     def leaders(self) -> list[VehicleState]:
         """The leaders heard, by system id."""
         return sorted((v for v in self.vehicles.values() if v.role == LEADER),
                       key=lambda v: v.sysid)
 
-    def formation(self) -> Formation:
-        f = self.follower()
+    def relayed(self, follower: int | None) -> list[tuple[int, Relayed]]:
+        """(leader id, what it relays) of ``follower`` for every leader that relays it
+        (None: the unkeyed names of a monitor that knows no follower yet)."""
+        first = self.follower()
+        only = first.sysid if first is not None else None
+        out = []
+        for ld in self.leaders():
+            r = ld.relay.of(follower, only)
+            if r is not None:
+                out.append((ld.sysid, r))
+        return out
+
+    def formations(self) -> list[Formation]:
+        """The formation panel of every follower (:meth:`follower_ids`), or of the unknown
+        one when none is known."""
+        return [self.formation(i) for i in self.follower_ids()] or [self.formation()]
+
+    def formation(self, follower: int | None = None) -> Formation:
+        """The formation panel of ``follower`` (default: the first, :meth:`follower`)."""
+        if follower is None:
+            first = self.follower()
+            follower = first.sysid if first is not None else None
+        f = self.vehicles.get(follower) if follower is not None else None
         leaders = self.leaders()
         vals = f.values if f is not None else {}
         ok, tout = vals.get("rng_ok"), vals.get("rng_tout")
         success = ok / (ok + tout) if ok is not None and tout is not None and ok + tout > 0 \
             else None
-        relayed = None
-        heard = [(ld.values.get("f_heard", -math.inf), ld.values["f_mode"]) for ld in leaders
-                 if ld.values.get("f_mode")]
-        if heard:
-            relayed = mode_name(FOLLOWER, int(max(heard)[1]))
+        relays = self.relayed(follower)
+        heard = [(r.heard if r.heard is not None else -math.inf, r.mode) for _, r in relays
+                 if r.mode]
+        relayed_mode = mode_name(FOLLOWER, max(heard)[1]) if heard else None
+        relayed_depth = newest(r.depth for _, r in relays)
         return Formation(
-            follower=f.sysid if f is not None else None,
+            follower=follower,
             leaders=tuple(ld.sysid for ld in leaders),
             eps=vals.get("eps_hat"), delta=vals.get("delta_hat"),
             range_success=success,
             ranges_ok=int(ok) if ok is not None else None,
             ranges_timeout=int(tout) if tout is not None else None,
-            pos_sd=vals.get("pos_sd"), relayed_mode=relayed,
-            reconstructed=self.reconstructed(),
-            depth=self.depth_of(f) if f is not None else None,
-            relayed_depth=newest(ld.relayed_depth for ld in leaders),
+            pos_sd=vals.get("pos_sd"), relayed_mode=relayed_mode,
+            reconstructed=self.reconstructed(follower),
+            depth=newest([f.depth if f is not None else None, relayed_depth]),
+            relayed_depth=relayed_depth,
         )
 
     def depth_of(self, v: VehicleState) -> DepthReading | None:
-        """The newest depth of ``v``: the follower's own or relayed by a leader, another
+        """The newest depth of ``v``: a follower's own or relayed by a leader, another
         vehicle's own."""
         if v.role != FOLLOWER:
             return v.depth
-        return newest([v.depth, *(ld.relayed_depth for ld in self.leaders())])
+        return newest([v.depth, *(r.depth for _, r in self.relayed(v.sysid))])
 
-    def reconstructed(self) -> tuple[float, float] | None:
-        """The follower's (x north, y east) [m] on the leaders' latest fixes: their midpoint
-        + R(psi_f_hat) (q_x, q_y); None until the two leaders' positions and the follower's
-        q_x, q_y and psi_f_hat are all known."""
-        f = self.follower()
+    def reconstructed(self, follower: int | None = None) -> tuple[float, float] | None:
+        """A follower's (default: the first's) (x north, y east) [m] on the leaders' latest
+        fixes: their midpoint + R(psi_f_hat) (q_x, q_y); None until the two leaders'
+        positions and the follower's q_x, q_y and psi_f_hat are all known."""
+        f = self.follower() if follower is None else self.vehicles.get(follower)
         pos = [(ld.x, ld.y) for ld in self.leaders() if ld.x is not None and ld.y is not None]
         if f is None or len(pos) < 2:
             return None
@@ -368,12 +369,14 @@ class FleetModel:
                                                    f"{silent:.0f} s"))
             if v.mode in ALERT_MODES:
                 out.append(Alert(v.sysid, "mode", f"{v.role} {v.sysid} in mode {v.mode}"))
-        f = self.follower()
-        if f is not None and now - f.first_heard > th.ranges_stale_after:
-            since = self._ranges_grew if self._ranges_grew is not None else f.first_heard
+        for f in sorted(self.vehicles.values(), key=lambda v: v.sysid):
+            if f.role != FOLLOWER or now - f.first_heard <= th.ranges_stale_after:
+                continue
+            since = self._ranges_grew.get(f.sysid, f.first_heard)
             if now - since > th.ranges_stale_after:
-                what = "no new range" if self._rng_ok else "no range yet"
-                out.append(Alert(f.sysid, "ranges", f"{what} for {now - since:.0f} s"))
+                what = "no new range" if self._rng_ok.get(f.sysid) else "no range yet"
+                who = "" if len(self.follower_ids()) == 1 else f"follower {f.sysid}: "
+                out.append(Alert(f.sysid, "ranges", f"{who}{what} for {now - since:.0f} s"))
         return out
 
 
