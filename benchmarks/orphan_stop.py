@@ -86,7 +86,7 @@ def one_run(out: Path, after: float) -> dict:
         time.sleep(0.02)
     gone = time.monotonic() - t0
     rows = read_modes(out / "modes.csv")
-    own = merged_modes(out / "logs")
+    own = merged_modes(out / "logs", list(NAMES))
     codes = []
     for n in NAMES:
         with contextlib.suppress(OSError, ValueError, IndexError):

@@ -195,32 +195,34 @@ def _run(args: argparse.Namespace) -> int:
         check_port_base,
         check_ports_free,
         run_mission,
-        vehicle_configs,
         write_run_keys,
     )
+    from sitl.multiprocess.vehicles import run_vehicles, truth_columns, vehicle_ids
 
+    lm = _load(args)  # the plan's vehicle ids size the port block
+    truth_columns(lm)  # the world carries these vehicles (ConfigError, before any process)
+    ids = vehicle_ids(lm)
     try:
-        check_port_base(args.port_base)
+        check_port_base(args.port_base, ids)
     except ValueError as e:
         raise FlagError(f"--port-base {args.port_base}: {e}") from None
     try:
-        check_gcs_port(args.gcs_port, args.port_base)
+        check_gcs_port(args.gcs_port, args.port_base, ids)
     except ValueError as e:
         raise FlagError(f"--gcs-port {args.gcs_port}: {e}") from None
     try:
-        check_ports_free(args.port_base)
+        check_ports_free(args.port_base, ids)
     except ValueError as e:
         raise FlagError(f"--port-base {args.port_base}: {e}") from None
     beside = Path(args.mission).parent.parent / "vehicles"
     vehicles = Path(args.vehicles or (beside if beside.is_dir() else "configs/vehicles"))
     try:
-        vehicle_configs(vehicles)
+        run_vehicles(lm, vehicles)
     except ValueError as e:
         raise FlagError(f"--vehicles: {e}") from None
-    lm = _load(args)
     speed = 1.0 if args.realtime else (args.speed or 0.0)
     m = lm.mission
-    keys = write_run_keys(Path(args.out) / "keys") if args.monitor else None  # for both
+    keys = write_run_keys(Path(args.out) / "keys", ids) if args.monitor else None  # for both
     monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
     try:
         with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
@@ -358,7 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="deterministic in-process simulation of a mission")
     common(s)
     s.set_defaults(func=_simulate)
-    r = sub.add_parser("run", help="multi-process SITL: the world and three onboard daemons")
+    r = sub.add_parser("run", help="multi-process SITL: the world and an onboard daemon per "
+                       "vehicle")
     common(r)
     pace = r.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="pace to the wall clock")

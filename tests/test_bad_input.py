@@ -129,7 +129,7 @@ def test_medusa_onboard_refuses_an_inf_link_timeout() -> None:
 def test_medusa_sitl_run_names_a_port_in_use_and_its_holder_before_any_child(
         tmp_path: Path) -> None:
     base = free_port_base()
-    port = sorted(run_ports(base))[3]
+    port = sorted(run_ports(base, (1, 2, 3)))[3]
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", port))
     out = tmp_path / "out"

@@ -531,10 +531,10 @@ def test_collect_merges_the_daemons_modes_in_time_order(tmp_path):
         "t,sysid,mode,reason\n0,1,waiting,initial mode\n30.5,1,in_formation,converged\n")
     (tmp_path / "leader3.modes.csv").write_text("t,sysid,mode,reason\n0,3,leading,initial\n"
                                                 "30.5,3,done,path end\n")
-    assert merged_modes(tmp_path) == [
+    assert merged_modes(tmp_path, ["follower", "leader2", "leader3"]) == [
         (0.0, 1, "waiting", "initial mode"), (0.0, 3, "leading", "initial"),
         (30.5, 1, "in_formation", "converged"), (30.5, 3, "done", "path end")]
-    assert merged_modes(tmp_path / "nowhere") == []
+    assert merged_modes(tmp_path / "nowhere", ["follower"]) == []
 
 
 def test_daemon_link_timeout_exceeds_the_worlds_bounds():

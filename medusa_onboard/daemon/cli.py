@@ -245,12 +245,16 @@ def run(setup: RunSetup, log_dir: Path, parent_pid: int | None = None) -> int:
     from medusa_onboard.daemon.app import Daemon
     from medusa_onboard.daemon.logs import RunLogs
     from medusa_onboard.daemon.role_core import ESTIMATE_COLUMNS, RANGE_COLUMNS
+    from medusa_onboard.roles.log_names import TABLES, follower_table
 
     s = setup.settings
     follower = s.role == "follower"
+    ids = setup.plan.follower_ids
+    tables = {"tables": tuple(follower_table(k, s.sysid, ids) for k in TABLES)} if follower \
+        else {}
     try:
         logs = RunLogs(log_dir, s.name, ESTIMATE_COLUMNS if follower else None,
-                       RANGE_COLUMNS if follower else None)
+                       RANGE_COLUMNS if follower else None, **tables)
     except OSError as e:
         print(f"{PROG}: cannot open the logs in {log_dir}: {e}", file=sys.stderr)
         return EXIT_DISK

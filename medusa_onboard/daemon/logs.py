@@ -3,9 +3,11 @@
 :class:`RunLogs` holds one run's files in ``--log-dir``: ``NAME.tlog`` (every MAVLink frame
 sent or received on the acoustic, radio and GCS links), ``NAME.log`` (JSON lines, one
 object per event: ``start``, ``config``, ``link`` up/down, ``error``, ``stop``, and records
-from the drivers) and, for the follower, ``estimates.csv`` (every tick) and ``ranges.csv``
-(every range, accepted or not), and ``NAME.modes.csv`` (every mode change of the role core:
-t, sysid, mode, reason; also a ``mode`` event of the JSON log); start, stop, link and mode
+from the drivers) and, for a follower, ``estimates.csv`` (every tick) and ``ranges.csv``
+(every range, accepted or not; another follower than the fleet's first, in the same
+folder: ``estimates_<id>.csv``, ``ranges_<id>.csv``, :mod:`medusa_onboard.roles.log_names`),
+and ``NAME.modes.csv`` (every mode change of the role core: t, sysid, mode, reason; also a
+``mode`` event of the JSON log); start, stop, link and mode
 events and every warning also go to stderr as ``medusa-onboard[NAME] LEVEL: message``.
 Every daemon module logs as :data:`DAEMON_LOGGER`.
 
@@ -191,12 +193,13 @@ class RunLogs:
     """The log files of one daemon run (see the module docstring), appended.
 
     ``estimate_columns`` / ``range_columns``: the follower's CSV tables (None: not
-    written, as for a leader). Raises OSError if a file cannot be opened (none is left
-    open then).
+    written, as for a leader), in the files ``tables`` names (estimates, ranges). Raises
+    OSError if a file cannot be opened (none is left open then).
     """
 
     def __init__(self, log_dir: Path, name: str, estimate_columns: Sequence[str] | None = None,
-                 range_columns: Sequence[str] | None = None) -> None:
+                 range_columns: Sequence[str] | None = None,
+                 tables: tuple[str, str] = ("estimates.csv", "ranges.csv")) -> None:
         log_dir.mkdir(parents=True, exist_ok=True)
         self.dir = log_dir
         self._open: list[TlogWriter | JsonLinesHandler | CsvLog] = []
@@ -204,9 +207,9 @@ class RunLogs:
             self.tlog = self._keep(TlogWriter(log_dir / f"{name}.tlog"))
             self.json = self._keep(JsonLinesHandler(log_dir / f"{name}.log"))
             self.estimates = (None if estimate_columns is None else
-                              self._keep(CsvLog(log_dir / "estimates.csv", estimate_columns)))
+                              self._keep(CsvLog(log_dir / tables[0], estimate_columns)))
             self.ranges = (None if range_columns is None else
-                           self._keep(CsvLog(log_dir / "ranges.csv", range_columns)))
+                           self._keep(CsvLog(log_dir / tables[1], range_columns)))
             self.modes = self._keep(CsvLog(log_dir / f"{name}.modes.csv", MODE_COLUMNS))
         except OSError:
             self.close()

@@ -1,6 +1,6 @@
 """The multi-process SITL (``medusa-sitl run``): real daemons against a world process.
 
-``run`` (the orchestrator: starts the world and the three ``medusa-onboard`` daemons,
+``run`` (the orchestrator: starts the world and a ``medusa-onboard`` daemon per vehicle,
 collects and scores what they wrote), ``supervisor`` (its watch over the processes: process
 faults, deaths, the watchdog, signals) and ``children`` (a child process in its own process
 group); ``world_process`` (the world as a process that owns simulated time), its

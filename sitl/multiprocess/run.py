@@ -1,14 +1,18 @@
-"""Multi-process SITL: the world and three ``medusa-onboard`` daemons as real subprocesses.
+"""Multi-process SITL: the world and a ``medusa-onboard`` daemon per vehicle as real
+subprocesses.
 
 ``medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X]
 [--port-base B] [--gcs-port P]`` writes the resolved mission into ``DIR/mission.toml``
 (``sitl.results.outputs.write_mission``), starts ``python -m sitl.multiprocess.world_process``
-on it and, once the world is listening, one daemon per vehicle
-(``configs/vehicles/{follower,leader2,leader3}.toml``, profile ``sim``, that same file for
-the plan, GCS telemetry to ``127.0.0.1:P``, ``--link-timeout`` longer than the world's and
-the watchdog's bounds: :func:`sitl.mission.daemon_link_timeout`, and ``--keys DIR/keys``:
-fresh signing keys written for each run by :func:`write_run_keys`, so the leaders' radio is
-signed end to end through the world's relay, which forwards the frames unchanged).
+on it and, once the world is listening, one daemon per vehicle of the mission's plan
+(its followers and its two leaders; configs from ``--vehicles DIR``, the shipped
+``configs/vehicles/{follower,leader2,leader3}.toml`` for the paper's three, others
+generated from the role's template: :mod:`sitl.multiprocess.vehicles`; profile ``sim``,
+the run's mission for the plan, GCS telemetry to ``127.0.0.1:P``, ``--link-timeout``
+longer than the world's and the watchdog's bounds: :func:`sitl.mission.daemon_link_timeout`,
+and ``--keys DIR/keys``: fresh signing keys written for each run by :func:`write_run_keys`,
+so the leaders' radio is signed end to end through the world's relay, which forwards the
+frames unchanged).
 With ``[sitl] modem = "evologics"`` one emulated S2C modem per vehicle
 (``python -m sitl.emulator.lockstep``) is started between the world and the daemons, and
 each daemon's sim profile drives it over TCP (``sim_ports(...).modem_tcp``).
@@ -48,11 +52,18 @@ from pathlib import Path
 from medusa_onboard.common.udp_ports import in_use_message, port_in_use
 from medusa_onboard.links.run_token import RUN_TOKEN_ENV, TOKEN_LEN
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
-from medusa_onboard.links.sim_ports import sim_ports
+from medusa_onboard.links.sim_ports import run_block, sim_ports
 from medusa_onboard.roles.follower_telemetry import ESTIMATE_COLUMNS
+from medusa_onboard.roles.log_names import follower_table
 from sitl.mission import LoadedMission, daemon_link_timeout
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
 from sitl.multiprocess.tables import read_modes, read_table
+from sitl.multiprocess.vehicles import (
+    follower_ids,
+    run_vehicles,
+    truth_columns,
+    write_configs,
+)
 from sitl.physics.channel import OutlierLeg
 from sitl.results.outputs import (
     EXIT_OUTPUT,
@@ -70,9 +81,7 @@ from sitl.results.scoring import (
     mark_outliers,
     score,
 )
-from sitl.world import TRUTH_COLUMNS, VEHICLES
 
-VEHICLE_CONFIGS = ("follower.toml", "leader2.toml", "leader3.toml")  # sysids 1, 2, 3
 EXIT_PROCESS = 4
 """Exit code of ``medusa-sitl run`` when a process failed (named on stderr); a signal
 gives 128 + its number (130 SIGINT, 143 SIGTERM)."""
@@ -81,20 +90,21 @@ KEYS_DIR = "keys"
 """The run folder's signing keys (``fleet.key``, ``vehicle-N.key``), fresh for each run."""
 
 
-def write_run_keys(folder: Path) -> Path:
+def write_run_keys(folder: Path, ids: tuple[int, ...]) -> Path:
     """Fresh keys in ``folder`` (created, old keys replaced): ``fleet.key`` and
-    ``vehicle-N.key`` for every vehicle. Returns ``folder`` (the daemons' ``--keys``)."""
+    ``vehicle-N.key`` for every vehicle of ``ids``. Returns ``folder`` (the daemons'
+    ``--keys``)."""
     folder.mkdir(parents=True, exist_ok=True)
     write_key_file(fleet_key_path(folder), overwrite=True)
-    for sysid in VEHICLES:
+    for sysid in ids:
         write_key_file(vehicle_key_path(folder, sysid), overwrite=True)
     return folder
 
 
-def check_port_base(port_base: int) -> None:
+def check_port_base(port_base: int, ids: tuple[int, ...]) -> None:
     """Raise ValueError unless ``port_base`` gives a valid port block for the world and every
-    vehicle: ``HilConfig.base_port``'s bounds (what the daemons accept), every port of
-    :func:`~medusa_onboard.links.sim_ports.sim_ports` in 1..65535."""
+    vehicle of ``ids``: ``HilConfig.base_port``'s bounds (what the daemons accept), every
+    port of :func:`~medusa_onboard.links.sim_ports.sim_ports` in 1..65535."""
     from pydantic import ValidationError
 
     from medusa_onboard.links.vehicle.hil import HilConfig
@@ -103,46 +113,38 @@ def check_port_base(port_base: int) -> None:
         HilConfig(base_port=port_base)
     except ValidationError as e:
         raise ValueError(e.errors()[0]["msg"]) from None
-    for i in VEHICLES:
+    for i in ids:
         sim_ports(port_base, i)
 
 
-def run_ports(port_base: int) -> set[int]:
-    """Every UDP port of the block of ``port_base`` the world and the daemons may bind."""
+def run_ports(port_base: int, ids: tuple[int, ...]) -> set[int]:
+    """Every UDP port of the block of ``port_base`` the world and the daemons of ``ids``
+    may bind."""
     bound: set[int] = set()
-    for i in VEHICLES:
+    for i in ids:
         p = sim_ports(port_base, i)
         bound |= {p.hil_world, p.hil_vehicle, p.acoustic_world, p.radio_relay, p.radio,
                   p.gcs_local}
     return bound
 
 
-def check_ports_free(port_base: int) -> None:
+def check_ports_free(port_base: int, ids: tuple[int, ...]) -> None:
     """Raise ValueError naming the first port of the run (:func:`run_ports`) that is already
     bound on 127.0.0.1, and the process holding it when /proc tells; before any child is
     started (otherwise the world would name it in its log only, seconds later)."""
-    for port in sorted(run_ports(port_base)):
+    for port in sorted(run_ports(port_base, ids)):
         if port_in_use(port):
             raise ValueError(f"{in_use_message(port)}; choose another --port-base "
-                             f"(the run uses {port_base}..{port_base + 39})")
+                             f"(the run uses {port_base}..{port_base + run_block(ids) - 1})")
 
 
-def check_gcs_port(gcs_port: int, port_base: int) -> None:
+def check_gcs_port(gcs_port: int, port_base: int, ids: tuple[int, ...]) -> None:
     """Raise ValueError if ``gcs_port`` is one of the ports the run with ``port_base`` binds
     (the telemetry would land in a HIL or radio socket)."""
-    bound = run_ports(port_base)
+    bound = run_ports(port_base, ids)
     if gcs_port in bound:
         raise ValueError(f"is one of the run's own ports ({min(bound)}..{max(bound)}, "
                          f"from --port-base {port_base})")
-
-
-def vehicle_configs(vehicles_dir: Path) -> list[Path]:
-    """The three vehicle config files in ``vehicles_dir``; ValueError naming a missing one."""
-    paths = [vehicles_dir / cfg for cfg in VEHICLE_CONFIGS]
-    for p in paths:
-        if not p.is_file():
-            raise ValueError(f"{p}: vehicle config not found")
-    return paths
 
 
 @dataclass
@@ -172,16 +174,16 @@ def _world_info(out: Path) -> dict:
         return {}
 
 
-def merged_modes(logs: Path) -> list[tuple[float, int, str, str]]:
-    """The daemons' mode transitions (``NAME.modes.csv`` of each vehicle, absent ones
-    skipped), merged in time order (ties: by sysid, then as written)."""
+def merged_modes(logs: Path, names: list[str]) -> list[tuple[float, int, str, str]]:
+    """The daemons' mode transitions (``NAME.modes.csv`` of each vehicle of ``names``,
+    absent ones skipped), merged in time order (ties: by sysid, then as written)."""
     rows = []
-    for cfg in VEHICLE_CONFIGS:
-        rows += read_modes(logs / f"{Path(cfg).stem}.modes.csv")
+    for name in names:
+        rows += read_modes(logs / f"{name}.modes.csv")
     return time_order(rows)
 
 
-def write_merged_modes(out: Path) -> None:
+def write_merged_modes(out: Path, names: list[str]) -> None:
     """``OUT/modes.csv`` from the daemons' ``NAME.modes.csv`` so far, replaced in one
     rename (a reader never sees half a file): the orchestrator calls it every second of
     the run, so the folder of a killed orchestrator still has it, at most 1 s behind. A
@@ -189,21 +191,23 @@ def write_merged_modes(out: Path) -> None:
     names the file."""
     tmp = out / f".{MODES_FILE}.tmp"
     try:
-        write_modes(tmp, merged_modes(out / "logs"))
+        write_modes(tmp, merged_modes(out / "logs", names))
         os.replace(tmp, out / MODES_FILE)
     except (OutputError, OSError):
         tmp.unlink(missing_ok=True)
 
 
-def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
-    """Read what the processes wrote and score it like ``simulate`` does. Works on the
-    folder of a run that died: missing files are empty tables, a missing ``world.json``
-    leaves its counters nan and the outlier flags unknown, and a run that did not last
-    past the settle time keeps the metrics it has (``sim_seconds``, ``wall_seconds``,
-    ``scoring_error``)."""
-    truth = read_table(out / "truth.csv", TRUTH_COLUMNS)
-    est = read_table(out / "logs" / "estimates.csv", ESTIMATE_COLUMNS)
-    ranges = read_table(out / "logs" / "ranges.csv", RANGE_COLUMNS)
+def collect(lm: LoadedMission, out: Path, wall: float, names: list[str]) -> RunResult:
+    """Read what the processes wrote (``names``: the daemons') and score it like
+    ``simulate`` does: the fleet's first follower's tables (the others' are in ``logs/``,
+    :mod:`medusa_onboard.roles.log_names`). Works on the folder of a run that died:
+    missing files are empty tables, a missing ``world.json`` leaves its counters nan and
+    the outlier flags unknown, and a run that did not last past the settle time keeps the
+    metrics it has (``sim_seconds``, ``wall_seconds``, ``scoring_error``)."""
+    truth = read_table(out / "truth.csv", truth_columns(lm))
+    first, ids = follower_ids(lm)[0], follower_ids(lm)
+    est = read_table(out / "logs" / follower_table("estimates", first, ids), ESTIMATE_COLUMNS)
+    ranges = read_table(out / "logs" / follower_table("ranges", first, ids), RANGE_COLUMNS)
     if len(truth):
         fill_true_ranges(ranges, truth, lm.mission.transducers)
     world = _world_info(out)
@@ -213,7 +217,7 @@ def collect(lm: LoadedMission, out: Path, wall: float) -> RunResult:
     headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges
                 if r["leader"] == r["leader"]]  # a row without its leader (nan) has none
     res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings,
-                    modes=merged_modes(out / "logs"))
+                    modes=merged_modes(out / "logs", names))
     pings = world.get("pings_sent", math.nan)
     try:
         res.metrics = score(
@@ -252,8 +256,10 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
                 vehicles_dir: Path, gcs_port: int,
                 progress: Callable[[float], None] | None = None,
                 keys: Path | None = None) -> RunReport:
-    """Start the world and the daemons, watch them to the end, stop everything, collect
-    and score what was written (also after a failure or a signal), write ``faults.json``.
+    """Start the world and the daemons (one per vehicle of the plan, configs from
+    ``vehicles_dir``: :func:`~sitl.multiprocess.vehicles.run_vehicles`), watch them to the
+    end, stop everything, collect and score what was written (also after a failure or a
+    signal), write ``faults.json``.
 
     ``speed``: 0 = lockstep, else X times real time. ``gcs_port``: the daemons' GCS
     telemetry target on 127.0.0.1. ``progress`` is called with the simulated time [s] the
@@ -269,27 +275,29 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
         logs.mkdir()
         for stale in ("truth.csv", "world.json", FAULTS_FILE, MODES_FILE, "metrics.json"):
             (out / stale).unlink(missing_ok=True)
-        keys = keys or write_run_keys(out / KEYS_DIR)
+        vehicles = run_vehicles(lm, vehicles_dir)
+        keys = keys or write_run_keys(out / KEYS_DIR, tuple(v.sysid for v in vehicles))
     except OSError as e:
         raise OutputError(e.filename or out, e.strerror or str(e)) from None
+    write_configs(vehicles, out)
+    names = [v.name for v in vehicles]
     link_timeout = daemon_link_timeout(lm.mission.sitl)
     # the world and every daemon (restarts too) inherit it: the acoustic relay and the HIL
     # links take only them (medusa_onboard.links.run_token)
     os.environ[RUN_TOKEN_ENV] = secrets.token_hex(TOKEN_LEN)
-    specs = [DaemonSpec(cfg.stem, sysid, daemon_argv(cfg, mission, port_base, gcs_port, logs,
-                                                     link_timeout, keys),
-                        logs / f"{cfg.stem}.stderr.log")
-             for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)]
+    specs = [DaemonSpec(v.name, v.sysid, daemon_argv(v.config(out), mission, port_base,
+                                                     gcs_port, logs, link_timeout, keys),
+                        logs / f"{v.name}.stderr.log") for v in vehicles]
     world_argv = [sys.executable, "-m", "sitl.multiprocess.world_process", str(mission),
                   "--out", str(out), "--port-base", str(port_base), "--speed", str(speed)]
-    modems = [DaemonSpec(f"{cfg.stem} modem", sysid, emulator_argv(mission, port_base, sysid),
-                         logs / f"{cfg.stem}.modem.log")
-              for sysid, cfg in zip(VEHICLES, vehicle_configs(vehicles_dir), strict=True)
-              ] if lm.mission.sitl.modem == "evologics" else []
+    modems = [DaemonSpec(f"{v.name} modem", v.sysid, emulator_argv(mission, port_base, v.sysid),
+                         logs / f"{v.name}.modem.log")
+              for v in vehicles] if lm.mission.sitl.modem == "evologics" else []
     wall0 = time.perf_counter()
     outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
-                         progress, tick=lambda: write_merged_modes(out), modems=modems).run()
-    res = collect(lm, out, time.perf_counter() - wall0)
+                         progress, tick=lambda: write_merged_modes(out, names),
+                         modems=modems).run()
+    res = collect(lm, out, time.perf_counter() - wall0, names)
     try:
         write_text(out / FAULTS_FILE, json.dumps(outcome.as_dict(), indent=2, default=str)
                    + "\n")

@@ -1,6 +1,6 @@
 """The orchestrator's watch over a run's processes: faults, deaths, the watchdog, signals.
 
-:class:`Supervisor` starts the world (and waits for its ``ready``), then the three daemons,
+:class:`Supervisor` starts the world (and waits for its ``ready``), then the daemons,
 and reads the world's lines (:mod:`sitl.multiprocess.protocol`) until the world's stdout
 ends. It acts on what the world asks for at the fault's simulated time: ``kill`` (SIGKILL
 of the daemon's process group, reaped), ``restart`` (the same daemon command again, its

@@ -5,7 +5,8 @@
 
 It runs the same :class:`sitl.world.World` as the in-process simulator (MEDUSA physics of
 every vehicle, sensors with their ground-truth twins, the acoustic channel, the surface
-radio relay) and talks to the three ``medusa-onboard`` daemons over UDP on loopback:
+radio relay) and talks to a ``medusa-onboard`` daemon per vehicle of the mission (its
+followers and leaders, :mod:`sitl.multiprocess.vehicles`) over UDP on loopback:
 
 - HIL link per vehicle (``sitl.multiprocess.hil_world``): HIL_GPS + HIL_SENSOR stamped
   with the vehicle's clock (simulated time, plus a ``clock_jump`` offset) out,
@@ -78,8 +79,9 @@ from sitl.multiprocess.hil_world import ActuatorAnswer, HilWorldLink
 from sitl.multiprocess.orchestrator_link import OrchestratorLink
 from sitl.multiprocess.protocol import ALIVE_PERIOD
 from sitl.multiprocess.tables import CsvAppender
+from sitl.multiprocess.vehicles import follower_ids, leader_ids, truth_columns, vehicle_ids
 from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_text
-from sitl.world import FOLLOWER, LEADERS, TRUTH_COLUMNS, VEHICLES, World, start_poses
+from sitl.world import World, start_poses
 
 EXIT_OK, EXIT_CONFIG, EXIT_VEHICLE = 0, 2, 4
 REANCHOR_AFTER = 1.0  # [s, wall] paced runs this far behind start pacing again from now
@@ -92,11 +94,12 @@ class Terminated(Exception):
 class RadioRelay:
     """The surface radio as the world sees it: frames in from the leaders, out later."""
 
-    def __init__(self, base: int) -> None:
+    def __init__(self, base: int, leaders: tuple[int, ...]) -> None:
         self.base = base
+        self.leaders = leaders
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
-        self.sock.bind(("127.0.0.1", sim_ports(base, LEADERS[0]).radio_relay))
+        self.sock.bind(("127.0.0.1", sim_ports(base, leaders[0]).radio_relay))
         self.parser = MavParser()
         self.malformed = 0
 
@@ -110,7 +113,7 @@ class RadioRelay:
                 break
             msgs = self.parser.parse_packet(data)
             ok = [m for m in msgs if m.get_msgId() == mavlink.MAVLINK_MSG_ID_MEDUSA_COORDINATION
-                  and m.get_srcSystem() in LEADERS]
+                  and m.get_srcSystem() in self.leaders]
             if not ok:
                 self.malformed += 1
             out += [(m.get_srcSystem(), bytes(m.get_msgbuf())) for m in ok]
@@ -143,23 +146,25 @@ class WorldRun:
         self.out.mkdir(parents=True, exist_ok=True)
         centre = lm.plan.centre_path()
         self.world = World(m, start_poses(lm, centre), centre)
+        self.ids = ids = vehicle_ids(lm)  # the followers, then the leaders
+        self.followers, self.leaders = frozenset(follower_ids(lm)), leader_ids(lm)
         base = args.port_base
         token = run_token()  # medusa-sitl run's: only its daemons are taken
-        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in VEHICLES}
+        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in ids}
         self.acoustic = AcousticLinkServer(self.world.channel,
-                                           sim_ports(base, FOLLOWER).acoustic_world,
+                                           sim_ports(base, ids[0]).acoustic_world,
                                            token=token)
-        self.radio = RadioRelay(base)
+        self.radio = RadioRelay(base, self.leaders)
         # [sitl] modem = "evologics": every vehicle's modem is an emulator, a lockstep
         # participant (sitl.emulator.wire); none with simulated modems
-        self.emulated = set(VEHICLES) if m.sitl.modem == "evologics" else set()
+        self.emulated = set(ids) if m.sitl.modem == "evologics" else set()
         self.phase_seq = 0
         self.ctl = OrchestratorLink()
         self.plan = FaultPlan(m.faults)
-        self.truth = CsvAppender(self.out / "truth.csv", TRUTH_COLUMNS)
+        self.truth = CsvAppender(self.out / "truth.csv", truth_columns(lm))
         self.period = 1.0 / m.sensors.rate
-        self.starting: dict[int, float] = {i: math.nan for i in VEHICLES}  # first answer due
-        self.answered_at: dict[int, list[float]] = {i: [] for i in VEHICLES}  # wall [s]
+        self.starting: dict[int, float] = {i: math.nan for i in ids}  # first answer due
+        self.answered_at: dict[int, list[float]] = {i: [] for i in ids}  # wall [s]
         self.applied: list[dict[str, Any]] = []  # faults and deaths, as world.json keeps them
         self.t = 0.0
         self.t_last = math.nan  # simulated time of the last truth row [s]
@@ -218,7 +223,7 @@ class WorldRun:
         """Deliveries, sensors, answers and transmissions of the frame at ``t`` [s]; False
         when a vehicle did not answer (the world stops, ``status`` 4)."""
         w = self.world
-        clock = {i: w.clock_offset(i) for i in VEHICLES}  # each vehicle's own clock
+        clock = {i: w.clock_offset(i) for i in self.ids}  # each vehicle's own clock
         for d in w.channel.poll(t):
             if d.dst in self.plan.down:
                 self.lost_down += 1  # a dead modem hears nothing
@@ -228,8 +233,8 @@ class WorldRun:
             return False
         for dst, frame in w.poll_radio():
             self.radio.forward(dst, frame)
-        navs = {i: w.sense(i) for i in VEHICLES}  # every vehicle: the same noise draws
-        up = [i for i in VEHICLES if i not in self.plan.down]
+        navs = {i: w.sense(i) for i in self.ids}  # every vehicle: the same noise draws
+        up = [i for i in self.ids if i not in self.plan.down]
         stamps = {i: self._send(i, navs[i], clock[i]) for i in up}
         for i in up:
             try:
@@ -259,10 +264,10 @@ class WorldRun:
             if t_send < t - 1e-9:
                 self.late += 1
                 t_send = t
-            self.pings += sysid == FOLLOWER and ping
+            self.pings += sysid in self.followers and ping
             w.transmit_acoustic(t_send, sysid, frame, header=header)
         for src, frame in self.radio.received():
-            w.send_radio(frame, tuple(j for j in LEADERS if j != src))
+            w.send_radio(frame, tuple(j for j in self.leaders if j != src))
         return True
 
     # ------------------------------------------------------------------ emulated modems
@@ -297,7 +302,7 @@ class WorldRun:
     # ------------------------------------------------------------------ vehicles
     def _send(self, i: int, nav: NavSample, offset: float) -> int:
         v = self.world.vehicles[i]
-        if i == FOLLOWER:  # the follower's GNSS is ground truth for the log, never navigation
+        if i in self.followers:  # a follower's GNSS is ground truth for the log, never navigation
             x, y = v.x, v.y
         else:
             x, y = nav.x, nav.y
@@ -382,7 +387,7 @@ class WorldRun:
     def _orchestrator_news(self) -> None:
         """Deaths the orchestrator reports (it restarts those daemons, restart_on_death)."""
         for m in self.ctl.poll():
-            if m.word == "died" and m.sysid in VEHICLES and m.sysid not in self.plan.down:
+            if m.word == "died" and m.sysid in self.ids and m.sysid not in self.plan.down:
                 self.plan.died(m.sysid, self.t, self.m.sitl.restart_delay)
                 self.world.cmds[m.sysid] = (0.0, 0.0, 0.0)
                 self.starting.pop(m.sysid, None)
@@ -413,9 +418,9 @@ class WorldRun:
             "radio_sent": w.radio_sent,
             "radio_lost": w.radio_lost,
             "radio_malformed": self.radio.malformed,
-            "hil": {i: self.hil[i].report() for i in VEHICLES},
+            "hil": {i: self.hil[i].report() for i in self.ids},
             "answer_period": {i: _period_stats(self.answered_at[i], self.period)
-                              for i in VEHICLES},
+                              for i in self.ids},
             "faults": self.applied,
             "down_at_end": sorted(self.plan.down),
             "status": self.status,
