@@ -13,7 +13,6 @@ from test_daemon import POSES
 from test_gcs_daemon import SYSID, start, station
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
-from medusa_onboard.monitor.fleet import FleetModel
 from medusa_onboard.monitor.fleet import text_field as name_of
 
 
@@ -41,9 +40,6 @@ def test_a_leader_daemon_relays_the_depth_of_the_follower_ping(tmp_path: Path,
         world.close()
         sock.close()
     # the monitor: the relayed depth, aged from the ping on the leader's clock
-    model = FleetModel()
-    for m in gcs.seen:  # received at 1000 s + the leader's time of sending (no delay)
-        model.update(m, 1000.0 + getattr(m, "time_boot_ms", 0) / 1000.0)
-    r = model.formation().relayed_depth
+    r = gcs.model().formation().relayed_depth
     assert r is not None and (r.depth, r.via) == (17.5, SYSID)
     assert abs(r.t - (1000.0 + heard.value)) < 1e-3

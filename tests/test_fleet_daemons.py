@@ -16,7 +16,6 @@ from test_gcs_daemon import ON_ITS_PATH, SYSID, station
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.monitor.fleet import FleetModel
 from medusa_onboard.monitor.names import text_field
 
 LOST, IN_FORMATION = mavlink.MEDUSA_FOLLOWER_MODE_LOST, mavlink.MEDUSA_FOLLOWER_MODE_IN_FORMATION
@@ -94,9 +93,7 @@ def test_a_leader_daemon_relays_each_follower_of_the_fleet(tmp_path: Path,
         d.kill()
         world.close()
         sock.close()
-    model = FleetModel()
-    for m in gcs.seen:
-        model.update(m, 1000.0 + getattr(m, "time_boot_ms", 0) / 1000.0)
+    model = gcs.model()
     assert model.follower_ids() == [1, 4]  # known from the relay, never heard directly
     f1, f4 = model.formations()
     assert (f1.relayed_mode, f4.relayed_mode) == ("lost", "in_formation")

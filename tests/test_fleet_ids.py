@@ -78,3 +78,17 @@ def test_fleet_runs_whose_bases_differ_by_the_block_never_share_a_port(b1: int, 
         return {p for i in ids for p in sim_ports(b, i).all()}
 
     assert not ports(b1) & ports(b2)
+
+
+def test_keygen_makes_a_key_for_every_vehicle_of_a_mission(tmp_path: Path, capsys) -> None:
+    from medusa_onboard.monitor import cli
+
+    out = tmp_path / "keys"
+    assert cli.main(["keygen", "--out", str(out), "--mission", str(fleet_mission(tmp_path))]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "fleet.key", "vehicle-1.key", "vehicle-2.key", "vehicle-3.key", "vehicle-4.key"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'extends = "{MISSION}"\n[ranging]\nleaders = [2, 2]\n')
+    assert cli.main(["keygen", "--out", str(tmp_path / "k2"), "--mission", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "--mission" in err and "ranging.leaders" in err and not (tmp_path / "k2").exists()

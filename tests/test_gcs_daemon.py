@@ -24,6 +24,7 @@ from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.signing import generate_key, setup_signing, write_key_file
 from medusa_onboard.links.sim_ports import sim_ports
 from medusa_onboard.links.vehicle.base import MavParser, pack
+from medusa_onboard.monitor.fleet import FleetModel
 
 SYSID = 2
 WAIT = 3.0  # s of wall time for an answer (the daemon answers within a few ms)
@@ -75,6 +76,14 @@ class Station:
                 raise AssertionError(f"no {kind} from the daemon within {timeout} s")
             with contextlib.suppress(TimeoutError):
                 self.seen += self.parser.parse_packet(self.sock.recv(65535))
+
+    def model(self) -> FleetModel:
+        """The monitor's model of everything seen, each message received at 1000 s + the
+        daemon's time of sending (no delay)."""
+        model = FleetModel()
+        for m in self.seen:
+            model.update(m, 1000.0 + getattr(m, "time_boot_ms", 0) / 1000.0)
+        return model
 
     def command(self, mav: mavlink.MAVLink, command: int, p1: float = 0.0,
                 frame: bytes | None = None) -> tuple[int, bytes]:

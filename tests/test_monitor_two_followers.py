@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from test_fleet_ids import fleet_mission
+from test_monitor_app import FakeSource
 
 from medusa_onboard.acoustics.messages import AcousticCodec, RangePing
 from medusa_onboard.daemon.gcs_feed import relay_values
@@ -131,36 +132,11 @@ def test_one_row_and_one_formation_per_follower_over_udp(tmp_path: Path, udp_por
     assert model.now - f1.relayed_depth.t == pytest.approx(9.0, abs=0.5)
     assert f1.range_success == pytest.approx(10 / 12) and f4.reconstructed is not None
 
-    class Listed:  # the messages received, for the dashboard (its own timer polls it)
-        replay, description, malformed = True, "test", 0
-
-        def __init__(self) -> None:
-            self.todo = list(got)
-
-        def poll(self) -> list:
-            out, self.todo = self.todo, []
-            return out
-
-        def now(self) -> float:
-            return model.now
-
-        def send(self, frame: bytes) -> bool:
-            return False
-
-        def send_command(self, sysid: int, frame: bytes) -> str | None:
-            return "replay"
-
-        def trust(self, sysid: int) -> str:
-            return "-"
-
-        def flush(self) -> None:
-            pass
-
-        def close(self) -> None:
-            pass
+    source = FakeSource()  # the dashboard's source: the messages received, then nothing
+    source._todo, source.t = list(got), model.now
 
     async def view() -> str:
-        app = MonitorApp(Listed())
+        app = MonitorApp(source)
         async with app.run_test(size=(170, 42)) as pilot:
             await pilot.pause(0.3)
             app.refresh_view()

@@ -102,6 +102,7 @@ def load_run(config: str | Path, profile: str, port_base: int | None = None,
 def plan_summary(plan: Plan) -> dict[str, Any]:
     """JSON-serialisable view of the plan, for the log's config event."""
     return {"file": str(plan.file), "formation": plan.formation.model_dump(),
+            "fleet": {"followers": list(plan.follower_ids), "leaders": list(plan.leader_ids)},
             "follower": plan.follower.model_dump(), "leader": plan.leader.model_dump()}
 
 

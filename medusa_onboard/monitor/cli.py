@@ -4,7 +4,7 @@
     medusa-monitor replay FILE.tlog [--speed X]
     medusa-monitor plot FILE.tlog --out DIR
     medusa-monitor install-dialect [--check]
-    medusa-monitor keygen --out DIR [--sysids 1,2,3] [--overwrite]
+    medusa-monitor keygen --out DIR [--sysids 1,2,3 | --mission M.toml] [--overwrite]
 
 CONNECTION is a pymavlink connection string (default ``udpin:0.0.0.0:14550``, where the
 vehicles send their telemetry). ``--keys DIR`` holds the vehicles' command keys
@@ -170,8 +170,12 @@ def sub_parser(name: str) -> argparse.ArgumentParser:
     elif name == "keygen":
         p.description = "write fresh signing keys: DIR/fleet.key and DIR/vehicle-N.key"
         p.add_argument("--out", type=Path, required=True, metavar="DIR")
-        p.add_argument("--sysids", type=_sysids, default=[1, 2, 3],
-                       help="vehicles to make a key for (default 1,2,3)")
+        ids = p.add_mutually_exclusive_group()
+        ids.add_argument("--sysids", type=_sysids, default=[1, 2, 3],
+                         help="vehicles to make a key for (default 1,2,3)")
+        ids.add_argument("--mission", type=Path, default=None, metavar="M.toml",
+                         help="make a key for every vehicle of this mission's plan (its "
+                         "fleet's followers and its leaders)")
         p.add_argument("--overwrite", action="store_true",
                        help="replace existing key files (the vehicles need the new ones)")
     return p
@@ -264,7 +268,17 @@ def _keygen(args: argparse.Namespace) -> int:
     from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 
     out: Path = args.out
-    paths = [fleet_key_path(out)] + [vehicle_key_path(out, i) for i in args.sysids]
+    ids = args.sysids
+    if args.mission is not None:
+        from medusa_onboard.common.config import ConfigError
+        from medusa_onboard.roles.plan import load_plan
+
+        try:
+            ids = load_plan(args.mission).vehicle_ids
+        except (ConfigError, OSError) as e:
+            print(f"medusa-monitor keygen: --mission: {e}", file=sys.stderr)
+            return EXIT_FLAG
+    paths = [fleet_key_path(out)] + [vehicle_key_path(out, i) for i in ids]
     existing = [p for p in paths if p.exists()]
     if existing and not args.overwrite:
         print(f"medusa-monitor keygen: {', '.join(map(str, existing))} exist(s); "
