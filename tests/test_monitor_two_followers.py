@@ -68,7 +68,7 @@ def _send_fleet(port: int, leaders: dict[int, Leader]) -> None:
                 position = (-11.26, 0.0)
             else:
                 values = {}
-                relay_values(leaders[sysid].relay, values)
+                relay_values(leaders[sysid].heard, values)
                 position = (0.0, -6.5 if sysid == 2 else 6.5)
             for t in (T, T + 1.0):
                 assert link.publish(VehicleStatus(t=t, heading=0.0, yaw_rate=0.0, surge=0.5,
@@ -95,7 +95,7 @@ def _collect(source: LiveSource) -> list:
 def test_the_leaders_relay_each_follower_under_its_own_names(tmp_path: Path) -> None:
     leaders = _leaders(fleet_mission(tmp_path))
     vals: dict[str, float] = {}
-    relay_values(leaders[2].relay, vals)
+    relay_values(leaders[2].heard, vals)
     assert vals == {"f_mode": LOST, "f_heard": 12.0, "f_depth": 6.5, "f_depth_t": 12.0,
                     "f1_mode": LOST, "f1_heard": 12.0, "f1_depth": 6.5, "f1_dep_t": 12.0,
                     "f4_mode": IN_FORMATION, "f4_heard": 15.0}

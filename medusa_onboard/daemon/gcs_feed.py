@@ -62,7 +62,7 @@ from medusa_onboard.links.gcs import (
 )
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
-from medusa_onboard.roles.follower_relay import FollowerRelay
+from medusa_onboard.roles.leader_followers import HeardFollowers
 from medusa_onboard.roles.modes import LeaderMode, Mode
 
 log = logging.getLogger(DAEMON_LOGGER)
@@ -201,7 +201,7 @@ class GcsFeed:
             vals["pings_ans"] = core.responder.pings_answered
             vals["radio_rx"] = st.radio_in
             vals["radio_tx"] = st.radio_out
-            relay_values(core.relay, vals)  # the submerged followers, as heard
+            relay_values(core.heard, vals)  # the submerged followers, as heard
         vals["ac_rx"] = rep.packets_in
         vals["ac_tx"] = rep.packets_out
         vals["ac_err"] = rep.errors
@@ -209,15 +209,14 @@ class GcsFeed:
         return vals
 
 
-def relay_values(relay: FollowerRelay, vals: dict[str, float]) -> None:
-    """Add to ``vals`` what a leader relays of the followers (``relay``, in the fleet's
+def relay_values(heard: HeardFollowers, vals: dict[str, float]) -> None:
+    """Add to ``vals`` what a leader relays of the followers (``heard``, in the fleet's
     order): the first's under the unkeyed names, and with more than one follower every
     one's under its keyed names too, before them (so a ground station knows from the first
     burst whose the unkeyed ones are; :mod:`~medusa_onboard.links.gcs.relay_names`)."""
-    first = next(iter(relay.followers.values()))
-    keys: list[int | None] = [None] if len(relay.followers) == 1 else [*relay.followers, None]
+    keys: list[int | None] = [None] if len(heard.order) == 1 else [*heard.order, None]
     for key in keys:
-        f = first if key is None else relay.followers[key]
+        f = heard.first if key is None else heard.by_id[key]
         vals[relay_names.name("mode", key)] = f.code
         if f.heard is not None:
             vals[relay_names.name("heard", key)] = f.heard

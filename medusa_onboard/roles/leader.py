@@ -35,8 +35,8 @@ it changes) and pauses only while the other votes too, or has not been heard for
 :attr:`Leader.follower_code` and :attr:`Leader.follower_heard` carry the submerged
 follower's mode to the shore (the leader's telemetry), :attr:`Leader.follower_depth` and
 :attr:`Leader.follower_depth_heard` its depth, the last one a ping of it carried (kept when
-later pings carry none: their time tells its age); :attr:`Leader.relay` keeps the same per
-follower of the fleet (:mod:`~medusa_onboard.roles.follower_relay`).
+later pings carry none: their time tells its age); :attr:`Leader.heard` keeps each follower
+of ``followers`` (the fleet) apart (:mod:`~medusa_onboard.roles.leader_followers`).
 
 Clock: the vehicle clock and the common clock are each read through a
 :class:`~medusa_onboard.roles.clock_steps.SteadyClock`: a step of either (a resync) is
@@ -78,7 +78,7 @@ from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
-from medusa_onboard.roles.follower_relay import FollowerRelay
+from medusa_onboard.roles.leader_followers import HeardFollowers
 from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
 
 PAUSED_REST = 0.05
@@ -186,7 +186,7 @@ class Leader:
         self.follower_heard: float | None = None  # when a ping of it was last heard [s]
         self.follower_depth: float | None = None  # its last depth heard on a ping [m, down]
         self.follower_depth_heard: float | None = None  # when that ping was heard [s]
-        self.relay = FollowerRelay(cfg.followers)  # the same, per follower (telemetry)
+        self.heard = HeardFollowers(cfg.followers)  # each follower's pings, by id
         self._votes: dict[int, tuple[bool, float]] = {}  # leader -> (pause vote, stamp [s])
         self.clock = SteadyClock()  # the vehicle clock, steps absorbed
         self.common_clock = SteadyClock()  # the common clock (t + common_offset), likewise
@@ -225,7 +225,7 @@ class Leader:
                     self.follower_code = msg.status
                 if msg.depth is not None:
                     self.follower_depth, self.follower_depth_heard = msg.depth, t
-                self.relay.on_ping(t, msg)
+                self.heard.on_ping(t, msg)
                 sched = self.responder.on_ping(t_rx, msg, t_rx_modem)
                 if sched is not None:
                     out.append(Transmission(self.clock.raw(sched.t_send),
