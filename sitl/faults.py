@@ -2,7 +2,8 @@
 
     [[faults]]
     kind = "modem_silent"   # see KINDS
-    target = 2              # system id, where the kind has one
+    target = 2              # system id, where the kind has one (a vehicle of the mission's
+                            # plan: target_problem; the depth kinds a follower, heading a leader)
     start = 300.0           # s of mission time
     end = 330.0             # s; left out = for good (a kill restarts at ``end``)
 
@@ -31,11 +32,11 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
   world time in ``simulate``, at once in ``run`` (the daemon's modem holds it on the
   vehicle's clock, on which its time has passed), as a real modem would.
 - ``depth_stuck``: the follower's pressure-depth reading freezes at the value it had
-  when the fault began (target 1).
-- ``depth_offset``: ``value`` [m] is added to the follower's depth readings (target 1).
-- ``depth_lost``: the follower has no depth reading (``NavSample.depth`` None; target 1).
+  when the fault began (target: a follower).
+- ``depth_offset``: ``value`` [m] is added to the follower's depth readings (a follower).
+- ``depth_lost``: the follower has no depth reading (``NavSample.depth`` None; a follower).
 - ``vertical_thruster``: the follower's vertical thrust is scaled by ``value`` (efficiency
-  0..1; 0 = dead): a thruster that cannot hold depth (target 1).
+  0..1; 0 = dead): a thruster that cannot hold depth (a follower).
 - ``kill`` (``run`` only): SIGKILL of the target's daemon at ``start``; restarted at
   ``end`` when given (the same command; its logs are appended, its core starts afresh, so
   a follower re-acquires the formation from ranges alone). Meanwhile the world steps the
@@ -60,7 +61,7 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import numpy as np
@@ -77,14 +78,14 @@ NO_TARGET = frozenset({"loss_burst", "outlier_storm", "world_freeze"})
 LEADER_TARGET = frozenset({"heading_corrupt"})
 FOLLOWER_TARGET = frozenset({"depth_stuck", "depth_offset", "depth_lost", "vertical_thruster"})
 VALUE_KINDS = frozenset({"depth_offset", "vertical_thruster"})
-VEHICLE_IDS = (1, 2, 3)  # follower, leader 2, leader 3 (sitl.world.VEHICLES)
 
 
 class Fault(Model):
     """One ``[[faults]]`` entry (see the module docstring)."""
 
     kind: Kind
-    target: int | None = Field(None, description="system id of the vehicle it hits")
+    target: int | None = Field(None, ge=1, le=255, description="system id of the vehicle it "
+                               "hits (one of the mission's: target_problem)")
     start: float = Field(ge=0, description="mission time it begins [s]")
     end: float | None = Field(None, description="when it ends [s]; none = for good")
     outlier_prob: float = Field(
@@ -117,16 +118,12 @@ class Fault(Model):
         if self.kind in NO_TARGET:
             if self.target is not None:
                 raise ValueError(f"{self.kind} has no target (it hits the whole channel/world)")
-        elif self.target not in VEHICLE_IDS:
-            raise ValueError(f"{self.kind} needs a target, one of {VEHICLE_IDS}")
+        elif self.target is None:
+            raise ValueError(f"{self.kind} needs a target (a vehicle's system id)")
         if self.kind == "clock_jump" and self.end is not None:
             raise ValueError("clock_jump has no end: the clock steps and stays there")
         if self.kind == "clock_jump" and self.clock_offset == 0:
             raise ValueError("clock_jump: clock_offset must not be 0 (a step of 0 s is no fault)")
-        if self.kind in LEADER_TARGET and self.target == 1:
-            raise ValueError(f"{self.kind} targets a leader (2 or 3)")
-        if self.kind in FOLLOWER_TARGET and self.target != 1:
-            raise ValueError(f"{self.kind} targets the follower (1): only it dives")
         if (self.value is None) == (self.kind in VALUE_KINDS):
             raise ValueError(f"value is required for {self.kind}" if self.value is None
                              else f"value is only for {', '.join(sorted(VALUE_KINDS))}")
@@ -143,6 +140,25 @@ class Fault(Model):
     def active(self, t: float) -> bool:
         """In force at mission time ``t`` [s] (``start <= t < end``)."""
         return self.start <= t < self.stop
+
+
+def target_problem(fault: Fault, role_of: Callable[[int], str]) -> str | None:
+    """Why ``fault``'s target does not fit the mission (``role_of``: the plan's
+    ``Plan.role_of``, ValueError for an id it lacks), or None: a vehicle of the mission, a
+    leader for :data:`LEADER_TARGET`, a follower for :data:`FOLLOWER_TARGET` (only they
+    dive). Roles come from the plan, never from the id."""
+    if fault.target is None:
+        return None
+    try:
+        role = role_of(fault.target)
+    except ValueError as e:
+        return str(e)
+    if fault.kind in LEADER_TARGET and role != "leader":
+        return f"{fault.kind} targets a leader (ranging.leaders); {fault.target} is a {role}"
+    if fault.kind in FOLLOWER_TARGET and role != "follower":
+        return (f"{fault.kind} targets the followers (fleet.followers): only they dive; "
+                f"{fault.target} is a {role}")
+    return None
 
 
 class Faults:

@@ -34,7 +34,7 @@ from medusa_onboard.roles.plan import (
     plan_from_tables,
     read_with_extends,
 )
-from sitl.faults import Fault
+from sitl.faults import Fault, target_problem
 from sitl.physics.channel import ChannelConfig
 
 PING_FRAME_BYTES = 15
@@ -259,6 +259,10 @@ class LoadedMission:
                 f"{mission.ranging.turnaround} s is shorter than the airtime of a ping with "
                 f"the depth byte + processing latency + one control period = {need:.3f} s "
                 "(the follower dives): replies would start late"))
+        for n, fault in enumerate(mission.faults):
+            problem = target_problem(fault, self.plan.role_of)
+            if problem is not None:
+                raise ConfigError(self.file, f"faults.{n}.target", problem)
 
     def leader_offsets(self) -> tuple[float, float]:
         """Lateral offsets [m] of leaders 2 (port, -d/2) and 3 (starboard, +d/2)."""

@@ -92,3 +92,21 @@ def test_keygen_makes_a_key_for_every_vehicle_of_a_mission(tmp_path: Path, capsy
     assert cli.main(["keygen", "--out", str(tmp_path / "k2"), "--mission", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "--mission" in err and "ranging.leaders" in err and not (tmp_path / "k2").exists()
+
+
+def test_fault_targets_are_checked_against_the_plans_roles(tmp_path: Path) -> None:
+    from sitl.mission import load_mission
+
+    mission = fleet_mission(tmp_path)
+    load_mission(mission, overrides={"faults": [
+        {"kind": "kill", "target": 4, "start": 10.0, "end": 20.0},
+        {"kind": "depth_lost", "target": 4, "start": 10.0}]})  # a follower of the fleet
+    for fault, key, reason in (
+            ({"kind": "kill", "target": 7, "start": 1.0}, "faults.0.target", "none of"),
+            ({"kind": "depth_lost", "target": 2, "start": 1.0}, "faults.0.target",
+             "targets the followers"),
+            ({"kind": "heading_corrupt", "target": 4, "start": 1.0}, "faults.0.target",
+             "targets a leader")):
+        with pytest.raises(ConfigError) as e:
+            load_mission(mission, overrides={"faults": [fault]})
+        assert key in str(e.value) and reason in str(e.value) and str(mission) in str(e.value)
