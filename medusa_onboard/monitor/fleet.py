@@ -306,10 +306,10 @@ class FleetModel:
         return [self.formation(i) for i in self.follower_ids()] or [self.formation()]
 
     def formation(self, follower: int | None = None) -> Formation:
-        """The formation panel of ``follower`` (default: the first, :meth:`follower`)."""
+        """The formation panel of ``follower`` (default: the first of :meth:`follower_ids`)."""
         if follower is None:
-            first = self.follower()
-            follower = first.sysid if first is not None else None
+            ids = self.follower_ids()
+            follower = ids[0] if ids else None
         f = self.vehicles.get(follower) if follower is not None else None
         leaders = self.leaders()
         vals = f.values if f is not None else {}
