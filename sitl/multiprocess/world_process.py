@@ -39,8 +39,9 @@ Output: ``ready`` when the sockets are bound, ``t <seconds>`` every 10 s of simu
 and an ``alive`` heartbeat at least every 0.25 s of wall time, also while waiting (the
 orchestrator's watchdog); ``truth.csv`` is appended as the run goes (whole rows, flushed at
 least twice a second: a reader accepts the file of a killed world); ``world.json`` (counters,
-the channel's record of multipath outliers for scoring, the faults applied with their
-simulated and wall times, the exit status) when the world stops, also on SIGTERM.
+pings sent by each follower, the channel's record of multipath outliers for scoring, the
+faults applied with their simulated and wall times, the exit status) when the world stops,
+also on SIGTERM.
 ``[sitl]`` of the mission gives the answer and startup timeouts (the flags override it).
 Exit codes: 0 finished, 2 bad config, 5 a file of the run folder could not be written
 (disk full: the one line names it), 4 a vehicle stopped answering or did not start again
@@ -169,6 +170,7 @@ class WorldRun:
         self.t = 0.0
         self.t_last = math.nan  # simulated time of the last truth row [s]
         self.pings = self.late = self.lost_down = 0
+        self.pings_by = dict.fromkeys(follower_ids(lm), 0)  # each follower's pings sent
         self.status = EXIT_OK
         self.stopped = ""
         self.wall0 = time.perf_counter()
@@ -264,7 +266,9 @@ class WorldRun:
             if t_send < t - 1e-9:
                 self.late += 1
                 t_send = t
-            self.pings += sysid in self.followers and ping
+            if sysid in self.followers and ping:
+                self.pings += 1
+                self.pings_by[sysid] += 1
             w.transmit_acoustic(t_send, sysid, frame, header=header)
         for src, frame in self.radio.received():
             w.send_radio(frame, tuple(j for j in self.leaders if j != src))
@@ -410,6 +414,7 @@ class WorldRun:
             "sim_seconds": 0.0 if math.isnan(self.t_last) else self.t_last,
             "wall_seconds": time.perf_counter() - self.wall0,
             "pings_sent": self.pings,
+            "pings_sent_by_follower": self.pings_by,
             "late_transmissions": self.late,
             "deliveries_to_down_vehicles": self.lost_down,
             "channel": w.channel.stats.as_dict(),
