@@ -1,5 +1,10 @@
 """The follower's role core: ranging master, estimators, formation law, inner loops.
 
+Ranging: ``ranging.scheme`` "tdma" is the RangingMaster of its slots of the fleet's shared
+schedule (``TdmaScheme``), "broadcast" and "owtt" :class:`~medusa_onboard.roles.
+follower_ranging.SchemeRanging`; owtt's leader frames give
+one-way pseudo-ranges to the ``owtt`` estimator and their headings to the heading filter.
+
 Data flow (paper Fig. 3): acoustic replies -> ranging (TDMA, two-way ranges) -> outlier
 filter -> hybrid range filters (continuous z2_hat, z3_hat) and heading filter on the
 piggybacked headings (psi_f_hat) -> formation law (v_ref, psi_ref) -> inner loops ->
@@ -28,8 +33,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from medusa_onboard.acoustics.messages import AcousticCodec, RangePing, RangeReply
-from medusa_onboard.acoustics.ranging import RangeMeasurement
+from medusa_onboard.acoustics.messages import AcousticCodec, LeaderFrame, RangePing, RangeReply
+from medusa_onboard.acoustics.ranging import RangeMeasurement, RangingMaster
 from medusa_onboard.acoustics.schemes import TdmaScheme
 from medusa_onboard.control.formation import FormationController, formation_errors
 from medusa_onboard.control.inner_loops import InnerLoops
@@ -42,17 +47,20 @@ from medusa_onboard.guidance.paths import Path
 from medusa_onboard.roles.core_io import NavSample, TickOutput, Transmission
 from medusa_onboard.roles.estimate import FormationEstimate, Vertical
 from medusa_onboard.roles.estimate_joint import JointEstimate
+from medusa_onboard.roles.estimate_owtt import OwttEstimate
 from medusa_onboard.roles.estimate_ranges import RangeFiltersEstimate
 from medusa_onboard.roles.follower_commands import FollowerCommands
 from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.follower_depth import FollowerDepth
+from medusa_onboard.roles.follower_frames import FollowerFrames
 from medusa_onboard.roles.follower_heading import FollowerHeading
+from medusa_onboard.roles.follower_ranging import SchemeRanging
 from medusa_onboard.roles.follower_telemetry import FollowerTelemetry, RangeEvent
 from medusa_onboard.roles.guard import RangeGuard
 from medusa_onboard.roles.modes import MODE_CODES, FollowerModes, Mode, ModeInputs, Transition
 
 
-class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
+class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry, FollowerFrames):
     """Deterministic follower core; see :mod:`medusa_onboard.roles.core_io` for the interface."""
 
     def __init__(
@@ -65,8 +73,10 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         self.cfg = cfg
         model = model or VehicleModel()
         self.codec = AcousticCodec(cfg.sysid, known_systems=cfg.ranging.leaders)
-        # tdma shared by the fleet's followers (one follower: the paper's RangingMaster)
-        self.ranging = TdmaScheme(cfg.ranging, cfg.followers, cfg.sysid, lead=ping_lead).master
+        self.ranging: RangingMaster | SchemeRanging = (
+            TdmaScheme(cfg.ranging, cfg.followers, cfg.sysid, lead=ping_lead).master
+            if cfg.ranging.scheme == "tdma" else
+            SchemeRanging(cfg.ranging, cfg.followers, cfg.sysid))
         self.estimate = self._new_estimate(cfg)
         self.depth = FollowerDepth(cfg.depth, model)
         self._acquired = False  # in_formation once: the dive may start
@@ -115,11 +125,20 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
                 m = self.ranging.on_reply(t_rx, msg, t_rx_modem)
                 if m is not None:
                     self._fuse(t, m)
+            elif isinstance(msg, LeaderFrame) and isinstance(self.ranging, SchemeRanging):
+                pr = self.ranging.on_frame(t_rx, msg)
+                if pr is not None:
+                    self._fuse_one_way(t, pr, msg)
         return []
 
     @staticmethod
     def _new_estimate(cfg: FollowerConfig) -> FormationEstimate:
         """The position estimator the config names (``estimator``)."""
+        if cfg.estimator == "owtt":
+            assert cfg.speed_prior is not None  # the config's validator
+            return OwttEstimate(cfg.owtt.model_copy(
+                update={"sound_speed": cfg.ranging.sound_speed}), cfg.d, cfg.speed_prior,
+                cfg.ranging.leaders, cfg.slot)
         if cfg.estimator == "joint":
             assert cfg.speed_prior is not None  # the config's validator
             return JointEstimate(cfg.joint, cfg.robust_start, cfg.d, cfg.speed_prior,
@@ -132,13 +151,8 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         heading filter (the heading at the reply's transmission with
         ``latency_compensation``), then the position estimator (with the range's vertical
         offset, and the dead reckoning's inputs on that heading)."""
-        self.last_range = m
-        self.guard.on_range(m.leader, m.t_mid, m.range)
-        self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
         late = self.estimate.out_of_order
-        try:
-            self._heading_update(m.t_rx if self.cfg.latency_compensation else t, m.heading)
-        except ValueError:
+        if not self._piggyback(t, m):
             late -= 1
         nav = self.nav
         inputs = None if nav is None else self._joint_inputs(t, nav)
@@ -171,8 +185,8 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry):
         assert self.cfg.speed_prior is not None
         self.formation.coast(t, psi_f)
         q, consistent, nearest = start
-        v_rel = start_velocity(q, consistent, self.cfg.d, self.cfg.robust_start, nearest,
-                               self.cfg.goal)
+        cfg = self.cfg
+        v_rel = start_velocity(q, consistent, cfg.d, cfg.robust_start, nearest, cfg.goal)
         speed, heading = to_command(v_rel, psi_f, self.cfg.speed_prior)
         self._ref = (speed, heading)
         return self.inner.step(dt, speed, heading, nav.surge, nav.heading, nav.yaw_rate)

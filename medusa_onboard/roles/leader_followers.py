@@ -4,7 +4,10 @@ carried and when (issue 19: several followers behind the same two leaders).
 Every ping heard from a follower (to either leader) tells its mode (the ping's status,
 MEDUSA_FOLLOWER_MODE) and, when it dives, its depth [m, positive down]; a ping without a
 depth keeps the last one (its time tells its age). A follower never heard has code 0 and
-no time. The leader's modes (:class:`~medusa_onboard.roles.modes.LeaderModes`) get one
+no time. A ping of a system that is not one of the fleet's followers is not recorded. The
+leader's telemetry relays each one to the shore
+(:mod:`medusa_onboard.links.gcs.relay_names`); its modes
+(:class:`~medusa_onboard.roles.modes.LeaderModes`) get one
 :class:`~medusa_onboard.roles.modes.FollowerReport` per follower, in the fleet's order.
 Pure: time is an argument [s, the leader's core clock].
 """

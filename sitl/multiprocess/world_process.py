@@ -5,7 +5,8 @@
 
 It runs the same :class:`sitl.world.World` as the in-process simulator (MEDUSA physics of
 every vehicle, sensors with their ground-truth twins, the acoustic channel, the surface
-radio relay) and talks to the three ``medusa-onboard`` daemons over UDP on loopback:
+radio relay) and talks to a ``medusa-onboard`` daemon per vehicle of the mission (its
+followers and leaders, :mod:`sitl.multiprocess.vehicles`) over UDP on loopback:
 
 - HIL link per vehicle (``sitl.multiprocess.hil_world``): HIL_GPS + HIL_SENSOR stamped
   with the vehicle's clock (simulated time, plus a ``clock_jump`` offset) out,
@@ -38,8 +39,9 @@ Output: ``ready`` when the sockets are bound, ``t <seconds>`` every 10 s of simu
 and an ``alive`` heartbeat at least every 0.25 s of wall time, also while waiting (the
 orchestrator's watchdog); ``truth.csv`` is appended as the run goes (whole rows, flushed at
 least twice a second: a reader accepts the file of a killed world); ``world.json`` (counters,
-the channel's record of multipath outliers for scoring, the faults applied with their
-simulated and wall times, the exit status) when the world stops, also on SIGTERM.
+pings sent by each follower, the channel's record of multipath outliers for scoring, the
+faults applied with their simulated and wall times, the exit status) when the world stops,
+also on SIGTERM.
 ``[sitl]`` of the mission gives the answer and startup timeouts (the flags override it).
 Exit codes: 0 finished, 2 bad config, 5 a file of the run folder could not be written
 (disk full: the one line names it), 4 a vehicle stopped answering or did not start again
@@ -78,8 +80,9 @@ from sitl.multiprocess.hil_world import ActuatorAnswer, HilWorldLink
 from sitl.multiprocess.orchestrator_link import OrchestratorLink
 from sitl.multiprocess.protocol import ALIVE_PERIOD
 from sitl.multiprocess.tables import CsvAppender
+from sitl.multiprocess.vehicles import follower_ids, leader_ids, truth_columns, vehicle_ids
 from sitl.results.outputs import EXIT_OUTPUT, OutputError, write_text
-from sitl.world import World, start_poses, truth_columns
+from sitl.world import World, start_poses
 
 EXIT_OK, EXIT_CONFIG, EXIT_VEHICLE = 0, 2, 4
 REANCHOR_AFTER = 1.0  # [s, wall] paced runs this far behind start pacing again from now
@@ -144,30 +147,30 @@ class WorldRun:
         self.out.mkdir(parents=True, exist_ok=True)
         centre = lm.plan.centre_path()
         self.world = World(m, start_poses(lm, centre), centre)
-        w = self.world
-        self.follower, self.leaders = w.followers[0], w.leaders  # the ids of the mission
-        self.vehicles = (*w.followers, *w.leaders)
+        self.ids = ids = vehicle_ids(lm)  # the followers, then the leaders
+        self.followers, self.leaders = frozenset(follower_ids(lm)), leader_ids(lm)
         base = args.port_base
         token = run_token()  # medusa-sitl run's: only its daemons are taken
-        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in self.vehicles}
+        self.hil = {i: HilWorldLink.for_vehicle(i, base, token=token) for i in ids}
         self.acoustic = AcousticLinkServer(self.world.channel,
-                                           sim_ports(base, self.follower).acoustic_world,
+                                           sim_ports(base, ids[0]).acoustic_world,
                                            token=token)
         self.radio = RadioRelay(base, self.leaders)
         # [sitl] modem = "evologics": every vehicle's modem is an emulator, a lockstep
         # participant (sitl.emulator.wire); none with simulated modems
-        self.emulated = set(self.vehicles) if m.sitl.modem == "evologics" else set()
+        self.emulated = set(ids) if m.sitl.modem == "evologics" else set()
         self.phase_seq = 0
         self.ctl = OrchestratorLink()
         self.plan = FaultPlan(m.faults)
-        self.truth = CsvAppender(self.out / "truth.csv", truth_columns(w.followers, w.leaders))
+        self.truth = CsvAppender(self.out / "truth.csv", truth_columns(lm))
         self.period = 1.0 / m.sensors.rate
-        self.starting: dict[int, float] = {i: math.nan for i in self.vehicles}  # first answer due
-        self.answered_at: dict[int, list[float]] = {i: [] for i in self.vehicles}  # wall [s]
+        self.starting: dict[int, float] = {i: math.nan for i in ids}  # first answer due
+        self.answered_at: dict[int, list[float]] = {i: [] for i in ids}  # wall [s]
         self.applied: list[dict[str, Any]] = []  # faults and deaths, as world.json keeps them
         self.t = 0.0
         self.t_last = math.nan  # simulated time of the last truth row [s]
         self.pings = self.late = self.lost_down = 0
+        self.pings_by = dict.fromkeys(follower_ids(lm), 0)  # each follower's pings sent
         self.status = EXIT_OK
         self.stopped = ""
         self.wall0 = time.perf_counter()
@@ -222,7 +225,7 @@ class WorldRun:
         """Deliveries, sensors, answers and transmissions of the frame at ``t`` [s]; False
         when a vehicle did not answer (the world stops, ``status`` 4)."""
         w = self.world
-        clock = {i: w.clock_offset(i) for i in self.vehicles}  # each vehicle's own clock
+        clock = {i: w.clock_offset(i) for i in self.ids}  # each vehicle's own clock
         for d in w.channel.poll(t):
             if d.dst in self.plan.down:
                 self.lost_down += 1  # a dead modem hears nothing
@@ -232,8 +235,8 @@ class WorldRun:
             return False
         for dst, frame in w.poll_radio():
             self.radio.forward(dst, frame)
-        navs = {i: w.sense(i) for i in self.vehicles}  # every vehicle: the same noise draws
-        up = [i for i in self.vehicles if i not in self.plan.down]
+        navs = {i: w.sense(i) for i in self.ids}  # every vehicle: the same noise draws
+        up = [i for i in self.ids if i not in self.plan.down]
         stamps = {i: self._send(i, navs[i], clock[i]) for i in up}
         for i in up:
             try:
@@ -263,7 +266,9 @@ class WorldRun:
             if t_send < t - 1e-9:
                 self.late += 1
                 t_send = t
-            self.pings += sysid == self.follower and ping
+            if sysid in self.followers and ping:
+                self.pings += 1
+                self.pings_by[sysid] += 1
             w.transmit_acoustic(t_send, sysid, frame, header=header)
         for src, frame in self.radio.received():
             w.send_radio(frame, tuple(j for j in self.leaders if j != src))
@@ -301,7 +306,7 @@ class WorldRun:
     # ------------------------------------------------------------------ vehicles
     def _send(self, i: int, nav: NavSample, offset: float) -> int:
         v = self.world.vehicles[i]
-        if i == self.follower:  # the follower's GNSS is ground truth for the log, never navigation
+        if i in self.followers:  # a follower's GNSS is ground truth for the log, never navigation
             x, y = v.x, v.y
         else:
             x, y = nav.x, nav.y
@@ -386,7 +391,7 @@ class WorldRun:
     def _orchestrator_news(self) -> None:
         """Deaths the orchestrator reports (it restarts those daemons, restart_on_death)."""
         for m in self.ctl.poll():
-            if m.word == "died" and m.sysid in self.vehicles and m.sysid not in self.plan.down:
+            if m.word == "died" and m.sysid in self.ids and m.sysid not in self.plan.down:
                 self.plan.died(m.sysid, self.t, self.m.sitl.restart_delay)
                 self.world.cmds[m.sysid] = (0.0, 0.0, 0.0)
                 self.starting.pop(m.sysid, None)
@@ -409,6 +414,7 @@ class WorldRun:
             "sim_seconds": 0.0 if math.isnan(self.t_last) else self.t_last,
             "wall_seconds": time.perf_counter() - self.wall0,
             "pings_sent": self.pings,
+            "pings_sent_by_follower": self.pings_by,
             "late_transmissions": self.late,
             "deliveries_to_down_vehicles": self.lost_down,
             "channel": w.channel.stats.as_dict(),
@@ -417,9 +423,9 @@ class WorldRun:
             "radio_sent": w.radio_sent,
             "radio_lost": w.radio_lost,
             "radio_malformed": self.radio.malformed,
-            "hil": {i: self.hil[i].report() for i in self.vehicles},
+            "hil": {i: self.hil[i].report() for i in self.ids},
             "answer_period": {i: _period_stats(self.answered_at[i], self.period)
-                              for i in self.vehicles},
+                              for i in self.ids},
             "faults": self.applied,
             "down_at_end": sorted(self.plan.down),
             "status": self.status,
