@@ -26,9 +26,9 @@ from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import ConfigError, Model, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.guidance.paths import PathConfig
-from medusa_onboard.guidance.slots import SlotBounds
 from medusa_onboard.roles.plan import (
     FleetFollower,
+    FleetSpec,
     FormationSpec,
     Transducers,
     deep_merge,
@@ -79,14 +79,12 @@ class FleetFollowerSection(FleetFollower):
                                    "at the surface at the start")
 
 
-class FleetSection(Model):
+class FleetSection(FleetSpec):
     """``[fleet]`` (:class:`medusa_onboard.roles.plan.FleetSpec`, with the world's keys)."""
 
     followers: tuple[FleetFollowerSection, ...] = Field(
         (FleetFollowerSection(id=1),), min_length=1, description="the followers, in the "
         "channel's order")
-    bounds: SlotBounds = Field(default_factory=SlotBounds, description="what the slots "
-                               "keep")
 
 
 class LeadersSection(Model):
