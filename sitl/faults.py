@@ -3,7 +3,8 @@
     [[faults]]
     kind = "modem_silent"   # see KINDS
     target = 2              # system id, where the kind has one (a vehicle of the mission's
-                            # plan: target_problem; the depth kinds a follower, heading a leader)
+                            # plan: target_problem; the depth kinds a follower, left out =
+                            # the fleet's first; heading a leader)
     start = 300.0           # s of mission time
     end = 330.0             # s; left out = for good (a kill restarts at ``end``)
 
@@ -31,12 +32,17 @@ shells, so a scenario gives the same run in ``simulate`` and ``run``):
   shells: a transmission the vehicle had already scheduled before the jump goes at its
   world time in ``simulate``, at once in ``run`` (the daemon's modem holds it on the
   vehicle's clock, on which its time has passed), as a real modem would.
-- ``depth_stuck``: the follower's pressure-depth reading freezes at the value it had
-  when the fault began (target: a follower).
-- ``depth_offset``: ``value`` [m] is added to the follower's depth readings (a follower).
-- ``depth_lost``: the follower has no depth reading (``NavSample.depth`` None; a follower).
-- ``vertical_thruster``: the follower's vertical thrust is scaled by ``value`` (efficiency
-  0..1; 0 = dead): a thruster that cannot hold depth (a follower).
+- ``depth_stuck``: the target follower's pressure-depth reading freezes at the value it
+  had when the fault began.
+- ``depth_offset``: ``value`` [m] is added to the target follower's depth readings.
+- ``depth_lost``: the target follower has no depth reading (``NavSample.depth`` None).
+- ``vertical_thruster``: the target follower's vertical thrust is scaled by ``value``
+  (efficiency 0..1; 0 = dead): a thruster that cannot hold depth.
+
+  These four (:data:`FOLLOWER_TARGET`) hit a follower only; ``target`` left out = the
+  fleet's first follower (what they hit before a fleet existed: a one-follower mission
+  reads the same). Each follower's depth sensor and heave see only their own
+  (:meth:`Faults.of_follower`).
 - ``kill`` (``run`` only): SIGKILL of the target's daemon at ``start``; restarted at
   ``end`` when given (the same command; its logs are appended, its core starts afresh, so
   a follower re-acquires the formation from ranges alone). Meanwhile the world steps the
@@ -118,7 +124,7 @@ class Fault(Model):
         if self.kind in NO_TARGET:
             if self.target is not None:
                 raise ValueError(f"{self.kind} has no target (it hits the whole channel/world)")
-        elif self.target is None:
+        elif self.target is None and self.kind not in FOLLOWER_TARGET:
             raise ValueError(f"{self.kind} needs a target (a vehicle's system id)")
         if self.kind == "clock_jump" and self.end is not None:
             raise ValueError("clock_jump has no end: the clock steps and stays there")
@@ -175,6 +181,13 @@ class Faults:
     def of(self, kind: str) -> tuple[Fault, ...]:
         return self._by_kind[kind]
 
+    def of_follower(self, node: int, first: bool) -> Faults:
+        """The :data:`FOLLOWER_TARGET` faults of follower ``node``: those that name it and,
+        when it is the fleet's first (``first``), those that name no vehicle. What its
+        depth sensor and its heave read (the methods below do not look at the target)."""
+        return Faults([f for f in self.faults if f.kind in FOLLOWER_TARGET
+                       and (f.target == node or (f.target is None and first))])
+
     def all_lost(self, t: float) -> bool:
         """A ``loss_burst`` in force."""
         return any(f.active(t) for f in self._by_kind["loss_burst"])
@@ -208,21 +221,22 @@ class Faults:
                    if f.target == node and f.active(t))
 
     def depth_stuck(self, t: float) -> bool:
-        """The follower's depth reading is frozen (``depth_stuck``)."""
+        """The follower's depth reading is frozen (``depth_stuck``; on :meth:`of_follower`)."""
         return any(f.active(t) for f in self._by_kind["depth_stuck"])
 
     def depth_lost(self, t: float) -> bool:
-        """The follower has no depth reading (``depth_lost``)."""
+        """The follower has no depth reading (``depth_lost``; on :meth:`of_follower`)."""
         return any(f.active(t) for f in self._by_kind["depth_lost"])
 
     def depth_offset(self, t: float) -> float:
-        """Error [m] added to the follower's depth readings (``depth_offset``)."""
+        """Error [m] added to the follower's depth readings (``depth_offset``; on
+        :meth:`of_follower`)."""
         return sum(f.value for f in self._by_kind["depth_offset"]  # type: ignore[misc]
                    if f.active(t))
 
     def vertical_efficiency(self, t: float) -> float:
         """Efficiency 0..1 of the follower's vertical thrust (the lowest
-        ``vertical_thruster`` in force; 1 without one)."""
+        ``vertical_thruster`` in force; 1 without one; on :meth:`of_follower`)."""
         return min((f.value for f in self._by_kind["vertical_thruster"]  # type: ignore[misc]
                     if f.active(t)), default=1.0)
 

@@ -21,8 +21,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-
 from medusa_onboard.common.config import ConfigError
 from medusa_onboard.guidance.paths import path_from_config
 from medusa_onboard.roles.core_io import Transmission
@@ -32,13 +30,7 @@ from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.modes import Transition
 from sitl.faults import RUN_ONLY
 from sitl.mission import LoadedMission
-from sitl.results.fleet import (
-    closest_approach,
-    fleet_metrics,
-    paper_view,
-    rows_of,
-    with_follower,
-)
+from sitl.results.fleet_scores import fleet_tables, score_fleet
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
@@ -192,10 +184,10 @@ class Simulation:
             res.estimates, res.ranges = per[i].estimates, per[i].ranges
             res.metrics = score(res, self.lm, wall, self._slot(i), **self._counters(i),
                                 **self._shared())
-        else:
-            res.estimates = np.concatenate([with_follower(r.estimates, i) for i, r in per.items()])
-            res.ranges = np.concatenate([with_follower(r.ranges, i) for i, r in per.items()])
-            res.metrics = self._fleet_metrics(res, wall)
+        else:  # each follower on its slot, the closest approaches (sitl.results.fleet_scores)
+            res.estimates, res.ranges = fleet_tables(per)
+            res.metrics = score_fleet(res.truth, per, self.lm, wall,
+                                      {i: self._counters(i) for i in per}, self._shared())
         return res
 
     def _slot(self, i: int) -> tuple[float, float] | None:
@@ -214,19 +206,6 @@ class Simulation:
         return {"frames_dropped": sum(_dropped(c.codec.stats) for c in self.cores.values()),
                 "late_transmissions": self.late_transmissions,
                 "radio_sent": self.world.radio_sent, "radio_lost": self.world.radio_lost}
-
-    def _fleet_metrics(self, res: RunResult, wall: float) -> dict:
-        """Each follower scored on its slot (:mod:`sitl.results.fleet`) and the closest
-        approaches."""
-        plan, w, m = self.lm.plan, self.world, self.lm.mission
-        per = {}
-        for i in self.followers:
-            view = RunResult(paper_view(res.truth, i, self.leader_ids),
-                             rows_of(res.estimates, i), rows_of(res.ranges, i), res.headings)
-            per[i] = score(view, self.lm, wall, self._slot(i), **self._counters(i))
-            per[i]["slot"] = plan.slots[i].name
-        closest = closest_approach(res.truth, w.followers, w.leaders, m.settle_time)
-        return fleet_metrics(per, closest, self._shared())
 
 
 def simulate_mission(

@@ -20,8 +20,8 @@ A fleet (``[fleet]``, issue 19): the followers are the mission's ``fleet.followe
 (:attr:`World.followers`, the fleet's order), the leaders ``ranging.leaders``
 (:attr:`World.leaders`); each follower has its own heave and depth sensor (the first
 draws exactly the numbers a one-follower world draws: :func:`follower_seeds`). The
-depth-sensor and vertical-thruster faults, which name no vehicle, are the first
-follower's.
+depth-sensor and vertical-thruster faults hit their target follower, the first when they
+name none (:meth:`sitl.faults.Faults.of_follower`).
 """
 
 from __future__ import annotations
@@ -106,14 +106,16 @@ class World:
         self.faults = Faults(mission.faults)
         self.heaves: dict[int, HeaveDynamics] = {}
         self.depth_sensors: dict[int, DepthSensor] = {}
+        own: dict[int, Faults] = {}  # each follower's depth and vertical-thruster faults
         for n, entry in enumerate(mission.fleet.followers):
             z0 = (entry.start_depth if entry.start_depth is not None
                   else mission.follower.start_depth)
             self.heaves[entry.id] = HeaveDynamics(mission.vehicle, z=z0, dt=mission.dt)
+            own[entry.id] = self.faults.of_follower(entry.id, first=n == 0)
             self.depth_sensors[entry.id] = DepthSensor(
-                mission.sensors, self.faults if n == 0 else Faults(()),
+                mission.sensors, own[entry.id],
                 Noise(np.random.default_rng(follower_seeds(mission.seed, n)[0])))
-        self._vertical_faults = bool(self.faults.of("vertical_thruster"))
+        self._vertical_faults = {i: f for i, f in own.items() if f.of("vertical_thruster")}
         self._clock_faults = bool(self.faults.of("clock_jump"))
         self._drift = {f.id: f.clock_drift_ppm * 1e-6 for f in mission.fleet.followers
                        if f.clock_drift_ppm}  # [s/s], from the surface at t = 0
@@ -221,11 +223,11 @@ class World:
         for i, v in self.vehicles.items():
             port, stbd, _ = self.cmds[i]
             v.step(port, stbd, c.north, c.east, n)
-        verts = [(self.heaves[i], self.cmds[i][2]) for i in self.followers]
+        verts = [(self.heaves[i], self.cmds[i][2], self._vertical_faults.get(i))
+                 for i in self.followers]
         for _ in range(n):
-            eff = self.faults.vertical_efficiency(self.t) if self._vertical_faults else 1.0
-            for k, (heave, vert) in enumerate(verts):
-                heave.step(vert, eff if k == 0 else 1.0)  # the faults: the first's
+            for heave, vert, faults in verts:
+                heave.step(vert, 1.0 if faults is None else faults.vertical_efficiency(self.t))
             self.step_index += 1
 
     def leaders_finished(self, margin: float = 0.5) -> bool:

@@ -29,17 +29,18 @@ after a grace period): no orphans, no ports left bound.
 
 The run folder gets each process's log, the daemons' ``.tlog`` files, the same
 ``metrics.json``, ``truth.csv``, ``estimates.csv``, ``ranges.csv``, ``modes.csv`` (the
-daemons' ``NAME.modes.csv`` merged in time order) and figures as ``medusa-sitl simulate``,
-and ``faults.json`` (:meth:`~sitl.multiprocess.supervisor.Outcome.as_dict`: what was
-injected and what happened, with simulated and wall times, exit codes, the failure). A run
-that ended early is still collected (:func:`collect` needs only what exists: the world
-appends ``truth.csv`` as it goes) and scored where it lasted past the settle time.
+daemons' ``NAME.modes.csv`` merged in time order) and figures as ``medusa-sitl simulate``
+(a fleet: each follower scored on its slot, the tables with a ``follower`` column:
+:mod:`sitl.multiprocess.collect`), and ``faults.json``
+(:meth:`~sitl.multiprocess.supervisor.Outcome.as_dict`: what was injected and what
+happened, with simulated and wall times, exit codes, the failure). A run that ended early
+is still collected (:func:`~sitl.multiprocess.collect.collect` needs only what exists: the
+world appends ``truth.csv`` as it goes) and scored where it lasted past the settle time.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import secrets
 import shutil
@@ -53,35 +54,19 @@ from medusa_onboard.common.udp_ports import in_use_message, port_in_use
 from medusa_onboard.links.run_token import RUN_TOKEN_ENV, TOKEN_LEN
 from medusa_onboard.links.signing import fleet_key_path, vehicle_key_path, write_key_file
 from medusa_onboard.links.sim_ports import run_block, sim_ports
-from medusa_onboard.roles.follower_telemetry import ESTIMATE_COLUMNS
-from medusa_onboard.roles.log_names import follower_table
 from sitl.mission import LoadedMission, daemon_link_timeout
+from sitl.multiprocess.collect import collect, merged_modes
 from sitl.multiprocess.supervisor import DaemonSpec, Outcome, Supervisor
-from sitl.multiprocess.tables import read_modes, read_table
-from sitl.multiprocess.vehicles import (
-    follower_ids,
-    run_vehicles,
-    truth_columns,
-    write_configs,
-)
-from sitl.physics.channel import OutlierLeg
-from sitl.results.fleet import paper_view
+from sitl.multiprocess.vehicles import run_vehicles, write_configs
 from sitl.results.outputs import (
     EXIT_OUTPUT,
     MODES_FILE,
     OutputError,
-    time_order,
     write_mission,
     write_modes,
     write_text,
 )
-from sitl.results.scoring import (
-    RANGE_COLUMNS,
-    RunResult,
-    fill_true_ranges,
-    mark_outliers,
-    score,
-)
+from sitl.results.scoring import RunResult
 
 EXIT_PROCESS = 4
 """Exit code of ``medusa-sitl run`` when a process failed (named on stderr); a signal
@@ -167,23 +152,6 @@ class RunReport:
         return EXIT_OUTPUT if self.outcome.disk else EXIT_PROCESS
 
 
-def _world_info(out: Path) -> dict:
-    """``world.json``, or {} when the world did not write it (it was killed)."""
-    try:
-        return json.loads((out / "world.json").read_text())
-    except (OSError, ValueError):
-        return {}
-
-
-def merged_modes(logs: Path, names: list[str]) -> list[tuple[float, int, str, str]]:
-    """The daemons' mode transitions (``NAME.modes.csv`` of each vehicle of ``names``,
-    absent ones skipped), merged in time order (ties: by sysid, then as written)."""
-    rows = []
-    for name in names:
-        rows += read_modes(logs / f"{name}.modes.csv")
-    return time_order(rows)
-
-
 def write_merged_modes(out: Path, names: list[str]) -> None:
     """``OUT/modes.csv`` from the daemons' ``NAME.modes.csv`` so far, replaced in one
     rename (a reader never sees half a file): the orchestrator calls it every second of
@@ -196,45 +164,6 @@ def write_merged_modes(out: Path, names: list[str]) -> None:
         os.replace(tmp, out / MODES_FILE)
     except (OutputError, OSError):
         tmp.unlink(missing_ok=True)
-
-
-def collect(lm: LoadedMission, out: Path, wall: float, names: list[str]) -> RunResult:
-    """Read what the processes wrote (``names``: the daemons') and score it like
-    ``simulate`` does: the fleet's first follower's tables, on its slot (the others' are
-    in ``logs/``, :mod:`medusa_onboard.roles.log_names`). Works on the folder of a run that died:
-    missing files are empty tables, a missing ``world.json`` leaves its counters nan and
-    the outlier flags unknown, and a run that did not last past the settle time keeps the
-    metrics it has (``sim_seconds``, ``wall_seconds``, ``scoring_error``)."""
-    truth = read_table(out / "truth.csv", truth_columns(lm))
-    first, ids = follower_ids(lm)[0], follower_ids(lm)
-    est = read_table(out / "logs" / follower_table("estimates", first, ids), ESTIMATE_COLUMNS)
-    ranges = read_table(out / "logs" / follower_table("ranges", first, ids), RANGE_COLUMNS)
-    pair = (first, lm.plan.leader_ids)  # the follower scored, its leaders
-    if len(truth):
-        fill_true_ranges(ranges, truth, lm.mission.transducers, pair)
-    world = _world_info(out)
-    legs = world.get("outlier_legs")
-    mark_outliers(ranges, None if legs is None else [OutlierLeg(**leg) for leg in legs],
-                  lm.follower.ranging.reply_timeout, pair)
-    headings = [(r["t"], int(r["leader"]), r["heading"]) for r in ranges
-                if r["leader"] == r["leader"]]  # a row without its leader (nan) has none
-    res = RunResult(truth=truth, estimates=est, ranges=ranges, headings=headings,
-                    modes=merged_modes(out / "logs", names))
-    pings = world.get("pings_sent", math.nan)
-    try:
-        view = RunResult(paper_view(truth, *pair), est, ranges, headings)  # on its slot
-        res.metrics = score(
-            view, lm, wall, lm.follower.slot,
-            ranges_requested=pings,
-            ranges_timeout=max(0, pings - len(ranges)) if not math.isnan(pings) else math.nan,
-            late_transmissions=world.get("late_transmissions", math.nan),
-            radio_sent=world.get("radio_sent", math.nan),
-            radio_lost=world.get("radio_lost", math.nan),
-        )
-    except (ValueError, IndexError) as e:  # ended before settling, or no truth at all
-        res.metrics = {"sim_seconds": float(truth["t"][-1]) if len(truth) else 0.0,
-                       "wall_seconds": wall, "scoring_error": str(e)}
-    return res
 
 
 def daemon_argv(cfg: Path, mission: Path, port_base: int, gcs_port: int, logs: Path,

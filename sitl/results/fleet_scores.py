@@ -1,0 +1,42 @@
+"""A fleet's ``metrics.json`` from its followers' tables, the same for both shells.
+
+``simulate`` and ``run`` each gather, per follower, its estimates and range log (true
+ranges and outlier flags filled in) and its own ranging counters; :func:`score_fleet`
+scores each follower on its slot (:func:`~sitl.results.fleet.paper_view`), adds the
+closest approaches and the shell's shared counters (:func:`~sitl.results.fleet.fleet_metrics`).
+:func:`fleet_tables` is the run folder's layout of a fleet: one ``estimates.csv`` and one
+``ranges.csv`` with a ``follower`` column in front.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sitl.mission import LoadedMission
+from sitl.results.fleet import closest_approach, fleet_metrics, paper_view, with_follower
+from sitl.results.scoring import RunResult, score
+
+
+def score_fleet(truth: np.ndarray, per: dict[int, RunResult], lm: LoadedMission, wall: float,
+                counters: dict[int, dict], shared: dict) -> dict:
+    """The fleet's metrics: follower ``i`` of ``per`` (its estimates, range log and
+    headings; ``truth`` the whole fleet's) scored on its slot with ``counters[i]`` and its
+    slot's name (``slot``), the closest approaches of the plan's vehicles and ``shared``
+    (the run's counters). ValueError / IndexError as :func:`score` (no truth past the
+    settle time)."""
+    plan, m = lm.plan, lm.mission
+    scored = {}
+    for i, r in per.items():
+        view = RunResult(paper_view(truth, i, plan.leader_ids), r.estimates, r.ranges,
+                         r.headings)
+        scored[i] = score(view, lm, wall, plan.followers[i].slot, **counters[i])
+        scored[i]["slot"] = plan.slots[i].name
+    closest = closest_approach(truth, plan.follower_ids, plan.leader_ids, m.settle_time)
+    return fleet_metrics(scored, closest, shared)
+
+
+def fleet_tables(per: dict[int, RunResult]) -> tuple[np.ndarray, np.ndarray]:
+    """(estimates, ranges) of the whole fleet: each follower's rows in the fleet's order,
+    a leading ``follower`` column naming it."""
+    return (np.concatenate([with_follower(r.estimates, i) for i, r in per.items()]),
+            np.concatenate([with_follower(r.ranges, i) for i, r in per.items()]))
