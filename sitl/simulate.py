@@ -30,6 +30,7 @@ from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.modes import Transition
 from sitl.faults import RUN_ONLY
 from sitl.mission import LoadedMission
+from sitl.results.fleet import paper_view
 from sitl.results.fleet_scores import fleet_tables, score_fleet
 from sitl.results.scoring import (
     RANGE_COLUMNS,
@@ -182,7 +183,9 @@ class Simulation:
                           self.lm.plan.followers[i].ranging.reply_timeout, ids)
         if len(per) == 1:
             res.estimates, res.ranges = per[i].estimates, per[i].ranges
-            res.metrics = score(res, self.lm, wall, self._slot(i), **self._counters(i),
+            view = RunResult(paper_view(res.truth, i, self.leader_ids), res.estimates,
+                             res.ranges, headings)  # any ids: the scores read the paper's
+            res.metrics = score(view, self.lm, wall, self._slot(i), **self._counters(i),
                                 **self._shared())
         else:  # each follower on its slot, the closest approaches (sitl.results.fleet_scores)
             res.estimates, res.ranges = fleet_tables(per)

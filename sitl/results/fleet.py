@@ -43,6 +43,27 @@ def paper_view(truth: np.ndarray, follower: int, leaders: tuple[int, int]) -> np
     return out
 
 
+def paper_ranges(ranges: np.ndarray, leaders: tuple[int, int]) -> np.ndarray:
+    """A copy of a follower's range log with its ``leader`` column in the paper's ids, as
+    :func:`paper_view` names them: ``leaders`` (port, starboard) become 2 and 3."""
+    out = ranges.copy()
+    for new, old in zip((2, 3), leaders, strict=True):
+        out["leader"][ranges["leader"] == old] = new
+    return out
+
+
+def paper_result(res, follower: int, leaders: tuple[int, int],
+                 estimates: np.ndarray | None = None, ranges: np.ndarray | None = None):
+    """``res`` (a :class:`~sitl.results.scoring.RunResult`) as the one-follower figures
+    read it: its truth as :func:`paper_view`, the range log (``ranges``, default
+    ``res.ranges``) as :func:`paper_ranges`, ``estimates`` (default ``res.estimates``)
+    and the headings unchanged."""
+    est = res.estimates if estimates is None else estimates
+    rng = res.ranges if ranges is None else ranges
+    return type(res)(paper_view(res.truth, follower, leaders), est,
+                     paper_ranges(rng, leaders), res.headings)
+
+
 def with_follower(table: np.ndarray, follower: int) -> np.ndarray:
     """``table`` with a leading :data:`FOLLOWER_COLUMN` of ``follower``."""
     names = table.dtype.names or ()

@@ -1,6 +1,7 @@
 """A fleet's figures (issue 19): every follower's track on the map and its slot errors,
 one line per follower (:func:`write_fleet_figures`). The speed, heading, range and depth
-figures of a one-follower run are drawn for the fleet's first follower."""
+figures of a one-follower run are drawn for the fleet's first follower, on its
+:func:`~sitl.results.fleet.paper_result` (whatever the vehicles' ids)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,12 @@ import numpy as np  # noqa: E402
 
 from medusa_onboard.common.figure_style import DPI, paths_figsize  # noqa: E402
 from medusa_onboard.common.figure_style import legend_right as _legend_right  # noqa: E402
-from sitl.results.fleet import FOLLOWER_COLUMN, paper_view, rows_of  # noqa: E402
+from sitl.results.fleet import (  # noqa: E402
+    FOLLOWER_COLUMN,
+    paper_result,
+    paper_view,
+    rows_of,
+)
 from sitl.results.metrics import true_errors  # noqa: E402
 
 FOLLOWER_COLORS = ("0.45", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
@@ -87,12 +93,12 @@ def write_fleet_figures(res, slots: dict[int, tuple[float, float] | None],
         fig.savefig(out / name, dpi=DPI)
         plt.close(fig)
     first = followers[0]
-    view = paper_view(res.truth, first, leaders)
-    est, ranges = rows_of(res.estimates, first), rows_of(res.ranges, first)
+    view = paper_result(res, first, leaders, rows_of(res.estimates, first),
+                        rows_of(res.ranges, first))
     sub = f"{title} (follower {first})"
-    fig_speed_heading(view, est, res.headings, out, sub)
-    fig_ranges(view, est, ranges, out, sub)
-    write_depth_figures(type(res)(view, est, ranges, res.headings), out, sub)
+    fig_speed_heading(view.truth, view.estimates, view.headings, out, sub)
+    fig_ranges(view.truth, view.estimates, view.ranges, out, sub)
+    write_depth_figures(view, out, sub)
 
 
 def is_fleet(res) -> bool:

@@ -102,6 +102,7 @@ def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True
     write_modes(out / MODES_FILE, res.modes)
     if figures:
         from sitl.results.figures import write_figures  # matplotlib only where figures are drawn
+        from sitl.results.fleet import paper_result
         from sitl.results.fleet_figures import is_fleet, write_fleet_figures
 
         plan = lm.plan
@@ -110,7 +111,8 @@ def write_run(res: RunResult, lm: LoadedMission, out: Path, figures: bool = True
                 slots = {i: plan.followers[i].slot for i in plan.follower_ids}
                 write_fleet_figures(res, slots, plan.leader_ids, m.formation.d, m.settle_time,
                                     out, m.name)
-            else:
-                write_figures(res, m.formation.d, m.settle_time, out, m.name)
+            else:  # the figures read the paper's ids: the follower 1, the leaders 2 and 3
+                write_figures(paper_result(res, plan.follower_ids[0], plan.leader_ids),
+                              m.formation.d, m.settle_time, out, m.name)
         except OSError as e:
             raise OutputError(e.filename or out, e.strerror or str(e)) from None
