@@ -365,8 +365,17 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="deterministic in-process simulation of a mission")
     common(s)
     s.set_defaults(func=_simulate)
-    r = sub.add_parser("run", help="multi-process SITL: the world and an onboard daemon per "
-                       "vehicle")
+    r = sub.add_parser(
+        "run", help="multi-process SITL: the world and an onboard daemon per vehicle",
+        description="Multi-process SITL: the world and one medusa-onboard daemon per vehicle "
+        "of the mission's plan, lockstep by default. Daemons: 'follower' (one follower) or "
+        "'follower<id>' for each follower of [fleet], 'leader<id>' for each leader; each runs "
+        "--vehicles DIR/NAME.toml when it has that sysid, else a config generated from the "
+        "role's template into OUT/vehicles/NAME.toml. OUT gets mission.toml, metrics.json, "
+        "truth.csv, estimates.csv, ranges.csv (a fleet: a 'follower' column, every "
+        "follower's rows, scored on its slot as simulate does), modes.csv, figures, "
+        "world.json, faults.json, keys/ and logs/ (each process's log, the daemons' .tlog, "
+        "a follower's own estimates[_<id>].csv and ranges[_<id>].csv).")
     common(r)
     pace = r.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="pace to the wall clock")
@@ -374,8 +383,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="pace to X (> 0) times real time (default: lockstep, as fast as "
                       "the processes answer)")
     r.add_argument("--port-base", type=_port, default=DEFAULT_PORT_BASE,
-                   help="UDP ports B .. B + 39 derive from this and the system id (runs at "
-                   f"the same time need bases at least 40 apart; default {DEFAULT_PORT_BASE})")
+                   help="UDP ports B .. B + 10 (largest vehicle id + 1) - 1 derive from this "
+                   "and the system ids (B + 39 for ids 1..3, B + 49 for fleet_tdma_k2's 1..4; "
+                   "runs at the same time need bases that far apart; default "
+                   f"{DEFAULT_PORT_BASE})")
     r.add_argument("--gcs-port", type=_port, default=DEFAULT_GCS_PORT,
                    help="UDP port on 127.0.0.1 the daemons send GCS telemetry to "
                    f"(default {DEFAULT_GCS_PORT})")
