@@ -22,26 +22,16 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sitl.mission import load_mission  # noqa: E402
 from sitl.multiprocess.tables import read_table  # noqa: E402
 from sitl.multiprocess.vehicles import truth_columns  # noqa: E402
+from sitl.results.fleet import track_gap  # noqa: E402
 from sitl.simulate import Simulation  # noqa: E402
 
 KEYS = ("eps_rms", "delta_p95", "delta_max")
-
-
-def position_gap(a: np.ndarray, b: np.ndarray, sysid: int) -> float:
-    """Largest horizontal distance [m] between vehicle ``sysid``'s true positions in truth
-    tables ``a`` and ``b`` at the times both have (rounded to the ms)."""
-    ta, tb = np.round(a["t"], 3), np.round(b["t"], 3)
-    _, ia, ib = np.intersect1d(ta, tb, return_indices=True)
-    return float(np.max(np.hypot(a[f"x{sysid}"][ia] - b[f"x{sysid}"][ib],
-                                 a[f"y{sysid}"][ia] - b[f"y{sysid}"][ib])))
 
 
 def run_shell(mission: Path, seed: int, out: Path, base: int) -> dict:
@@ -79,7 +69,7 @@ def main() -> None:
             diffs = " | ".join(f"{fr[k] - fs[k]:+.4f}" for k in KEYS)
             print(f"| {seed} | {i} ({fs['slot']}) | {diffs} | "
                   f"{fr['ranges_ok'] - fs['ranges_ok']:+d} | "
-                  f"{position_gap(truth, sim_res.truth, i):.3f} | {d_close:+.3f} | "
+                  f"{track_gap(truth, sim_res.truth, i):.3f} | {d_close:+.3f} | "
                   f"{d_t:+.1f} |", flush=True)
 
 

@@ -17,6 +17,7 @@ from medusa_onboard.guidance.paths import path_from_config
 from sitl.mission import load_mission
 from sitl.multiprocess.tables import read_modes, read_table
 from sitl.multiprocess.vehicles import truth_columns
+from sitl.results.fleet import track_gap
 from sitl.simulate import simulate_mission
 from sitl.world import World, start_poses
 
@@ -39,14 +40,6 @@ def _run(mission: Path, out: Path, seed: int = 1,
                         "--quiet"], capture_output=True, text=True, timeout=timeout)
     assert p.returncode in (0, 1), p.stdout + p.stderr
     return p
-
-
-def position_gap(a: np.ndarray, b: np.ndarray, sysid: int) -> float:
-    """Largest horizontal distance [m] between vehicle ``sysid`` in truth tables ``a`` and
-    ``b`` at the times both have."""
-    _, ia, ib = np.intersect1d(np.round(a["t"], 3), np.round(b["t"], 3), return_indices=True)
-    return float(np.max(np.hypot(a[f"x{sysid}"][ia] - b[f"x{sysid}"][ib],
-                                 a[f"y{sysid}"][ia] - b[f"y{sysid}"][ib])))
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +103,7 @@ def test_a_fleets_run_agrees_with_simulate(k2_run):
             assert abs(run["followers"][i][key] - sim.metrics["followers"][i][key]) < tol, (
                 i, key)
         assert abs(run["followers"][i]["ranges_ok"] - sim.metrics["followers"][i]["ranges_ok"]) <= 1
-        assert position_gap(truth, sim.truth, int(i)) < POSITION_GAP
+        assert track_gap(truth, sim.truth, int(i)) < POSITION_GAP
     assert abs(run["closest_approach_min"] - sim.metrics["closest_approach_min"]) < CLOSEST_GAP
 
 

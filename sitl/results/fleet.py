@@ -123,3 +123,14 @@ def fleet_metrics(per_follower: dict[int, dict], closest: dict, shared: dict) ->
     for key, pick in WORST_OF.items():
         out[f"{key}_worst"] = pick(m[key] for m in per_follower.values())
     return out
+
+
+def track_gap(a: np.ndarray, b: np.ndarray, sysid: int) -> float:
+    """Largest horizontal distance [m] between vehicle ``sysid``'s true positions in truth
+    tables ``a`` and ``b`` (two shells' runs of one mission) at the times both have
+    (rounded to the ms); nan when they share none."""
+    _, ia, ib = np.intersect1d(np.round(a["t"], 3), np.round(b["t"], 3), return_indices=True)
+    if not len(ia):
+        return math.nan
+    return float(np.max(np.hypot(a[f"x{sysid}"][ia] - b[f"x{sysid}"][ib],
+                                 a[f"y{sysid}"][ia] - b[f"y{sysid}"][ib])))
