@@ -23,6 +23,7 @@ from pathlib import Path
 from pydantic import Field
 
 from medusa_onboard.acoustics.scheme_config import RangingPlan
+from medusa_onboard.acoustics.scheme_gaps import GAP_MARGIN, range_gap, report_gap
 from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
 from medusa_onboard.control.depth_checks import check_depth_plan
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -144,6 +145,7 @@ class Plan:
             self.slots[entry.id] = self._slot(n, entry)
             self.followers[entry.id] = self._follower_config(n, entry, ids, ranging)
         self._check_slots()
+        self._check_timers()
         for n, cfg in enumerate(self.followers.values()):
             self._check_depth(cfg, n)
         centre = self.centre_path()
@@ -221,6 +223,32 @@ class Plan:
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             raise ConfigError(self.file, "fleet.followers", problems[0] + more)
+
+    def _check_timers(self) -> None:
+        """The modes' timers against the scheme's gaps with K followers
+        (:mod:`~medusa_onboard.acoustics.scheme_gaps`), before any work: a follower's
+        ``lost_after`` and the leaders' ``follower_silent_after`` (when they pause for a
+        follower) at least :data:`GAP_MARGIN` gaps, else a follower is lost (or taken for
+        silent) between two ranges of a loss-free channel."""
+        ranging, k = self.ranging, len(self.followers)
+        scheme = f"ranging.scheme = {ranging.scheme!r} with {k} follower(s)"
+        gap = range_gap(ranging, k)
+        for n, (i, cfg) in enumerate(self.followers.items()):
+            if cfg.modes.lost_after < GAP_MARGIN * gap:
+                key = (f"fleet.followers[{n}].core.modes.lost_after"
+                       if "modes" in self.tables.fleet.followers[n].core
+                       else "follower.core.modes.lost_after")
+                raise ConfigError(self.file, key, f"{cfg.modes.lost_after} s (follower {i}) "
+                                  f"is under {GAP_MARGIN} x the {gap:g} s between two ranges "
+                                  f"of {scheme}: at least {GAP_MARGIN * gap:g} s, or a "
+                                  "scheme with a shorter gap")
+        report = report_gap(ranging, k)
+        silent = self.leader.follower_silent_after
+        if self.leader.pause_when_follower_lost and silent < GAP_MARGIN * report:
+            raise ConfigError(self.file, "leaders.core.follower_silent_after",
+                              f"{silent} s is under {GAP_MARGIN} x the {report:g} s between "
+                              f"two transmissions of a follower with {scheme}: at least "
+                              f"{GAP_MARGIN * report:g} s")
 
     def _follower_config(self, n: int, entry: FleetFollower, ids: tuple[int, ...],
                          ranging: dict) -> FollowerConfig:

@@ -25,7 +25,8 @@ FOLLOWER_COLUMN = "follower"
 """The column that names the follower of a row of a fleet's estimates and range log."""
 
 WORST_OF = {"eps_rms": max, "eps_max": max, "delta_p95": max, "delta_max": max,
-            "following_fraction": min}
+            "following_fraction": min,
+            "update_period_worst": max}
 """Per-follower metrics whose worst over the fleet is kept at the top (``<key>_worst``)."""
 
 

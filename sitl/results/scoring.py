@@ -132,6 +132,21 @@ def gate_counts(ranges: np.ndarray) -> dict[str, float]:
     }
 
 
+def update_periods(ranges: np.ndarray) -> dict[str, float]:
+    """``update_period_mean`` and ``update_period_worst`` [s]: per leader the mean time
+    between two ranges of it in the follower's range log (one-way and two-way alike,
+    accepted or not), their mean and the worst (longest) over the leaders; nan without
+    two ranges of a leader."""
+    periods = []
+    for leader in np.unique(ranges["leader"]):
+        t = np.sort(ranges["t"][ranges["leader"] == leader])
+        if len(t) > 1:
+            periods.append(float(np.mean(np.diff(t))))
+    if not periods:
+        return {"update_period_mean": math.nan, "update_period_worst": math.nan}
+    return {"update_period_mean": float(np.mean(periods)),
+            "update_period_worst": max(periods)}
+
 
 def score(res: RunResult, lm: LoadedMission, wall: float, slot: Slot | None = None,
           **counters: float) -> dict:
@@ -145,6 +160,7 @@ def score(res: RunResult, lm: LoadedMission, wall: float, slot: Slot | None = No
     out.update(estimator_errors(res.estimates, res.truth, m.settle_time))
     r = res.ranges
     out.update(gate_counts(r))
+    out.update(update_periods(r))
     sim_s = float(res.truth["t"][-1])
     out.update(
         ranges_ok=len(r),
