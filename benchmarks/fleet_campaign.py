@@ -30,6 +30,7 @@ import argparse
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from sitl.mission import load_mission  # noqa: E402
 from sitl.results.fleet import closest_approach  # noqa: E402
+from sitl.results.outputs import MISSION_FILE  # noqa: E402
 
 MISSIONS = ROOT / "configs" / "missions"
 KS = (1, 2, 4, 6)
@@ -68,6 +71,16 @@ def _truth(path: Path) -> np.ndarray:
     return np.genfromtxt(path, delimiter=",", names=True)
 
 
+def current(folder: Path, name: str, seed: int) -> bool:
+    """The run in ``folder`` is of mission ``name`` as its file is now (an older run of an
+    edited mission is not counted: the sweep will run it again)."""
+    try:
+        done = tomllib.loads((folder / MISSION_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return done == load_mission(MISSIONS / f"{name}.toml", seed=seed).data
+
+
 def load_runs(out: Path) -> dict[str, list[dict]]:
     """Every finished run's metrics under ``out``, by mission stem; a run that could not
     run (``error.txt``, no metrics) is ``{"error": its first line}``."""
@@ -77,6 +90,8 @@ def load_runs(out: Path) -> dict[str, list[dict]]:
             continue
         parts = dict(p.split("=", 1) for p in folder.name.split("__"))
         name = parts["mission"]
+        if not current(folder, name, int(parts["seed"])):
+            continue
         if (folder / "metrics.json").is_file():
             m = json.loads((folder / "metrics.json").read_text())
             if "closest_approach_min" not in m:  # one follower: scored as before
