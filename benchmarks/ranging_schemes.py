@@ -18,8 +18,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -31,21 +29,11 @@ SCHEMES = (("tdma", "paper_lawnmower_improved.toml"),
            ("owtt", "paper_lawnmower_owtt.toml"))
 
 
-def update_period(ranges: np.ndarray) -> float:
-    """The mean time [s] between two ranges of the same leader, the worst leader."""
-    worst = 0.0
-    for leader in np.unique(ranges["leader"]):
-        t = np.sort(ranges["t"][ranges["leader"] == leader])
-        if len(t) > 1:
-            worst = max(worst, float(np.mean(np.diff(t))))
-    return worst
-
-
 def row(label: str, mission: str, seed: int, overrides: dict | None = None) -> str:
     r = simulate_mission(str(MISSIONS / mission), seed=seed, overrides=overrides)
     m = r.metrics
     return (f"| {label} | {seed} | {m['eps_rms']:.3f} | {m['delta_p95']:.3f} | "
-            f"{m['eps_max']:.3f} | {m['delta_max']:.3f} | {update_period(r.ranges):.2f} | "
+            f"{m['eps_max']:.3f} | {m['delta_max']:.3f} | {m['update_period_worst']:.2f} | "
             f"{m['following_fraction']:.3f} |")
 
 
