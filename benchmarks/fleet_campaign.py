@@ -14,14 +14,15 @@ with the same DIR runs only what is missing) over four mission files, DIR/<group
   group's K = 4 (fleet_k4_owtt.toml), not run twice.
 
 Scored on ground truth after the settle time, per run its worst follower; per cell the
-worst run: eps_rms, delta_p95, max |eps| and max |delta| [m]; the update period per
-follower [s] (mean time between two ranges of the same leader in its range log, the worst
-leader; the mean over the cell's followers and runs, and the worst); the closest approach
-of any two vehicles over the whole run [m] (the least over the cell); runs that passed the
-mission's criteria (every follower's and the closest approach's), and runs that met issue
-19's targets (every follower eps_rms <= 0.2 m, delta_p95 <= 0.6 m, max |eps| and |delta|
-<= 1.5 m after settle, closest approach >= 4 m). A refused mission (a configuration error)
-is a cell of its own. Prints the markdown tables; writes the figure (``--figure``).
+worst run: eps_rms (and its median over the runs), delta_p95, max |eps| and max |delta|
+[m]; the update period per follower [s] (mean time between two ranges of the same leader
+in its range log, the worst leader; the mean over the cell's followers and runs, and the
+worst); the closest approach of any two vehicles over the whole run [m] (the least over
+the cell); the runs that passed the mission's criteria (every follower's and the closest
+approach's), and those that met issue 19's targets (every follower eps_rms <= 0.2 m,
+delta_p95 <= 0.6 m, max |eps| and |delta| <= 1.5 m after settle, closest approach >= 4 m).
+A refused mission (a configuration error) is a cell of its own. Prints the markdown
+tables; writes the figure (``--figure``).
 """
 
 from __future__ import annotations
@@ -125,6 +126,8 @@ def cell(runs: list[dict]) -> dict:
     return {
         "runs": len(runs), "done": len(done),
         **{k: max(f[k] for f in fol) for k in TARGETS},
+        "eps_rms_median": float(np.median([max(f["eps_rms"] for f in _followers(m))
+                                           for m in done])),
         "period_mean": float(np.mean(periods)), "period_worst": max(periods),
         "approach": min(m["closest_approach_min"] for m in done),
         "passed": sum(bool(m["passed"]) for m in done),
@@ -141,15 +144,16 @@ def grid(runs: dict[str, list[dict]]) -> dict[tuple[str, int], dict]:
 def _row(label: str, c: dict) -> str:
     if "error" in c:
         return f"| {label} | {c['runs']} | refused / not run: {c['error']} |||||||||"
-    return (f"| {label} | {c['done']} | {c['eps_rms']:.3f} | {c['delta_p95']:.3f} | "
+    return (f"| {label} | {c['done']} | {c['eps_rms_median']:.3f} / {c['eps_rms']:.3f} | "
+            f"{c['delta_p95']:.3f} | "
             f"{c['eps_max']:.2f} | {c['delta_max']:.2f} | {c['period_mean']:.2f} / "
             f"{c['period_worst']:.2f} | {c['approach']:.2f} | {c['passed']} | "
             f"{c['targets']} |")
 
 
-HEADER = ("| {} | runs | eps_rms | delta_p95 | max \\|eps\\| | max \\|delta\\| | "
-          "update period mean / worst [s] | closest approach [m] | passed criteria | "
-          "met targets |\n|---|---|---|---|---|---|---|---|---|---|")
+HEADER = ("| {} | runs | eps_rms median / worst run | delta_p95 | max \\|eps\\| | "
+          "max \\|delta\\| | update period mean / worst [s] | closest approach [m] | "
+          "passed criteria | met targets |\n|---|---|---|---|---|---|---|---|---|---|")
 
 
 def tables(runs: dict[str, list[dict]]) -> str:
