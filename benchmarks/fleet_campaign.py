@@ -175,22 +175,24 @@ def figure(runs: dict[str, list[dict]], path: Path) -> None:
 
     cells = grid(runs)
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
-    for s, mark in zip(SCHEMES, "osd", strict=True):
+    for s, mark, color in zip(SCHEMES, "osd", ("C0", "C1", "C2"), strict=True):
         ks = [k for k in KS if "error" not in cells[s, k]]
         val = {key: [cells[s, k][key] for k in ks]
                for key in ("eps_rms", "delta_p95", "period_mean", "approach")}
-        ax[0, 0].plot(ks, val["eps_rms"], f"-{mark}", label=f"{s} eps_rms")
-        ax[0, 0].plot(ks, val["delta_p95"], f"--{mark}", label=f"{s} delta_p95")
-        ax[0, 1].plot(ks, val["period_mean"], f"-{mark}", label=s)
-        ax[1, 0].plot(ks, val["approach"], f"-{mark}", label=s)
+        ax[0, 0].plot(ks, val["eps_rms"], f"-{mark}", color=color, label=f"{s} eps_rms")
+        ax[0, 0].plot(ks, val["delta_p95"], f"--{mark}", color=color,
+                      label=f"{s} delta_p95")
+        ax[0, 1].plot(ks, val["period_mean"], f"-{mark}", color=color, label=s)
+        ax[1, 0].plot(ks, val["approach"], f"-{mark}", color=color, label=s)
         for k in KS:
-            if "error" in cells[s, k]:
+            if cells[s, k].get("error", "not run") != "not run":
                 ax[1, 0].annotate(f"{s} K={k}: refused", (k, MIN_APPROACH), fontsize=7)
     ax[0, 0].axhline(TARGETS["eps_rms"], color="grey", lw=0.8, ls=":")
     ax[0, 0].axhline(TARGETS["delta_p95"], color="grey", lw=0.8, ls=":")
     ax[0, 0].set(yscale="log", ylabel="worst follower, worst run [m]",
                  title="formation errors (targets dotted)")
-    ax[0, 1].set(ylabel="[s]", title="update period per follower (mean over leaders' worst)")
+    ax[0, 1].set(ylim=(0, None), ylabel="[s]",
+                 title="update period per follower (mean over runs)")
     ax[1, 0].axhline(MIN_APPROACH, color="grey", lw=0.8, ls=":")
     ax[1, 0].set(ylabel="[m]", title="closest approach of any pair (least over runs)")
     drift = [(ppm, cell(runs.get(n, []))) for n, ppm in DRIFT.items()]
