@@ -39,6 +39,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from medusa_onboard.common.config import ConfigError  # noqa: E402
 from sitl.mission import load_mission  # noqa: E402
 from sitl.results.fleet import closest_approach  # noqa: E402
 from sitl.results.outputs import MISSION_FILE  # noqa: E402
@@ -52,6 +53,9 @@ GROUPS = {
     "owtt": tuple(f"fleet_k{k}_owtt" for k in KS),
     "drift": ("fleet_k4_owtt_0p1ppm", "fleet_k4_owtt_10ppm"),
 }
+TDMA = {"ranging": {"scheme": "tdma"}}
+"""The tdma group's override (``--set ranging.scheme=tdma``): fleet_k6.toml is broadcast
+(the plan refuses tdma at K = 6), the others are tdma already."""
 DRIFT = {"fleet_k4_owtt_0p1ppm": 0.1, "fleet_k4_owtt": 1.0, "fleet_k4_owtt_10ppm": 10.0}
 TARGETS = {"eps_rms": 0.2, "delta_p95": 0.6, "eps_max": 1.5, "delta_max": 1.5}
 MIN_APPROACH = 4.0  # [m] issue 19's closest approach of any pair, every run
@@ -62,7 +66,8 @@ def run_groups(out: Path, groups: list[str], seeds: int, workers: int) -> None:
     """One ``medusa-sitl sweep`` per group into ``out/<group>`` (resumes what is there)."""
     for g in groups:
         files = [str((MISSIONS / f"{m}.toml").relative_to(ROOT)) for m in GROUPS[g]]
-        cmd = [sys.executable, "-m", "sitl.cli", "sweep", *files, "--seeds", str(seeds),
+        sets = ["--set", "ranging.scheme=tdma"] if g == "tdma" else []
+        cmd = [sys.executable, "-m", "sitl.cli", "sweep", *files, *sets, "--seeds", str(seeds),
                "--workers", str(workers), "--out", str(out / g)]
         print(f"# {g}: {' '.join(cmd[1:])}", file=sys.stderr, flush=True)
         subprocess.run(cmd, cwd=ROOT, check=False)  # exit 1 = some run failed: a result
@@ -72,14 +77,24 @@ def _truth(path: Path) -> np.ndarray:
     return np.genfromtxt(path, delimiter=",", names=True)
 
 
-def current(folder: Path, name: str, seed: int) -> bool:
+def current(folder: Path, name: str, seed: int, overrides: dict | None) -> bool:
     """The run in ``folder`` is of mission ``name`` as its file is now (an older run of an
     edited mission is not counted: the sweep will run it again)."""
     try:
         done = tomllib.loads((folder / MISSION_FILE).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return done == load_mission(MISSIONS / f"{name}.toml", seed=seed).data
+    return done == load_mission(MISSIONS / f"{name}.toml", seed=seed,
+                                overrides=overrides).data
+
+
+def refusal(name: str, overrides: dict | None) -> str | None:
+    """Why the plan refuses mission ``name`` (with ``overrides``), or None."""
+    try:
+        load_mission(MISSIONS / f"{name}.toml", overrides=overrides)
+    except ConfigError as e:
+        return f"refused: {str(e).split(': ', 1)[-1]}"
+    return None
 
 
 def load_runs(out: Path) -> dict[str, list[dict]]:
@@ -91,7 +106,10 @@ def load_runs(out: Path) -> dict[str, list[dict]]:
             continue
         parts = dict(p.split("=", 1) for p in folder.name.split("__"))
         name = parts["mission"]
-        if not current(folder, name, int(parts["seed"])):
+        over = TDMA if "ranging.scheme" in parts else None
+        if over:
+            name = f"{name}+tdma"
+        if not current(folder, parts["mission"], int(parts["seed"]), over):
             continue
         if (folder / "metrics.json").is_file():
             m = json.loads((folder / "metrics.json").read_text())
@@ -137,13 +155,19 @@ def cell(runs: list[dict]) -> dict:
 
 def grid(runs: dict[str, list[dict]]) -> dict[tuple[str, int], dict]:
     """The K x scheme cells."""
-    return {(s, k): cell(runs.get(GROUPS[s][i], [])) for s in SCHEMES
-            for i, k in enumerate(KS)}
+    out = {}
+    for s in SCHEMES:
+        for i, k in enumerate(KS):
+            name, over = GROUPS[s][i], TDMA if s == "tdma" else None
+            found = runs.get(f"{name}+tdma" if over else name, [])
+            why = None if found else refusal(name, over)
+            out[s, k] = {"runs": 0, "error": why} if why else cell(found)
+    return out
 
 
 def _row(label: str, c: dict) -> str:
     if "error" in c:
-        return f"| {label} | {c['runs']} | refused / not run: {c['error']} |||||||||"
+        return f"| {label} | {c['runs']} | {c['error']} |||||||||"
     return (f"| {label} | {c['done']} | {c['eps_rms_median']:.3f} / {c['eps_rms']:.3f} | "
             f"{c['delta_p95']:.3f} | "
             f"{c['eps_max']:.2f} | {c['delta_max']:.2f} | {c['period_mean']:.2f} / "
@@ -185,7 +209,7 @@ def figure(runs: dict[str, list[dict]], path: Path) -> None:
         ax[0, 1].plot(ks, val["period_mean"], f"-{mark}", color=color, label=s)
         ax[1, 0].plot(ks, val["approach"], f"-{mark}", color=color, label=s)
         for k in KS:
-            if cells[s, k].get("error", "not run") != "not run":
+            if cells[s, k].get("error", "").startswith("refused"):
                 ax[1, 0].annotate(f"{s} K={k}: refused", (k, MIN_APPROACH), fontsize=7)
     ax[0, 0].axhline(TARGETS["eps_rms"], color="grey", lw=0.8, ls=":")
     ax[0, 0].axhline(TARGETS["delta_p95"], color="grey", lw=0.8, ls=":")

@@ -29,7 +29,7 @@ CASES = {
     "k1 tdma": ("fleet_k1.toml", {}),
     "k2 tdma (fleet_tdma_k2)": ("fleet_tdma_k2.toml", {}),
     "k4 tdma": ("fleet_k4.toml", {}),
-    "k6 tdma": ("fleet_k6.toml", {}),
+    "k6 broadcast (fleet_k6; tdma at K = 6 is refused)": ("fleet_k6.toml", {}),
     "paper variant, k1, tdma cycle of k2 (slot 4 s)": ("paper_lawnmower.toml",
                                                        {"ranging": {"slot": 4.0}}),
 }

@@ -122,7 +122,11 @@ def test_the_leaders_answer_and_send_frames_only_in_the_slots_they_belong_to(cas
 
 @pytest.mark.parametrize(("name", "override", "key"), [
     ("fleet_k6.toml", {"follower": {"core": {"modes": {"lost_after": 12.0}}}},
-     "follower.core.modes.lost_after: 12.0 s (follower 1) is under 1.5 x the 12 s"),
+     "follower.core.modes.lost_after: 12.0 s (follower 1) is under 1.5 x the 12 s between "
+     "two ranges of ranging.scheme = 'broadcast' with 6 follower(s)"),
+    ("fleet_k6.toml", {"ranging": {"scheme": "tdma"}},
+     "ranging.scheme: ranging.scheme = 'tdma' with 6 follower(s) gives each follower a "
+     "range of each leader every 24 s, over the 16 s"),
     ("fleet_k4_owtt.toml", {"leaders": {"core": {"follower_silent_after": 30.0}}},
      "leaders.core.follower_silent_after: 30.0 s is under 1.5 x the 30 s"),
 ])
@@ -133,12 +137,14 @@ def test_mode_timers_the_schemes_gaps_would_trip_are_refused(name, override, key
 
 
 def test_the_gaps_of_the_three_schemes():
-    from medusa_onboard.acoustics.scheme_gaps import range_gap, report_gap
+    from medusa_onboard.acoustics.scheme_gaps import leader_period, range_gap, report_gap
 
-    tdma = load_mission(MISSIONS / "fleet_k6.toml").plan.ranging
+    tdma = load_mission(MISSIONS / "fleet_k4.toml").plan.ranging
     owtt = load_mission(MISSIONS / "fleet_k6_owtt.toml").plan.ranging
     bc = load_mission(MISSIONS / "fleet_k6_broadcast.toml").plan.ranging
-    assert (range_gap(tdma, 6), report_gap(tdma, 6)) == (12.0, 12.0)
-    assert (range_gap(bc, 6), report_gap(bc, 6)) == (12.0, 12.0)
+    assert (range_gap(tdma, 6), report_gap(tdma, 6), leader_period(tdma, 6)) == (12, 12, 24)
+    assert (range_gap(tdma, 4), leader_period(tdma, 4)) == (8.0, 16.0)  # the most accepted
+    assert (range_gap(bc, 6), report_gap(bc, 6), leader_period(bc, 6)) == (12, 12, 12)
     assert (range_gap(owtt, 6), report_gap(owtt, 6)) == (2.5, 45.0)
-    assert np.isclose(range_gap(owtt, 1), range_gap(owtt, 6))  # owtt's frames: not K's
+    assert leader_period(owtt, 6) == leader_period(owtt, 1) == 2.5  # not K's
+    assert np.isclose(range_gap(owtt, 1), range_gap(owtt, 6))

@@ -23,7 +23,13 @@ from pathlib import Path
 from pydantic import Field
 
 from medusa_onboard.acoustics.scheme_config import RangingPlan
-from medusa_onboard.acoustics.scheme_gaps import GAP_MARGIN, range_gap, report_gap
+from medusa_onboard.acoustics.scheme_gaps import (
+    GAP_MARGIN,
+    MAX_LEADER_PERIOD,
+    leader_period,
+    range_gap,
+    report_gap,
+)
 from medusa_onboard.common.config import ConfigError, Model, read_toml, validate
 from medusa_onboard.control.depth_checks import check_depth_plan
 from medusa_onboard.control.vehicle_model import VehicleModel
@@ -225,13 +231,21 @@ class Plan:
             raise ConfigError(self.file, "fleet.followers", problems[0] + more)
 
     def _check_timers(self) -> None:
-        """The modes' timers against the scheme's gaps with K followers
+        """The scheme's period per leader (at most :data:`MAX_LEADER_PERIOD`) and the modes'
+        timers against its gaps with K followers
         (:mod:`~medusa_onboard.acoustics.scheme_gaps`), before any work: a follower's
         ``lost_after`` and the leaders' ``follower_silent_after`` (when they pause for a
         follower) at least :data:`GAP_MARGIN` gaps, else a follower is lost (or taken for
         silent) between two ranges of a loss-free channel."""
         ranging, k = self.ranging, len(self.followers)
         scheme = f"ranging.scheme = {ranging.scheme!r} with {k} follower(s)"
+        period = leader_period(ranging, k)
+        if period > MAX_LEADER_PERIOD:
+            raise ConfigError(self.file, "ranging.scheme", f"{scheme} gives each follower a "
+                              f"range of each leader every {period:g} s, over the "
+                              f"{MAX_LEADER_PERIOD:g} s a fleet has flown without colliding "
+                              "(README \"A fleet\"): fewer followers or a scheme whose "
+                              "period does not grow with K (owtt)")
         gap = range_gap(ranging, k)
         for n, (i, cfg) in enumerate(self.followers.items()):
             if cfg.modes.lost_after < GAP_MARGIN * gap:
