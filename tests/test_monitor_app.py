@@ -59,6 +59,14 @@ class FakeSource:
         pass
 
 
+def _keyed_app(tmp_path: Path) -> tuple[Path, FakeSource, MonitorApp]:
+    """A monitor app on a fake source, with fresh keys made by ``keygen`` in ``tmp_path``."""
+    keys = tmp_path / "keys"
+    assert cli.main(["keygen", "--out", str(keys)]) == 0
+    source = FakeSource()
+    return keys, source, MonitorApp(source, FleetModel(), CommandSigner(keys))
+
+
 def _text(app: MonitorApp) -> str:
     app.refresh_view()
     return "\n".join(str(app.query_one(w).render()) for w in ("#status", "#vehicles",
@@ -67,10 +75,7 @@ def _text(app: MonitorApp) -> str:
 
 def test_set_d_on_all_vehicles_asks_d_then_confirmation_and_sends_signed(
         tmp_path: Path) -> None:
-    keys = tmp_path / "keys"
-    assert cli.main(["keygen", "--out", str(keys)]) == 0
-    source = FakeSource()
-    app = MonitorApp(source, FleetModel(), CommandSigner(keys))
+    keys, source, app = _keyed_app(tmp_path)
 
     async def drive() -> None:
         async with app.run_test(size=SIZE) as pilot:
@@ -124,10 +129,7 @@ def test_without_keys_commands_are_unavailable_and_nothing_is_sent() -> None:
 def test_the_view_refreshes_while_a_confirmation_is_on_top(tmp_path: Path) -> None:
     """The periodic refresh runs while the hold's confirmation is shown (it looked for its
     widgets on the modal screen and crashed the app); the log still gets new entries."""
-    keys = tmp_path / "keys"
-    assert cli.main(["keygen", "--out", str(keys)]) == 0
-    source = FakeSource()
-    app = MonitorApp(source, FleetModel(), CommandSigner(keys))
+    _, source, app = _keyed_app(tmp_path)
 
     async def drive() -> None:
         async with app.run_test(size=SIZE) as pilot:
