@@ -1,7 +1,7 @@
 """Multi-process SITL speed: lockstep ``medusa-sitl run`` against ``simulate``, same run.
 
     python benchmarks/sitl_speed.py [--mission configs/missions/paper_lawnmower_improved.toml]
-        [--baseline ../wt-base] [--cpus 0] [--no-simulate]
+        [--baseline ../wt-base] [--cpus 0] [--no-simulate] [--compile]
 
 Runs the in-process simulator and the multi-process SITL (world + three daemons, lockstep,
 as fast as the processes answer) on the same mission and seed, one after the other, and
@@ -9,11 +9,17 @@ prints each one's real-time factor and their ratio (wall time of the whole run, 
 of the processes included). ``--baseline DIR``: the same commands from another checkout
 (a worktree of main; its modules first on the path), interleaved with this one's, and the
 ratio of the two; ``--cpus 0``: every process pinned to those cores (a shared machine).
+``--compile``: byte-compile the project's modules of every checkout first (``compileall``
+into their ``__pycache__``), as an installed copy has them: where ``PYTHONDONTWRITEBYTECODE``
+is set no process writes them, and each of the five processes of a run then compiles
+every module it imports from source (about a second of CPU each, the generated MAVLink
+dialect most of it).
 """
 
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
 import platform
@@ -58,15 +64,22 @@ def main() -> None:
                     help="another checkout run side by side (e.g. a worktree of main)")
     ap.add_argument("--cpus", default=None, help="pin every process to these cores: 0 or 0,1")
     ap.add_argument("--no-simulate", action="store_true", help="only `medusa-sitl run`")
+    ap.add_argument("--compile", action="store_true",
+                    help="byte-compile each checkout's modules first (as installed)")
     a = ap.parse_args()
     if a.cpus is not None:
         os.sched_setaffinity(0, {int(c) for c in a.cpus.split(",")})  # children inherit it
     cli = [sys.executable, "-m", "sitl.cli"]
     trees = {"this": ROOT} if a.baseline is None else {"baseline": a.baseline.resolve(),
                                                        "this": ROOT}
+    if a.compile:
+        for root in trees.values():
+            for pkg in ("medusa_onboard", "sitl"):
+                compileall.compile_dir(root / pkg, quiet=1)
     print(f"# machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; mission {Path(a.mission).name}; pinned to cpus "
-          f"{sorted(os.sched_getaffinity(0))}")
+          f"{sorted(os.sched_getaffinity(0))}; byte-compiled first: "
+          f"{'yes' if a.compile else 'no'}; load average {os.getloadavg()[0]:.1f}")
     sims: dict[str, list] = {k: [] for k in trees}
     runs: dict[str, list] = {k: [] for k in trees}
     for _ in range(a.repeat):

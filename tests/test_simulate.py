@@ -250,3 +250,14 @@ def test_no_range_ever_stays_waiting_with_the_thrusters_off(short_mission):
     assert r.metrics["ranges_ok"] == 0
     assert np.all(r.truth["u1"] == 0.0)
     assert np.all(r.estimates["v_ref"] == 0.0)
+
+
+def test_scoring_and_the_multiprocess_run_import_no_matplotlib():
+    """Every process that scores a run without figures (the orchestrator of ``medusa-sitl
+    run``, a campaign worker, ``simulate --no-figures``) starts without matplotlib (about
+    half a second of CPU each): only the figure modules import it."""
+    code = ("import sys\nimport sitl.results.scoring, sitl.multiprocess.run, sitl.campaign.jobs"
+            "\nprint('matplotlib' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60)
+    assert p.stdout.strip() == "False", p.stdout + p.stderr

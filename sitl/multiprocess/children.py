@@ -8,6 +8,9 @@ orchestrator, which stops the children itself. On Linux each child also gets SIG
 when the orchestrator dies, even by SIGKILL (``prctl(PR_SET_PDEATHSIG)``, set between fork
 and exec: :func:`_die_with_parent`), so no world or daemon outlives it; the daemons also
 get ``--parent-pid`` and check it themselves (the fallback where prctl is missing).
+A daemon (``batch=True``) runs under Linux's ``SCHED_BATCH`` policy (same priority, no
+wake-up preemption: :func:`_batch_policy`), so the world's sensor frames to every vehicle
+go out before the first daemon woken by them takes the world's core.
 :func:`stop_all` stops several at once within one grace period. :func:`process_state`
 tells a stopped process from a running one (``/proc/PID/stat``) to name what became of a
 silent process.
@@ -50,13 +53,46 @@ def _pdeathsig_setter() -> Callable[[], None] | None:
 _die_with_parent = _pdeathsig_setter()
 
 
+def _batch_policy() -> None:
+    """Put the calling process under ``SCHED_BATCH`` (Linux; nothing elsewhere or if the OS
+    refuses). Why: the lockstep world sends each vehicle its sensor frame, one ``sendto``
+    after the other, and waits for every answer. A daemon woken by its frame would
+    otherwise preempt the world (the woken task has slept: the scheduler favours it) and
+    run its whole frame before the world sends the next vehicle's, so the daemons ran one
+    after the other even with a core free. ``SCHED_BATCH`` keeps its priority and its
+    share of the CPU and only gives up preempting on wake-up (``sched(7)``); an
+    unprivileged process may choose it. Nothing of the run's results depends on it: the
+    lockstep orders every event."""
+    policy = getattr(os, "SCHED_BATCH", None)
+    if policy is None:
+        return
+    with contextlib.suppress(OSError):
+        os.sched_setscheduler(0, policy, os.sched_param(0))
+
+
+def _preexec(batch: bool) -> Callable[[], None] | None:
+    """What runs in a child between fork and exec: the parent-death signal, and for a
+    daemon the batch policy."""
+    if not batch:
+        return _die_with_parent
+    die = _die_with_parent
+
+    def setup() -> None:
+        if die is not None:
+            die()
+        _batch_policy()
+
+    return setup
+
+
 class Child:
     """A subprocess in its own session; stdout to ``log`` too unless ``pipes`` (then the
     orchestrator reads its stdout and writes its stdin). ``log`` is appended to, so a
-    restarted daemon keeps its earlier output."""
+    restarted daemon keeps its earlier output. ``batch``: under ``SCHED_BATCH``
+    (:func:`_batch_policy`; the daemons of a lockstep run)."""
 
     def __init__(self, name: str, argv: list[str], log: Path, sysid: int | None = None,
-                 pipes: bool = False) -> None:
+                 pipes: bool = False, batch: bool = False) -> None:
         self.name = name
         self.sysid = sysid
         self.argv = argv
@@ -65,7 +101,7 @@ class Child:
         self.proc = subprocess.Popen(
             argv, stdin=subprocess.PIPE if pipes else subprocess.DEVNULL,
             stdout=subprocess.PIPE if pipes else self.log, stderr=self.log,
-            start_new_session=True, preexec_fn=_die_with_parent,
+            start_new_session=True, preexec_fn=_preexec(batch),
         )
         self.started = time.monotonic()
         self.stopped = False  # SIGSTOPped by a stall fault (and not continued since)

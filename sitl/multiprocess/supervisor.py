@@ -217,7 +217,7 @@ class Supervisor:
 
     def _spawn(self, sysid: int) -> Child:
         s = self.specs[sysid]
-        child = Child(s.name, s.argv, s.log, sysid=sysid)
+        child = Child(s.name, s.argv, s.log, sysid=sysid, batch=True)
         self.daemons[sysid] = child
         self._event("start", sysid, pid=child.pid)
         return child

@@ -14,15 +14,7 @@ import numpy as np  # noqa: E402
 
 from medusa_onboard.common.figure_style import COLORS, DPI  # noqa: E402
 from medusa_onboard.common.figure_style import legend_right as _legend_right  # noqa: E402
-
-DIVED = 0.5
-"""A run "dived" when the follower's true depth went below this [m]."""
-
-
-def dived(truth: np.ndarray) -> bool:
-    """True when the truth has the follower's depth and it went deeper than :data:`DIVED`."""
-    names = truth.dtype.names or ()
-    return "z1" in names and bool(np.nanmax(truth["z1"]) > DIVED)
+from sitl.results.depth_scores import dived  # noqa: E402
 
 
 def fig_depth(truth: np.ndarray, est: np.ndarray, out: Path, title: str) -> None:

@@ -8,6 +8,16 @@ import numpy as np
 RATE_CHANGE = 1e-3
 """A change of the plan reference's rate larger than this [m/s] starts a new segment."""
 
+DIVED = 0.5
+"""A run "dived" when the follower's true depth went below this [m]."""
+
+
+def dived(truth: np.ndarray) -> bool:
+    """True when the truth has the follower's depth and it went deeper than :data:`DIVED`.
+    (Here, not with the depth figures, so that scoring a run imports no matplotlib.)"""
+    names = truth.dtype.names or ()
+    return "z1" in names and bool(np.nanmax(truth["z1"]) > DIVED)
+
 
 def plan_changes(t: np.ndarray, depth_ref: np.ndarray) -> np.ndarray:
     """Times [s] where the depth reference starts to change, jumps or stops: where its rate

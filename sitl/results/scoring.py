@@ -12,8 +12,7 @@ from medusa_onboard.roles.follower_telemetry import RANGE_LOG_COLUMNS
 from medusa_onboard.roles.plan import Transducers
 from sitl.mission import LoadedMission
 from sitl.physics.channel import OutlierLeg
-from sitl.results.depth_figures import dived
-from sitl.results.depth_scores import depth_error
+from sitl.results.depth_scores import depth_error, dived
 from sitl.results.metrics import Slot, compute_metrics, estimator_errors
 
 PAPER_IDS = (1, (2, 3))
