@@ -1,4 +1,5 @@
-"""The orchestrator's children: a daemon of a lockstep run under SCHED_BATCH, the world not.
+"""The orchestrator's children: a daemon of an unpaced lockstep run under SCHED_BATCH, the
+world (and a paced run's daemons) not.
 
 Real subprocesses: each child prints the scheduling policy and nice value it runs with.
 """
@@ -39,24 +40,18 @@ def test_the_world_keeps_the_normal_policy(tmp_path):
     assert nice == os.nice(0)
 
 
-def test_the_supervisor_starts_every_daemon_with_batch(tmp_path, monkeypatch):
-    """What ``medusa-sitl run`` starts for a vehicle: the supervisor's own spawn path."""
-    from sitl.multiprocess import supervisor
+@pytest.mark.parametrize("batch", [True, False])
+def test_the_supervisor_starts_its_daemons_batch_only_when_asked(batch, tmp_path):
+    """What ``medusa-sitl run`` starts for a vehicle (the supervisor's own spawn path):
+    SCHED_BATCH in an unpaced lockstep run (``run_mission`` asks for it at speed 0), the
+    normal policy in a paced one."""
+    from sitl.mission import SitlSection
+    from sitl.multiprocess.supervisor import DaemonSpec, Supervisor
 
-    seen: list[dict] = []
-
-    class Recording(Child):
-        def __init__(self, *args, **kw) -> None:
-            seen.append(kw)
-            super().__init__(*args, **kw)
-
-    monkeypatch.setattr(supervisor, "Child", Recording)
-    sup = object.__new__(supervisor.Supervisor)
-    spec = type("Spec", (), {"name": "leader3", "log": tmp_path / "leader3.log",
-                             "argv": [sys.executable, "-c", _REPORT]})()
-    sup.specs, sup.daemons, sup._event = {3: spec}, {}, lambda *a, **k: None
+    spec = DaemonSpec("leader3", 3, [sys.executable, "-c", _REPORT], tmp_path / "leader3.log")
+    sup = Supervisor([], tmp_path / "world.log", [spec], SitlSection(), batch=batch)
     child = sup._spawn(3)
     assert child.proc.wait(timeout=30) == 0
     child.log.close()
-    assert seen[-1].get("batch") is True
-    assert int((tmp_path / "leader3.log").read_text().split()[0]) == os.SCHED_BATCH
+    policy = int(spec.log.read_text().split()[0])
+    assert policy == (os.SCHED_BATCH if batch else os.sched_getscheduler(0))

@@ -8,9 +8,11 @@ orchestrator, which stops the children itself. On Linux each child also gets SIG
 when the orchestrator dies, even by SIGKILL (``prctl(PR_SET_PDEATHSIG)``, set between fork
 and exec: :func:`_die_with_parent`), so no world or daemon outlives it; the daemons also
 get ``--parent-pid`` and check it themselves (the fallback where prctl is missing).
-A daemon (``batch=True``) runs under Linux's ``SCHED_BATCH`` policy (same priority, no
-wake-up preemption: :func:`_batch_policy`), so the world's sensor frames to every vehicle
-go out before the first daemon woken by them takes the world's core.
+A daemon of a lockstep run that the world does not pace (``batch=True``) runs under
+Linux's ``SCHED_BATCH`` policy (same priority, no wake-up preemption: :func:`_batch_policy`),
+so the world's sensor frames to every vehicle go out before the first daemon woken by them
+takes the world's core. Paced runs (``--realtime``, ``--speed``) keep the normal policy: there
+a late wake-up is control-loop jitter.
 :func:`stop_all` stops several at once within one grace period. :func:`process_state`
 tells a stopped process from a running one (``/proc/PID/stat``) to name what became of a
 silent process.

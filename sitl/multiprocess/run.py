@@ -228,7 +228,7 @@ def run_mission(lm: LoadedMission, out: Path, port_base: int, speed: float,
     wall0 = time.perf_counter()
     outcome = Supervisor(world_argv, logs / "world.log", specs, lm.mission.sitl,
                          progress, tick=lambda: write_merged_modes(out, names),
-                         modems=modems).run()
+                         modems=modems, batch=speed == 0).run()
     res = collect(lm, out, time.perf_counter() - wall0, names)
     try:
         write_text(out / FAULTS_FILE, json.dumps(outcome.as_dict(), indent=2, default=str)

@@ -109,8 +109,11 @@ class Supervisor:
     def __init__(self, world_argv: list[str], world_log: Path, daemons: list[DaemonSpec],
                  cfg: SitlSection, progress: Callable[[float], None] | None = None,
                  tick: Callable[[], None] | None = None,
-                 modems: list[DaemonSpec] | None = None) -> None:
+                 modems: list[DaemonSpec] | None = None, batch: bool = False) -> None:
         self.world_argv = world_argv
+        # the daemons under SCHED_BATCH (sitl.multiprocess.children): only in a run the
+        # world does not pace, where no one waits on a daemon's wake-up but the world
+        self.batch = batch
         self.modem_specs = modems or []
         self.modems: list[Child] = []
         self.world_log = world_log
@@ -217,7 +220,7 @@ class Supervisor:
 
     def _spawn(self, sysid: int) -> Child:
         s = self.specs[sysid]
-        child = Child(s.name, s.argv, s.log, sysid=sysid, batch=True)
+        child = Child(s.name, s.argv, s.log, sysid=sysid, batch=self.batch)
         self.daemons[sysid] = child
         self._event("start", sysid, pid=child.pid)
         return child
