@@ -60,8 +60,9 @@ def _batch_policy() -> None:
     refuses). Why: the lockstep world sends each vehicle its sensor frame, one ``sendto``
     after the other, and waits for every answer. A daemon woken by its frame would
     otherwise preempt the world (the woken task has slept: the scheduler favours it) and
-    run its whole frame before the world sends the next vehicle's, so the daemons ran one
-    after the other even with a core free. ``SCHED_BATCH`` keeps its priority and its
+    run its whole frame before the world sends the next vehicle's (the world's time in
+    ``sendto`` shows it: benchmarks/README.md), so the daemons can run one after the other
+    even with a core free. ``SCHED_BATCH`` keeps its priority and its
     share of the CPU and only gives up preempting on wake-up (``sched(7)``); an
     unprivileged process may choose it. Nothing of the run's results depends on it: the
     lockstep orders every event."""
@@ -91,7 +92,7 @@ class Child:
     """A subprocess in its own session; stdout to ``log`` too unless ``pipes`` (then the
     orchestrator reads its stdout and writes its stdin). ``log`` is appended to, so a
     restarted daemon keeps its earlier output. ``batch``: under ``SCHED_BATCH``
-    (:func:`_batch_policy`; the daemons of a lockstep run)."""
+    (:func:`_batch_policy`; the daemons of an unpaced lockstep run)."""
 
     def __init__(self, name: str, argv: list[str], log: Path, sysid: int | None = None,
                  pipes: bool = False, batch: bool = False) -> None:
