@@ -33,7 +33,8 @@ from textual.screen import ModalScreen
 from textual.widgets import Footer, Input, Label, RichLog, Static
 
 from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.monitor.commands import COMMANDS, CommandSigner, CommandUnavailable
+from medusa_onboard.monitor.commands import COMMANDS, CommandSigner
+from medusa_onboard.monitor.dispatch import send_signed, unavailable
 from medusa_onboard.monitor.depth import DepthReading, depth_cell
 from medusa_onboard.monitor.fleet import FleetModel, Formation, VehicleState
 
@@ -314,10 +315,9 @@ class MonitorApp(App):
     def action_command(self, action: str) -> None:
         cmd = COMMANDS[action]
         targets = self.targets()
-        if self.source.replay or self.signer is None:
-            self.notify(f"{cmd.label}: commands unavailable "
-                        f"({'replay' if self.source.replay else 'no --keys DIR'})",
-                        severity="error")
+        why_not = unavailable(self.source, self.signer)
+        if why_not is not None or self.signer is None:
+            self.notify(f"{cmd.label}: commands unavailable ({why_not})", severity="error")
             return
         if not targets:
             self.notify(f"{cmd.label}: no vehicle selected", severity="error")
@@ -346,13 +346,9 @@ class MonitorApp(App):
     def _send(self, action: str, targets: list[int], value: float | None) -> None:
         cmd = COMMANDS[action]
         log = self.query_one("#log", RichLog)
+        assert self.signer is not None  # action_command checked it
         for sysid in targets:
-            try:
-                frame = self.signer.encode(sysid, action, value)
-            except CommandUnavailable as e:
-                self.notify(str(e), severity="error")
-                continue
-            why = self.source.send_command(sysid, frame)
+            why = send_signed(self.source, self.signer, sysid, action, value)
             stamp = time.strftime("%H:%M:%S", time.gmtime(self.source.now()))
             log.write(Text(f"{stamp} [{sysid}] sent   {cmd.label}"
                            + (f" {value:g}" if value is not None else "")

@@ -2,6 +2,9 @@
 
     medusa-monitor [CONNECTION] [--keys DIR] [--tlog FILE | --no-tlog] [--stale-after S]
     medusa-monitor replay FILE.tlog [--speed X]
+    medusa-monitor web [CONNECTION] [--bind ADDR] [--port P] [--keys DIR] [--mission M.toml]
+                   [--tlog FILE | --no-tlog]
+    medusa-monitor web --replay FILE.tlog [--speed X]
     medusa-monitor plot FILE.tlog --out DIR
     medusa-monitor install-dialect [--check]
     medusa-monitor keygen --out DIR [--sysids 1,2,3 | --mission M.toml] [--overwrite]
@@ -12,7 +15,9 @@ vehicles send their telemetry). ``--keys DIR`` holds the vehicles' command keys
 dashboard records every frame received to ``--tlog`` (default
 ``medusa-monitor-YYYYmmdd-HHMMSS.tlog`` in the current folder). ``replay`` and the live
 dashboard also take ``--screenshot FILE.svg --after S``: run headless (no terminal), save
-the view after S s and quit (the README's picture).
+the view after S s and quit (the README's picture). ``web`` serves the same ground station
+as a page (:mod:`medusa_onboard.monitor.web`, docs/web-monitor.md) on ``--bind`` (default
+127.0.0.1, loopback only) port ``--port`` (default 8080).
 
 Exit codes: 0 done, 1 a connection or file that cannot be opened or read, 2 a bad flag
 (checked before anything is opened, one line naming it): a connection string that is not
@@ -31,7 +36,7 @@ from pathlib import Path
 from typing import NoReturn
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
-SUBCOMMANDS = ("replay", "plot", "install-dialect", "keygen")
+SUBCOMMANDS = ("web", "replay", "plot", "install-dialect", "keygen")
 EXIT_OK, EXIT_IO, EXIT_FLAG = 0, 1, 2
 
 
@@ -130,6 +135,13 @@ def live_parser() -> argparse.ArgumentParser:
         f"(subcommands: {', '.join(SUBCOMMANDS)}; medusa-monitor SUBCOMMAND --help)")
     p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION, type=_connection,
                    help=f"pymavlink connection string (default {DEFAULT_CONNECTION})")
+    _live_flags(p)
+    _screenshot_flags(p)
+    return p
+
+
+def _live_flags(p: argparse.ArgumentParser) -> None:
+    """The flags of a live view (the dashboard and the web page)."""
     p.add_argument("--keys", type=_keys_dir, default=None, metavar="DIR",
                    help="folder of the vehicles' command keys (vehicle-N.key): commands "
                         "signed with them, telemetry verified with them")
@@ -146,13 +158,38 @@ def live_parser() -> argparse.ArgumentParser:
     rec.add_argument("--no-tlog", action="store_true", help="record nothing")
     p.add_argument("--stale-after", type=_positive, default=5.0, metavar="S",
                    help="alert when a vehicle is not heard for S s (default 5)")
-    _screenshot_flags(p)
-    return p
+
+
+def _web_parser(p: argparse.ArgumentParser) -> None:
+    p.description = ("the ground station in a browser: a page on http://BIND:PORT/ (live, or "
+                     "a .tlog with a time slider)")
+    p.add_argument("connection", nargs="?", default=DEFAULT_CONNECTION, type=_connection,
+                   help=f"pymavlink connection string (default {DEFAULT_CONNECTION})")
+    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="address the page is served on (default 127.0.0.1: this machine "
+                        "only; 0.0.0.0 for every interface)")
+    p.add_argument("--port", type=_tcp_port, default=8080, help="TCP port (default 8080)")
+    p.add_argument("--mission", type=Path, default=None, metavar="M.toml",
+                   help="draw this mission's slots (default: the paper's triangle on the "
+                        "leaders' baseline)")
+    p.add_argument("--replay", type=Path, default=None, metavar="FILE.tlog",
+                   help="play this recorded run with a time slider instead of a connection")
+    p.add_argument("--speed", type=_positive, default=1.0,
+                   help="replay pace, times the recorded one (default 1)")
+    _live_flags(p)
+
+
+def _tcp_port(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a port 1..65535, got {text!r}")
+    return int(text)
 
 
 def sub_parser(name: str) -> argparse.ArgumentParser:
     p = _Parser(prog=f"medusa-monitor {name}")
-    if name == "replay":
+    if name == "web":
+        _web_parser(p)
+    elif name == "replay":
         p.description = "play a recorded .tlog into the dashboard"
         p.add_argument("tlog", type=Path)
         p.add_argument("--speed", type=_positive, default=1.0,
@@ -306,6 +343,10 @@ def main(argv: list[str] | None = None) -> int:
                 from medusa_onboard.dialect import install
 
                 return install.main(["--check"] if args.check else [])
+            if name == "web":
+                from medusa_onboard.monitor.web.run import run_web
+
+                return run_web(args)
             return {"replay": _replay, "plot": _plot, "keygen": _keygen}[name](args)
         return _live(live_parser().parse_args(argv))
     except SystemExit as e:  # argparse: --help (0) or a bad flag (2)

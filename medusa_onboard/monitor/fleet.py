@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.monitor.depth import DepthReading, from_pressure, newest
+from medusa_onboard.monitor.frame import to_ned
 from medusa_onboard.monitor.names import FOLLOWER, LEADER, enum_name, mode_name, text_field
 from medusa_onboard.monitor.relay import LeaderRelay, Relayed
 
@@ -354,8 +355,7 @@ class FleetModel:
         except KeyError:
             return None
         (x2, y2), (x3, y3) = pos[:2]
-        c, s = math.cos(psi), math.sin(psi)
-        return 0.5 * (x2 + x3) + c * qx - s * qy, 0.5 * (y2 + y3) + s * qx + c * qy
+        return to_ned((0.5 * (x2 + x3), 0.5 * (y2 + y3)), psi, (qx, qy))
 
     def alerts(self, now: float | None = None) -> list[Alert]:
         """What needs the operator's eye at ``now`` (default: the latest receive time)."""

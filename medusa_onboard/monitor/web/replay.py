@@ -1,0 +1,85 @@
+"""A recorded ``.tlog`` played with a time slider: play, pause, seek, speed (no network).
+
+:class:`ReplayPlayer` holds every decodable message of the file with its record time
+(:func:`medusa_onboard.monitor.sources.messages`) and a play head ``t`` [s, Unix, the
+log's stamps] between :attr:`t0` and :attr:`t_end`. :meth:`advance` moves the head on by
+the wall time since the last call times :attr:`speed` while playing and returns the
+messages it passed; :meth:`seek` puts the head anywhere: forward it returns the messages
+passed, backward it starts over (``restart`` True: the caller rebuilds its picture from
+the messages returned, those from the start of the log to the new head).
+"""
+
+from __future__ import annotations
+
+import bisect
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from medusa_onboard.monitor.sources import Message, messages
+
+
+class ReplayPlayer:
+    """See the module docstring. Raises OSError when the file cannot be read, ValueError
+    when it holds no MAVLink frame or ``speed`` is not > 0."""
+
+    replay = True
+
+    def __init__(self, path: Path, speed: float = 1.0, *,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not speed > 0:
+            raise ValueError(f"speed must be > 0, got {speed}")
+        self.path = Path(path)
+        self.records = messages(self.path)
+        if not self.records:
+            raise ValueError(f"{self.path}: no MAVLink frame in this file")
+        self._times = [t for t, _ in self.records]
+        self.t0, self.t_end = self._times[0], self._times[-1]
+        self.t = self.t0
+        self.speed = speed
+        self.playing = True
+        self._clock = clock
+        self._wall = clock()
+        self._i = 0  # the first record not yet returned
+
+    @property
+    def description(self) -> str:
+        return f"replay {self.path.name}"
+
+    def now(self) -> float:
+        return self.t
+
+    def _take(self, t: float) -> list[tuple[float, Message]]:
+        j = bisect.bisect_right(self._times, t, lo=self._i)
+        out, self._i = self.records[self._i:j], j
+        return out
+
+    def advance(self) -> list[tuple[float, Message]]:
+        """The messages the head passed since the last call (none while paused)."""
+        wall = self._clock()
+        dt, self._wall = wall - self._wall, wall
+        if self.playing:
+            self.t = min(self.t_end, self.t + dt * self.speed)
+            if self.t >= self.t_end:
+                self.playing = False
+        return self._take(self.t)
+
+    def seek(self, t: float) -> tuple[bool, list[tuple[float, Message]]]:
+        """Put the head at ``t`` (clamped to the log); (restart, the messages to apply)."""
+        t = min(max(t, self.t0), self.t_end)
+        restart = t < self.t
+        if restart:
+            self._i = 0
+        self.t = t
+        self._wall = self._clock()
+        return restart, self._take(t)
+
+    def state(self) -> dict[str, float | bool]:
+        return {"t0": self.t0, "t_end": self.t_end, "t": self.t, "playing": self.playing,
+                "speed": self.speed}
+
+    def send_command(self, sysid: int, frame: bytes) -> str | None:
+        return "a replay cannot be commanded"
+
+    def trust(self, sysid: int) -> str:
+        return "recorded"
