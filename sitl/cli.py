@@ -2,7 +2,8 @@
 
     medusa-sitl simulate MISSION.toml --out DIR [--seed N] [--no-figures] [--quiet]
     medusa-sitl run MISSION.toml --out DIR [--seed N] [--realtime | --speed X] [--port-base B]
-        [--gcs-port P] [--vehicles DIR] [--monitor] [--no-figures] [--quiet]
+        [--gcs-port P] [--vehicles DIR] [--monitor | --web [--web-port P]] [--no-figures]
+        [--quiet]
     medusa-sitl sweep MISSION.toml [MISSION.toml ...] --seeds N [--set KEY=V1,V2,...]...
         --out DIR [--workers K | --scheduler tcp://HOST:PORT] [--figures] [--quiet]
     medusa-sitl emulate MISSION.toml --at N,E,D --at N,E,D [...] [--port 9200]
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,6 +34,8 @@ from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
+
+from medusa_onboard.monitor.cli import DEFAULT_WEB_PORT
 
 if TYPE_CHECKING:
     from sitl.campaign.grid import Param
@@ -222,8 +226,10 @@ def _run(args: argparse.Namespace) -> int:
         raise FlagError(f"--vehicles: {e}") from None
     speed = 1.0 if args.realtime else (args.speed or 0.0)
     m = lm.mission
-    keys = write_run_keys(Path(args.out) / "keys", ids) if args.monitor else None  # for both
+    gcs = args.monitor or args.web
+    keys = write_run_keys(Path(args.out) / "keys", ids) if gcs else None  # for both
     monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
+    web = start_web(Path(args.out), args.gcs_port, args.web_port) if args.web else None
     try:
         with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
                       not (args.quiet or monitor)) as bar:
@@ -236,6 +242,10 @@ def _run(args: argparse.Namespace) -> int:
             monitor.terminate()
             monitor.wait(10)
         raise
+    finally:
+        if web is not None:  # the page stops with the run (OUT/monitor.tlog replays it)
+            web.send_signal(signal.SIGINT)
+            web.wait(10)
     if monitor is not None:
         monitor.wait()  # the monitor owns the terminal: the results print once it is closed
     if report.exit_code is None:
@@ -254,6 +264,15 @@ def start_monitor(out: Path, gcs_port: int) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "medusa_onboard.monitor.cli",
                              f"udpin:127.0.0.1:{gcs_port}", "--tlog", str(out / MONITOR_TLOG),
                              "--keys", str(out / "keys")])
+
+
+def start_web(out: Path, gcs_port: int, web_port: int) -> subprocess.Popen:
+    """``medusa-monitor web`` on the run's GCS port, serving http://127.0.0.1:WEB_PORT/ for
+    as long as the run lasts, recording ``OUT/monitor.tlog``, with the run's keys."""
+    out.mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", "medusa_onboard.monitor.cli", "web",
+                             f"udpin:127.0.0.1:{gcs_port}", "--port", str(web_port),
+                             "--tlog", str(out / MONITOR_TLOG), "--keys", str(out / "keys")])
 
 
 def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, failure: str,
@@ -393,9 +412,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--vehicles", default=None,
                    help="folder of vehicle configs (default: ../vehicles beside the mission, "
                    "else configs/vehicles)")
-    r.add_argument("--monitor", action="store_true",
-                   help="open medusa-monitor on the run in this terminal (no progress bar; "
-                   "the run goes on when it is closed, its results print after)")
+    gcs = r.add_mutually_exclusive_group()
+    gcs.add_argument("--monitor", action="store_true",
+                     help="open medusa-monitor on the run in this terminal (no progress bar; "
+                     "the run goes on when it is closed, its results print after)")
+    gcs.add_argument("--web", action="store_true",
+                     help="serve medusa-monitor web on the run at http://127.0.0.1:WEB_PORT/ "
+                     "while it lasts (the run's keys: commands from the page)")
+    r.add_argument("--web-port", type=_port, default=DEFAULT_WEB_PORT,
+                   help=f"TCP port of --web's page (default {DEFAULT_WEB_PORT})")
     r.set_defaults(func=_run)
     w = sub.add_parser(
         "sweep", help="campaign of in-process runs: every mission file and combination of "

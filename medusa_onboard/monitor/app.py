@@ -34,8 +34,8 @@ from textual.widgets import Footer, Input, Label, RichLog, Static
 
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.monitor.commands import COMMANDS, CommandSigner
-from medusa_onboard.monitor.dispatch import send_signed, unavailable
 from medusa_onboard.monitor.depth import DepthReading, depth_cell
+from medusa_onboard.monitor.dispatch import send_signed, unavailable
 from medusa_onboard.monitor.fleet import FleetModel, Formation, VehicleState
 
 TABLE_HEIGHT = 7  # lines of the vehicle table at least (a header and a row per vehicle)

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import NoReturn
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
+DEFAULT_WEB_PORT = 8080  # TCP port of medusa-monitor web's page
 SUBCOMMANDS = ("web", "replay", "plot", "install-dialect", "keygen")
 EXIT_OK, EXIT_IO, EXIT_FLAG = 0, 1, 2
 
@@ -168,7 +169,8 @@ def _web_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                    help="address the page is served on (default 127.0.0.1: this machine "
                         "only; 0.0.0.0 for every interface)")
-    p.add_argument("--port", type=_tcp_port, default=8080, help="TCP port (default 8080)")
+    p.add_argument("--port", type=_tcp_port, default=DEFAULT_WEB_PORT,
+                   help=f"TCP port (default {DEFAULT_WEB_PORT})")
     p.add_argument("--mission", type=Path, default=None, metavar="M.toml",
                    help="draw this mission's slots (default: the paper's triangle on the "
                         "leaders' baseline)")

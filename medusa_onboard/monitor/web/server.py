@@ -37,6 +37,10 @@ async def _index(request: web.Request) -> web.FileResponse:
     return web.FileResponse(STATIC / "index.html")
 
 
+async def _no_content(request: web.Request) -> web.Response:
+    return web.Response(status=204)
+
+
 async def _state(request: web.Request) -> web.Response:
     return web.Response(text=_dumps(request.app[STATION].view(PageCursor())),
                         content_type="application/json")
@@ -93,6 +97,7 @@ def make_app(station: Station) -> web.Application:
     app.router.add_get("/", _index)
     app.router.add_get("/ws", _ws)
     app.router.add_get("/state.json", _state)
+    app.router.add_get("/favicon.ico", _no_content)
     app.router.add_static("/static/", STATIC)
     app.cleanup_ctx.append(_background)
     return app

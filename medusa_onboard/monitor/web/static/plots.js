@@ -23,7 +23,7 @@ const MedusaPlots = (() => {
     el.appendChild(head);
     const opts = {
       width: Math.max(200, el.clientWidth - 4), height: 150,
-      series: [{}, ...ids.map((id, i) => ({ label: String(id), stroke: PALETTE[i % PALETTE.length], width: 1.5 }))],
+      series: [{}, ...ids.map((id, i) => ({ label: String(id), stroke: PALETTE[i % PALETTE.length], width: 1.5, points: { show: false } }))],
       axes: [{}, { size: 50 }], legend: { show: true }, cursor: { show: false },
     };
     const data = [[], ...ids.map(() => [])];
