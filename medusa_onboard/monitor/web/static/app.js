@@ -117,7 +117,8 @@
   function onResult(m) {
     page.results.push(m);
     for (const r of m.results) {
-      const what = `[${r.sysid}] sent   ${m.label}${m.value !== null ? " " + m.value : ""}`;
+      const t = page.state && page.state.t !== null ? hms(page.state.t) + " " : "";
+      const what = `${t}[${r.sysid}] sent   ${m.label}${m.value !== null ? " " + m.value : ""}`;
       logLine(r.sent ? what : `${what} (not sent: ${r.why})`, r.sent ? "sent" : "err");
     }
   }
