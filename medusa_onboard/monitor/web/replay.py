@@ -1,8 +1,9 @@
 """A recorded ``.tlog`` played with a time slider: play, pause, seek, speed (no network).
 
-:class:`ReplayPlayer` holds every decodable message of the file with its record time
-(:func:`medusa_onboard.monitor.sources.messages`) and a play head ``t`` [s, Unix, the
-log's stamps] between :attr:`t0` and :attr:`t_end`. :meth:`advance` moves the head on by
+:class:`ReplayPlayer` holds every frame of the file as bytes with its record time
+(:func:`medusa_onboard.links.tlog.read_tlog`; decoded when played, so a long log costs its
+size in memory, not that of decoded messages) and a play head ``t`` [s, Unix, the log's
+stamps] between :attr:`t0` and :attr:`t_end`. :meth:`advance` moves the head on by
 the wall time since the last call times :attr:`speed` while playing and returns the
 messages it passed; :meth:`seek` puts the head anywhere: forward it returns the messages
 passed, backward it starts over (``restart`` True: the caller rebuilds its picture from
@@ -16,7 +17,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from medusa_onboard.monitor.sources import Message, messages
+from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.tlog import TlogStats, read_tlog
+from medusa_onboard.monitor.sources import Message
 
 
 class ReplayPlayer:
@@ -30,10 +33,16 @@ class ReplayPlayer:
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
         self.path = Path(path)
-        self.records = messages(self.path)
-        if not self.records:
+        self.stats = TlogStats()
+        self._times: list[float] = []  # [s]
+        self.frames: list[bytes] = []
+        for t_us, frame in read_tlog(self.path, self.stats):
+            self._times.append(t_us * 1e-6)
+            self.frames.append(bytes(frame))
+        if not self.frames:
             raise ValueError(f"{self.path}: no MAVLink frame in this file")
-        self._times = [t for t, _ in self.records]
+        self.malformed = self.stats.malformed
+        self._mav = mavlink.MAVLink(None)
         self.t0, self.t_end = self._times[0], self._times[-1]
         self.t = self.t0
         self.speed = speed
@@ -51,7 +60,13 @@ class ReplayPlayer:
 
     def _take(self, t: float) -> list[tuple[float, Message]]:
         j = bisect.bisect_right(self._times, t, lo=self._i)
-        out, self._i = self.records[self._i:j], j
+        out = []
+        for k in range(self._i, j):
+            try:
+                out.append((self._times[k], self._mav.decode(bytearray(self.frames[k]))))
+            except Exception:  # read_tlog checked it; defensive
+                self.malformed += 1
+        self._i = j
         return out
 
     def advance(self) -> list[tuple[float, Message]]:
