@@ -1,7 +1,7 @@
 """``medusa-monitor web`` in a real browser: Debian's headless Chromium driven by Playwright
-(pointed at /usr/bin/chromium: nothing downloaded), on a live ``medusa-sitl run`` of the
-short mission (real UDP on loopback, real processes), then on the .tlog the page's server
-recorded. Every wait has a deadline.
+(pointed at /usr/bin/chromium: nothing downloaded), on a live ``medusa-sitl run --web`` of
+the short mission (real UDP on loopback, real processes), then on the .tlog the page's
+server recorded. Every wait has a deadline.
 
 With ``MEDUSA_UPDATE_SCREENSHOT=1`` the live page's screenshot is written to
 docs/figures/web_monitor.png (the user doc's picture); otherwise to the test's folder.
@@ -20,8 +20,6 @@ from pathlib import Path
 
 import pytest
 from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv, short_mission
-
-from medusa_onboard.links.signing import vehicle_key_path
 
 CHROMIUM = Path("/usr/bin/chromium")
 try:
@@ -51,6 +49,20 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+def wait_serving(url: str, proc: subprocess.Popen, folder: Path, timeout: float = 30) -> None:
+    """Until ``url`` answers HTTP; fails if ``proc`` ended or after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            urllib.request.urlopen(url + "state.json", timeout=2).read()
+            return
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                err = folder / "web.err"
+                pytest.fail(f"no page on {url}: {err.read_text() if err.exists() else ''}")
+            time.sleep(0.2)
+
+
 def start_web(args: list[str], folder: Path) -> tuple[subprocess.Popen, str]:
     """``medusa-monitor web ARGS --port P`` once it answers HTTP: (process, its URL)."""
     port = free_tcp_port()
@@ -58,16 +70,12 @@ def start_web(args: list[str], folder: Path) -> tuple[subprocess.Popen, str]:
         proc = subprocess.Popen([*MONITOR, "web", *args, "--port", str(port)], cwd=folder,
                                 stdout=subprocess.DEVNULL, stderr=err)
     url = f"http://127.0.0.1:{port}/"
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            urllib.request.urlopen(url + "state.json", timeout=2).read()
-            return proc, url
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > deadline:
-                stop(proc)
-                pytest.fail(f"medusa-monitor web did not serve: {(folder / 'web.err').read_text()}")
-            time.sleep(0.2)
+    try:
+        wait_serving(url, proc, folder)
+    except BaseException:
+        stop(proc)
+        raise
+    return proc, url
 
 
 def stop(proc: subprocess.Popen) -> None:
@@ -92,35 +100,30 @@ def browser() -> Iterator:
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory: pytest.TempPathFactory, browser) -> Iterator[dict]:
-    """A ``medusa-sitl run`` of the short mission at 2x real time, ``medusa-monitor web`` on
-    its GCS port with the run's keys, and a page open on it."""
+    """``medusa-sitl run --web`` of the short mission at 2x real time (the page served on
+    the run's GCS port with the run's keys, recording ``RUN/monitor.tlog``), a page open."""
     folder = tmp_path_factory.mktemp("web")
     (folder / "short.toml").write_text(short_mission("web"))
-    gcs = free_udp_port()
     out = folder / "run"
+    port = free_tcp_port()
     run = subprocess.Popen([*medusa_sitl_argv(), "run", str(folder / "short.toml"), "--out",
                             str(out), "--port-base", str(free_port_base()), "--gcs-port",
-                            str(gcs), "--vehicles", str(VEHICLES), "--speed", "2", "--quiet"],
+                            str(free_udp_port()), "--vehicles", str(VEHICLES), "--speed", "2",
+                            "--quiet", "--web", "--web-port", str(port)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                            start_new_session=True)
-    keys = out / "keys"
-    deadline = time.monotonic() + 15
-    while not vehicle_key_path(keys, 1).exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    web, url = start_web([f"udpin:127.0.0.1:{gcs}", "--keys", str(keys), "--tlog",
-                          str(folder / "web.tlog")], folder)
+    url = f"http://127.0.0.1:{port}/"
     page = browser.new_page(viewport={"width": 1760, "height": 900})
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(url)
     try:
-        yield {"page": page, "run": run, "out": out, "folder": folder, "errors": errors,
-               "web": web}
+        wait_serving(url, run, folder)
+        page.goto(url)
+        yield {"page": page, "run": run, "out": out, "folder": folder, "errors": errors}
     finally:
         page.close()
-        stop(web)
         if run.poll() is None:
-            os.killpg(run.pid, signal.SIGINT)
+            os.killpg(run.pid, signal.SIGINT)  # the run stops its children on SIGINT
             try:
                 run.wait(30)
             except subprocess.TimeoutExpired:
@@ -194,10 +197,9 @@ def test_a_confirmed_hold_from_the_page_changes_the_follower_mode(live: dict) ->
 
 
 def test_the_replay_slider_moves_the_map(live: dict, browser) -> None:
-    live["run"].wait(150)
-    stop(live["web"])  # its .tlog is complete
+    live["run"].wait(150)  # the run stopped its page: RUN/monitor.tlog is complete
     folder: Path = live["folder"]
-    web, url = start_web(["--replay", str(folder / "web.tlog")], folder)
+    web, url = start_web(["--replay", str(live["out"] / "monitor.tlog")], folder)
     page = browser.new_page(viewport={"width": 1500, "height": 950})
     try:
         page.goto(url)

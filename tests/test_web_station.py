@@ -78,7 +78,8 @@ def test_the_state_has_vehicles_formation_slot_ranges_and_reconstruction() -> No
     assert [v["sysid"] for v in view["vehicles"]] == [1, 2, 3]
     f1 = view["vehicles"][0]
     assert (f1["role"], f1["mode"], f1["armed"]) == ("follower", "in_formation", True)
-    assert f1["y"] == pytest.approx(5.0, abs=0.02) and f1["heading"] == pytest.approx(math.pi / 2, abs=1e-3)
+    assert f1["y"] == pytest.approx(5.0, abs=0.02)
+    assert f1["heading"] == pytest.approx(math.pi / 2, abs=1e-3)
     (fm,) = view["formations"]
     assert (fm["eps"], fm["delta"], fm["pos_sd"]) == (0.3, -0.2, 1.5)
     assert fm["reconstructed"] == pytest.approx([0.0, 5.0], abs=0.02)  # midpoint + R(psi) q

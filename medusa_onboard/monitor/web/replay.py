@@ -17,37 +17,20 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from medusa_onboard.dialect import medusa as mavlink
-from medusa_onboard.links.tlog import TlogStats, read_tlog
-from medusa_onboard.monitor.sources import Message
+from medusa_onboard.monitor.sources import Message, ReplaySource
 
 
-class ReplayPlayer:
-    """See the module docstring. Raises OSError when the file cannot be read, ValueError
-    when it holds no MAVLink frame or ``speed`` is not > 0."""
-
-    replay = True
+class ReplayPlayer(ReplaySource):
+    """See the module docstring (the file read by :class:`~medusa_onboard.monitor.sources.
+    ReplaySource`: OSError when it cannot be read, ValueError when it holds no MAVLink frame
+    or ``speed`` is not > 0)."""
 
     def __init__(self, path: Path, speed: float = 1.0, *,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        if not speed > 0:
-            raise ValueError(f"speed must be > 0, got {speed}")
-        self.path = Path(path)
-        self.stats = TlogStats()
-        self._times: list[float] = []  # [s]
-        self.frames: list[bytes] = []
-        for t_us, frame in read_tlog(self.path, self.stats):
-            self._times.append(t_us * 1e-6)
-            self.frames.append(bytes(frame))
-        if not self.frames:
-            raise ValueError(f"{self.path}: no MAVLink frame in this file")
-        self.malformed = self.stats.malformed
-        self._mav = mavlink.MAVLink(None)
-        self.t0, self.t_end = self._times[0], self._times[-1]
+        super().__init__(path, speed, clock=clock)
+        self._times = [t_us * 1e-6 for t_us, _ in self.records]  # [s]
         self.t = self.t0
-        self.speed = speed
         self.playing = True
-        self._clock = clock
         self._wall = clock()
         self._i = 0  # the first record not yet returned
 
@@ -63,7 +46,7 @@ class ReplayPlayer:
         out = []
         for k in range(self._i, j):
             try:
-                out.append((self._times[k], self._mav.decode(bytearray(self.frames[k]))))
+                out.append((self._times[k], self._mav.decode(bytearray(self.records[k][1]))))
             except Exception:  # read_tlog checked it; defensive
                 self.malformed += 1
         self._i = j
@@ -92,9 +75,3 @@ class ReplayPlayer:
     def state(self) -> dict[str, float | bool]:
         return {"t0": self.t0, "t_end": self.t_end, "t": self.t, "playing": self.playing,
                 "speed": self.speed}
-
-    def send_command(self, sysid: int, frame: bytes) -> str | None:
-        return "a replay cannot be commanded"
-
-    def trust(self, sysid: int) -> str:
-        return "recorded"

@@ -50,21 +50,35 @@
     if (st.replay) replayBar(st.replay);
   }
 
+  // The vehicle table: rows built when the fleet changes, then only their cells' text is
+  // updated (the command buttons stay the same elements: a click is never lost to a redraw).
+  const COLS = ["sysid", "role", "mode", "armed", "x", "y", "lat", "lon", "hdg", "speed", "depth", "rate", "drop", "silent", "trust"];
+  let tableIds = "", tableOff = null;
+  function cells(v) {
+    return [v.sysid, v.role, v.mode, v.armed ? "yes" : "no", fmt(v.x, 1), fmt(v.y, 1), fmt(v.lat, 5), fmt(v.lon, 5),
+      v.heading === null ? "-" : (v.heading * 180 / Math.PI).toFixed(0), fmt(v.speed, 2), fmt(v.depth, 1), fmt(v.rate, 1),
+      v.drop_rate === null ? "-" : (100 * v.drop_rate).toFixed(0) + " %", fmt(v.silent, 1) + " s", v.trust];
+  }
   function vehicles(st) {
     const off = page.hello && page.hello.commands_unavailable;
-    const btn = (a, id, label) => `<button class="cmd" data-action="${a}" data-sysid="${id}"${off ? ` disabled title="${esc(off)}"` : ""}>${label}</button>`;
-    let h = "<tr><th>id</th><th class=l>type</th><th class=l>mode</th><th>armed</th><th>N [m]</th><th>E [m]</th>" +
-      "<th>lat</th><th>lon</th><th>hdg [°]</th><th>speed</th><th>depth</th><th>msg/s</th><th>drop</th><th>heard</th><th class=l>trust</th><th class=l>commands</th></tr>";
-    for (const v of st.vehicles) {
-      h += `<tr class="${v.stale ? "stale" : ""}" data-sysid="${v.sysid}"><td>${v.sysid}</td><td class=l>${v.role}</td>` +
-        `<td class="l mode mode-${esc(v.mode)}">${esc(v.mode)}</td><td>${v.armed ? "yes" : "no"}</td>` +
-        `<td>${fmt(v.x, 1)}</td><td>${fmt(v.y, 1)}</td><td>${fmt(v.lat, 5)}</td><td>${fmt(v.lon, 5)}</td>` +
-        `<td>${v.heading === null ? "-" : (v.heading * 180 / Math.PI).toFixed(0)}</td><td>${fmt(v.speed, 2)}</td>` +
-        `<td>${fmt(v.depth, 1)}</td><td>${fmt(v.rate, 1)}</td><td>${v.drop_rate === null ? "-" : (100 * v.drop_rate).toFixed(0) + " %"}</td>` +
-        `<td>${fmt(v.silent, 1)} s</td><td class=l>${esc(v.trust)}</td>` +
-        `<td class=l>${btn("hold", v.sysid, "hold")}${btn("resume", v.sysid, "resume")}${btn("abort", v.sysid, "abort")}${btn("set_d", v.sysid, "set d")}</td></tr>`;
+    const ids = st.vehicles.map(v => v.sysid).join();
+    if (ids !== tableIds || off !== tableOff) {
+      tableIds = ids; tableOff = off;
+      const btn = (a, id, label) => `<button class="cmd" data-action="${a}" data-sysid="${id}"${off ? ` disabled title="${esc(off)}"` : ""}>${label}</button>`;
+      let h = "<tr><th>id</th><th class=l>type</th><th class=l>mode</th><th>armed</th><th>N [m]</th><th>E [m]</th>" +
+        "<th>lat</th><th>lon</th><th>hdg [°]</th><th>speed</th><th>depth</th><th>msg/s</th><th>drop</th><th>heard</th><th class=l>trust</th><th class=l>commands</th></tr>";
+      for (const v of st.vehicles) {
+        h += `<tr data-sysid="${v.sysid}">` + COLS.map(k => `<td class="${["role", "mode", "trust"].includes(k) ? "l " : ""}${k}"></td>`).join("") +
+          `<td class=l>${btn("hold", v.sysid, "hold")}${btn("resume", v.sysid, "resume")}${btn("abort", v.sysid, "abort")}${btn("set_d", v.sysid, "set d")}</td></tr>`;
+      }
+      $("vehicles").innerHTML = h;
     }
-    $("vehicles").innerHTML = h;
+    for (const v of st.vehicles) {
+      const row = $("vehicles").querySelector(`tr[data-sysid="${v.sysid}"]`), c = cells(v);
+      row.className = v.stale ? "stale" : "";
+      COLS.forEach((k, i) => { const td = row.cells[i], t = String(c[i]); if (td.textContent !== t) td.textContent = t; });
+      row.cells[2].className = `l mode mode-${v.mode}`;
+    }
   }
 
   function formation(st) {
