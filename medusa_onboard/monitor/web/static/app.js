@@ -42,8 +42,8 @@
       if (t.length > page.trackMax) t.splice(0, t.length - page.trackMax);
     }
     page.state = st; page.states += 1;
-    MedusaMap.draw($("map"), st, page.tracks);
-    vehicles(st); formation(st); MedusaPlots.add(st);
+    MedusaPlots.add(st);
+    if (!drawPending) { drawPending = true; requestAnimationFrame(draw); }  // one per frame
     for (const e of st.log) logLine(`${hms(e.t)} [${e.sysid}] ${e.kind.padEnd(6)} ${e.text}`, e.severity <= 4 ? "warn" : "");
     const s = st.stats;
     $("stats").textContent = `${s.malformed} malformed | ${s.bad_messages} bad page messages | ${s.track_points} track points`;
@@ -59,6 +59,13 @@
       v.heading === null ? "-" : (v.heading * 180 / Math.PI).toFixed(0), fmt(v.speed, 2), fmt(v.depth, 1), fmt(v.rate, 1),
       v.drop_rate === null ? "-" : (100 * v.drop_rate).toFixed(0) + " %", fmt(v.silent, 1) + " s", v.trust];
   }
+  let drawPending = false;
+  function draw() {  // the newest state, at most once per display frame
+    drawPending = false;
+    const st = page.state;
+    MedusaMap.draw($("map"), st, page.tracks); vehicles(st); formation(st);
+  }
+
   function vehicles(st) {
     const off = page.hello && page.hello.commands_unavailable;
     const ids = st.vehicles.map(v => v.sysid).join();
