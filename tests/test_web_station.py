@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +17,10 @@ import pytest
 from aiohttp import ClientSession, WSMsgType
 from aiohttp.test_utils import TestServer
 from test_monitor_fleet import ARMED, CUSTOM, heartbeat, position, value
-from test_monitor_io import T0, _write_run
+from test_monitor_io import T0, _keys, _signature_ok, _write_run
 
 from medusa_onboard.dialect import medusa as mavlink
+from medusa_onboard.links.signing import read_key_file, vehicle_key_path
 from medusa_onboard.monitor.commands import CommandSigner
 from medusa_onboard.monitor.sources import LiveSource
 from medusa_onboard.monitor.web.replay import ReplayPlayer
@@ -140,6 +142,33 @@ def test_a_station_refuses_commands_without_keys_and_on_a_replay(tmp_path: Path,
     assert ans["results"][0]["why"] == "commands unavailable (replay)"
 
 
+def test_a_page_set_d_goes_out_signed_with_the_vehicle_key(tmp_path: Path) -> None:
+    """The page's set d, through the station, on a real UDP socket: one COMMAND_LONG,
+    signed with vehicle 3's key, param1 = d."""
+    keys = _keys(tmp_path)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+        vehicle.bind(("127.0.0.1", 0))
+        vehicle.settimeout(5)
+        live = LiveSource(f"udpout:127.0.0.1:{vehicle.getsockname()[1]}", None)
+        try:
+            st = Station(live, CommandSigner(keys))
+            ans = st.handle(json.dumps({"type": "command", "action": "set_d", "sysids": [3],
+                                        "value": 12.5}))
+            assert ans["results"] == [{"sysid": 3, "sent": True, "why": None}]
+            reader = mavlink.MAVLink(None)
+            while True:  # the station's own HEARTBEAT may come first
+                frame = vehicle.recv(512)
+                m = reader.decode(bytearray(frame))
+                if m.get_type() == "COMMAND_LONG":
+                    break
+        finally:
+            live.close()
+    assert (m.target_system, m.command, m.param1) == (
+        3, mavlink.MAV_CMD_MEDUSA_SET_FORMATION_SIDE, 12.5)
+    assert _signature_ok(frame, read_key_file(vehicle_key_path(keys, 3)))
+    assert not _signature_ok(frame, read_key_file(vehicle_key_path(keys, 1)))
+
+
 BAD = ["not json", "[1, 2]", '{"type": "launch"}', '{"type": "command", "action": "fly"}',
        '{"type": "command", "action": "hold", "sysids": [0]}',
        '{"type": "command", "action": "set_d", "sysids": [1], "value": "ten"}',
@@ -221,6 +250,16 @@ def test_bad_web_flags_are_one_line_and_exit_2(argv: list[str], says: str) -> No
     p = subprocess.run([*MONITOR, *argv], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2, p.stderr
     assert says in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_sitl_run_web_and_monitor_exclude_each_other(tmp_path: Path) -> None:
+    from conftest import medusa_sitl_argv
+
+    p = subprocess.run([*medusa_sitl_argv(), "run", "configs/missions/paper_lawnmower.toml",
+                        "--out", str(tmp_path / "o"), "--web", "--monitor"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "not allowed with argument" in p.stderr
+    assert not (tmp_path / "o").exists()  # refused before anything
 
 
 def test_a_replay_that_cannot_be_read_exits_1(tmp_path: Path) -> None:
