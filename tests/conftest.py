@@ -9,7 +9,9 @@ port of it is free on loopback, UDP and TCP, before handing it out.
 
 from __future__ import annotations
 
+import os
 import random
+import signal
 import socket
 import subprocess
 import sys
@@ -132,3 +134,16 @@ def medusa_sitl() -> Callable[..., subprocess.CompletedProcess[str]]:
                               text=True, timeout=timeout)
 
     return run
+
+
+def stop_process_group(proc: subprocess.Popen) -> None:
+    """SIGINT to the process group of ``proc`` (started with ``start_new_session``; a
+    ``medusa-sitl run`` stops its children on SIGINT), SIGKILL if it is not gone in 30 s."""
+    if proc.poll() is not None:
+        return
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)

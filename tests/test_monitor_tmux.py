@@ -4,10 +4,8 @@ driven with ``send-keys``. Every wait polls the screen with a deadline."""
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -16,7 +14,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv, short_mission
+from conftest import (
+    VEHICLES,
+    free_port_base,
+    free_udp_port,
+    medusa_sitl_argv,
+    short_mission,
+    stop_process_group,
+)
 
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.links.signing import vehicle_key_path
@@ -130,13 +135,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
         yield {"tmux": tmux, "run": run}
     finally:
         tmux.kill()
-        if run.poll() is None:
-            os.killpg(run.pid, signal.SIGINT)  # the run stops its children on SIGINT
-            try:
-                run.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(run.pid, signal.SIGKILL)
-                run.wait(10)
+        stop_process_group(run)
 
 
 def send_hold(tmux: Tmux) -> None:

@@ -19,7 +19,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import VEHICLES, free_port_base, free_udp_port, medusa_sitl_argv, short_mission
+from conftest import (
+    VEHICLES,
+    free_port_base,
+    free_udp_port,
+    medusa_sitl_argv,
+    short_mission,
+    stop_process_group,
+)
 
 CHROMIUM = Path("/usr/bin/chromium")
 try:
@@ -122,13 +129,7 @@ def live(tmp_path_factory: pytest.TempPathFactory, browser) -> Iterator[dict]:
         yield {"page": page, "run": run, "out": out, "folder": folder, "errors": errors}
     finally:
         page.close()
-        if run.poll() is None:
-            os.killpg(run.pid, signal.SIGINT)  # the run stops its children on SIGINT
-            try:
-                run.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(run.pid, signal.SIGKILL)
-                run.wait(10)
+        stop_process_group(run)
 
 
 def positions(page: Page) -> dict[int, tuple[float, float]]:
