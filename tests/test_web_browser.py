@@ -170,7 +170,15 @@ def test_a_confirmed_hold_from_the_page_changes_the_follower_mode(live: dict) ->
     page.wait_for_function("window.medusa.state.vehicles[0].mode === 'in_formation' || "
                            "window.medusa.state.vehicles[0].mode === 'acquiring'",
                            timeout=30_000)
+    page.click('button.cmd[data-action="set_d"][data-sysid="1"]')  # set d asks for d
+    assert page.is_visible("#modal-value")
+    assert page.text_content("#modal-text") == "Send SET d to vehicle 1?"
+    page.click("#modal-yes")  # no d given: nothing is sent, the dialog stays
+    assert page.is_visible("#modal")
+    page.click("#modal-no")
+    assert not page.is_visible("#modal")
     page.click('button.cmd[data-action="hold"][data-sysid="1"]')
+    assert not page.is_visible("#modal-value")
     assert page.is_visible("#modal")
     assert page.text_content("#modal-text") == "Send HOLD to vehicle 1?"
     page.click("#modal-yes")
@@ -181,6 +189,7 @@ def test_a_confirmed_hold_from_the_page_changes_the_follower_mode(live: dict) ->
     page.wait_for_function("[...document.querySelectorAll('#log div')].some("
                            "d => d.textContent.includes('DO_PAUSE_CONTINUE: ACCEPTED'))",
                            timeout=10_000)
+    assert page.evaluate("medusa.results.map(r => r.action)") == ["hold"]  # no set d went
     page.wait_for_timeout(1500)  # the tracks a little longer for the picture
     shot = FIGURE if os.environ.get("MEDUSA_UPDATE_SCREENSHOT") == "1" else \
         live["folder"] / "web_monitor.png"
