@@ -102,6 +102,18 @@ def test_the_mission_slots_replace_the_paper_triangle() -> None:
     assert fm["slot"] == pytest.approx([-3.0, 16.26 - 8.0], abs=0.02)
 
 
+def test_mission_slots_are_read_from_the_fleet_of_a_mission() -> None:
+    from conftest import MISSIONS
+
+    from medusa_onboard.monitor.web.run import mission_slots
+
+    k2 = mission_slots(MISSIONS / "fleet_k2_owtt.toml")
+    assert sorted(k2) == [1, 4] and all(x < 0 for x, _ in k2.values())  # behind the leaders
+    assert k2[1][1] == pytest.approx(-k2[4][1])  # one to port, one to starboard
+    (paper,) = mission_slots(MISSIONS / "paper_lawnmower.toml").values()
+    assert paper == pytest.approx((-13 * math.sqrt(3) / 2, 0.0))
+
+
 def test_tracks_are_thinned_by_distance_and_time_and_bounded() -> None:
     tr = Tracks(Thinning(min_distance=1.0, min_interval=1.0, max_points=5))
     assert tr.add(1, 0.0, 0.0, 0.0)
