@@ -102,6 +102,26 @@ def test_the_mission_slots_replace_the_paper_triangle() -> None:
     assert fm["slot"] == pytest.approx([-3.0, 16.26 - 8.0], abs=0.02)
 
 
+def test_two_followers_each_get_their_slot_estimate_and_ranges() -> None:
+    src = Recorded()
+    st = Station(src, slots={1: (-10.0, -4.5), 4: (-10.0, 4.5)})
+    _formation(src, 10.0)
+    src.waiting += [(10.0, heartbeat(4, mavlink.MEDUSA_FOLLOWER_MODE_IN_FORMATION,
+                                     CUSTOM | ARMED, mav_type=mavlink.MAV_TYPE_SUBMARINE)),
+                    (10.0, position(4, -4.5, -5.0, hdg=9000)),
+                    (10.0, value(4, "pos_sd", 2.5)), (10.0, value(4, "z2_hat", 14.0)),
+                    (10.0, value(4, "z3_hat", 12.0))]
+    st.pump()
+    view = st.view(PageCursor())
+    assert [f["follower"] for f in view["formations"]] == [1, 4]
+    f1, f4 = view["formations"]
+    assert f4["pos_sd"] == 2.5 and f4["estimate"] == pytest.approx([-4.5, -5.0], abs=0.02)
+    assert [r["range"] for r in f4["ranges"]] == [14.0, 12.0]
+    # follower 4 has no psi_f_hat: its slot is placed along the leaders' heading (east)
+    assert f4["slot"] == pytest.approx([-4.5, 16.26 - 10.0], abs=0.05)
+    assert f1["slot"] == pytest.approx([4.5, 16.26 - 10.0], abs=0.05)
+
+
 def test_mission_slots_are_read_from_the_fleet_of_a_mission() -> None:
     from conftest import MISSIONS
 
