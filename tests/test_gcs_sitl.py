@@ -10,6 +10,7 @@ them.
 from __future__ import annotations
 
 import math
+import os
 import queue
 import re
 import shutil
@@ -236,10 +237,16 @@ def test_a_pymavlink_client_sees_the_vehicles_sets_parameters_and_commands_them(
 
 
 def mavproxy() -> str:
+    """MAVProxy's command; skips the test without it (it is the `gcs-test` extra, out of
+    `dev` for its weight), except in CI, which installs it: there its absence fails."""
     exe = Path(sys.executable).parent / "mavproxy.py"
     if not exe.exists():
         exe = shutil.which("mavproxy.py")  # type: ignore[assignment]
-    assert exe, "MAVProxy is a dev dependency: pip install -e '.[dev]'"
+    if not exe:
+        why = "MAVProxy is not installed: it is the gcs-test extra, pip install -e '.[gcs-test]'"
+        if os.environ.get("CI"):
+            pytest.fail(why + " (CI installs it: .ci/run)")
+        pytest.skip(why)
     return str(exe)
 
 
@@ -278,12 +285,13 @@ def test_mavproxy_lists_the_three_vehicles_and_fetches_their_parameters(
     """MAVProxy driven through its stdin: the three vehicles are detected, then ``vehicle
     N`` and ``param fetch`` for each; MAVFTP's NAK makes it fall back to the parameter list
     at once."""
+    exe = mavproxy()  # before the run: a skip starts nothing
     port = free_udp_port()
     run = start_run(mission, vehicles, tmp_path / "run", port)
     received = []
     try:
         mp = subprocess.Popen(
-            [mavproxy(), f"--master=udpin:127.0.0.1:{port}", "--state-basedir",
+            [exe, f"--master=udpin:127.0.0.1:{port}", "--state-basedir",
              str(tmp_path / "mavproxy")],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, cwd=tmp_path)

@@ -1,0 +1,1 @@
+"""mkdocs hooks and generators of the documentation site (mkdocs.yml)."""
