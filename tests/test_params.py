@@ -97,10 +97,11 @@ def test_a_parameter_of_the_other_role_is_refused() -> None:
     assert not res.accepted and "not a leader parameter" in res.reason
 
 
-def test_the_readme_lists_every_parameter() -> None:
-    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+def test_the_ground_station_page_lists_every_parameter() -> None:
+    page = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "ground-station.md")
+    text = page.read_text()
     for p in PARAMS:
-        assert f"| `{p.id}` |" in readme, p.id
+        assert f"| `{p.id}` |" in text, p.id
 
 
 def _turning_path() -> Path:
