@@ -39,9 +39,7 @@ nav:
   - Security: security.md
   - Ground station:
       - Terminal monitor, QGroundControl, MAVProxy: ground-station.md
-      # The browser ground station's page (written on the web branch): uncomment on merge;
-      # until then --strict fails on it as a page left out of the nav, which says so.
-      # - Web monitor: web-monitor.md
+      - Web monitor: web-monitor.md
   - Hardware guide: hardware.md
   - The EvoLogics S2C modem and its emulator: modem.md
   - Architecture: architecture.md
