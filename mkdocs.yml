@@ -48,3 +48,4 @@ nav:
   - Dependencies: dependencies.md
   - Tests: tests.md
   - Benchmarks: benchmarks.md
+  - Simulation speed: speed.md
