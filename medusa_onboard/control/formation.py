@@ -17,7 +17,10 @@ common mode ``eps = (z2 + z3)/2 - d`` and differential mode ``delta = z3 - z2``.
 A slot (issue 19, :mod:`medusa_onboard.guidance.slots`): desired ranges ``(r2, r3)``
 instead of ``(d, d)``, :class:`SlotTarget`; then ``eps = (z2 + z3)/2 - (r2 + r3)/2``,
 ``delta = (z3 - z2) - (r3 - r2)`` and the feed-forward's ``L`` is the slot's distance behind
-the leaders' midpoint. ``slot`` None is the paper's triangle, bit for bit.
+the leaders' midpoint. ``slot`` None is the paper's triangle, bit for bit. A slot built with
+:func:`medusa_onboard.control.slot_law.slot_target` acts on the decoupled errors
+``M (eps, delta)`` and its turn feed-forward is the offset point's rigid-body motion
+(heading and speed; :mod:`medusa_onboard.control.slot_law`).
 
 Geometry (frame check, tested): leader 2 is seen at ``psi_f - 30 deg`` and leader 3 at
 ``psi_f + 30 deg`` at the goal; with NED headings (clockwise) leader 2 is the *port* leader.
@@ -33,6 +36,10 @@ from pydantic import Field, model_validator
 
 from medusa_onboard.common.angles import sat, wrap_pi
 from medusa_onboard.common.config import Model
+from medusa_onboard.control.slot_law import SlotTarget, decoupled, goal_motion
+
+__all__ = ["FormationController", "FormationErrors", "FormationGains", "SlotTarget",
+           "formation_errors", "heading_offset"]
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
@@ -65,17 +72,6 @@ class FormationGains(Model):
 class FormationErrors:
     eps: float  # common mode [m]
     delta: float  # differential mode [m]
-
-
-@dataclass(frozen=True)
-class SlotTarget:
-    """A follower's slot for the law: desired ranges ``r2``, ``r3`` [m] to the port and
-    starboard leaders, and ``behind`` [m], its distance behind the leaders' midpoint
-    (built from :mod:`medusa_onboard.guidance.slots` by the role core)."""
-
-    r2: float
-    r3: float
-    behind: float
 
 
 def formation_errors(z2: float, z3: float, d: float,
@@ -119,31 +115,51 @@ class FormationController:
         e = formation_errors(z2, z3, self.d, self.slot)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
-        v_unsat = g.ksp * e.eps + self.xi
+        if self.slot is None:  # the paper's law, its operations in their order of before
+            eps, delta = e.eps, e.delta
+            v_unsat = g.ksp * eps + self.xi
+        else:
+            eps, delta = decoupled(self.slot, e.eps, e.delta)
+            v_unsat = g.ksp * eps + self._slot_ff(psi_f_rate)[1]
         v = min(g.v_max, max(g.v_min, v_unsat))
         # conditional integration: do not wind further into a saturated speed
-        winding_up = (v_unsat > g.v_max and e.eps > 0) or (v_unsat < g.v_min and e.eps < 0)
+        winding_up = (v_unsat > g.v_max and eps > 0) or (v_unsat < g.v_min and eps < 0)
         if not winding_up:
-            self.xi = min(g.v_max, max(g.v_min, self.xi + g.ki * e.eps * dt))
+            self.xi = min(g.v_max, max(g.v_min, self.xi + g.ki * eps * dt))
         self.eps, self.delta = e.eps, e.delta
         self.v_ref = v
-        self.psi_ref = wrap_pi(psi_f_hat + heading_offset(g.khp, e.delta) - self._ff(psi_f_rate))
+        # the feed-forward with the updated xi (the paper's order of before)
+        turn = self._ff(psi_f_rate) if self.slot is None else -self._slot_ff(psi_f_rate)[0]
+        self.psi_ref = wrap_pi(psi_f_hat + heading_offset(g.khp, delta) - turn)
         return self.v_ref, self.psi_ref
 
     def coast(self, t: float, psi_f_hat: float, psi_f_rate: float = 0.0) -> tuple[float, float]:
         """Move with the formation as last estimated (speed xi, heading psi_f_hat): used
         while the ranges are too old to act on. The integrator is frozen."""
         self._t = t
-        self.v_ref = min(self.g.v_max, max(self.g.v_min, self.xi))
-        self.psi_ref = wrap_pi(psi_f_hat - self._ff(psi_f_rate))
+        if self.slot is None:
+            self.v_ref = min(self.g.v_max, max(self.g.v_min, self.xi))
+            self.psi_ref = wrap_pi(psi_f_hat - self._ff(psi_f_rate))
+        else:
+            ff, v_goal = self._slot_ff(psi_f_rate)
+            self.v_ref = min(self.g.v_max, max(self.g.v_min, v_goal))
+            self.psi_ref = wrap_pi(psi_f_hat + ff)
         return self.v_ref, self.psi_ref
 
     def _ff(self, psi_f_rate: float) -> float:
         g = self.g
         if not g.turn_feedforward or self.xi <= 0.05:
             return 0.0
-        if self.slot is None:  # the paper's apex, the products in their order of before
-            ff = math.atan2(psi_f_rate * SQRT3_2 * self.d, self.xi)
-        else:
-            ff = math.atan2(psi_f_rate * self.slot.behind, self.xi)
+        # the paper's apex, the products in their order of before
+        ff = math.atan2(psi_f_rate * SQRT3_2 * self.d, self.xi)
         return sat(ff, math.radians(g.turn_ff_max_deg))
+
+    def _slot_ff(self, psi_f_rate: float) -> tuple[float, float]:
+        """A slot's turn feed-forward: heading offset [rad, + to starboard] and speed
+        [m/s] of its point (``slot_law.goal_motion``); ``(0, xi)`` without it."""
+        g = self.g
+        assert self.slot is not None
+        if not g.turn_feedforward or self.xi <= 0.05:
+            return 0.0, self.xi
+        ff, v_goal = goal_motion(self.slot, self.xi, psi_f_rate)
+        return sat(ff, math.radians(g.turn_ff_max_deg)), v_goal

@@ -37,6 +37,7 @@ from pydantic import Field, field_validator, model_validator
 from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import Model, validate, with_value
 from medusa_onboard.control.formation import FormationGains, SlotTarget
+from medusa_onboard.control.slot_law import slot_target
 from medusa_onboard.control.inner_loops import InnerLoopGains
 from medusa_onboard.estimation.joint import JointConfig
 from medusa_onboard.estimation.outlier import OutlierConfig
@@ -195,11 +196,12 @@ class FollowerConfig(Model):
 
     @property
     def slot_target(self) -> SlotTarget | None:
-        """The slot for the formation law (None: the paper's triangle)."""
+        """The slot for the formation law with its decoupling (None: the paper's
+        triangle)."""
         goal = self.goal
         if goal is None or self.slot is None:
             return None
-        return SlotTarget(self.slot[0], self.slot[1], -goal[0])
+        return slot_target(self.slot[0], self.slot[1], -goal[0], goal[1], self.d)
 
     def with_side(self, d: float) -> FollowerConfig:
         """This configuration with the side ``d`` [m] (the operator's ``set d``): a slot's
