@@ -97,7 +97,8 @@ def test_the_offset_points_feedforward_is_its_rigid_body_motion():
     for behind, lateral in OFFSETS:
         _, target = _target(behind, lateral)
 
-        def point(t: float) -> tuple[float, float]:
+        def point(t: float, behind: float = behind, lateral: float = lateral
+                  ) -> tuple[float, float]:
             psi = omega * t  # NED: north, east; heading clockwise from north
             cn, ce = (v / omega) * math.sin(psi), (v / omega) * (1 - math.cos(psi))
             return (cn - behind * math.cos(psi) - lateral * math.sin(psi),

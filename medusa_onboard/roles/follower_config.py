@@ -37,8 +37,8 @@ from pydantic import Field, field_validator, model_validator
 from medusa_onboard.acoustics.scheme_config import RangingPlan
 from medusa_onboard.common.config import Model, validate, with_value
 from medusa_onboard.control.formation import FormationGains, SlotTarget
-from medusa_onboard.control.slot_law import slot_target
 from medusa_onboard.control.inner_loops import InnerLoopGains
+from medusa_onboard.control.slot_law import slot_target
 from medusa_onboard.estimation.joint import JointConfig
 from medusa_onboard.estimation.outlier import OutlierConfig
 from medusa_onboard.estimation.owtt import OwttFilterConfig
