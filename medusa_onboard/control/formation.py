@@ -16,11 +16,11 @@ common mode ``eps = (z2 + z3)/2 - d`` and differential mode ``delta = z3 - z2``.
 
 A slot (issue 19, :mod:`medusa_onboard.guidance.slots`): desired ranges ``(r2, r3)``
 instead of ``(d, d)``, :class:`SlotTarget`; then ``eps = (z2 + z3)/2 - (r2 + r3)/2``,
-``delta = (z3 - z2) - (r3 - r2)`` and the feed-forward's ``L`` is the slot's distance behind
-the leaders' midpoint. ``slot`` None is the paper's triangle, bit for bit. A slot built with
-:func:`medusa_onboard.control.slot_law.slot_target` acts on the decoupled errors
-``M (eps, delta)`` and its turn feed-forward is the offset point's rigid-body motion
-(heading and speed; :mod:`medusa_onboard.control.slot_law`).
+``delta = (z3 - z2) - (r3 - r2)``; the law acts on the decoupled errors ``M (eps, delta)``
+(``M`` from :func:`medusa_onboard.control.slot_law.slot_target`; none: the raw errors) and
+its turn feed-forward is the slot point's rigid-body motion, heading and speed
+(:mod:`medusa_onboard.control.slot_law`, docs/fleet-accuracy.md). ``slot`` None is the
+paper's triangle, bit for bit.
 
 Geometry (frame check, tested): leader 2 is seen at ``psi_f - 30 deg`` and leader 3 at
 ``psi_f + 30 deg`` at the goal; with NED headings (clockwise) leader 2 is the *port* leader.
