@@ -38,7 +38,9 @@ Bounds (:func:`slot_problems`), every one a parameter of :class:`SlotBounds`:
 * **away from the leaders**: at least ``min_separation`` [m] from each leader.
 * **apart from each other**: two followers each within ``estimator_error`` [m] of their
   slot may be ``2 estimator_error`` closer than their slots; the slots must be at least
-  ``2 estimator_error + safety_distance`` apart.
+  ``2 estimator_error + safety_distance`` apart (to ``SPACING_TOLERANCE``: a slot given as an
+  offset comes back from its ranges a few 1e-15 m off, and offsets exactly the bound apart
+  are accepted).
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ from pydantic import Field, model_validator
 from medusa_onboard.common.config import Model
 
 PAPER_SIGHT_ANGLE_DEG = 60.0  # the equilateral triangle's angle at the follower
+SPACING_TOLERANCE = 1e-9  # [m] the round trip offset -> ranges -> position (module doc)
 
 
 @dataclass(frozen=True)
@@ -208,7 +211,7 @@ def slot_problems(slots: Sequence[Slot], bounds: SlotBounds) -> list[str]:
         for b in slots[i + 1:]:
             (xa, ya), (xb, yb) = a.position, b.position
             dist = math.hypot(xa - xb, ya - yb)
-            if dist < need:
+            if dist < need - SPACING_TOLERANCE:
                 out.append(
                     f"slots {a.name!r} and {b.name!r}: {dist:.2f} m apart, under 2 x "
                     f"estimator_error + safety_distance = {need:g} m"
