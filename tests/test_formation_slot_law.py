@@ -21,7 +21,8 @@ from medusa_onboard.guidance.slots import errors_at, ranges_at, slot_errors, slo
 from medusa_onboard.roles.follower_config import FollowerConfig
 
 D = 13.0
-OFFSETS = ((9.0, -4.5), (9.0, 4.5), (18.0, -4.5), (18.0, 7.0), (9.0, 0.0))  # fleet_k4/k6's
+OFFSETS = ((9.0, -4.5), (9.0, 4.5), (18.0, -4.5), (10.0, 0.0), (10.0, -7.0), (19.0, 7.0))
+# fleet_k4.toml's and fleet_k6.toml's slots (behind, lateral) [m]
 
 
 def _target(behind: float, lateral: float):
