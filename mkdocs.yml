@@ -33,7 +33,9 @@ nav:
   - Home: index.md
   - User guide: user-guide.md
   - Results: results.md
-  - A fleet and its ranging schemes: fleet.md
+  - A fleet:
+      - Slots and ranging schemes: fleet.md
+      - Accuracy on offset slots: fleet-accuracy.md
   - Configuration reference: configuration.md
   - Modes and faults: modes-and-faults.md
   - Security: security.md
