@@ -1,7 +1,7 @@
 """Onboard software for range-only ASV/AUV triangular formation control (MEDUSA class).
 
 Layers (imports only go downwards): pure algorithms -> role cores -> shells -> links.
-See README.md, section "Architecture".
+See docs/architecture.md.
 """
 
 __version__ = "0.1.0"

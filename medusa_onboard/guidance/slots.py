@@ -21,7 +21,7 @@ common mode ``eps = (z2 + z3)/2 - (r2 + r3)/2`` and differential mode
 Bounds (:func:`slot_problems`), every one a parameter of :class:`SlotBounds`:
 
 * **behind the leaders**: ``x < 0``; in front, the two ranges have the mirror solution
-  behind and the law cannot tell them apart (README, robust start).
+  behind and the law cannot tell them apart (docs/decisions.md, the robust start).
 * **away from the baseline**: the minimum angle between the two lines of sight to the
   leaders, ``theta``, must lie in ``[theta_min, 180 deg - theta_min]``. Why an angle: a
   range's gradient is the unit line of sight, so the two gradients become parallel on the

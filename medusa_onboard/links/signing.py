@@ -21,7 +21,7 @@ A signed frame stamped more than ``future_window`` (60 s, the MAVLink 2 signing 
 ahead of the receiver's clock is refused (:attr:`Verdict.FUTURE`) and never stored: one
 frame from a sender whose clock is wrong cannot lock its stream out. A state file that
 cannot be read is set aside (renamed ``*.corrupt-YYYYmmddTHHMMSS``, a warning) and the
-receiver starts with the clock window alone (README, Security, why that is safe).
+receiver starts with the clock window alone (docs/security.md, why that is safe).
 
 Key files: 64 hex characters (the 32-byte key) and a newline, mode 0600 (a key file that
 group or others may read is refused, as ssh refuses such a private key), written by

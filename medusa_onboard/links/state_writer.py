@@ -10,7 +10,7 @@ milliseconds: a crash in that window forgets what was given during it).
 ends the thread.
 
 Why: the leaders' radio receivers save their replay-protection state after every accepted
-frame (README, "Security: MAVLink 2 signing and the leaders' radio"), and an fsync on the
+frame (docs/security.md), and an fsync on the
 vehicle computer's disk takes milliseconds (4 ms measured on the SITL machine's ext4) in
 the middle of the control frame.
 """

@@ -167,7 +167,7 @@ def d_problem(core: Core, d: float, centre: CentrePath | None = None) -> str | N
 
 
 def describe(spec: ParamSpec, role: str) -> str:
-    """The Field's description (units in brackets), for the README's table."""
+    """The Field's description (units in brackets), for the table of docs/ground-station.md."""
     if spec.read_only:
         return {"SYSID_THISMAV": "MAVLink system id (read-only)",
                 "FORM_SPEED": "the plan's formation speed [m/s] (read-only)"}[spec.id]

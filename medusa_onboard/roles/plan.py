@@ -244,7 +244,7 @@ class Plan:
             raise ConfigError(self.file, "ranging.scheme", f"{scheme} gives each follower a "
                               f"range of each leader every {period:g} s, over the "
                               f"{MAX_LEADER_PERIOD:g} s a fleet has flown without colliding "
-                              "(README \"A fleet\"): fewer followers or a scheme whose "
+                              "(docs/fleet.md): fewer followers or a scheme whose "
                               "period does not grow with K (owtt)")
         gap = range_gap(ranging, k)
         for n, (i, cfg) in enumerate(self.followers.items()):
