@@ -203,8 +203,8 @@ class Heave(Model):
     vehicle stays level, the depth loop is decoupled from surge and yaw).
 
     No public parameter set of a diving MEDUSA exists; the numbers are chosen, each for a
-    reason (docs/decisions.md, "Under water: the world"): the hull's mass; a heave added mass and damping
-    equal to the sway ones (a slender body moves across its axis alike up-down and
+    reason (docs/decisions.md, "Under water: the world"): the hull's mass; a heave added
+    mass and damping equal to the sway ones (a slender body moves across its axis alike up-down and
     sideways); a net buoyancy of +4 N (0.4 kg positive, 1.3 % of the weight: with the
     thrusters off it rises at 0.065 m/s, the safe state of an AUV); two vertical
     thrusters of the project's one thruster model (:class:`Thrusters`: 36 N each).
