@@ -27,8 +27,15 @@ the vehicle config's ``gcs.rates``, Hz of vehicle time):
 
   - follower: ``z2_hat``, ``z3_hat`` [m], ``eps_hat``, ``delta_hat`` [m], ``psi_f_hat``
     [rad], ``v_ref`` [m/s], ``xi``, the counts ``rng_ok``, ``rng_tout``, ``rng_rej``, and
-    ``q_x``, ``q_y`` [m] (its estimated position in the formation frame) and ``pos_sd``
-    [m] (its 1-sigma, joint estimator only);
+    ``q_x``, ``q_y`` [m] (its estimated position in the formation frame), ``pos_sd``
+    [m] (its 1-sigma: the worst axis) and ``pos_sxx``, ``pos_sxy``, ``pos_syy`` [m^2] (its
+    covariance in the formation frame, x along the formation heading, y to starboard;
+    every estimator: the joint's and the owtt filter's P[:2, :2], the range filters'
+    variances through the trilateration's Jacobian), and per leader heard the last
+    measured range ``zm_<id>`` [m] (slant, as received; ``owtt``: the pseudo-range minus
+    the estimated clock offset) and ``zm_<id>_t`` (the vehicle time of its exchange
+    midpoint [s]; the age is the message's time_boot_ms minus it), ``<id>`` the leader's
+    system id (:mod:`medusa_onboard.links.gcs.measured_names`);
   - leaders: ``gamma`` [m], ``v_c`` [m/s], ``xtrack`` [m], ``pings_ans``, ``radio_rx``,
     ``radio_tx``, and each follower's mode as its pings report it, ``f_mode``
     (MEDUSA_FOLLOWER_MODE, 0 = not heard) and ``f_heard`` (vehicle time of its last ping
@@ -45,6 +52,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 
 from medusa_onboard.daemon.frame import FrameRunner
 from medusa_onboard.daemon.logs import DAEMON_LOGGER
@@ -58,6 +66,7 @@ from medusa_onboard.links.gcs import (
     GcsLink,
     PathMission,
     VehicleStatus,
+    measured_names,
     relay_names,
 )
 from medusa_onboard.roles.core_io import NavSample, TickOutput
@@ -176,6 +185,9 @@ class GcsFeed:
         if q is None:
             return None, None, s
         values.update(q_x=q[0], q_y=q[1], pos_sd=q[2])
+        cov = core.position_covariance(t)
+        if cov is not None and all(math.isfinite(c) for c in cov):
+            values.update(pos_sxx=cov[0], pos_sxy=cov[1], pos_syy=cov[2])
         ned = core.position_ned(t)
         return (None if ned is None else (ned[0], ned[1])), q[2], s
 
@@ -194,6 +206,10 @@ class GcsFeed:
                 vals["rng_ok"] = rs.ok
                 vals["rng_tout"] = rs.timeouts
                 vals["rng_rej"] = rejected_ranges(core)
+            for leader, m in core.measured_ranges().items():
+                name, name_t = measured_names.names(leader)
+                vals[name] = m.range
+                vals[name_t] = m.t_mid
         else:
             vals["gamma"] = core.gamma
             vals["v_c"] = core.v_c

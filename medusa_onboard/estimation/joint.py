@@ -620,6 +620,14 @@ class JointRangeFilter:
         """Covariance of the head state (4x4) [m^2, m^2/s, m^2/s^2]."""
         return self._hist[-1].P.copy() if self.started else np.full((4, 4), math.nan)
 
+    def position_covariance(self) -> tuple[float, float, float] | None:
+        """(sxx, sxy, syy) [m^2]: the head state's position covariance P[:2, :2] in the
+        formation frame; None before start."""
+        if not self.started:
+            return None
+        P = self._hist[-1].P
+        return float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+
     def position_sigma(self) -> float:
         """Consistency figure: std [m] of the head position along its worst axis (square
         root of the largest eigenvalue of the position covariance); inf before start."""

@@ -23,7 +23,8 @@ id whose component 1 sent a HEARTBEAT that is not a ground station's):
 :meth:`FleetModel.formation` derives the formation panel of one follower (Contract 3 of
 issue 10; :meth:`FleetModel.formations`: one per follower, by id, the followers heard and
 those the leaders relay): its eps_hat, delta_hat [m], range success rate rng_ok / (rng_ok
-+ rng_tout), pos_sd [m], its mode as the leaders relay it (the newest heard), its depth
++ rng_tout), pos_sd [m] and the covariance (:mod:`~medusa_onboard.monitor.measured`: with
+the last range measured to each leader), its mode as the leaders relay it (the newest heard), its depth
 (own or relayed, the newest; and the newest relayed), and its position reconstructed on
 the leaders' GNSS fixes: the midpoint of the two leaders' latest positions + R(psi_f_hat)
 (q_x, q_y), with q in the formation frame (x along psi_f_hat, y to starboard).
@@ -43,6 +44,7 @@ from medusa_onboard.common.geo import LocalFrame
 from medusa_onboard.dialect import medusa as mavlink
 from medusa_onboard.monitor.depth import DepthReading, from_pressure, newest
 from medusa_onboard.monitor.frame import to_ned
+from medusa_onboard.monitor.measured import MeasuredRange, MeasuredRanges, covariance
 from medusa_onboard.monitor.names import FOLLOWER, LEADER, enum_name, mode_name, text_field
 from medusa_onboard.monitor.relay import LeaderRelay, Relayed
 
@@ -84,6 +86,8 @@ class VehicleState:
     values: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT, latest
     depth: DepthReading | None = None  # its own (SCALED_PRESSURE)
     relay: LeaderRelay = field(default_factory=LeaderRelay)  # a leader's: the followers'
+    measured: MeasuredRanges = field(default_factory=MeasuredRanges)  # a follower's ranges
+    vehicle_t: float | None = None  # [s] its time_boot_ms of the latest NAMED_VALUE_FLOAT
     messages: int = 0
     trust: str = "-"  # the telemetry gate's mark: signed, unsigned, +addr (monitor.trust)
     _stamps: deque[float] = field(default_factory=deque, repr=False)
@@ -147,6 +151,8 @@ class Formation:
     reconstructed: tuple[float, float] | None  # follower (x north, y east) [m]
     depth: DepthReading | None = None  # the follower's, own or relayed (the newest)
     relayed_depth: DepthReading | None = None  # the newest a leader relayed
+    pos_cov: tuple[float, float, float] | None = None  # (sxx, sxy, syy) [m^2] formation frame
+    measured: tuple[MeasuredRange, ...] = ()  # the last range measured to each leader
 
 
 @dataclass(frozen=True)
@@ -244,11 +250,14 @@ class FleetModel:
     def _named_value(self, v: VehicleState, m, t: float) -> None:
         name = text_field(m.name)
         v.values[name] = float(m.value)
-        if name == "rng_ok" and v.role == FOLLOWER:
+        if v.role == FOLLOWER:
+            v.vehicle_t = m.time_boot_ms * 1e-3
+            v.measured.on_value(name, float(m.value))
             last = self._rng_ok.get(v.sysid)
-            if last is None or m.value > last:
+            if name == "rng_ok" and (last is None or m.value > last):
                 self._ranges_grew[v.sysid] = t
-            self._rng_ok[v.sysid] = float(m.value)
+            if name == "rng_ok":
+                self._rng_ok[v.sysid] = float(m.value)
         elif v.role == LEADER:
             v.relay.on_value(name, float(m.value), m.time_boot_ms, t, v.sysid)
 
@@ -332,7 +341,8 @@ class FleetModel:
             pos_sd=vals.get("pos_sd"), relayed_mode=relayed_mode,
             reconstructed=self.reconstructed(follower),
             depth=newest([f.depth if f is not None else None, relayed_depth]),
-            relayed_depth=relayed_depth,
+            relayed_depth=relayed_depth, pos_cov=covariance(vals),
+            measured=tuple(f.measured.ranges(f.vehicle_t)) if f is not None else (),
         )
 
     def depth_of(self, v: VehicleState) -> DepthReading | None:

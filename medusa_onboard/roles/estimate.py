@@ -100,6 +100,13 @@ class FormationEstimate(ABC):
         """(qx, qy) [m] in the formation frame at ``t`` [s] and a 1-sigma [m]; None before
         there is one."""
 
+    def position_covariance(self, t: float, d: float) -> tuple[float, float, float] | None:
+        """(sxx, sxy, syy) [m^2] of :meth:`position` in the formation frame (x along the
+        formation heading, y to starboard) at ``t`` [s], side ``d`` [m]; None when there
+        is none (no estimate yet, or not finite). Telemetry only: pure, the estimate
+        untouched."""
+        return None
+
     def sigma(self) -> float | None:
         """Worst-axis position std [m] for the modes (None: the estimator has none)."""
         return None

@@ -123,6 +123,10 @@ class JointEstimate(FormationEstimate):
         qx, qy = (float(v) for v in self.joint.state(t)[:2])
         return qx, qy, self.joint.position_sigma()
 
+    def position_covariance(self, t: float, d: float) -> tuple[float, float, float] | None:
+        """The EKF's P[:2, :2] (the head state's, as :meth:`position`'s sigma)."""
+        return self.joint.position_covariance() if self.joint.ready else None
+
     def sigma(self) -> float | None:
         return self.joint.position_sigma() if self.joint.started else None
 

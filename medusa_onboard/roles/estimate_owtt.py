@@ -154,6 +154,13 @@ class OwttEstimate(FormationEstimate):
     def sigma(self) -> float | None:
         return None if self.filter is None else self._sigma()
 
+    def position_covariance(self, t: float, d: float) -> tuple[float, float, float] | None:
+        """The filter's P[:2, :2] (what :meth:`position`'s sigma is the worst axis of)."""
+        if self.filter is None:
+            return None
+        P = self.filter.P
+        return float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+
     def set_config(self, cfg: FollowerConfig) -> None:
         """The side d in place (the leaders' positions in the frame); the state kept."""
         self.d = cfg.d

@@ -19,7 +19,7 @@ from medusa_onboard.estimation.joint import JointInputs
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
 from medusa_onboard.estimation.slant import horizontal, horizontal_sigma
-from medusa_onboard.estimation.trilateration import trilaterate
+from medusa_onboard.estimation.trilateration import trilateration_covariance, trilaterate
 from medusa_onboard.roles.estimate import FormationEstimate, Fused, Vertical
 
 if TYPE_CHECKING:
@@ -75,6 +75,14 @@ class RangeFiltersEstimate(FormationEstimate):
         (z2, _), (z3, _) = self.ranges(t)
         f2, f3 = (self.range_filters[i] for i in self.leaders[:2])
         return trilaterate(z2, z3, d, f2.std(t), f3.std(t))
+
+    def position_covariance(self, t: float, d: float) -> tuple[float, float, float] | None:
+        """The range filters' variances through the trilateration's Jacobian, ``J
+        diag(var) J'`` (:func:`~medusa_onboard.estimation.trilateration.
+        trilateration_covariance`)."""
+        (z2, _), (z3, _) = self.ranges(t)
+        f2, f3 = (self.range_filters[i] for i in self.leaders[:2])
+        return trilateration_covariance(z2, z3, d, f2.std(t), f3.std(t))
 
     def set_config(self, cfg: FollowerConfig) -> None:
         """Nothing to retune in place (the range filters keep their tuning)."""

@@ -54,6 +54,7 @@ class FollowerTelemetry:
     progress: PathProgress | None
     psi_f_hat: float
     _ref: tuple[float, float] | None
+    last_ranges: dict[int, RangeMeasurement]
     _events: list[RangeEvent]
     _transitions: list[Transition]
 
@@ -63,6 +64,16 @@ class FollowerTelemetry:
         1-sigma [m], from whichever estimator runs (:meth:`FormationEstimate.position`);
         None before it has one."""
         return self.estimate.position(t, self.cfg.d)
+
+    def position_covariance(self, t: float) -> tuple[float, float, float] | None:
+        """(sxx, sxy, syy) [m^2] of :meth:`position_estimate` in the formation frame
+        (:meth:`FormationEstimate.position_covariance`); None when the estimator has none."""
+        return self.estimate.position_covariance(t, self.cfg.d)
+
+    def measured_ranges(self) -> dict[int, RangeMeasurement]:
+        """The last range measured to each leader (slant [m], as received; ``owtt``: the
+        pseudo-range minus the estimated clock offset), by leader id."""
+        return self.last_ranges
 
     def position_ned(self, t: float) -> tuple[float, float, float] | None:
         """The follower's estimated position in the local NED frame at ``t`` [s] and its

@@ -9,10 +9,17 @@ numbers and strings, at the time ``now`` [s, the source's clock]:
   (messages/s over the model's rate window, the acoustic drop rate [0..1], seconds since
   last heard, stale or not, the telemetry gate's trust mark);
 - ``formations``: per follower eps, delta [m], the range success rate, pos_sd [m] (the
-  1-sigma of its estimate: the page draws it as a circle, the daemon sends no covariance),
-  its estimate (the follower's own GLOBAL_POSITION_INT), its position reconstructed on the
-  leaders' fixes, its slot and the ranges of the last cycle (``z2_hat``, ``z3_hat``: from
-  the first and the second leader by system id to the estimate);
+  1-sigma of its estimate along its worst axis), ``ellipse`` (its 1-sigma ellipse in the
+  local frame from the covariance the follower sends, rotated by psi_f_hat as the
+  reconstructed position: semi-axes ``a`` >= ``b`` [m], ``angle`` of ``a`` [rad, NED,
+  clockwise from north]; None without a covariance, e.g. an old .tlog: the page draws a
+  circle of pos_sd), its estimate (the follower's own GLOBAL_POSITION_INT), its position
+  reconstructed on the leaders' fixes, its slot, the estimated ranges of the last cycle
+  (``ranges``: ``z2_hat``, ``z3_hat`` from the first and the second leader by system id to
+  the estimate) and the measured ones (``measured``: the last range measured to each
+  leader, ``zm_<id>``, drawn from the leader towards the estimate with that length, with
+  its ``age`` and ``max_age`` [s] = :data:`MEASURED_PERIODS` range periods as flown (else
+  :data:`MEASURED_MAX_AGE`); an older one is left out);
 - ``alerts``, ``log`` (the entries newer than the page's cursor), ``tracks`` (the points
   newer than the page's cursors), ``origin`` (the frame's lat0, lon0 and metres per degree,
   for the grid's lat/lon labels).
@@ -29,8 +36,16 @@ import math
 from typing import Any
 
 from medusa_onboard.monitor.fleet import FleetModel, LogEntry, VehicleState
-from medusa_onboard.monitor.frame import to_ned
+from medusa_onboard.monitor.frame import covariance_to_ned, ellipse_axes, to_ned
+from medusa_onboard.monitor.measured import MeasuredRange
 from medusa_onboard.monitor.web.tracks import Tracks
+
+MEASURED_PERIODS = 2.0
+"""A measured range is shown for this many range periods after it was measured."""
+MEASURED_MAX_AGE = 20.0
+"""[s] how long one is shown before its period is known (two ranges of that leader)."""
+SIGMA = 1.0
+"""The ellipse drawn: this many sigma (the page's legend says so)."""
 
 SlotTable = dict[int, tuple[float, float]]
 """Follower id -> its slot (x behind < 0, y starboard) [m] in the formation frame."""
@@ -108,11 +123,46 @@ def formation_json(model: FleetModel, follower: int, slots: SlotTable | None
                            "from": _xy((ld.x, ld.y)), "to": _xy(est)})
     return {
         "follower": follower, "eps": _num(fm.eps), "delta": _num(fm.delta),
+        "ellipse": ellipse_json(fm.pos_cov, vals.get("psi_f_hat")),
+        "measured": measured_json(model, fm.measured, est),
         "range_success": _num(fm.range_success), "pos_sd": _num(fm.pos_sd),
         "relayed_mode": fm.relayed_mode, "estimate": _xy(est),
         "reconstructed": _xy(fm.reconstructed), "slot": _xy(slot_ned(model, follower, slots)),
         "ranges": ranges,
     }
+
+
+def ellipse_json(cov: tuple[float, float, float] | None, psi: float | None
+                 ) -> dict[str, float] | None:
+    """The :data:`SIGMA` ellipse of a formation-frame covariance in the local frame (see
+    the module docstring); None without a covariance or a formation heading."""
+    if cov is None or psi is None or not math.isfinite(psi):
+        return None
+    axes = ellipse_axes(covariance_to_ned(psi, cov), SIGMA)
+    if axes is None:
+        return None
+    return {"a": round(axes[0], 3), "b": round(axes[1], 3), "angle": round(axes[2], 4),
+            "sigma": SIGMA}
+
+
+def measured_json(model: FleetModel, measured: tuple[MeasuredRange, ...],
+                  est: tuple[float, float] | None) -> list[dict[str, Any]]:
+    """The measured ranges still shown (see the module docstring): from the leader's fix
+    towards ``est`` [m, local NED], ``range`` long."""
+    out = []
+    for m in measured:
+        ld = model.vehicles.get(m.leader)
+        if ld is None or ld.x is None or ld.y is None or est is None or m.age is None:
+            continue
+        max_age = MEASURED_PERIODS * m.period if m.period else MEASURED_MAX_AGE
+        dx, dy = est[0] - ld.x, est[1] - ld.y
+        n = math.hypot(dx, dy)
+        if m.age > max_age or n == 0.0:
+            continue
+        to = (ld.x + dx / n * m.range, ld.y + dy / n * m.range)
+        out.append({"leader": m.leader, "range": _num(m.range, 2), "age": _num(m.age, 1),
+                    "max_age": _num(max_age, 1), "from": _xy((ld.x, ld.y)), "to": _xy(to)})
+    return out
 
 
 def log_json(e: LogEntry) -> dict[str, Any]:

@@ -63,7 +63,7 @@
   function draw() {  // the newest state, at most once per display frame
     drawPending = false;
     const st = page.state;
-    MedusaMap.draw($("map"), st, page.tracks); vehicles(st); formation(st);
+    page.drawn = MedusaMap.draw($("map"), st, page.tracks); vehicles(st); formation(st);
   }
 
   function vehicles(st) {

@@ -1,6 +1,8 @@
 // The local-frame chart: a canvas with a metric grid and lat/lon labels, every vehicle
 // with its heading and thinned track, the slots, each follower's estimate with its 1-sigma
-// circle, its position reconstructed on the leaders' fixes, and the last cycle's ranges.
+// ellipse (from the covariance it sends; a circle of pos_sd without one), its position
+// reconstructed on the leaders' fixes, and the last cycle's ranges: measured (solid, fading
+// with age) and estimated (dashed).
 // Frame: x [m] north, y [m] east of the mission origin; drawn east right, north up, one
 // scale on both axes, fitted to what is shown.
 "use strict";
@@ -42,6 +44,7 @@ const MedusaMap = (() => {
     for (const f of st.formations) for (const k of ["slot", "reconstructed", "estimate"])
       if (f[k]) pts.push(f[k]);
     const view = fit(pts, w, h, 40), P = view.toPx;
+    const drawn = { ellipses: [], circles: 0, measured: 0 };  // what was drawn (for tests)
     grid(ctx, view, w, h, st.origin);
     const followers = st.vehicles.filter(v => v.role === "follower").map(v => v.sysid);
     const color = {};
@@ -64,15 +67,33 @@ const MedusaMap = (() => {
         ctx.fillStyle = "#555"; ctx.font = "11px sans-serif";
         ctx.fillText(r.range.toFixed(1) + " m", (ax + bx) / 2 + 4, (ay + by) / 2 - 4);
       }
+      for (const r of f.measured || []) {  // measured: solid, fading out at max_age
+        const [ax, ay] = P(...r.from), [bx, by] = P(...r.to);
+        ctx.globalAlpha = Math.max(0.15, 1 - r.age / r.max_age); ctx.strokeStyle = c;
+        ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(ax, ay); ctx.lineTo(bx, by); ctx.stroke();
+        ctx.beginPath(); ctx.arc(bx, by, 2.5, 0, 2 * Math.PI); ctx.fillStyle = c; ctx.fill();
+        ctx.lineWidth = 1; ctx.globalAlpha = 1; ctx.font = "11px sans-serif";
+        ctx.fillText(r.range.toFixed(1) + " m", (ax + bx) / 2 - 44, (ay + by) / 2 + 14);
+        drawn.measured += 1;
+      }
       if (f.slot) {
         const [sx, sy] = P(...f.slot);
         ctx.strokeStyle = c; ctx.lineWidth = 1.5; ctx.strokeRect(sx - 6, sy - 6, 12, 12);
         ctx.fillStyle = c; ctx.font = "10px sans-serif"; ctx.fillText("slot " + f.follower, sx + 8, sy + 12);
       }
-      if (f.estimate && f.pos_sd !== null) {
-        const [ex, ey] = P(...f.estimate);
+      if (f.estimate && (f.ellipse || f.pos_sd !== null)) {
+        const [ex, ey] = P(...f.estimate), e = f.ellipse;
         ctx.strokeStyle = c; ctx.globalAlpha = 0.8; ctx.setLineDash([3, 3]); ctx.beginPath();
-        ctx.arc(ex, ey, Math.max(2, f.pos_sd * view.scale), 0, 2 * Math.PI); ctx.stroke();
+        if (e) {  // semi-axes [m], angle of a clockwise from north = screen x turned by angle - 90 deg
+          ctx.ellipse(ex, ey, Math.max(2, e.a * view.scale), Math.max(1, e.b * view.scale),
+                      e.angle - Math.PI / 2, 0, 2 * Math.PI);
+          drawn.ellipses.push({ follower: f.follower, rx: e.a * view.scale, ry: e.b * view.scale,
+                                rotation: e.angle - Math.PI / 2 });
+        } else {
+          ctx.arc(ex, ey, Math.max(2, f.pos_sd * view.scale), 0, 2 * Math.PI);
+          drawn.circles += 1;
+        }
+        ctx.stroke();
         ctx.setLineDash([]); ctx.globalAlpha = 0.12; ctx.fillStyle = c; ctx.fill(); ctx.globalAlpha = 1;
       }
       if (f.reconstructed) {
@@ -93,6 +114,7 @@ const MedusaMap = (() => {
       ctx.fillText(v.sysid + " " + v.mode, px + 10, py - 8);
     }
     scaleBar(ctx, view, w, h);
+    return drawn;
   }
 
   function grid(ctx, view, w, h, origin) {
