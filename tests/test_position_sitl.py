@@ -1,6 +1,7 @@
 """The follower's position from the paper's estimator (estimator = "ranges") reaches a
 ground station: a real ``medusa-sitl run`` of a one-leg paper mission (world and three
-daemons as processes), a pymavlink client on its GCS port. Before, the follower sent no
+daemons as processes), a pymavlink client on its GCS port; with it its covariance and the
+last range measured to each leader. Before, the follower sent no
 GLOBAL_POSITION_INT at all with this estimator (MAVSDK NaN, the monitor "-")."""
 
 from __future__ import annotations
@@ -49,6 +50,15 @@ def test_the_paper_estimators_position_and_sigma_reach_the_ground_station(
     values = {m.name: m.value for m in client.of("NAMED_VALUE_FLOAT", 1)}
     assert math.isfinite(values["pos_sd"]) and 0.0 < values["pos_sd"] < 5.0
     assert values["q_x"] < 0.0  # behind the leaders
+    # its covariance (the range filters' variances through the trilateration's Jacobian):
+    # pos_sd is its worst axis; and the last range measured to each leader, with its time
+    sxx, sxy, syy = values["pos_sxx"], values["pos_sxy"], values["pos_syy"]
+    worst = math.sqrt(0.5 * (sxx + syy) + math.hypot(0.5 * (sxx - syy), sxy))
+    assert worst == pytest.approx(values["pos_sd"], rel=1e-3)
+    for leader in (2, 3):
+        assert abs(values[f"zm_{leader}"] - 13.0) < 3.0  # about d: the triangle's side
+        assert 0.0 < values[f"zm_{leader}_t"] <= client.of("NAMED_VALUE_FLOAT", 1)[-1] \
+            .time_boot_ms * 1e-3
     raw = client.of("GPS_RAW_INT", 1)[-1]  # no GNSS: the estimate, its sigma as h_acc
     assert (raw.lat, raw.lon) != (0, 0)
     assert raw.h_acc == pytest.approx(1000.0 * values["pos_sd"], rel=0.5)

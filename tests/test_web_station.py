@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from aiohttp import ClientSession, WSMsgType
 from aiohttp.test_utils import TestServer
-from test_monitor_fleet import ARMED, CUSTOM, heartbeat, position, value
+from test_monitor_fleet import ARMED, CUSTOM, heartbeat, msg, position, value
 from test_monitor_io import T0, _keys, _signature_ok, _write_run
 
 from medusa_onboard.dialect import medusa as mavlink
@@ -120,6 +120,46 @@ def test_two_followers_each_get_their_slot_estimate_and_ranges() -> None:
     # follower 4 has no psi_f_hat: its slot is placed along the leaders' heading (east)
     assert f4["slot"] == pytest.approx([-4.5, 16.26 - 10.0], abs=0.05)
     assert f1["slot"] == pytest.approx([4.5, 16.26 - 10.0], abs=0.05)
+
+
+def _timed(sysid: int, name: str, v: float, t_boot: float) -> mavlink.MAVLink_message:
+    """A NAMED_VALUE_FLOAT stamped with the vehicle time ``t_boot`` [s]."""
+    return msg(sysid, lambda m: m.named_value_float_encode(int(t_boot * 1000), name.encode(), v))
+
+
+def test_the_ellipse_is_the_covariance_turned_by_psi_f_hat_and_the_measured_ranges_fade(
+        ) -> None:
+    """Formation heading east (psi_f_hat = pi/2): a covariance 4 m^2 along the formation, 1
+    m^2 across is a 2 m x 1 m ellipse whose long axis points east; the measured ranges
+    (zm_2, zm_3) go from each leader towards the estimate with their own length, their age
+    the follower's vehicle time minus theirs, gone after two periods."""
+    src = Recorded()
+    st = Station(src)
+    _formation(src, 10.0)
+    st.pump()
+    (fm,) = st.view(PageCursor())["formations"]
+    assert fm["ellipse"] is None and fm["measured"] == []  # an old log: pos_sd's circle only
+    src.waiting += [(10.0, _timed(1, n, v, 101.0)) for n, v in (
+        ("pos_sxx", 4.0), ("pos_sxy", 0.0), ("pos_syy", 1.0), ("zm_2", 12.0), ("zm_2_t", 96.0),
+        ("zm_2_t", 100.0), ("zm_3", 14.0), ("zm_3_t", 99.0), ("rng_ok", 9.0))]
+    st.pump()
+    (fm,) = st.view(PageCursor())["formations"]
+    e = fm["ellipse"]
+    assert (e["a"], e["b"], e["sigma"]) == (2.0, 1.0, 1.0)
+    assert abs(abs(e["angle"]) - math.pi / 2) < 1e-3  # east-west
+    m2, m3 = fm["measured"]
+    assert (m2["leader"], m2["range"], m2["age"], m2["max_age"]) == (2, 12.0, 1.0, 8.0)
+    assert (m3["leader"], m3["range"], m3["age"], m3["max_age"]) == (3, 14.0, 2.0, 20.0)
+    assert m2["from"] == pytest.approx([6.5, 16.26], abs=0.02)
+    # 12 m from leader 2 towards the estimate (0, 5)
+    assert math.dist(m2["from"], m2["to"]) == pytest.approx(12.0, abs=0.02)
+    d_est = math.dist(m2["from"], (0.0, 5.0))
+    assert math.dist(m2["to"], (0.0, 5.0)) == pytest.approx(d_est - 12.0, abs=0.02)
+    src.waiting += [(12.0, _timed(1, "rng_ok", 9.0, 109.0))]  # 9 s later: leader 2's gone
+    st.pump()
+    (fm,) = st.view(PageCursor())["formations"]
+    assert [m["leader"] for m in fm["measured"]] == [3]
+    json.dumps(fm, allow_nan=False)
 
 
 def test_mission_slots_are_read_from_the_fleet_of_a_mission() -> None:

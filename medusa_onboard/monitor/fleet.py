@@ -23,11 +23,12 @@ id whose component 1 sent a HEARTBEAT that is not a ground station's):
 :meth:`FleetModel.formation` derives the formation panel of one follower (Contract 3 of
 issue 10; :meth:`FleetModel.formations`: one per follower, by id, the followers heard and
 those the leaders relay): its eps_hat, delta_hat [m], range success rate rng_ok / (rng_ok
-+ rng_tout), pos_sd [m] and the covariance (:mod:`~medusa_onboard.monitor.measured`: with
-the last range measured to each leader), its mode as the leaders relay it (the newest heard), its depth
-(own or relayed, the newest; and the newest relayed), and its position reconstructed on
-the leaders' GNSS fixes: the midpoint of the two leaders' latest positions + R(psi_f_hat)
-(q_x, q_y), with q in the formation frame (x along psi_f_hat, y to starboard).
++ rng_tout), pos_sd [m], the covariance and the last range measured to each leader
+(:mod:`~medusa_onboard.monitor.measured`), its mode as the leaders relay it (the newest
+heard), its depth (own or relayed, the newest; and the newest relayed), and its position
+reconstructed on the leaders' GNSS fixes: the midpoint of the two leaders' latest
+positions + R(psi_f_hat) (q_x, q_y), q in the formation frame (x along psi_f_hat, y to
+starboard).
 :meth:`FleetModel.alerts` lists what needs the operator's eye at a given time: a vehicle
 not heard for :attr:`Thresholds.stale_after` s, a follower with no new range for
 :attr:`Thresholds.ranges_stale_after` s, a vehicle in mode ``lost`` or ``abort``.

@@ -19,7 +19,7 @@ from medusa_onboard.estimation.joint import JointInputs
 from medusa_onboard.estimation.outlier import OutlierConfig, SlidingWindowOutlierFilter
 from medusa_onboard.estimation.range_filter import CVFilterConfig, HybridCVFilter
 from medusa_onboard.estimation.slant import horizontal, horizontal_sigma
-from medusa_onboard.estimation.trilateration import trilateration_covariance, trilaterate
+from medusa_onboard.estimation.trilateration import trilaterate, trilateration_covariance
 from medusa_onboard.roles.estimate import FormationEstimate, Fused, Vertical
 
 if TYPE_CHECKING:
