@@ -55,8 +55,8 @@ def test_the_paper_estimators_position_and_sigma_reach_the_ground_station(
     sxx, sxy, syy = values["pos_sxx"], values["pos_sxy"], values["pos_syy"]
     worst = math.sqrt(0.5 * (sxx + syy) + math.hypot(0.5 * (sxx - syy), sxy))
     assert worst == pytest.approx(values["pos_sd"], rel=1e-3)
-    for leader in (2, 3):
-        assert abs(values[f"zm_{leader}"] - 13.0) < 3.0  # about d: the triangle's side
+    for leader, z_hat in ((2, values["z2_hat"]), (3, values["z3_hat"])):
+        assert abs(values[f"zm_{leader}"] - z_hat) < 3.0  # the range filter's estimate of it
         assert 0.0 < values[f"zm_{leader}_t"] <= client.of("NAMED_VALUE_FLOAT", 1)[-1] \
             .time_boot_ms * 1e-3
     raw = client.of("GPS_RAW_INT", 1)[-1]  # no GNSS: the estimate, its sigma as h_acc

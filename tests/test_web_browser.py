@@ -9,6 +9,7 @@ docs/figures/web_monitor.png (the user doc's picture); otherwise to the test's f
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -161,6 +162,31 @@ def test_the_page_shows_every_vehicle_moving(live: dict) -> None:
         assert time.monotonic() < deadline, f"not all moving: {before} -> {after}"
     assert page.eval_on_selector("#map", "c => c.toDataURL()") != map_before
     assert page.text_content("#cmdstate") == "commands signed"
+    assert not live["errors"]
+
+
+def test_the_page_draws_the_covariance_ellipse_and_the_measured_ranges(live: dict) -> None:
+    """The follower sends its covariance and its measured ranges: the page's state has the
+    ellipse's axes (a >= b > 0, from the covariance, not pos_sd's circle) and the canvas
+    draws that ellipse (its radii in the map's scale, in a's ratio to b, turned by its
+    angle) and a solid line per measured range, beside the dashed estimated ones."""
+    page: Page = live["page"]
+    page.wait_for_function("window.medusa.state && window.medusa.state.formations.some("
+                           "f => f.ellipse && f.measured.length === 2)", timeout=60_000)
+    page.wait_for_timeout(300)  # the next display frame drew it
+    f = page.evaluate("medusa.state.formations.find(f => f.ellipse)")
+    e = f["ellipse"]
+    assert e["sigma"] == 1.0 and e["a"] >= e["b"] > 0.0
+    assert e["a"] <= f["pos_sd"] * 1.01 + 0.01  # pos_sd is its worst axis (3 decimals each)
+    drawn = page.evaluate("medusa.drawn")
+    assert drawn["circles"] == 0 and drawn["measured"] >= 2
+    (el,) = [d for d in drawn["ellipses"] if d["follower"] == f["follower"]]
+    assert el["rx"] / el["ry"] == pytest.approx(e["a"] / e["b"], rel=0.05)
+    assert el["rotation"] == pytest.approx(e["angle"] - math.pi / 2, abs=0.05)
+    assert {m["leader"] for m in f["measured"]} == {r["leader"] for r in f["ranges"]}
+    for m in f["measured"]:
+        assert 0.0 <= m["age"] <= m["max_age"] and m["range"] > 5.0
+    assert "1σ ellipse" in page.text_content("#legend")
     assert not live["errors"]
 
 

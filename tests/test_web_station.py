@@ -312,6 +312,47 @@ def test_the_replay_slider_seeks_forward_and_back(tmp_path: Path) -> None:
     assert player.t == pytest.approx(T0 + 30.0)
 
 
+def _picture(st: Station) -> dict:
+    """What a new page is sent, without the replay head's and the counters' fields."""
+    view = st.view(PageCursor())
+    return {k: view[k] for k in ("t", "vehicles", "formations", "alerts", "log", "tracks")}
+
+
+def test_a_seek_from_a_checkpoint_gives_the_picture_of_a_play_from_the_start(
+        tmp_path: Path) -> None:
+    """A 10-minute log, a checkpoint every 2.5 minutes: sought to its end, then back to 405
+    and 210 s, then forward to 510 s (past a checkpoint ahead of the head): each time the
+    same picture (vehicles, formation, alerts, log, tracks) as a station that played the
+    log from its start to there; and the seek back applied only the records after the
+    checkpoint."""
+    _write_run(tmp_path / "run.tlog", 600)
+    player = ReplayPlayer(tmp_path / "run.tlog", clock=lambda: 0.0)
+    st = Station(player, checkpoint_every=150.0)
+    st.handle(json.dumps({"type": "seek", "t": T0 + 600.0}))
+    assert len(st.checkpoints) == 3  # at 150, 300, 450 s (none in the first interval)
+    applied: list[int] = []
+    real_apply = st._apply
+    st._apply = lambda msgs: (applied.append(len(msgs)), real_apply(msgs))  # type: ignore
+    for t in (405.0, 210.0, 510.0):
+        epoch = st.epoch
+        st.handle(json.dumps({"type": "seek", "t": T0 + t}))
+        assert st.epoch == epoch + 1  # the pages are sent the picture afresh
+        fresh = Station(ReplayPlayer(tmp_path / "run.tlog", clock=lambda: 0.0),
+                        checkpoint_every=1e9)  # no checkpoint: played from the start
+        fresh.handle(json.dumps({"type": "seek", "t": T0 + t}))
+        assert _picture(st) == _picture(fresh), t
+    per_second = len(player.records) / 600.0
+    assert max(applied) <= 155.0 * per_second  # at most a checkpoint interval's records
+    assert st.checkpoints.before(T0 + 149.0) is None
+
+
+def test_checkpoints_need_a_positive_interval() -> None:
+    from medusa_onboard.monitor.web.checkpoints import Checkpoints
+
+    with pytest.raises(ValueError, match="interval must be > 0"):
+        Checkpoints(0.0, 0.0)
+
+
 @pytest.mark.parametrize("argv, says", [
     (["web", "--port", "0"], "--port: must be a port 1..65535"),
     (["web", "udpin:nowhere"], "must be udpin:HOST:PORT"),

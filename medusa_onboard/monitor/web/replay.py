@@ -7,7 +7,10 @@ stamps] between :attr:`t0` and :attr:`t_end`. :meth:`advance` moves the head on 
 the wall time since the last call times :attr:`speed` while playing and returns the
 messages it passed; :meth:`seek` puts the head anywhere: forward it returns the messages
 passed, backward it starts over (``restart`` True: the caller rebuilds its picture from
-the messages returned, those from the start of the log to the new head).
+the messages returned, those from the start of the log to the new head); :meth:`resume_from`
+puts the head back at a record the caller has a picture of (a checkpoint,
+:mod:`~medusa_onboard.monitor.web.checkpoints`), so that a seek from there returns only
+the messages after it. :attr:`applied` is the index of the first record not returned.
 """
 
 from __future__ import annotations
@@ -71,6 +74,17 @@ class ReplayPlayer(ReplaySource):
         self.t = t
         self._wall = self._clock()
         return restart, self._take(t)
+
+    @property
+    def applied(self) -> int:
+        return self._i
+
+    def resume_from(self, index: int, t: float) -> None:
+        """The head at ``t`` [s] with the records before ``index`` applied by the caller
+        (its picture restored to there)."""
+        if not 0 <= index <= len(self.records):
+            raise ValueError(f"record index {index} outside the log (0..{len(self.records)})")
+        self._i, self.t = index, t
 
     def state(self) -> dict[str, float | bool]:
         return {"t0": self.t0, "t_end": self.t_end, "t": self.t, "playing": self.playing,

@@ -12,7 +12,9 @@ reads what arrived; :meth:`view` is one page's next JSON message (:mod:`.state`)
   asked the operator to confirm it, and for d first); refused with the reason on a replay,
   without ``--keys`` or without that vehicle's key;
 - ``{"type": "seek", "t": T}``, ``{"type": "play"}``, ``{"type": "pause"}``,
-  ``{"type": "speed", "speed": X}``: the replay's head (refused live).
+  ``{"type": "speed", "speed": X}``: the replay's head (refused live); a seek starts from
+  the nearest checkpoint of the picture (:mod:`.checkpoints`, every ``checkpoint_every``
+  s of log).
 
 Anything else (not JSON, not an object, an unknown type, a bad field) is counted in
 :attr:`Station.bad_messages` and answered ``{"type": "error", "text": ...}``; never raised.
@@ -29,6 +31,7 @@ from medusa_onboard.monitor.commands import COMMANDS, CommandSigner
 from medusa_onboard.monitor.dispatch import send_signed, unavailable
 from medusa_onboard.monitor.fleet import FleetModel, Thresholds
 from medusa_onboard.monitor.sources import Message
+from medusa_onboard.monitor.web.checkpoints import EVERY, Checkpoints
 from medusa_onboard.monitor.web.replay import ReplayPlayer
 from medusa_onboard.monitor.web.state import SlotTable, origin_json, snapshot
 from medusa_onboard.monitor.web.tracks import Thinning, Tracks
@@ -56,7 +59,8 @@ class Station:
 
     def __init__(self, source: Any, signer: CommandSigner | None = None, *,
                  thresholds: Thresholds | None = None, slots: SlotTable | None = None,
-                 thinning: Thinning | None = None, tlog: str | None = None) -> None:
+                 thinning: Thinning | None = None, tlog: str | None = None,
+                 checkpoint_every: float = EVERY) -> None:
         self.source = source
         self.signer = signer
         self.thresholds = thresholds or Thresholds()
@@ -66,6 +70,7 @@ class Station:
         self.bad_messages = 0  # page messages refused (malformed or unknown)
         self.model_errors = 0  # MAVLink messages the model failed on
         self.epoch = 0  # grows when the picture is rebuilt (a replay seeking back)
+        self.checkpoints = Checkpoints(source.t0, checkpoint_every) if self.replay else None
         self._reset()
 
     def _reset(self) -> None:
@@ -78,7 +83,7 @@ class Station:
         return isinstance(self.source, ReplayPlayer)
 
     # ------------------------------------------------------------------ data
-    def apply(self, msgs: list[tuple[float, Message]]) -> None:
+    def _apply(self, msgs: list[tuple[float, Message]]) -> None:
         model, tracks = self.model, self.tracks
         for t, msg in msgs:
             try:
@@ -92,6 +97,13 @@ class Station:
     def pump(self) -> None:
         """Read what the source has (live: waiting datagrams; replay: the head moved on)."""
         self.apply(self.source.advance() if self.replay else self.source.poll())
+
+    def apply(self, msgs: list[tuple[float, Message]]) -> None:
+        """The messages into the model and the tracks; a replay's picture checkpointed."""
+        self._apply(msgs)
+        if self.checkpoints is not None:
+            player: ReplayPlayer = self.source
+            self.checkpoints.offer(player.t, player.applied, self.model, self.tracks)
 
     def now(self) -> float:
         return self.source.now()
@@ -181,10 +193,7 @@ class Station:
             t = msg.get("t")
             if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
                 raise BadMessage(f"seek needs a time t [s], got {t!r}")
-            restart, msgs = player.seek(float(t))
-            if restart:
-                self._reset()
-            self.apply(msgs)
+            self._seek(player, float(t))
         elif kind == "speed":
             x = msg.get("speed")
             if isinstance(x, bool) or not isinstance(x, int | float) or not 0 < x <= 1000:
@@ -196,3 +205,21 @@ class Station:
                 self._reset()  # play again from the start
                 self.apply(player.seek(player.t0)[1])
         return {"type": "replay", **player.state()}
+
+    def _seek(self, player: ReplayPlayer, t: float) -> None:
+        """The head to ``t`` [s]: from the latest checkpoint at or before it when that is
+        behind ``t`` and (seeking back) before the head or (forward) after it; else back
+        from the log's start or on from the head (:mod:`.checkpoints`)."""
+        t = min(max(t, player.t0), player.t_end)
+        cps = self.checkpoints
+        cp = cps.before(t) if cps is not None else None
+        if cp is not None and (t < player.t or cp.t > player.t):
+            self.model, self.tracks = cp.restore()
+            self.epoch += 1
+            player.resume_from(cp.index, cp.t)
+        elif t < player.t:
+            self._reset()
+            player.resume_from(0, player.t0)
+        for b in cps.boundaries(player.t, t) if cps is not None else ():
+            self.apply(player.seek(b)[1])  # a checkpoint at each one passed
+        self.apply(player.seek(t)[1])
