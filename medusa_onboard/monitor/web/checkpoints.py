@@ -12,7 +12,9 @@ start when seeking back. Taken as the head gets there rather than in a pass at l
 log opens as fast as before, and a seek forward past the head plays from the head, as
 before, once.
 
-Memory: a checkpoint holds the model (bounded: the latest values, a bounded log) and the
+Memory: a checkpoint holds the model (bounded: the latest values, a bounded log, the
+receive stamps of the rate window only: those older are dropped first, as the next view
+would) and the
 thinned tracks (at most :attr:`~medusa_onboard.monitor.web.tracks.Thinning.max_points` per
 vehicle), so :data:`EVERY` = 300 s keeps 12 per hour of log (benchmarks/web_seek.py).
 """
@@ -64,6 +66,8 @@ class Checkpoints:
         slot = self._slot(t)
         if slot < 1 or slot in self._by_slot:
             return False
+        for v in model.vehicles.values():  # drop the receive stamps older than the rate
+            v.rate(t, model.thresholds.rate_window)  # window (any later view would): bounded
         self._by_slot[slot] = Checkpoint(t, index, copy.deepcopy(model), copy.deepcopy(tracks))
         return True
 
