@@ -8,8 +8,9 @@ followers behind the two leaders, the paper's TDMA; real processes, loopback), o
 page in headless Chromium (Playwright, /usr/bin/chromium) and, once the page's state is
 ``--at`` s of simulated time into the run (``--at`` / 5 s of wall after the four vehicles
 appeared) with both followers' ellipses and measured
-ranges on it, writes the page's screenshot (1600 x 900 CSS px: the chart, the tables and
-the plots side by side, legible at the README's width). Prints what the picture shows.
+ranges on it, chooses the chart's "fit: the fleet" (the formation close up, not its whole
+track) and writes the page's screenshot (1400 x 820 CSS px: the chart, the tables and the
+plots side by side, legible at the README's width). Prints what the picture shows.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def main() -> int:
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=BROWSER_ARGS)
-            page = browser.new_page(viewport={"width": 1600, "height": 900})
+            page = browser.new_page(viewport={"width": 1400, "height": 820})
             wait_serving(url, run, work, timeout=60)
             page.goto(url)
             page.wait_for_function(
@@ -65,6 +66,7 @@ def main() -> int:
                 f"(s => s.t - {t_first} >= {args.at / 5.0} && s.formations.length === 2 && "
                 "s.formations.every(f => f.ellipse && f.measured.length > 0))"
                 "(window.medusa.state)", timeout=int(args.at / 5 * 1000 + 120_000))
+            page.select_option("#fit", "fleet")  # the formation close up
             page.wait_for_timeout(400)
             args.out.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(args.out))

@@ -229,7 +229,8 @@ def _run(args: argparse.Namespace) -> int:
     gcs = args.monitor or args.web
     keys = write_run_keys(Path(args.out) / "keys", ids) if gcs else None  # for both
     monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
-    web = start_web(Path(args.out), args.gcs_port, args.web_port) if args.web else None
+    web = start_web(Path(args.out), args.gcs_port, args.web_port, Path(args.mission)) \
+        if args.web else None
     try:
         with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
                       not (args.quiet or monitor)) as bar:
@@ -266,13 +267,15 @@ def start_monitor(out: Path, gcs_port: int) -> subprocess.Popen:
                              "--keys", str(out / "keys")])
 
 
-def start_web(out: Path, gcs_port: int, web_port: int) -> subprocess.Popen:
+def start_web(out: Path, gcs_port: int, web_port: int, mission: Path) -> subprocess.Popen:
     """``medusa-monitor web`` on the run's GCS port, serving http://127.0.0.1:WEB_PORT/ for
-    as long as the run lasts, recording ``OUT/monitor.tlog``, with the run's keys."""
+    as long as the run lasts, recording ``OUT/monitor.tlog``, with the run's keys and the
+    slots of its ``mission`` (each follower's, not the paper's triangle for all)."""
     out.mkdir(parents=True, exist_ok=True)
     return subprocess.Popen([sys.executable, "-m", "medusa_onboard.monitor.cli", "web",
                              f"udpin:127.0.0.1:{gcs_port}", "--port", str(web_port),
-                             "--tlog", str(out / MONITOR_TLOG), "--keys", str(out / "keys")])
+                             "--tlog", str(out / MONITOR_TLOG), "--keys", str(out / "keys"),
+                             "--mission", str(mission)])
 
 
 def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, failure: str,

@@ -187,6 +187,7 @@ def test_the_page_draws_the_covariance_ellipse_and_the_measured_ranges(live: dic
     for m in f["measured"]:
         assert 0.0 <= m["age"] <= m["max_age"] and m["range"] > 5.0
     assert "1σ ellipse" in page.text_content("#legend")
+    assert page.evaluate("medusa.hello.slots_from") == "mission"  # --web passes the mission
     assert not live["errors"]
 
 

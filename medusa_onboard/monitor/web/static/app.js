@@ -63,7 +63,8 @@
   function draw() {  // the newest state, at most once per display frame
     drawPending = false;
     const st = page.state;
-    page.drawn = MedusaMap.draw($("map"), st, page.tracks); vehicles(st); formation(st);
+    page.drawn = MedusaMap.draw($("map"), st, page.tracks, $("fit").value);
+    vehicles(st); formation(st);
   }
 
   function vehicles(st) {
@@ -159,6 +160,7 @@
     const r = page.state && page.state.replay;
     if (r) ws.send(JSON.stringify({ type: r.playing ? "pause" : "play" }));
   };
+  $("fit").onchange = () => { if (page.state) draw(); };
   $("speed").onchange = () => ws.send(JSON.stringify({ type: "speed", speed: Number($("speed").value) }));
 
   // ------------------------------------------------------------------ PNG export

@@ -4,7 +4,9 @@
 // reconstructed on the leaders' fixes, and the last cycle's ranges: measured (solid, fading
 // with age) and estimated (dashed).
 // Frame: x [m] north, y [m] east of the mission origin; drawn east right, north up, one
-// scale on both axes, fitted to what is shown.
+// scale on both axes, fitted to what is shown: everything (the tracks too), or with
+// fit = "fleet" the vehicles, slots and estimates only (the formation close up; the tracks
+// drawn, cut at the edges).
 "use strict";
 const MedusaMap = (() => {
   const COLORS = { follower: "#d9480f", leader: "#1c6fd1" };
@@ -35,12 +37,12 @@ const MedusaMap = (() => {
     return { toPx, scale, cx, cy };
   }
 
-  function draw(canvas, st, tracks) {
+  function draw(canvas, st, tracks, fitTo) {
     const ctx = canvas.getContext("2d"), w = canvas.width, h = canvas.height;
     ctx.fillStyle = "#fbfdff"; ctx.fillRect(0, 0, w, h);
     const pts = [];
     for (const v of st.vehicles) if (v.x !== null) pts.push([v.x, v.y]);
-    for (const id in tracks) for (const p of tracks[id]) pts.push(p);
+    if (fitTo !== "fleet") for (const id in tracks) for (const p of tracks[id]) pts.push(p);
     for (const f of st.formations) for (const k of ["slot", "reconstructed", "estimate"])
       if (f[k]) pts.push(f[k]);
     const view = fit(pts, w, h, 40), P = view.toPx;
@@ -73,7 +75,7 @@ const MedusaMap = (() => {
         ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(ax, ay); ctx.lineTo(bx, by); ctx.stroke();
         ctx.beginPath(); ctx.arc(bx, by, 2.5, 0, 2 * Math.PI); ctx.fillStyle = c; ctx.fill();
         ctx.lineWidth = 1; ctx.globalAlpha = 1; ctx.font = "11px sans-serif";
-        ctx.fillText(r.range.toFixed(1) + " m", (ax + bx) / 2 - 44, (ay + by) / 2 + 14);
+        ctx.fillText(r.range.toFixed(1) + " m", ax + 0.3 * (bx - ax) + 6, ay + 0.3 * (by - ay) + 14);
         drawn.measured += 1;
       }
       if (f.slot) {
@@ -94,7 +96,7 @@ const MedusaMap = (() => {
           drawn.circles += 1;
         }
         ctx.stroke();
-        ctx.setLineDash([]); ctx.globalAlpha = 0.12; ctx.fillStyle = c; ctx.fill(); ctx.globalAlpha = 1;
+        ctx.setLineDash([]); ctx.globalAlpha = 0.22; ctx.fillStyle = c; ctx.fill(); ctx.globalAlpha = 1;
       }
       if (f.reconstructed) {
         const [rx, ry] = P(...f.reconstructed);
