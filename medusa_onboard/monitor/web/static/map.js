@@ -9,17 +9,11 @@
 // drawn, cut at the edges).
 "use strict";
 const MedusaMap = (() => {
-  const COLORS = { follower: "#d9480f", leader: "#1c6fd1" };
-  const PALETTE = ["#d9480f", "#8f2bd6", "#0b8f5a", "#b8860b", "#c2185b", "#455a64"];
 
   function niceStep(span, lines) {
     const raw = span / lines, p = Math.pow(10, Math.floor(Math.log10(raw)));
     for (const m of [1, 2, 5, 10]) if (m * p >= raw) return m * p;
     return 10 * p;
-  }
-
-  function colorOf(v, i) {
-    return v.role === "leader" ? COLORS.leader : PALETTE[i % PALETTE.length];
   }
 
   // points: every [x, y] that must be in view -> {toPx(x, y), scale [px/m], bounds}
@@ -48,9 +42,7 @@ const MedusaMap = (() => {
     const view = fit(pts, w, h, 40), P = view.toPx;
     const drawn = { ellipses: [], circles: 0, measured: 0 };  // what was drawn (for tests)
     grid(ctx, view, w, h, st.origin);
-    const followers = st.vehicles.filter(v => v.role === "follower").map(v => v.sysid);
-    const color = {};
-    st.vehicles.forEach(v => { color[v.sysid] = colorOf(v, followers.indexOf(v.sysid)); });
+    const color = MedusaColors.of(st);
     // tracks
     ctx.lineWidth = 1.2;
     for (const id in tracks) {
@@ -61,7 +53,7 @@ const MedusaMap = (() => {
       ctx.stroke(); ctx.globalAlpha = 1;
     }
     for (const f of st.formations) {
-      const c = color[f.follower] || PALETTE[0];
+      const c = color[f.follower] || MedusaColors.first;
       for (const r of f.ranges) {  // the last cycle's ranges, leader -> follower estimate
         const [ax, ay] = P(...r.from), [bx, by] = P(...r.to);
         ctx.setLineDash([5, 4]); ctx.strokeStyle = "#777"; ctx.beginPath();

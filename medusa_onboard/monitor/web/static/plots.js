@@ -4,17 +4,16 @@
 "use strict";
 const MedusaPlots = (() => {
   const MAX_POINTS = 3000, SAMPLE_EVERY = 0.5;
-  const PALETTE = ["#d9480f", "#1c6fd1", "#0b8f5a", "#8f2bd6", "#b8860b", "#c2185b"];
   const SPECS = [
     { id: "plot-eps", title: "eps [m]", of: st => st.formations.map(f => [f.follower, f.eps]) },
     { id: "plot-delta", title: "delta [m]", of: st => st.formations.map(f => [f.follower, f.delta]) },
     { id: "plot-depth", title: "depth [m]", of: st => st.vehicles.map(v => [v.sysid, v.depth]) },
     { id: "plot-speed", title: "speed [m/s]", of: st => st.vehicles.map(v => [v.sysid, v.speed]) },
   ];
-  const plots = {};  // id -> {u, ids, data}
+  const plots = {};  // id -> {u, key (the series' ids and colours), data}
   let lastT = -Infinity;
 
-  function make(spec, ids) {
+  function make(spec, ids, color, key) {
     const el = document.getElementById(spec.id);
     el.innerHTML = "";
     const head = document.createElement("div");
@@ -23,11 +22,11 @@ const MedusaPlots = (() => {
     el.appendChild(head);
     const opts = {
       width: Math.max(200, el.clientWidth - 4), height: 150,
-      series: [{}, ...ids.map((id, i) => ({ label: String(id), stroke: PALETTE[i % PALETTE.length], width: 1.5, points: { show: false } }))],
+      series: [{}, ...ids.map(id => ({ label: String(id), stroke: color[id] || "#888", width: 1.5, points: { show: false } }))],
       axes: [{}, { size: 50 }], legend: { show: true }, cursor: { show: false },
     };
     const data = [[], ...ids.map(() => [])];
-    return { u: new uPlot(opts, data, el), ids, data };
+    return { u: new uPlot(opts, data, el), key, data };
   }
 
   function reset() {
@@ -38,10 +37,12 @@ const MedusaPlots = (() => {
   function add(st) {
     if (st.t === null || st.t - lastT < SAMPLE_EVERY) return;
     lastT = st.t;
+    const color = MedusaColors.of(st);
     for (const spec of SPECS) {
       const pairs = spec.of(st), ids = pairs.map(p => p[0]);
+      const key = ids.map(id => `${id}:${color[id]}`).join();
       let p = plots[spec.id];
-      if (!p || p.ids.join() !== ids.join()) p = plots[spec.id] = make(spec, ids);
+      if (!p || p.key !== key) p = plots[spec.id] = make(spec, ids, color, key);
       p.data[0].push(st.t);
       pairs.forEach(([, v], i) => p.data[i + 1].push(v));
       if (p.data[0].length > MAX_POINTS) p.data.forEach(a => a.splice(0, a.length - MAX_POINTS));
