@@ -254,10 +254,10 @@ class FleetModel:
         if v.role == FOLLOWER:
             v.vehicle_t = m.time_boot_ms * 1e-3
             v.measured.on_value(name, float(m.value))
-            last = self._rng_ok.get(v.sysid)
-            if name == "rng_ok" and (last is None or m.value > last):
-                self._ranges_grew[v.sysid] = t
             if name == "rng_ok":
+                last = self._rng_ok.get(v.sysid)
+                if last is None or m.value > last:
+                    self._ranges_grew[v.sysid] = t
                 self._rng_ok[v.sysid] = float(m.value)
         elif v.role == LEADER:
             v.relay.on_value(name, float(m.value), m.time_boot_ms, t, v.sysid)

@@ -94,7 +94,6 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry, FollowerFra
         self.inner = InnerLoops(cfg.inner_loops, model)
         self.nav: NavSample | None = None
         self._t_tick: float | None = None
-        self.last_range: RangeMeasurement | None = None
         self.last_ranges: dict[int, RangeMeasurement] = {}
         self.psi_f_hat = math.nan
         self.current_ned: tuple[float, float] | None = None  # current feed-forward [m/s]

@@ -24,7 +24,6 @@ class FollowerFrames:
     estimate: FormationEstimate
     guard: RangeGuard
     nav: NavSample | None
-    last_range: RangeMeasurement | None
     last_ranges: dict[int, RangeMeasurement]  # the last of each leader (telemetry)
     leader_crabs: dict[int, tuple[float, float]]
     out_of_order: int
@@ -36,7 +35,6 @@ class FollowerFrames:
         angle, the heading into the heading filter (at the frame's transmission with
         ``latency_compensation``); False when that heading is older than the filter's
         state (dropped)."""
-        self.last_range = m
         self.last_ranges[m.leader] = m
         self.guard.on_range(m.leader, m.t_mid, m.range)
         self.leader_crabs[m.leader] = (m.t_rx, m.crab)  # the frame's, whatever its range
