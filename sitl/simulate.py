@@ -30,15 +30,13 @@ from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.modes import Transition
 from sitl.faults import RUN_ONLY
 from sitl.mission import LoadedMission
-from sitl.results.fleet import paper_view
-from sitl.results.fleet_scores import fleet_tables, score_fleet
+from sitl.results.fleet_scores import fleet_tables, score_fleet, score_one
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
     as_table,
     fill_true_ranges,
     mark_outliers,
-    score,
 )
 from sitl.world import World, start_poses, truth_columns
 
@@ -183,19 +181,13 @@ class Simulation:
                           self.lm.plan.followers[i].ranging.reply_timeout, ids)
         if len(per) == 1:
             res.estimates, res.ranges = per[i].estimates, per[i].ranges
-            view = RunResult(paper_view(res.truth, i, self.leader_ids), res.estimates,
-                             res.ranges, headings)  # any ids: the scores read the paper's
-            res.metrics = score(view, self.lm, wall, self._slot(i), **self._counters(i),
-                                **self._shared())
+            res.metrics = score_one(res.truth, i, per[i], self.lm, wall, **self._counters(i),
+                                    **self._shared())
         else:  # each follower on its slot, the closest approaches (sitl.results.fleet_scores)
             res.estimates, res.ranges = fleet_tables(per)
             res.metrics = score_fleet(res.truth, per, self.lm, wall,
                                       {i: self._counters(i) for i in per}, self._shared())
         return res
-
-    def _slot(self, i: int) -> tuple[float, float] | None:
-        """Follower ``i``'s desired ranges for its scores; None: the paper's (d, d)."""
-        return self.lm.plan.followers[i].slot
 
     def _counters(self, i: int) -> dict[str, int]:
         """Follower ``i``'s ranging counters."""

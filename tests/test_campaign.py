@@ -168,7 +168,9 @@ def test_a_sweep_on_the_local_pool_writes_every_output(pool_sweep):
     assert head[:6] == ["run_id", "formation.d", "follower.core.formation.khp", "seed",
                         "status", "error"]
     metrics = json.loads((out / "runs" / IDS[0] / "metrics.json").read_text())
-    assert set(head[6:]) == set(metrics) - {"seed"}  # every metric of metrics.json
+    nested = {k for k, v in metrics.items() if isinstance(v, dict)}  # per pair: the json's
+    assert {"closest_approach", "closest_approach_settled"} <= nested
+    assert set(head[6:]) == set(metrics) - {"seed"} - nested  # every flat metric
     for r in rows:
         m = json.loads((out / "runs" / r["run_id"] / "metrics.json").read_text())
         assert r["status"] == "passed" and r["error"] == ""

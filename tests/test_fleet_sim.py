@@ -84,7 +84,23 @@ def test_one_follower_written_as_a_fleet_is_the_mission_of_before():
         a, b = getattr(base, name), getattr(fleet, name)
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
     assert base.modes == fleet.modes
-    assert "followers" not in fleet.metrics and "closest_approach" not in fleet.metrics
+    assert "followers" not in fleet.metrics  # the paper's flat layout
+    # ... with the closest approach of each of its three pairs, as a fleet's
+    assert set(fleet.metrics["closest_approach"]) == {"1-2", "1-3", "2-3"}
+    assert fleet.metrics["closest_approach"] == base.metrics["closest_approach"]
+    assert base.metrics["closest_approach_min"] == min(base.metrics["closest_approach"].values())
+
+
+def test_one_follower_too_close_to_a_leader_fails_the_run():
+    lm = load_mission(MISSIONS / "paper_lawnmower.toml", overrides={"duration": 150.0})
+    res = Simulation(lm).run()
+    closest = res.metrics["closest_approach_min"]
+    assert closest > 8.0  # the paper's triangle keeps 12 m or so
+    assert record_verdict(dict(res.metrics), lm.mission) == []
+    near = {**res.metrics, "closest_approach_min": 3.5}  # the same run, had it come closer
+    assert record_verdict(near, lm.mission) == [
+        "closest approach 3.50 m < fleet.bounds.min_separation = 4 m"]
+    assert near["passed"] is False
 
 
 def _fleet(**entries) -> dict:

@@ -36,15 +36,13 @@ from sitl.mission import LoadedMission
 from sitl.multiprocess.tables import read_modes, read_table
 from sitl.multiprocess.vehicles import follower_ids, truth_columns
 from sitl.physics.channel import OutlierLeg
-from sitl.results.fleet import paper_view
-from sitl.results.fleet_scores import fleet_tables, score_fleet
+from sitl.results.fleet_scores import fleet_tables, score_fleet, score_one
 from sitl.results.outputs import time_order
 from sitl.results.scoring import (
     RANGE_COLUMNS,
     RunResult,
     fill_true_ranges,
     mark_outliers,
-    score,
 )
 
 
@@ -104,10 +102,8 @@ def collect(lm: LoadedMission, out: Path, wall: float, names: list[str]) -> RunR
     try:
         if len(ids) == 1:
             pings = world.get("pings_sent", math.nan)
-            view = RunResult(paper_view(truth, ids[0], lm.plan.leader_ids), first.estimates,
-                             first.ranges, first.headings)  # on its slot
-            res.metrics = score(view, lm, wall, lm.follower.slot,
-                                **_counters(pings, len(first.ranges)), **shared)
+            res.metrics = score_one(truth, ids[0], first, lm, wall,
+                                    **_counters(pings, len(first.ranges)), **shared)
         else:
             res.estimates, res.ranges = fleet_tables(per)
             by = world.get("pings_sent_by_follower", {})

@@ -3,7 +3,9 @@
 ``simulate`` and ``run`` each gather, per follower, its estimates and range log (true
 ranges and outlier flags filled in) and its own ranging counters; :func:`score_fleet`
 scores each follower on its slot (:func:`~sitl.results.fleet.paper_view`), adds the
-closest approaches and the shell's shared counters (:func:`~sitl.results.fleet.fleet_metrics`).
+closest approaches and the shell's shared counters (:func:`~sitl.results.fleet.fleet_metrics`);
+:func:`score_one` is a single follower's (the paper's layout, flat), with the closest
+approaches of its three vehicles too.
 :func:`fleet_tables` is the run folder's layout of a fleet: one ``estimates.csv`` and one
 ``ranges.csv`` with a ``follower`` column in front.
 """
@@ -33,6 +35,22 @@ def score_fleet(truth: np.ndarray, per: dict[int, RunResult], lm: LoadedMission,
         scored[i]["slot"] = plan.slots[i].name
     closest = closest_approach(truth, plan.follower_ids, plan.leader_ids, m.settle_time)
     return fleet_metrics(scored, closest, shared)
+
+
+def score_one(truth: np.ndarray, sysid: int, r: RunResult, lm: LoadedMission, wall: float,
+              **counters: float) -> dict:
+    """The metrics of a run with one follower, ``sysid`` (``r`` its estimates, range log
+    and headings; ``truth`` the run's): its scores on its slot, flat as the paper's, and
+    the closest approach of every pair of its vehicles (``closest_approach``,
+    ``closest_approach_min``, ...: :func:`~sitl.results.fleet.closest_approach`).
+    ValueError / IndexError as :func:`score`."""
+    plan = lm.plan
+    view = RunResult(paper_view(truth, sysid, plan.leader_ids), r.estimates, r.ranges,
+                     r.headings)  # any ids: the scores read the paper's
+    out = score(view, lm, wall, plan.followers[sysid].slot, **counters)
+    out.update(closest_approach(truth, plan.follower_ids, plan.leader_ids,
+                                lm.mission.settle_time))
+    return out
 
 
 def fleet_tables(per: dict[int, RunResult]) -> tuple[np.ndarray, np.ndarray]:

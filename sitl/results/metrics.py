@@ -157,8 +157,8 @@ def record_verdict(metrics: dict, mission: Mission) -> list[str]:
     ``failed_criteria``, as ``metrics.json`` keeps them) and return the failed criteria
     (:func:`check_criteria`; empty: the mission passed). A fleet's metrics (``followers``):
     each follower's criteria (its own ``passed``, ``failed_criteria``, named in the
-    run's), and the closest approach of any two vehicles at least ``[fleet.bounds]
-    min_separation``."""
+    run's). Every run with the closest approaches (one follower or a fleet): the closest
+    approach of any two vehicles at least ``[fleet.bounds] min_separation``."""
     metrics["seed"] = mission.seed
     metrics["mission"] = mission.name
     fleet = metrics.get("followers")
@@ -170,11 +170,11 @@ def record_verdict(metrics: dict, mission: Mission) -> list[str]:
             mine = check_criteria(fm, mission.criteria)
             fm["passed"], fm["failed_criteria"] = not mine, mine
             failed += [f"follower {sysid}: {f}" for f in mine]
-        sep = mission.fleet.bounds.min_separation
-        closest = metrics["closest_approach_min"]
-        if not closest >= sep:
-            failed.append(f"closest approach {closest:.2f} m < fleet.bounds.min_separation "
-                          f"= {sep:g} m")
+    sep = mission.fleet.bounds.min_separation
+    closest = metrics.get("closest_approach_min")
+    if closest is not None and not closest >= sep:
+        failed.append(f"closest approach {closest:.2f} m < fleet.bounds.min_separation "
+                      f"= {sep:g} m")
     metrics["passed"] = not failed
     metrics["failed_criteria"] = failed
     return failed
