@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
-import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
@@ -36,6 +34,7 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 from medusa_onboard.monitor.cli import DEFAULT_WEB_PORT
+from sitl.run_frontends import front_ends
 
 if TYPE_CHECKING:
     from sitl.campaign.grid import Param
@@ -228,54 +227,17 @@ def _run(args: argparse.Namespace) -> int:
     m = lm.mission
     gcs = args.monitor or args.web
     keys = write_run_keys(Path(args.out) / "keys", ids) if gcs else None  # for both
-    monitor = start_monitor(Path(args.out), args.gcs_port) if args.monitor else None
-    web = start_web(Path(args.out), args.gcs_port, args.web_port, Path(args.mission)) \
-        if args.web else None
-    try:
-        with Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
-                      not (args.quiet or monitor)) as bar:
-            report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
-                                 args.gcs_port, progress=bar, keys=keys)
-            if report.exit_code is None:
-                bar.finish(report.result.metrics["sim_seconds"])
-    except BaseException:
-        if monitor is not None:  # give the terminal back before the error is printed
-            monitor.terminate()
-            monitor.wait(10)
-        raise
-    finally:
-        if web is not None:  # the page stops with the run (OUT/monitor.tlog replays it)
-            web.send_signal(signal.SIGINT)
-            web.wait(10)
-    if monitor is not None:
-        monitor.wait()  # the monitor owns the terminal: the results print once it is closed
+    with front_ends(Path(args.out), Path(args.mission), args.gcs_port, args.monitor,
+                    args.web_port if args.web else None) as fe, \
+            Progress(m.duration, f"{m.name} seed {m.seed} (SITL)",
+                     not (args.quiet or fe.monitor)) as bar:
+        report = run_mission(lm, Path(args.out), args.port_base, speed, vehicles,
+                             args.gcs_port, progress=bar, keys=keys)
+        if report.exit_code is None:
+            bar.finish(report.result.metrics["sim_seconds"])
     if report.exit_code is None:
         return _finish(report.result, lm, args)
     return _failed_run(report.result, lm, args, report.outcome.failure or "", report.exit_code)
-
-
-MONITOR_TLOG = "monitor.tlog"
-
-
-def start_monitor(out: Path, gcs_port: int) -> subprocess.Popen:
-    """``medusa-monitor`` on the run's GCS port, in this terminal (the progress bar is off
-    meanwhile), recording ``OUT/monitor.tlog``, with the run's keys ``OUT/keys`` (read at
-    the first command). Closing it (q) does not stop the run."""
-    out.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "medusa_onboard.monitor.cli",
-                             f"udpin:127.0.0.1:{gcs_port}", "--tlog", str(out / MONITOR_TLOG),
-                             "--keys", str(out / "keys")])
-
-
-def start_web(out: Path, gcs_port: int, web_port: int, mission: Path) -> subprocess.Popen:
-    """``medusa-monitor web`` on the run's GCS port, serving http://127.0.0.1:WEB_PORT/ for
-    as long as the run lasts, recording ``OUT/monitor.tlog``, with the run's keys and the
-    slots of its ``mission`` (each follower's, not the paper's triangle for all)."""
-    out.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "medusa_onboard.monitor.cli", "web",
-                             f"udpin:127.0.0.1:{gcs_port}", "--port", str(web_port),
-                             "--tlog", str(out / MONITOR_TLOG), "--keys", str(out / "keys"),
-                             "--mission", str(mission)])
 
 
 def _failed_run(res: RunResult, lm: LoadedMission, args: argparse.Namespace, failure: str,
