@@ -77,3 +77,30 @@ def test_the_ping_on_the_air_names_every_leader_or_nobody():
         (msg,) = leader.decode(codec.encode(p))
         targets.append(msg.target)
     assert targets == [BROADCAST, 1, BROADCAST]
+
+
+def test_an_owtt_follower_takes_its_clock_from_the_vehicle_links_gnss_time():
+    """The follower core hands each sample's ``common_offset`` (GNSS time minus the vehicle
+    clock, None before the first GNSS time) to the owtt scheme; the stop event counts the
+    frames heard before it was set. Two-way schemes need no common clock."""
+    from medusa_onboard.acoustics.messages import LeaderFrame
+    from medusa_onboard.daemon.role_core import role_report
+    from medusa_onboard.roles.core_io import NavSample
+    from medusa_onboard.roles.follower import Follower
+    from medusa_onboard.roles.follower_config import FollowerConfig
+
+    f = Follower(FollowerConfig(estimator="owtt", ranging={"scheme": "owtt"}, speed_prior=0.5))
+    cfg = f.ranging.scheme.cfg
+    f.on_sensors(NavSample(t=12.0, heading=0.0, yaw_rate=0.0, surge=0.0, common_offset=None))
+    assert f.ranging.poll(cfg.status_slot_time(0) + 0.01) is None  # no slot known yet
+    codec = AcousticCodec(3, (1,))
+    n, tn = cfg.next_leader_slot(10.0, 3)
+    f.on_packet(tn + 0.02, tn + 0.01, codec.encode(LeaderFrame(3, n)))
+    assert role_report(f)["owtt"]["frames_no_clock"] == 1
+    f.on_sensors(NavSample(t=12.0, heading=0.0, yaw_rate=0.0, surge=0.0, common_offset=0.0))
+    f.on_packet(tn + 0.02, tn + 0.01, codec.encode(LeaderFrame(3, n)))
+    report = role_report(f)["owtt"]
+    assert (report["frames"], report["frames_no_clock"], report["common_offset"]) == (1, 1, 0.0)
+    two_way = SchemeRanging(RangingPlan(scheme="broadcast"), (1,), 1)
+    two_way.set_clock(None)  # nothing to date: its pings go as before
+    assert two_way.poll(0.0) is not None

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from medusa_onboard.acoustics.messages import RangeReply
+from medusa_onboard.acoustics.messages import SLOT_WRAP, RangeReply
 from medusa_onboard.acoustics.owtt_schedule import (
     OwttConfig,
     OwttFollower,
@@ -189,6 +189,39 @@ def test_owtt_two_way_in_the_status_slot_is_clock_free():
     assert m.range == pytest.approx(16.0)
     assert two_way_period(cfg, 2) == 2 * 11.5 * 2
     assert two_way_period(OwttConfig(), 1) == math.inf
+
+
+def test_owtt_on_a_vehicle_clock_dates_frames_on_the_gnss_time_set_at_the_surface():
+    """On hardware the vehicle clock is the daemon's monotonic clock since its start; the
+    vehicle link's GNSS time (``common_offset``) sets the follower's clock at the surface
+    and is held after the dive: frames are dated on it, status slots found on it."""
+    cfg = OwttConfig()
+    f = OwttFollower(cfg, 1)
+    f.common_offset = None  # no GNSS time yet: nothing can be dated, no slot is ours
+    assert all(f.poll(t) is None for t in (0.0, 50.0, 100.0))
+    n, tn = cfg.next_leader_slot(1.766e9, 3)  # 2025-12 in Unix seconds
+    off = tn - 100.2345678  # the frame left 100.23 s after the daemon started
+    r = 37.0
+    t_rx = tn - off + r / C  # its reception on the vehicle clock
+    assert f.on_frame(t_rx, LeaderFrame(3, n % SLOT_WRAP)) is None
+    assert (f.stats.frames_no_clock, f.stats.frames) == (1, 0)
+    f.common_offset = off  # the first GNSS time, at the surface
+    pr = f.on_frame(t_rx, LeaderFrame(3, n % SLOT_WRAP))
+    assert pr.t_slot == tn and pr.t_rx == t_rx  # GNSS time; vehicle clock
+    assert pr.rho == pytest.approx(r, abs=2e-3)  # 1e9 s in a double: 0.24 us steps
+    drifted = f.on_frame(t_rx + 0.002, LeaderFrame(3, n % SLOT_WRAP))  # 2 ms of drift
+    assert drifted.rho == pytest.approx(r + C * 0.002, abs=2e-3)  # the estimator's offset
+    pings, t = [], 100.0
+    while t < 100.0 + 3 * cfg.superframe:
+        p = f.poll(t)
+        if p is not None:
+            pings.append(p)
+        t += 0.1
+    assert len(pings) >= 2
+    for p in pings:  # sent on the vehicle clock, in status slots of GNSS time
+        q = (p.t_slot + off - cfg.status_slot_time(0)) / cfg.superframe
+        assert q == pytest.approx(round(q), abs=1e-6)
+    assert f.stats.statuses == len(pings)
 
 
 def test_owtt_status_slot_must_hold_a_two_way_exchange():

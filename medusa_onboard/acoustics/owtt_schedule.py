@@ -133,45 +133,69 @@ def two_way_period(cfg: OwttConfig, k: int) -> float:
 class OwttStats:
     frames: int = 0  # leader frames turned into pseudo-ranges
     frames_invalid: int = 0  # wrong leader for the slot, or an impossible pseudo-range
+    frames_no_clock: int = 0  # heard before the follower's clock was set (no GNSS time yet)
     statuses: int = 0  # status frames sent (two-way pings included)
 
 
 class OwttFollower(ExchangeScheme):
-    """Follower side of ``owtt``; ``t`` is the follower's own clock [s] (GNSS time plus its
-    unknown offset), the schedule's instants are GNSS time."""
+    """Follower side of ``owtt``; ``t`` is the vehicle clock [s] and the schedule's
+    instants are GNSS time.
+
+    ``common_offset`` [s]: GNSS time minus the vehicle clock, as the vehicle link last
+    measured it (:attr:`~medusa_onboard.roles.core_io.NavSample.common_offset`): the
+    follower's clock ``t + common_offset`` is GNSS time set at the surface, drifting since
+    the dive (the offset the estimator follows). 0 in SITL (the vehicle clock is the
+    world's time); ``None`` until the vehicle link had a GNSS time: then no frame can be
+    dated (each is counted, ``frames_no_clock``) and no status slot found (none is sent).
+    """
 
     def __init__(self, cfg: OwttConfig, own_id: int, t_start: float = 0.0) -> None:
         self.cfg = cfg
         self.own_id = own_id
         self.exchange = ReplyExchange(cfg.timing, own_id)
         self.stats = OwttStats()
-        self._q, _ = cfg.next_status_slot(t_start, own_id)
+        self.common_offset: float | None = 0.0
+        self._t_start = t_start  # [s, vehicle clock]: no status slot before it
+        self._q: int | None = None  # our next status slot, found once the clock is set
 
     def poll(self, t: float) -> Ping | None:
-        """The status frame (or two-way ping) to send once our status slot has begun."""
+        """The status frame (or two-way ping) to send once our status slot has begun
+        (``t`` [s, vehicle clock])."""
         self.exchange.expire(t)
+        off = self.common_offset
+        if off is None:
+            return None
         cfg = self.cfg
-        if t < cfg.status_slot_time(self._q):
+        tc = t + off  # on our clock: GNSS time as set at the surface
+        if self._q is None:
+            self._q, _ = cfg.next_status_slot(self._t_start + off, self.own_id)
+        if tc < cfg.status_slot_time(self._q):
             return None
         big_k = len(cfg.followers)
-        q_next, t_next = cfg.next_status_slot(t, self.own_id)
+        q_next, t_next = cfg.next_status_slot(tc, self.own_id)
         # the latest of our slots at or before t: slots missed entirely are skipped
-        q = max(self._q, q_next if t_next <= t else q_next - big_k)
+        q = max(self._q, q_next if t_next <= tc else q_next - big_k)
         t_slot = cfg.status_slot_time(q)
         self._q = q + big_k
         rnd = q // big_k
         two_way = cfg.two_way_every > 0 and rnd % cfg.two_way_every == 0
         self.stats.statuses += 1
-        return self.exchange.start(t_slot, cfg.timing.leaders if two_way else ())
+        return self.exchange.start(t_slot - off, cfg.timing.leaders if two_way else ())
 
     def on_frame(self, t_rx: float, frame: LeaderFrame) -> PseudoRange | None:
-        """A leader frame whose reception started at ``t_rx`` [s, our clock] (its slot
-        number as on the air, 16 bits: resolved on our clock)."""
+        """A leader frame whose reception started at ``t_rx`` [s, vehicle clock] (its slot
+        number as on the air, 16 bits: resolved on our clock); the pseudo-range's
+        ``t_rx`` is on the vehicle clock, its ``t_slot`` GNSS time."""
+        off = self.common_offset
+        if off is None:
+            self.stats.frames_no_clock += 1
+            return None
         cfg = self.cfg
-        n = cfg.unwrap(frame.slot, t_rx)
+        tc = t_rx + off
+        n = cfg.unwrap(frame.slot, tc)
         t_slot = cfg.leader_slot_time(n)
         c = cfg.timing.sound_speed
-        rho = c * (t_rx - t_slot)
+        rho = c * (tc - t_slot)
         slack = c * cfg.max_clock_offset
         if (n < 0 or cfg.leader_of(n) != frame.src
                 or not -slack <= rho <= cfg.timing.max_range + slack):

@@ -17,10 +17,11 @@ the port one, +d/2 the starboard one). Every inconsistency is a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from medusa_onboard.acoustics.owtt_schedule import OwttFollower
 from medusa_onboard.common.config import ConfigError, validate
 from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.daemon.vehicle_config import DaemonSettings, load_vehicle_config
@@ -113,10 +114,14 @@ def role_report(core: Core) -> dict[str, Any]:
     our own time, gamma [m], done)."""
     if isinstance(core, Follower):
         rs = core.ranging.stats
-        return {"ranging": {"requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
-                            "stale": rs.stale, "invalid": rs.invalid,
-                            "ranges_rejected": rejected_ranges(core),
-                            "out_of_order": core.out_of_order}}
+        out: dict[str, Any] = {"ranging": {
+            "requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
+            "stale": rs.stale, "invalid": rs.invalid, "ranges_rejected": rejected_ranges(core),
+            "out_of_order": core.out_of_order}}
+        scheme = getattr(core.ranging, "scheme", None)
+        if isinstance(scheme, OwttFollower):  # frames heard, invalid, before the clock was set
+            out["owtt"] = {**asdict(scheme.stats), "common_offset": scheme.common_offset}
+        return out
     return {"leader": {"pings_answered": core.responder.pings_answered,
                        "pings_ignored": core.responder.pings_ignored,
                        "broadcasts": core.coordinator.broadcasts,

@@ -115,6 +115,8 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry, FollowerFra
     # -- events ---------------------------------------------------------------------------
     def on_sensors(self, nav: NavSample) -> None:
         self.nav = nav
+        if isinstance(self.ranging, SchemeRanging):  # owtt dates frames on GNSS time
+            self.ranging.set_clock(nav.common_offset)
 
     def on_packet(self, t: float, t_rx: float, packet: bytes,
                   t_rx_modem: float | None = None) -> list[Transmission]:

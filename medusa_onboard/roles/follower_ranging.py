@@ -48,6 +48,13 @@ class SchemeRanging:
         self.on_frame: Callable[[float, LeaderFrame], PseudoRange | None] = (
             self.scheme.on_frame)
 
+    def set_clock(self, common_offset: float | None) -> None:
+        """``owtt``: GNSS time minus the vehicle clock [s] of the last sample (None: not
+        known yet), which dates the leaders' frames (:class:`OwttFollower`); a two-way
+        scheme needs no common clock."""
+        if isinstance(self.scheme, OwttFollower):
+            self.scheme.common_offset = common_offset
+
     def poll(self, t: float) -> RangePing | None:
         """The ping (or status frame) to send at ``t``, or None."""
         p = self.scheme.poll(t)
