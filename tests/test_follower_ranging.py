@@ -104,3 +104,28 @@ def test_an_owtt_follower_takes_its_clock_from_the_vehicle_links_gnss_time():
     two_way = SchemeRanging(RangingPlan(scheme="broadcast"), (1,), 1)
     two_way.set_clock(None)  # nothing to date: its pings go as before
     assert two_way.poll(0.0) is not None
+
+
+@pytest.mark.parametrize("scheme", ["broadcast", "owtt"])
+def test_a_ping_lead_asks_for_each_ping_ahead_and_sends_it_at_its_slots_start(scheme):
+    """A modem that needs its transmission ahead (an EvoLogics on its own clock:
+    ``ping_lead``) gets each ping ``lead`` before its slot, timed for the slot's start, as
+    tdma's RangingMaster does; without a lead the ping goes at the first poll in its slot."""
+    plan = RangingPlan(scheme=scheme)
+
+    def asked(r: SchemeRanging) -> list[tuple[float, float]]:
+        out = []
+        for k in range(600):
+            t = round(k * 0.1, 6)
+            if r.poll(t) is not None:
+                out.append((t, r.send_time(t)))
+        return out
+
+    plain = asked(SchemeRanging(plan, FLEET, 4))
+    ahead = asked(SchemeRanging(plan, FLEET, 4, lead=0.25))
+    assert len(plain) >= 2 and len(ahead) == len(plain)
+    assert all(t == sent for t, sent in plain)  # polled on the slot: sent at once
+    assert [sent for _, sent in ahead] == pytest.approx([t for t, _ in plain])
+    assert all(sent - t == pytest.approx(0.2) for t, sent in ahead)  # asked 0.2 s ahead
+    with pytest.raises(ValueError, match="lead must be >= 0 s"):
+        SchemeRanging(plan, FLEET, 4, lead=-0.1)

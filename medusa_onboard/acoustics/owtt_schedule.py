@@ -149,8 +149,12 @@ class OwttFollower(ExchangeScheme):
     dated (each is counted, ``frames_no_clock``) and no status slot found (none is sent).
     """
 
-    def __init__(self, cfg: OwttConfig, own_id: int, t_start: float = 0.0) -> None:
+    def __init__(self, cfg: OwttConfig, own_id: int, t_start: float = 0.0,
+                 lead: float = 0.0) -> None:
+        """``lead`` [s]: a status slot's frame is asked for this long before the slot
+        starts (:class:`~medusa_onboard.acoustics.ranging.RangingMaster`'s)."""
         self.cfg = cfg
+        self.lead = lead
         self.own_id = own_id
         self.exchange = ReplyExchange(cfg.timing, own_id)
         self.stats = OwttStats()
@@ -166,14 +170,14 @@ class OwttFollower(ExchangeScheme):
         if off is None:
             return None
         cfg = self.cfg
-        tc = t + off  # on our clock: GNSS time as set at the surface
+        tc = t + off + self.lead  # on our clock (GNSS time as set at the surface), ahead
         if self._q is None:
             self._q, _ = cfg.next_status_slot(self._t_start + off, self.own_id)
         if tc < cfg.status_slot_time(self._q):
             return None
         big_k = len(cfg.followers)
         q_next, t_next = cfg.next_status_slot(tc, self.own_id)
-        # the latest of our slots at or before t: slots missed entirely are skipped
+        # the latest of our slots at or before tc: slots missed entirely are skipped
         q = max(self._q, q_next if t_next <= tc else q_next - big_k)
         t_slot = cfg.status_slot_time(q)
         self._q = q + big_k

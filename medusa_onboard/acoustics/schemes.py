@@ -276,20 +276,24 @@ class BroadcastScheme(ExchangeScheme):
     cycle; slots missed entirely are skipped, not sent in a burst."""
 
     def __init__(self, cfg: BroadcastConfig, followers: tuple[int, ...], own_id: int,
-                 t_start: float = 0.0) -> None:
+                 t_start: float = 0.0, lead: float = 0.0) -> None:
+        """``lead`` [s]: a slot's ping is asked for this long before the slot starts
+        (:class:`~medusa_onboard.acoustics.ranging.RangingMaster`'s)."""
         self.cfg = cfg
         self.period = cfg.slot * len(followers)
         self.t_first = t_start + follower_index(followers, own_id) * cfg.slot
         self.exchange = ReplyExchange(cfg.timing, own_id)
         self.stats = self.exchange.stats
+        self.lead = lead
         self._n = 0  # our next slot's number
 
     def poll(self, t: float) -> Ping | None:
         self.exchange.expire(t)
+        t_ask = t + self.lead
         t_next = self.t_first + self._n * self.period
-        if t < t_next:
+        if t_ask < t_next:
             return None
-        self._n += int((t - t_next) // self.period)  # skip missed slots
+        self._n += int((t_ask - t_next) // self.period)  # skip missed slots
         t_slot = self.t_first + self._n * self.period
         self._n += 1
         return self.exchange.start(t_slot, self.cfg.timing.leaders)

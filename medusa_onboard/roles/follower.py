@@ -76,7 +76,7 @@ class Follower(FollowerHeading, FollowerCommands, FollowerTelemetry, FollowerFra
         self.ranging: RangingMaster | SchemeRanging = (
             TdmaScheme(cfg.ranging, cfg.followers, cfg.sysid, lead=ping_lead).master
             if cfg.ranging.scheme == "tdma" else
-            SchemeRanging(cfg.ranging, cfg.followers, cfg.sysid))
+            SchemeRanging(cfg.ranging, cfg.followers, cfg.sysid, lead=ping_lead))
         self.estimate = self._new_estimate(cfg)
         self.depth = FollowerDepth(cfg.depth, model)
         self._acquired = False  # in_formation once: the dive may start

@@ -12,6 +12,7 @@ clock.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from medusa_onboard.acoustics.messages import LeaderFrame, RangePing
@@ -26,21 +27,30 @@ from medusa_onboard.acoustics.schemes import (
 )
 
 
-def follower_scheme(plan: RangingPlan, followers: tuple[int, ...], own_id: int
-                    ) -> FollowerScheme:
-    """The scheme ``plan.scheme`` names for follower ``own_id`` of ``followers``."""
+def follower_scheme(plan: RangingPlan, followers: tuple[int, ...], own_id: int,
+                    lead: float = 0.0) -> FollowerScheme:
+    """The scheme ``plan.scheme`` names for follower ``own_id`` of ``followers``; ``lead``
+    [s]: its pings asked for that long before their slots (the modem's need)."""
     if plan.scheme == "broadcast":
-        return BroadcastScheme(plan.broadcast, followers, own_id)
+        return BroadcastScheme(plan.broadcast, followers, own_id, lead=lead)
     if plan.scheme == "owtt":
-        return OwttFollower(plan.with_followers(followers).owtt, own_id)
+        return OwttFollower(plan.with_followers(followers).owtt, own_id, lead=lead)
     raise ValueError(f"scheme {plan.scheme!r}: tdma is the RangingMaster's")
 
 
 class SchemeRanging:
     """``broadcast`` / ``owtt`` for the follower core (module docstring)."""
 
-    def __init__(self, plan: RangingPlan, followers: tuple[int, ...], own_id: int) -> None:
-        self.scheme = follower_scheme(plan, followers, own_id)
+    def __init__(self, plan: RangingPlan, followers: tuple[int, ...], own_id: int,
+                 lead: float = 0.0) -> None:
+        """``lead`` [s]: how long before its slot a ping is asked for, so that it leaves
+        at the slot's start (:meth:`send_time`) on a modem that needs it ahead (the
+        follower core's ``ping_lead``); 0: sent when asked, at the first poll in the slot."""
+        if not (math.isfinite(lead) and lead >= 0.0):
+            raise ValueError(f"lead must be >= 0 s, got {lead!r}")
+        self.scheme = follower_scheme(plan, followers, own_id, lead)
+        self.lead = lead
+        self._t_slot: float | None = None  # the slot of the ping just given
         self.stats: RangingStats = self.scheme.exchange.stats  # the two-way exchanges'
         # the scheme's own: the ping left at t_tx; a reply -> a range; a frame -> a pseudo-range
         self.on_transmitted: Callable[..., None] = self.scheme.on_transmitted
@@ -60,8 +70,14 @@ class SchemeRanging:
         p = self.scheme.poll(t)
         if p is None:
             return None
+        self._t_slot = p.t_slot
         return RangePing(src=p.src, target=ping_target(p), seq=p.seq)
 
     def send_time(self, t: float) -> float:
-        return t  # at once: the poll came at or after the slot's start
+        """When the ping :meth:`poll` just gave at ``t`` must start [s]: ``t`` without a
+        lead (the poll came at or after its slot's start), else its slot's start (or
+        ``t``, if that has passed)."""
+        if self.lead == 0.0 or self._t_slot is None:
+            return t
+        return max(t, self._t_slot)
 
