@@ -21,12 +21,11 @@ from medusa_onboard.roles.core_io import NavSample
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
+from medusa_onboard.roles.leader_modes import HOLD_COMMANDED, LeaderMode
 from medusa_onboard.roles.modes import (
-    HOLD_COMMANDED,
     MODE_CODES,
     FollowerModeConfig,
     FollowerModes,
-    LeaderMode,
     Mode,
     ModeInputs,
 )

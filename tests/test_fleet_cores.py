@@ -23,7 +23,8 @@ from medusa_onboard.roles.core_io import NavSample
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.follower_config import FollowerConfig
 from medusa_onboard.roles.leader import Leader, LeaderCoreConfig
-from medusa_onboard.roles.modes import MODE_CODES, LeaderMode, Mode
+from medusa_onboard.roles.leader_modes import LeaderMode
+from medusa_onboard.roles.modes import MODE_CODES, Mode
 
 D = 13.0
 PORT = slot_from_offset("port", 10.0, -4.5, D)

@@ -17,13 +17,11 @@ from conftest import MISSIONS, VEHICLES, free_udp_port, medusa_sitl_argv, short_
 from medusa_onboard.common.config import ConfigError
 from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.guard import GuardConfig, RangeGuard
+from medusa_onboard.roles.leader_modes import LeaderMode, LeaderModeInputs, LeaderModes
 from medusa_onboard.roles.modes import (
     MODE_CODES,
     FollowerModeConfig,
     FollowerModes,
-    LeaderMode,
-    LeaderModeInputs,
-    LeaderModes,
     Mode,
     ModeInputs,
 )

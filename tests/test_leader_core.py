@@ -85,7 +85,8 @@ def test_the_leaders_pause_together_or_not_at_all() -> None:
     """One leader hearing the follower report lost (the other hearing it in formation)
     votes but does not stop; when both hear lost, both stop within a radio message; the
     vote is on the coordination messages."""
-    from medusa_onboard.roles.modes import MODE_CODES, LeaderMode, Mode
+    from medusa_onboard.roles.leader_modes import LeaderMode
+    from medusa_onboard.roles.modes import MODE_CODES, Mode
 
     lost, ok = MODE_CODES[Mode.LOST], MODE_CODES[Mode.IN_FORMATION]
     l2, l3 = pair = _pair()

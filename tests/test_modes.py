@@ -337,14 +337,14 @@ def test_abort_is_terminal() -> None:
 
 # --- the leaders ---------------------------------------------------------------------------
 
-from medusa_onboard.roles.modes import (  # noqa: E402
+from medusa_onboard.roles.leader_modes import (  # noqa: E402
     LEADER_MODE_CODES,
-    MODE_CODES,
     LeaderMode,
     LeaderModeInputs,
     LeaderModes,
     mode_code,
 )
+from medusa_onboard.roles.modes import MODE_CODES  # noqa: E402
 
 LOST_CODE, OK_CODE = MODE_CODES[Mode.LOST], MODE_CODES[Mode.IN_FORMATION]
 

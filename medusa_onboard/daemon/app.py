@@ -50,7 +50,8 @@ from medusa_onboard.links.modem.evologics.settings import ModemSettingsError
 from medusa_onboard.links.signing import FrameVerifier, rx_state_path, tx_state_path
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
-from medusa_onboard.roles.modes import Transition, mode_code, severity_of
+from medusa_onboard.roles.leader_modes import mode_code, severity_of
+from medusa_onboard.roles.modes import Transition
 
 log = logging.getLogger(DAEMON_LOGGER)
 

@@ -72,7 +72,8 @@ from medusa_onboard.links.gcs import (
 from medusa_onboard.roles.core_io import NavSample, TickOutput
 from medusa_onboard.roles.follower import Follower
 from medusa_onboard.roles.leader_followers import HeardFollowers
-from medusa_onboard.roles.modes import LeaderMode, Mode
+from medusa_onboard.roles.leader_modes import LeaderMode
+from medusa_onboard.roles.modes import Mode
 
 log = logging.getLogger(DAEMON_LOGGER)
 

@@ -7,7 +7,7 @@ one (below), message ``MEDUSA_COORDINATION``
 simulated time in SITL, GNSS time as UTC since the Unix epoch on hardware: see
 :class:`~medusa_onboard.roles.core_io.NavSample`), ``gamma`` = the sender's centre-path
 parameter [m, float32], ``pause_vote`` (extension, uint8) = 1 while the sender finds the
-follower lost (:class:`~medusa_onboard.roles.modes.LeaderModes`). A frame is 24 bytes (25
+follower lost (:class:`~medusa_onboard.roles.leader_modes.LeaderModes`). A frame is 24 bytes (25
 with a vote; 13 when every field is zero, MAVLink 2 truncating trailing zeros), 13 more
 signed.
 

@@ -22,7 +22,7 @@ low-passed over the same 30-60 s, which lags the crab's change along a turn by u
 10-15 deg, and against the ILOS integral, which also holds the turns' heading-loop lag:
 benchmarks/README.md, "Formation robustness".
 
-Modes (:class:`~medusa_onboard.roles.modes.LeaderModes`): waiting for a fix, following,
+Modes (:class:`~medusa_onboard.roles.leader_modes.LeaderModes`): waiting for a fix, following,
 paused, done. Every ping heard from the follower (to either leader) tells its mode; with
 ``pause_when_follower_lost`` the leader holds on its path (surge reference 0 on the path's
 heading, the coordination's planned speed 0) once the follower has reported lost or abort
@@ -80,8 +80,9 @@ from medusa_onboard.roles.clock_steps import SteadyClock
 from medusa_onboard.roles.commands import ABORTED, Command, CommandResult
 from medusa_onboard.roles.core_io import NavSample, RadioMessage, TickOutput, Transmission
 from medusa_onboard.roles.leader_followers import HeardFollowers
+from medusa_onboard.roles.leader_modes import LeaderMode, LeaderModeInputs, LeaderModes
 from medusa_onboard.roles.leader_ranging import LeaderRanging
-from medusa_onboard.roles.modes import LeaderMode, LeaderModeInputs, LeaderModes, Transition
+from medusa_onboard.roles.modes import Transition
 
 PAUSED_REST = 0.05
 """[m/s] a paused leader whose surge and surge reference are both under this is at rest:

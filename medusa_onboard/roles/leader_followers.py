@@ -7,8 +7,8 @@ depth keeps the last one (its time tells its age). A follower never heard has co
 no time. A ping of a system that is not one of the fleet's followers is not recorded. The
 leader's telemetry relays each one to the shore
 (:mod:`medusa_onboard.links.gcs.relay_names`); its modes
-(:class:`~medusa_onboard.roles.modes.LeaderModes`) get one
-:class:`~medusa_onboard.roles.modes.FollowerReport` per follower, in the fleet's order.
+(:class:`~medusa_onboard.roles.leader_modes.LeaderModes`) get one
+:class:`~medusa_onboard.roles.leader_modes.FollowerReport` per follower, in the fleet's order.
 Pure: time is an argument [s, the leader's core clock].
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from medusa_onboard.acoustics.messages import RangePing
-from medusa_onboard.roles.modes import FollowerReport
+from medusa_onboard.roles.leader_modes import FollowerReport
 
 
 @dataclass
