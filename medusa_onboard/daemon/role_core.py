@@ -27,6 +27,7 @@ from medusa_onboard.control.vehicle_model import VehicleModel
 from medusa_onboard.daemon.vehicle_config import DaemonSettings, load_vehicle_config
 from medusa_onboard.roles import follower_telemetry
 from medusa_onboard.roles.follower import Follower
+from medusa_onboard.roles.follower_ranging import SchemeRanging
 from medusa_onboard.roles.leader import Leader
 from medusa_onboard.roles.plan import Plan, load_plan, read_with_extends
 
@@ -118,7 +119,7 @@ def role_report(core: Core) -> dict[str, Any]:
             "requested": rs.requested, "ok": rs.ok, "timeouts": rs.timeouts,
             "stale": rs.stale, "invalid": rs.invalid, "ranges_rejected": rejected_ranges(core),
             "out_of_order": core.out_of_order}}
-        scheme = getattr(core.ranging, "scheme", None)
+        scheme = core.ranging.scheme if isinstance(core.ranging, SchemeRanging) else None
         if isinstance(scheme, OwttFollower):  # frames heard, invalid, before the clock was set
             out["owtt"] = {**asdict(scheme.stats), "common_offset": scheme.common_offset}
         return out

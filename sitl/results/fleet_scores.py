@@ -26,15 +26,12 @@ def score_fleet(truth: np.ndarray, per: dict[int, RunResult], lm: LoadedMission,
     slot's name (``slot``), the closest approaches of the plan's vehicles and ``shared``
     (the run's counters). ValueError / IndexError as :func:`score` (no truth past the
     settle time)."""
-    plan, m = lm.plan, lm.mission
+    plan = lm.plan
     scored = {}
     for i, r in per.items():
-        view = RunResult(paper_view(truth, i, plan.leader_ids), r.estimates, r.ranges,
-                         r.headings)
-        scored[i] = score(view, lm, wall, plan.followers[i].slot, **counters[i])
+        scored[i] = _on_slot(truth, i, r, lm, wall, **counters[i])
         scored[i]["slot"] = plan.slots[i].name
-    closest = closest_approach(truth, plan.follower_ids, plan.leader_ids, m.settle_time)
-    return fleet_metrics(scored, closest, shared)
+    return fleet_metrics(scored, _closest(truth, lm), shared)
 
 
 def score_one(truth: np.ndarray, sysid: int, r: RunResult, lm: LoadedMission, wall: float,
@@ -44,13 +41,22 @@ def score_one(truth: np.ndarray, sysid: int, r: RunResult, lm: LoadedMission, wa
     the closest approach of every pair of its vehicles (``closest_approach``,
     ``closest_approach_min``, ...: :func:`~sitl.results.fleet.closest_approach`).
     ValueError / IndexError as :func:`score`."""
+    return {**_on_slot(truth, sysid, r, lm, wall, **counters), **_closest(truth, lm)}
+
+
+def _on_slot(truth: np.ndarray, sysid: int, r: RunResult, lm: LoadedMission, wall: float,
+             **counters: float) -> dict:
+    """Follower ``sysid`` scored on its slot (:func:`score` on the paper's ids)."""
     plan = lm.plan
     view = RunResult(paper_view(truth, sysid, plan.leader_ids), r.estimates, r.ranges,
-                     r.headings)  # any ids: the scores read the paper's
-    out = score(view, lm, wall, plan.followers[sysid].slot, **counters)
-    out.update(closest_approach(truth, plan.follower_ids, plan.leader_ids,
-                                lm.mission.settle_time))
-    return out
+                     r.headings)
+    return score(view, lm, wall, plan.followers[sysid].slot, **counters)
+
+
+def _closest(truth: np.ndarray, lm: LoadedMission) -> dict:
+    """The closest approaches of the plan's vehicles (:func:`closest_approach`)."""
+    plan = lm.plan
+    return closest_approach(truth, plan.follower_ids, plan.leader_ids, lm.mission.settle_time)
 
 
 def fleet_tables(per: dict[int, RunResult]) -> tuple[np.ndarray, np.ndarray]:
